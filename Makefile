@@ -1,0 +1,33 @@
+# Each target bootstraps .venv itself, so a fresh clone needs only `make repro` or `make test`.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+export MUJOCO_GL ?= egl
+export DVC_NO_ANALYTICS := 1
+
+.PHONY: setup test lint repro bench clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+test: $(STAMP) lint
+	$(BIN)/pytest -q
+
+repro: $(STAMP)
+	PATH=$(abspath $(BIN)):$$PATH $(BIN)/dvc repro
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/collect_throughput.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

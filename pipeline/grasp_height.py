@@ -1,0 +1,75 @@
+"""The height z of a planar action, read from the depth image (thesis section 5.1.1).
+
+"We calculate the height z directly from the depth image using classical computer vision":
+the TCP goes ``GRASP_DEPTH_OFFSET_M`` below the lowest surface in a small patch at the grasp
+point, but never below what the jaws would land on (the highest surface under the finger
+pads) and never into the floor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.geometry import GRASP_DEPTH_OFFSET_M, OrthographicCamera
+
+CENTRE_PATCH_M = 0.003
+"""Side of the square patch read at the grasp point."""
+JAW_PATCH_M = (0.010, 0.020)
+"""Size of a finger pad's footprint: along the closing direction, across it."""
+FLOOR_CLEARANCE_M = 0.003
+"""The fingertips stay at least this far above the bin floor."""
+
+
+def _patch_heights(
+    heights: np.ndarray, camera: OrthographicCamera, x: float, y: float, angle: float, size
+) -> np.ndarray:
+    """Heights of the pixels inside a rectangle (size along, across) rotated by ``angle``."""
+    half = np.hypot(*size) / 2
+    u0, v0 = camera.xy_to_pixel(x, y)
+    r = int(np.ceil(half / camera.pixel_size_m)) + 1
+    us = np.arange(int(np.floor(u0)) - r, int(np.ceil(u0)) + r + 1)
+    vs = np.arange(int(np.floor(v0)) - r, int(np.ceil(v0)) + r + 1)
+    us = us[(us >= 0) & (us < camera.width_px)]
+    vs = vs[(vs >= 0) & (vs < camera.height_px)]
+    if len(us) == 0 or len(vs) == 0:
+        return np.empty(0)
+    uu, vv = np.meshgrid(us, vs)
+    px, py = camera.pixel_to_xy(uu, vv)
+    dx, dy = px - x, py - y
+    c, s = np.cos(angle), np.sin(angle)
+    along = c * dx + s * dy
+    across = -s * dx + c * dy
+    inside = (np.abs(along) <= max(size[0] / 2, camera.pixel_size_m / 2)) & (
+        np.abs(across) <= max(size[1] / 2, camera.pixel_size_m / 2)
+    )
+    values = heights[vv[inside], uu[inside]]
+    return values[np.isfinite(values)]
+
+
+def action_height(
+    depth: np.ndarray,
+    camera: OrthographicCamera,
+    x: float,
+    y: float,
+    angle: float,
+    width_m: float,
+    offset_m: float = GRASP_DEPTH_OFFSET_M,
+) -> float:
+    """TCP height z (bin frame, metres) for a planar action at (x, y, angle) of opening width.
+
+    depth: (H, W) float32 metres of an orthographic top-down camera (NaN = no depth).
+    Returns at least ``FLOOR_CLEARANCE_M``; without any valid depth at the point, that value.
+    """
+    if depth.shape != (camera.height_px, camera.width_px):
+        raise ValueError(f"depth shape {depth.shape} does not match the camera {camera}")
+    heights = camera.depth_to_z(depth)
+    centre = _patch_heights(heights, camera, x, y, angle, (CENTRE_PATCH_M, CENTRE_PATCH_M))
+    z = float(np.min(centre)) - offset_m if centre.size else FLOOR_CLEARANCE_M
+    jaw_offset = width_m / 2 + JAW_PATCH_M[0] / 2
+    for sign in (-1.0, 1.0):
+        jx = x + sign * jaw_offset * np.cos(angle)
+        jy = y + sign * jaw_offset * np.sin(angle)
+        jaw = _patch_heights(heights, camera, jx, jy, angle, JAW_PATCH_M)
+        if jaw.size:
+            z = max(z, float(np.max(jaw)))
+    return max(z, FLOOR_CLEARANCE_M)

@@ -1,0 +1,3 @@
+from sim_collect.cli import app
+
+app(prog_name="python -m sim_collect")

@@ -1,0 +1,55 @@
+"""Command line of the simulated cell: ``python -m sim_collect --attempts N ...``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+import yaml
+
+from sim_collect.collect import CollectJob, collect
+from sim_collect.config import CellConfig
+from sim_collect.objects import OBJECT_SETS
+from sim_collect.policies import POLICIES
+
+app = typer.Typer(add_completion=False, help=__doc__)
+
+
+@app.command()
+def main(
+    attempts: int = typer.Option(..., "--attempts", "-n", help="Grasp attempts in total."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output directory for the MCAP shards."),
+    objects: int = typer.Option(20, "--objects", "-m", help="Objects in the cell."),
+    object_set: str = typer.Option(
+        "primitives", "--object-set", help=f"One of: {', '.join(sorted(OBJECT_SETS))}."
+    ),
+    seed: int = typer.Option(0, "--seed", "-s", help="Base seed; shard i uses [seed, i]."),
+    workers: int = typer.Option(1, "--workers", "-j", help="Parallel worker processes."),
+    shard_attempts: int = typer.Option(
+        500, "--shard-attempts", help="Attempts per shard (one MCAP file each)."
+    ),
+    policy: str = typer.Option(
+        "random", "--policy", help=f"One of: {', '.join(sorted(POLICIES))}."
+    ),
+    config: Path | None = typer.Option(
+        None, "--config", help="YAML file of further cell settings (CellConfig fields)."
+    ),
+    force: bool = typer.Option(False, "--force", help="Replace a non-empty output directory."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+) -> None:
+    """Collect self-supervised grasp attempts in the simulated cell and log them as MCAP."""
+    values = {}
+    if config is not None:
+        if not config.is_file():
+            raise typer.BadParameter(f"no such file: {config}", param_hint="--config")
+        values = yaml.safe_load(config.read_text()) or {}
+    values.update(object_set=object_set, num_objects=objects)
+    try:
+        cell_config = CellConfig.from_dict(values)
+        job = CollectJob(cell_config, attempts, seed, out, workers, shard_attempts, policy)
+        summary = collect(job, force=force, progress=not quiet)
+    except (ValueError, FileExistsError) as error:
+        typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
+        raise typer.Exit(2) from error
+    for line in summary.lines():
+        typer.echo(line)

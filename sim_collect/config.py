@@ -1,0 +1,100 @@
+"""The cell's configuration: one frozen dataclass, loaded from ``params.yaml`` or the CLI.
+
+Unknown keys fail loudly (:func:`CellConfig.from_dict`). Lengths are metres, times seconds,
+forces newtons.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from pipeline.geometry import DEFAULT_BIN_INNER_M, GRASP_WIDTHS_M, BinGeometry
+
+FRANKA_CARTESIAN_LIMITS = {
+    "translation": {"velocity": 1.7, "acceleration": 13.0, "jerk": 6500.0},
+    "rotation": {"velocity": 2.5, "acceleration": 25.0, "jerk": 12500.0},
+}
+"""Franka Emika Panda Cartesian limits (m/s, m/s^2, m/s^3; rad/s, rad/s^2, rad/s^3)."""
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """Everything that defines a simulated bin-picking cell and its self-supervised loop."""
+
+    object_set: str = "primitives"
+    """Name of the object set in :data:`sim_collect.objects.OBJECT_SETS`."""
+    num_objects: int = 20
+    """Objects in the cell (all start in the first bin)."""
+    bin_inner_m: tuple[float, float, float] = DEFAULT_BIN_INNER_M
+    """Inner length (x), width (y) and depth (z) of both bins."""
+    bin_wall_m: float = 0.008
+    """Thickness of the bin walls and floor."""
+    bin_spacing_m: float = 0.30
+    """Distance between the two bin centres along the world y axis."""
+    max_fill_fraction: float = 0.5
+    """The objects' solid volume may fill at most this fraction of one bin."""
+
+    pixel_size_m: float = 0.0015625
+    """Rendered pixel size (half the network's 3.125 mm, so convert can downsample by 2)."""
+    camera_margin_m: float = 0.025
+    """The camera sees this far beyond the bin's inner walls on every side."""
+    camera_height_m: float = 0.40
+    """Height of each top-down camera above its bin's floor."""
+    render_color: bool = True
+    """Also render and log colour images (depth is always logged)."""
+
+    timestep_s: float = 0.002
+    """Physics time step; the Ruckig controller runs at the same rate."""
+    dynamics_factor: float = 0.32
+    """Fraction of the Franka Cartesian limits used by free motions (thesis author: 0.32)."""
+    guarded_speed_mps: float = 0.12
+    """Speed of the guarded approach to a grasp, shift or place pose."""
+    approach_distance_m: float = 0.06
+    """The guarded approach starts this far above the action pose."""
+    force_stop_n: float = 7.0
+    """Wrist force that stops a guarded approach (thesis section 5.1.1: 7 N)."""
+    retract_m: float = 0.001
+    """Distance the gripper retracts after a force stop."""
+    finger_speed_mps: float = 0.1
+    """Speed of each finger (the opening changes at twice this rate)."""
+    grasp_force_n: float = 30.0
+    """Force limit of each finger when closing (Franka hand: 20-70 N continuous)."""
+    detect_width_m: float = 0.003
+    """An opening above this after closing means an object is between the fingers."""
+    transfer_height_m: float = 0.08
+    """Clearance of the fingertips above the bin walls while moving between bins."""
+    settle_time_s: float = 1.5
+    """Longest simulated time to let dropped objects come to rest."""
+    switch_after_failures: int = 12
+    """Switch bins after this many consecutive failed grasps (section 5.1.3)."""
+    grasp_widths_m: tuple[float, ...] = GRASP_WIDTHS_M
+    """Pre-shaped gripper widths of the grasp primitives."""
+
+    def __post_init__(self) -> None:
+        if self.num_objects < 0:
+            raise ValueError(f"num_objects must be >= 0, got {self.num_objects}")
+        if not 0 < self.dynamics_factor <= 1:
+            raise ValueError(f"dynamics_factor must be in (0, 1], got {self.dynamics_factor}")
+        if self.camera_height_m <= self.bin_inner_m[2]:
+            raise ValueError("camera_height_m must be above the bin walls")
+        if any(not 0 < w <= 0.087 for w in self.grasp_widths_m):
+            raise ValueError(f"grasp widths must be within the 0-87 mm stroke: {self.grasp_widths_m}")
+        BinGeometry(*self.bin_inner_m)
+
+    @property
+    def bin(self) -> BinGeometry:
+        return BinGeometry(*self.bin_inner_m)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> CellConfig:
+        """Build from a mapping (e.g. a ``params.yaml`` section); unknown keys raise."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown cell config keys: {', '.join(unknown)}")
+        converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        return cls(**converted)

@@ -1,0 +1,306 @@
+"""The self-supervised loop of one shard (thesis sections 4.1 and 5.1.3), recorded to MCAP.
+
+The cell grasps out of one bin into the other. It switches bins when the current one has no
+objects left or after ``switch_after_failures`` consecutive failures, puts objects that left
+the workspace back into the current bin, and flags an attempt during which MuJoCo reported an
+instability (then it drops every object anew) so that no bad data is used. Each stretch of
+attempts in one bin is an *episode*.
+
+Every message's time is simulated time, so the same config and seed give the same log.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import messages as msg
+from pipeline.geometry import Pose
+from sim_collect.cell import Cell
+from sim_collect.config import CellConfig
+from sim_collect.objects import ObjectSpec, sample_objects
+from sim_collect.policies import Action, Observation, make_policy
+from sim_collect.primitives import PrimitiveResult, grasp
+from sim_collect.scene import SCENES, object_body_name
+
+CAMERA_OPTICAL_QUAT = (0.0, 1.0, 0.0, 0.0)
+"""A top-down camera's optical frame (z forward, y down) is the world rotated by pi about x."""
+TASK = "bin_picking"
+
+
+@dataclass(frozen=True)
+class ShardSpec:
+    """One shard: a number of attempts with its own seed, written to one MCAP file."""
+
+    index: int
+    attempts: int
+    seed: int
+    path: Path
+    policy: str = "random"
+
+
+@dataclass
+class ShardSummary:
+    """What a shard did; times in seconds, ``sim_time_s`` simulated, ``wall_time_s`` real."""
+
+    index: int
+    path: str
+    attempts: int = 0
+    successes: int = 0
+    flagged_unstable: int = 0
+    objects_reset: int = 0
+    episodes: int = 0
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    max_penetration_m: float = 0.0
+    log_bytes: int = 0
+
+
+def shard_objects(config: CellConfig, shard: ShardSpec) -> tuple[list[ObjectSpec], object]:
+    """The objects of a shard and the shard's generator (seeded by ``[seed, shard index]``)."""
+    rng = np.random.default_rng([shard.seed, shard.index])
+    return sample_objects(config.object_set, config.num_objects, rng), rng
+
+
+def _versions() -> dict[str, str]:
+    names = ("mujoco", "ruckig", "mcap", "numpy", "primitive-manipulation")
+    versions = {"python": platform.python_version()}
+    for name in names:
+        try:
+            versions[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def code_revision() -> str:
+    """The git commit of the code (with ``-dirty`` if modified), or ``unknown``."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        rev = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--abbrev=12"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return rev or "unknown"
+
+
+class ShardRecorder:
+    """Writes the cell's observations, actions and results of one shard to a :class:`LogWriter`."""
+
+    def __init__(self, log: msg.LogWriter, cell: Cell, objects: list[ObjectSpec]) -> None:
+        self.log = log
+        self.cell = cell
+        self.objects = objects
+
+    def write_static(self) -> None:
+        for scene in SCENES:
+            self.log.write_calibration(scene, 0, self.cell.camera, f"camera_{scene}")
+
+    def _transforms(self) -> list:
+        cell = self.cell
+        tfs = []
+        for scene in SCENES:
+            origin = cell.layout.bin_origin(scene)
+            tfs.append(("world", scene, tuple(origin), (1.0, 0.0, 0.0, 0.0)))
+            camera_pos = (origin[0], origin[1], origin[2] + cell.config.camera_height_m)
+            tfs.append(("world", f"camera_{scene}", camera_pos, CAMERA_OPTICAL_QUAT))
+        x, y, z, yaw = cell.gripper_position()
+        tfs.append(("world", "gripper", (x, y, z), (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))))
+        return tfs
+
+    def _ground_truth(self, event: str, action_id: int | None, held: list[int]) -> dict:
+        scenes = self.cell.scene_of_objects()
+        positions = self.cell.object_positions()
+        quats = self.cell.object_quaternions()
+        objects = [
+            {
+                "id": i,
+                "name": object_body_name(i),
+                "object_set": obj.object_set,
+                "shape": obj.shape,
+                "scene": scenes[i],
+                "position": [float(v) for v in positions[i]],
+                "quaternion": [float(v) for v in quats[i]],
+            }
+            for i, obj in enumerate(self.objects)
+        ]
+        return {"event": event, "action_id": action_id, "held_object_ids": held, "objects": objects}
+
+    def observe(self, scene: str) -> Observation:
+        """Render both images of a bin, log them with transforms and ground truth."""
+        cell = self.cell
+        t = cell.time_ns
+        depth, color = cell.render(scene, color=cell.config.render_color)
+        self.log.write_depth(scene, t, depth, f"camera_{scene}")
+        if color is not None:
+            self.log.write_color(scene, t, color, f"camera_{scene}")
+        self.log.write_transforms(t, self._transforms())
+        self.log.write_json(msg.GROUND_TRUTH_TOPIC, t, self._ground_truth("observation", None, []))
+        return Observation(scene, depth, color, cell.camera, cell.config.bin, t)
+
+    def action(self, action_id: int, episode: int, scene: str, a: Action, image_t: int) -> None:
+        self.log.write_json(
+            msg.ACTION_TOPIC,
+            self.cell.time_ns,
+            {
+                "action_id": action_id,
+                "episode_index": episode,
+                "scene": scene,
+                "primitive": a.primitive,
+                "primitive_index": a.primitive_index,
+                "pose": a.pose.to_dict(),
+                "pixel": {"u": a.pixel[0], "v": a.pixel[1]},
+                "rotation_index": a.rotation_index,
+                "gripper_width_m": a.gripper_width_m,
+                "policy": a.policy,
+                "estimated_reward": a.estimated_reward,
+                "model_id": a.model_id,
+                "image_time_ns": image_t,
+            },
+        )
+
+    def result(self, action_id: int, r: PrimitiveResult, after_t: int | None) -> None:
+        t = self.cell.time_ns
+        x, y, z, yaw = self.cell.gripper_position()
+        self.log.write_json(
+            msg.GRIPPER_TOPIC,
+            t,
+            {
+                "width_m": r.final_gripper_width_m,
+                "force_n": self.cell.wrist_force_magnitude(),
+                "pose": Pose(float(x), float(y), float(z), float(yaw)).to_dict(),
+                "phase": "after_action",
+            },
+        )
+        self.log.write_json(
+            msg.RESULT_TOPIC,
+            t,
+            {
+                "action_id": action_id,
+                "reward": r.reward,
+                "grasp_success": r.grasp_success,
+                "collision": r.collision,
+                "final_gripper_width_m": r.final_gripper_width_m,
+                "durations_s": r.durations_s,
+                "duration_s": r.duration_s,
+                "image_time_ns": after_t,
+                "flags": r.flags,
+            },
+        )
+        self.log.write_json(
+            msg.GROUND_TRUTH_TOPIC, t, self._ground_truth("result", action_id, r.held_object_ids)
+        )
+
+    def episode(self, episode: int, scene: str, event: str, reason: str | None) -> None:
+        self.log.write_json(
+            msg.EPISODE_TOPIC,
+            self.cell.time_ns,
+            {
+                "episode_index": episode,
+                "task": TASK,
+                "scene": scene,
+                "event": event,
+                "goal_image_time_ns": None,
+                "reason": reason,
+            },
+        )
+
+
+def _other(scene: str) -> str:
+    return SCENES[1] if scene == SCENES[0] else SCENES[0]
+
+
+def run_shard(
+    config: CellConfig,
+    shard: ShardSpec,
+    progress: Callable[[int], None] | None = None,
+) -> ShardSummary:
+    """Run ``shard.attempts`` grasp attempts and write them to ``shard.path`` (atomically)."""
+    wall_start = time.perf_counter()
+    objects, rng = shard_objects(config, shard)
+    policy = make_policy(shard.policy, config.grasp_widths_m)
+    cell = Cell(config, objects)
+    summary = ShardSummary(index=shard.index, path=str(shard.path))
+    metadata = {
+        "cell_config": {"json": json.dumps(config.to_dict(), sort_keys=True)},
+        "run": {
+            "seed": str(shard.seed),
+            "shard_index": str(shard.index),
+            "attempts": str(shard.attempts),
+            "policy": shard.policy,
+            "object_set": config.object_set,
+            "code_revision": code_revision(),
+        },
+        "versions": _versions(),
+    }
+    attachments = [("scene.xml", "application/xml", cell.spec.to_xml().encode())]
+    scene = SCENES[0]
+    all_objects = range(len(objects))
+    cell.drop_objects(all_objects, scene, rng)
+    with msg.LogWriter(shard.path, metadata=metadata, attachments=attachments) as log:
+        rec = ShardRecorder(log, cell, objects)
+        rec.write_static()
+        episode, failures = 0, 0
+        rec.episode(episode, scene, "start", None)
+        observation = rec.observe(scene)
+        for action_id in range(shard.attempts):
+            reason = None
+            if not cell.objects_in(scene):
+                reason = "bin_empty"
+            elif failures >= config.switch_after_failures:
+                reason = "consecutive_failures"
+            if reason is not None:
+                rec.episode(episode, scene, "end", reason)
+                scene, episode, failures = _other(scene), episode + 1, 0
+                if not cell.objects_in(scene):
+                    cell.drop_objects(all_objects, scene, rng)
+                rec.episode(episode, scene, "start", None)
+                observation = rec.observe(scene)
+            action = policy.select(observation, rng)
+            rec.action(action_id, episode, scene, action, observation.time_ns)
+            warnings_before, time_before = cell.instability_count(), cell.time_s
+            result = grasp(cell, scene, action.pose, action.gripper_width_m, _other(scene))
+            summary.max_penetration_m = max(summary.max_penetration_m, cell.max_penetration_m())
+            # MuJoCo resets unstable data silently: a changed counter or a clock that went
+            # back means this attempt's physics cannot be trusted.
+            if cell.instability_count() != warnings_before or cell.time_s < time_before:
+                result.flags.append("unstable")
+                result.reward, result.grasp_success = 0.0, False
+                summary.flagged_unstable += 1
+                cell.recover(time_before + result.duration_s, scene, rng)
+                rec.result(action_id, result, None)
+                observation = rec.observe(scene)
+            else:
+                lost = [i for i, s in enumerate(cell.scene_of_objects()) if s is None]
+                if lost:
+                    result.flags.append("objects_reset")
+                    summary.objects_reset += len(lost)
+                    cell.drop_objects(lost, scene, rng)
+                observation = rec.observe(scene)
+                rec.result(action_id, result, observation.time_ns)
+            summary.attempts += 1
+            summary.successes += int(result.grasp_success)
+            failures = 0 if result.grasp_success else failures + 1
+            if progress is not None:
+                progress(1)
+        rec.episode(episode, scene, "end", "shard_complete")
+        summary.episodes = episode + 1
+        summary.sim_time_s = cell.time_s
+    cell.close()
+    summary.log_bytes = shard.path.stat().st_size
+    summary.wall_time_s = time.perf_counter() - wall_start
+    return summary

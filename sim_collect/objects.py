@@ -1,0 +1,227 @@
+"""Named object sets: what the cell drops into its bins (issue: the cell, thesis section 4.3).
+
+An object is a rigid body made of one or more MuJoCo primitive geoms (or one convex mesh).
+Every object set is a function ``(rng) -> ObjectSpec`` in :data:`OBJECT_SETS`; sizes are in
+metres, masses follow from a randomised density, and friction and colour are randomised too.
+
+* ``primitives``: the training set: cubes, cylinders, spheres and cuboids of 2-6 cm.
+* ``screws``: long thin compound shapes (a shaft with a head).
+* ``unknown_shapes``: held out: L and T shapes, flat plates, rings and tall bottles.
+* ``unknown_hulls``: held out: random convex hulls.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+DENSITY_RANGE_KG_M3 = (300.0, 1200.0)
+FRICTION_RANGE = (0.6, 1.0)
+
+PALETTE = np.array(
+    [
+        (0.85, 0.15, 0.15),
+        (0.15, 0.6, 0.2),
+        (0.15, 0.3, 0.85),
+        (0.95, 0.8, 0.1),
+        (0.9, 0.45, 0.1),
+        (0.6, 0.2, 0.7),
+        (0.1, 0.7, 0.75),
+        (0.95, 0.95, 0.95),
+        (0.2, 0.2, 0.2),
+    ]
+)
+
+
+@dataclass(frozen=True)
+class GeomPart:
+    """One collision/visual geom of an object, in the object's body frame (metres).
+
+    ``kind`` is a MuJoCo geom type name (``box``, ``cylinder``, ``sphere``,
+    ``mesh``); ``size`` follows MuJoCo's half-size convention; ``vertices`` (N, 3) only for
+    meshes (MuJoCo uses their convex hull).
+    """
+
+    kind: str
+    size: tuple[float, ...]
+    pos: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    vertices: tuple[tuple[float, float, float], ...] = field(default=())
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """A sampled object: shape, physical parameters and colour."""
+
+    object_set: str
+    shape: str
+    parts: tuple[GeomPart, ...]
+    density_kg_m3: float
+    friction: float
+    rgba: tuple[float, float, float, float]
+    bounding_radius_m: float
+    """Radius of a sphere about the body origin that contains every part."""
+
+    @property
+    def volume_m3(self) -> float:
+        """Solid volume (overlaps of parts counted twice; a mesh counts half its box)."""
+        return float(sum(_part_volume(p) for p in self.parts))
+
+
+def _part_volume(part: GeomPart) -> float:
+    if part.kind == "box":
+        return 8.0 * math.prod(part.size)
+    if part.kind == "sphere":
+        return 4.0 / 3.0 * math.pi * part.size[0] ** 3
+    if part.kind == "cylinder":
+        return math.pi * part.size[0] ** 2 * 2.0 * part.size[1]
+    if part.kind == "mesh":
+        vertices = np.asarray(part.vertices)
+        return 0.5 * float(np.prod(vertices.max(axis=0) - vertices.min(axis=0)))
+    raise ValueError(f"unknown geom kind {part.kind!r}")
+
+
+def _part_radius(part: GeomPart) -> float:
+    """Radius of a sphere about the part's own origin that contains it."""
+    if part.kind == "box":
+        return float(np.linalg.norm(part.size))
+    if part.kind == "sphere":
+        return part.size[0]
+    if part.kind == "cylinder":
+        return math.hypot(part.size[0], part.size[1])
+    if part.kind == "mesh":
+        return float(np.max(np.linalg.norm(np.asarray(part.vertices), axis=1)))
+    raise ValueError(f"unknown geom kind {part.kind!r}")
+
+
+def _colour(rng: np.random.Generator) -> tuple[float, float, float, float]:
+    base = PALETTE[rng.integers(len(PALETTE))]
+    jitter = np.clip(base + rng.uniform(-0.05, 0.05, 3), 0.0, 1.0)
+    return (*map(float, jitter), 1.0)
+
+
+def _finish(object_set: str, shape: str, parts: list[GeomPart], rng) -> ObjectSpec:
+    radius = max(float(np.linalg.norm(p.pos)) + _part_radius(p) for p in parts)
+    return ObjectSpec(
+        object_set=object_set,
+        shape=shape,
+        parts=tuple(parts),
+        density_kg_m3=float(rng.uniform(*DENSITY_RANGE_KG_M3)),
+        friction=float(rng.uniform(*FRICTION_RANGE)),
+        rgba=_colour(rng),
+        bounding_radius_m=radius,
+    )
+
+
+def _size(rng: np.random.Generator, lo: float = 0.02, hi: float = 0.06) -> float:
+    return float(rng.uniform(lo, hi))
+
+
+def sample_primitive(rng: np.random.Generator) -> ObjectSpec:
+    """Cube, cylinder, sphere or cuboid with every dimension in 2-6 cm."""
+    shape = ("cube", "cylinder", "sphere", "cuboid")[rng.integers(4)]
+    if shape == "cube":
+        h = _size(rng) / 2
+        parts = [GeomPart("box", (h, h, h))]
+    elif shape == "cylinder":
+        parts = [GeomPart("cylinder", (_size(rng) / 2, _size(rng) / 2))]
+    elif shape == "sphere":
+        parts = [GeomPart("sphere", (_size(rng, 0.025, 0.055) / 2,))]
+    else:
+        parts = [GeomPart("box", (_size(rng) / 2, _size(rng) / 2, _size(rng) / 2))]
+    return _finish("primitives", shape, parts, rng)
+
+
+def sample_screw(rng: np.random.Generator) -> ObjectSpec:
+    """A long thin shaft (4-9 cm, 3-6 mm radius) with a wider flat head."""
+    shaft_r = float(rng.uniform(0.003, 0.006))
+    shaft_half = float(rng.uniform(0.02, 0.045))
+    head_r = float(rng.uniform(2.0, 3.0)) * shaft_r
+    head_half = float(rng.uniform(0.002, 0.004))
+    parts = [
+        GeomPart("cylinder", (shaft_r, shaft_half)),
+        GeomPart("cylinder", (head_r, head_half), pos=(0.0, 0.0, shaft_half + head_half)),
+    ]
+    return _finish("screws", "screw", parts, rng)
+
+
+def _rotx_quat(angle: float) -> tuple[float, float, float, float]:
+    return (math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0)
+
+
+def _rotz_quat(angle: float) -> tuple[float, float, float, float]:
+    return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
+
+
+def sample_unknown_shape(rng: np.random.Generator) -> ObjectSpec:
+    """Held-out shapes: L, T, flat plate, ring, tall bottle."""
+    shape = ("l_shape", "t_shape", "plate", "ring", "bottle")[rng.integers(5)]
+    t = float(rng.uniform(0.008, 0.015))  # bar half-thickness
+    if shape in ("l_shape", "t_shape"):
+        a = _size(rng, 0.04, 0.07) / 2
+        b = _size(rng, 0.03, 0.06) / 2
+        stem_x = -a + t if shape == "l_shape" else 0.0
+        parts = [
+            GeomPart("box", (a, t, t)),
+            GeomPart("box", (t, b, t), pos=(stem_x, -b - t, 0.0)),
+        ]
+    elif shape == "plate":
+        parts = [
+            GeomPart("box", (_size(rng, 0.04, 0.08) / 2, _size(rng, 0.04, 0.07) / 2, t * 0.6))
+        ]
+    elif shape == "ring":
+        radius = float(rng.uniform(0.02, 0.03))
+        n = 8
+        seg_half = radius * math.tan(math.pi / n) + 0.002
+        parts = [
+            GeomPart(
+                "box",
+                (t * 0.6, seg_half, t * 0.8),
+                pos=(radius * math.cos(k * 2 * math.pi / n), radius * math.sin(k * 2 * math.pi / n), 0),
+                quat=_rotz_quat(k * 2 * math.pi / n),
+            )
+            for k in range(n)
+        ]
+    else:
+        r = float(rng.uniform(0.018, 0.028))
+        h = float(rng.uniform(0.04, 0.06))
+        neck_r = r * 0.45
+        parts = [
+            GeomPart("cylinder", (r, h)),
+            GeomPart("cylinder", (neck_r, 0.015), pos=(0.0, 0.0, h + 0.015)),
+        ]
+    return _finish("unknown_shapes", shape, parts, rng)
+
+
+def sample_convex_hull(rng: np.random.Generator) -> ObjectSpec:
+    """A random convex hull of 8-16 points inside an ellipsoid of 2-6 cm axes."""
+    n = int(rng.integers(8, 17))
+    axes = rng.uniform(0.01, 0.03, 3)
+    directions = rng.normal(size=(n, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    points = directions * axes * rng.uniform(0.7, 1.0, (n, 1))
+    points -= points.mean(axis=0)
+    vertices = tuple(tuple(map(float, p)) for p in points)
+    parts = [GeomPart("mesh", (), vertices=vertices)]
+    return _finish("unknown_hulls", "convex_hull", parts, rng)
+
+
+OBJECT_SETS: dict[str, Callable[[np.random.Generator], ObjectSpec]] = {
+    "primitives": sample_primitive,
+    "screws": sample_screw,
+    "unknown_shapes": sample_unknown_shape,
+    "unknown_hulls": sample_convex_hull,
+}
+"""Object set name (as used in params and on the command line) -> sampler."""
+
+
+def sample_objects(object_set: str, count: int, rng: np.random.Generator) -> list[ObjectSpec]:
+    """``count`` objects of the named set. Raises ValueError for an unknown set name."""
+    if object_set not in OBJECT_SETS:
+        known = ", ".join(sorted(OBJECT_SETS))
+        raise ValueError(f"unknown object set {object_set!r}; known sets: {known}")
+    sampler = OBJECT_SETS[object_set]
+    return [sampler(rng) for _ in range(count)]

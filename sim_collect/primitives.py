@@ -1,0 +1,135 @@
+"""Manipulation primitives of the cell: grasp (section 5.1.1), shift (5.4) and place (6.2).
+
+Each primitive is a short sequence of Ruckig motions and gripper actions run on a
+:class:`~sim_collect.cell.Cell`, returning what happened with the simulated duration of every
+phase. Poses are in the bin frame of the scene the primitive acts in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pipeline.geometry import SHIFT_DISTANCE_M, Pose
+from sim_collect.cell import Cell
+
+
+@dataclass
+class PrimitiveResult:
+    """Outcome of one primitive; ``reward`` follows the primitive's own definition.
+
+    ``final_gripper_width_m`` is the opening after the gripper closed (grasp) or at the end.
+    """
+
+    reward: float
+    grasp_success: bool
+    collision: bool
+    final_gripper_width_m: float
+    held_object_ids: list[int]
+    durations_s: dict[str, float] = field(default_factory=dict)
+    flags: list[str] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        return float(sum(self.durations_s.values()))
+
+
+def _approach(cell: Cell, scene: str, pose: Pose, durations: dict[str, float]) -> bool:
+    """Move above the pose, then approach it along -z, guarded. Returns True on a force stop."""
+    above = pose.translated_local(dz=cell.config.approach_distance_m)
+    home = cell.layout.home_pose(scene)
+    position = cell.trajectory.position
+    if np.linalg.norm(position[:2] - home[:2]) > 1e-3:
+        # Come in over the bin, not through its walls.
+        lifted = np.array([position[0], position[1], max(position[2], home[2]), position[3]])
+        durations["return"] = (
+            cell.move(lifted).duration_s + cell.move([*home[:3], position[3]]).duration_s
+        )
+    durations["approach"] = cell.move(cell.world_target(scene, above)).duration_s
+    outcome = cell.move(cell.world_target(scene, pose), guarded=True)
+    durations["descend"] = outcome.duration_s
+    return outcome.force_stop
+
+
+def _lift_out(cell: Cell, scene: str, durations: dict[str, float], key: str = "lift") -> None:
+    position = cell.trajectory.position
+    home = cell.layout.home_pose(scene)
+    durations[key] = cell.move([position[0], position[1], home[2], position[3]]).duration_s
+
+
+def grasp(cell: Cell, scene: str, pose: Pose, width_m: float, drop_scene: str) -> PrimitiveResult:
+    """Grasp at ``pose`` with pre-shaped ``width_m``; on success drop into ``drop_scene``.
+
+    Reward (eq. 5.1) is 1 if an object is detected by the finger width after closing, lifted,
+    moved above the other bin and still held there; then it is dropped into that bin.
+    """
+    durations: dict[str, float] = {}
+    durations["preshape"] = cell.actuate_fingers(width_m)
+    collision = _approach(cell, scene, pose, durations)
+    durations["close"] = cell.actuate_fingers(0.0)
+    final_width = cell.gripper_width()
+    detected = final_width > cell.config.detect_width_m
+    _lift_out(cell, scene, durations)
+    success = False
+    held: list[int] = []
+    if detected:
+        target = cell.layout.home_pose(drop_scene)
+        yaw = cell.trajectory.position[3]
+        durations["transfer"] = cell.move([*target[:3], yaw]).duration_s
+        held = cell.held_objects()
+        success = cell.gripper_width() > cell.config.detect_width_m and bool(held)
+        durations["release"] = cell.actuate_fingers(max(cell.config.grasp_widths_m))
+    return PrimitiveResult(
+        reward=1.0 if success else 0.0,
+        grasp_success=success,
+        collision=collision,
+        final_gripper_width_m=final_width,
+        held_object_ids=held,
+        durations_s=durations,
+    )
+
+
+def shift(cell: Cell, scene: str, pose: Pose, direction: str) -> PrimitiveResult:
+    """Close the fingers, approach ``pose`` guarded, move 30 mm along +x or +y of the gripper.
+
+    The shift reward (eq. 5.10) needs the grasp model and is derived offline; here the reward
+    is 0 and the images before and after carry the outcome.
+    """
+    if direction not in ("x", "y"):
+        raise ValueError(f"shift direction must be 'x' or 'y', got {direction!r}")
+    durations: dict[str, float] = {"preshape": cell.actuate_fingers(0.0)}
+    collision = _approach(cell, scene, pose, durations)
+    offset = {"x": (SHIFT_DISTANCE_M, 0.0), "y": (0.0, SHIFT_DISTANCE_M)}[direction]
+    start = cell.trajectory.position
+    local = pose.translated_local(dx=offset[0], dy=offset[1])
+    target = cell.world_target(scene, local)
+    target[2] = start[2]
+    outcome = cell.move(target, guarded=True)
+    durations["shift"] = outcome.duration_s
+    _lift_out(cell, scene, durations)
+    return PrimitiveResult(
+        reward=0.0,
+        grasp_success=False,
+        collision=collision or outcome.force_stop,
+        final_gripper_width_m=cell.gripper_width(),
+        held_object_ids=[],
+        durations_s=durations,
+    )
+
+
+def place(cell: Cell, scene: str, pose: Pose) -> PrimitiveResult:
+    """Approach ``pose`` guarded with the object held, open the fingers and retreat (6.2)."""
+    durations: dict[str, float] = {}
+    held = cell.held_objects()
+    collision = _approach(cell, scene, pose, durations)
+    durations["open"] = cell.actuate_fingers(max(cell.config.grasp_widths_m))
+    _lift_out(cell, scene, durations)
+    return PrimitiveResult(
+        reward=0.0,
+        grasp_success=False,
+        collision=collision,
+        final_gripper_width_m=cell.gripper_width(),
+        held_object_ids=held,
+        durations_s=durations,
+    )

@@ -1,0 +1,1 @@
+"""Thin command-line entry points, one per DVC stage (see ``dvc.yaml``)."""

@@ -1,0 +1,57 @@
+"""DVC stage ``collect``: run the simulated cell and write MCAP shards to ``--out``.
+
+Reads the ``collect`` section of the params file (see ``params.yaml``) and writes a metrics
+file with the collection summary.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from dataclasses import asdict
+from pathlib import Path
+
+from sim_collect.collect import CollectJob, collect
+from sim_collect.config import CellConfig
+from stages.params import load_section
+
+KEYS = {"attempts", "seed", "workers", "shard_attempts", "policy", "cell"}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--params", type=Path, required=True, help="params.yaml to read")
+    parser.add_argument("--out", type=Path, required=True, help="directory for the MCAP shards")
+    parser.add_argument(
+        "--metrics",
+        type=Path,
+        default=Path("data/metrics/collect.json"),
+        help="where to write the summary as DVC metrics",
+    )
+    args = parser.parse_args(argv)
+    section = load_section(args.params, "collect")
+    unknown = sorted(set(section) - KEYS)
+    if unknown:
+        parser.error(f"unknown keys in params 'collect': {', '.join(unknown)}")
+    job = CollectJob(
+        config=CellConfig.from_dict(section.get("cell", {})),
+        attempts=int(section["attempts"]),
+        seed=int(section.get("seed", 0)),
+        out_dir=args.out,
+        workers=int(section.get("workers", 1)),
+        shard_attempts=int(section.get("shard_attempts", 500)),
+        policy=str(section.get("policy", "random")),
+    )
+    summary = collect(job, force=True)
+    for line in summary.lines():
+        print(line)
+    metrics = {k: v for k, v in asdict(summary).items() if k != "shards"}
+    args.metrics.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.metrics.with_suffix(".tmp")
+    tmp.write_text(json.dumps(metrics, indent=2))
+    os.replace(tmp, args.metrics)
+
+
+if __name__ == "__main__":
+    main()
