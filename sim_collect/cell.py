@@ -183,15 +183,17 @@ class Cell:
         self,
         target: np.ndarray,
         *,
-        guarded: bool = False,
+        guard_force_n: float | None = None,
         max_time_s: float = 10.0,
     ) -> MotionOutcome:
         """Run a Ruckig motion to ``target`` (x, y, z, yaw); a guarded one stops on force.
 
-        On a force above ``force_stop_n`` the trajectory brakes at once (velocity
-        interface) and the gripper retracts ``retract_m`` along +z (section 5.1.1).
+        A guarded motion (``guard_force_n`` set) runs at the guarded speed; on a wrist force
+        above ``guard_force_n`` the trajectory brakes at once (velocity interface) and the
+        gripper retracts ``retract_m`` along +z from where the stop triggered (section 5.1.1).
         """
         start = self.time_s
+        guarded = guard_force_n is not None
         limits = self.guarded_limits if guarded else self.limits
         self.trajectory.move_to(target, limits)
         peak = 0.0
@@ -201,23 +203,23 @@ class Cell:
             if guarded:
                 force = self.wrist_force_magnitude()
                 peak = max(peak, force)
-                if force > self.config.force_stop_n:
+                if force > guard_force_n:
                     force_stop = True
                     break
             if self.trajectory.done:
                 break
         if force_stop:
-            self._brake_and_retract(max_time_s)
+            self._brake_and_retract(self.gripper_position()[2], max_time_s)
         return MotionOutcome(self.time_s - start, force_stop, peak)
 
-    def _brake_and_retract(self, max_time_s: float) -> None:
+    def _brake_and_retract(self, contact_z: float, max_time_s: float) -> None:
+        """Brake, then back off to ``retract_m`` above where the force stop triggered."""
         self.trajectory.brake(self.guarded_limits)
         start = self.time_s
         while not self.trajectory.done and self.time_s - start < max_time_s:
             self.step()
-        measured = self.gripper_position()
         retract = self.trajectory.position.copy()
-        retract[2] = measured[2] + self.config.retract_m
+        retract[2] = contact_z + self.config.retract_m
         self.trajectory.move_to(retract, self.guarded_limits)
         while not self.trajectory.done and self.time_s - start < max_time_s:
             self.step()

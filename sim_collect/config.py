@@ -54,6 +54,8 @@ class CellConfig:
     """The guarded approach starts this far above the action pose."""
     force_stop_n: float = 7.0
     """Wrist force that stops a guarded approach (thesis section 5.1.1: 7 N)."""
+    shift_force_stop_n: float = 14.0
+    """Wrist force that stops the sideways motion of a shift (thesis author's code: 14 N)."""
     retract_m: float = 0.001
     """Distance the gripper retracts after a force stop."""
     finger_speed_mps: float = 0.1

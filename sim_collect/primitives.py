@@ -47,7 +47,7 @@ def _approach(cell: Cell, scene: str, pose: Pose, durations: dict[str, float]) -
             cell.move(lifted).duration_s + cell.move([*home[:3], position[3]]).duration_s
         )
     durations["approach"] = cell.move(cell.world_target(scene, above)).duration_s
-    outcome = cell.move(cell.world_target(scene, pose), guarded=True)
+    outcome = cell.move(cell.world_target(scene, pose), guard_force_n=cell.config.force_stop_n)
     durations["descend"] = outcome.duration_s
     return outcome.force_stop
 
@@ -105,7 +105,7 @@ def shift(cell: Cell, scene: str, pose: Pose, direction: str) -> PrimitiveResult
     local = pose.translated_local(dx=offset[0], dy=offset[1])
     target = cell.world_target(scene, local)
     target[2] = start[2]
-    outcome = cell.move(target, guarded=True)
+    outcome = cell.move(target, guard_force_n=cell.config.shift_force_stop_n)
     durations["shift"] = outcome.duration_s
     _lift_out(cell, scene, durations)
     return PrimitiveResult(

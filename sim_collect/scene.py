@@ -42,6 +42,9 @@ CARRIAGE_MASS_KG = 0.2
 GRIPPER_KP = 20000.0
 FINGER_KP = 3000.0
 TABLE_HALF_SIZE_M = (0.45, 0.6, 0.02)
+FINGER_SOLREF = (0.004, 1.0)
+FINGER_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+"""Stiff pad contacts: a 30 N grip must not sink millimetres into the object."""
 SLEEP_TOLERANCE = 0.01
 PARKING_Z_M = -1.0
 """Objects not in use are parked this far below the table, out of the workspace."""
@@ -176,6 +179,8 @@ def _add_gripper(spec: mujoco.MjSpec, layout: SceneLayout) -> None:
             friction=[1.2, 0.01, 0.0002],
             condim=4,
             priority=1,
+            solref=list(FINGER_SOLREF),
+            solimp=list(FINGER_SOLIMP),
             density=0,
         )
     spec.add_exclude(bodyname1=FINGER_JOINTS[0], bodyname2=FINGER_JOINTS[1])

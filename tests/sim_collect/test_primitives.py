@@ -1,0 +1,75 @@
+"""The grasp, shift and approach primitives on a single box in the real MuJoCo cell."""
+
+import numpy as np
+
+from pipeline.geometry import Pose
+from sim_collect.cell import Cell
+from sim_collect.config import CellConfig
+from sim_collect.primitives import grasp, shift
+from tests.sim_collect.conftest import BOX_HALF_M, box_spec, place_object
+
+
+def test_box_under_gripper_is_grasped_lifted_and_dropped(box_cell):
+    result = grasp(box_cell, "bin_a", Pose(0.0, 0.0, 0.015, 0.3), 0.07, "bin_b")
+    assert result.grasp_success
+    assert result.reward == 1.0
+    assert result.held_object_ids == [0]
+    assert 2 * BOX_HALF_M - 0.004 < result.final_gripper_width_m < 2 * BOX_HALF_M + 0.004
+    assert set(result.durations_s) >= {"approach", "descend", "close", "lift", "transfer"}
+    assert all(d > 0 for d in result.durations_s.values())
+    box_cell.settle()
+    assert box_cell.scene_of_objects() == ["bin_b"]
+
+
+def test_grasp_in_empty_space_fails(box_cell):
+    result = grasp(box_cell, "bin_a", Pose(0.08, 0.04, 0.01, 0.0), 0.05, "bin_b")
+    assert not result.grasp_success
+    assert result.reward == 0.0
+    assert result.final_gripper_width_m < 0.003
+    assert box_cell.scene_of_objects() == ["bin_a"]
+
+
+def test_grasp_too_narrow_for_the_box_hits_it_and_fails(box_cell):
+    result = grasp(box_cell, "bin_a", Pose(0.0, 0.0, 0.015, 0.0), 0.025, "bin_b")
+    assert result.collision
+    assert not result.grasp_success
+
+
+def test_guarded_approach_stops_on_contact_and_ends_above_the_object(box_cell):
+    cell = box_cell
+    cell.actuate_fingers(0.0)
+    origin = cell.layout.bin_origin("bin_a")
+    top = origin[2] + 2 * BOX_HALF_M
+    above = cell.world_target("bin_a", Pose(0.0, 0.0, 2 * BOX_HALF_M + 0.05))
+    cell.move(above)
+    outcome = cell.move(
+        cell.world_target("bin_a", Pose(0.0, 0.0, 0.005)),
+        guard_force_n=cell.config.force_stop_n,
+    )
+    assert outcome.force_stop
+    assert outcome.peak_force_n > cell.config.force_stop_n
+    z = cell.gripper_position()[2]
+    assert top < z < top + 0.006
+    cell.wait(0.1)
+    assert cell.wrist_force_magnitude() < cell.config.force_stop_n
+    assert abs(cell.object_positions()[0][2] - (origin[2] + BOX_HALF_M)) < 0.002
+
+
+def test_unguarded_free_motion_is_not_stopped(box_cell):
+    outcome = box_cell.move(box_cell.world_target("bin_a", Pose(0.05, 0.03, 0.15)))
+    assert not outcome.force_stop
+    np.testing.assert_allclose(box_cell.gripper_position()[:2], [0.05, -0.15 + 0.03], atol=2e-3)
+
+
+def test_shift_moves_the_box_about_30mm_along_gripper_x():
+    cell = Cell(CellConfig(num_objects=1), [box_spec()])
+    place_object(cell, 0, "bin_a", xy=(-0.04, 0.0))
+    before = cell.object_positions()[0].copy()
+    # Fingers closed, set down left of the box, pushed 30 mm along +x of the gripper.
+    result = shift(cell, "bin_a", Pose(-0.04 - BOX_HALF_M - 0.012, 0.0, 0.01, 0.0), "x")
+    cell.settle()
+    moved = cell.object_positions()[0] - before
+    assert not result.grasp_success
+    assert 0.01 < moved[0] < 0.035
+    assert abs(moved[1]) < 0.008
+    cell.close()
