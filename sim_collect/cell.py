@@ -108,7 +108,9 @@ class Cell:
         mujoco.mj_forward(self.model, self.data)
         self._renderer: mujoco.Renderer | None = None
         self.camera = OrthographicCamera(
-            width_px=round((config.bin_inner_m[0] + 2 * config.camera_margin_m) / config.pixel_size_m),
+            width_px=round(
+                (config.bin_inner_m[0] + 2 * config.camera_margin_m) / config.pixel_size_m
+            ),
             height_px=round(
                 (config.bin_inner_m[1] + 2 * config.camera_margin_m) / config.pixel_size_m
             ),

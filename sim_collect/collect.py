@@ -105,6 +105,7 @@ class CollectSummary:
     flagged_unstable: int
     objects_reset: int
     max_penetration_m: float
+    max_held_slip_m: float
     log_megabytes: float
     shards: list[dict]
 
@@ -139,6 +140,7 @@ def summarise(shards: list[ShardSummary], wall_time_s: float, workers: int) -> C
         flagged_unstable=sum(s.flagged_unstable for s in shards),
         objects_reset=sum(s.objects_reset for s in shards),
         max_penetration_m=max((s.max_penetration_m for s in shards), default=0.0),
+        max_held_slip_m=max((s.max_held_slip_m for s in shards), default=0.0),
         log_megabytes=sum(s.log_bytes for s in shards) / 1e6,
         shards=[asdict(s) for s in sorted(shards, key=lambda s: s.index)],
     )

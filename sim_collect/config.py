@@ -81,7 +81,9 @@ class CellConfig:
         if self.camera_height_m <= self.bin_inner_m[2]:
             raise ValueError("camera_height_m must be above the bin walls")
         if any(not 0 < w <= 0.087 for w in self.grasp_widths_m):
-            raise ValueError(f"grasp widths must be within the 0-87 mm stroke: {self.grasp_widths_m}")
+            raise ValueError(
+                f"grasp widths must be within the 0-87 mm stroke: {self.grasp_widths_m}"
+            )
         BinGeometry(*self.bin_inner_m)
 
     @property

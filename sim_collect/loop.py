@@ -61,6 +61,7 @@ class ShardSummary:
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     max_penetration_m: float = 0.0
+    max_held_slip_m: float = 0.0
     log_bytes: int = 0
 
 
@@ -275,6 +276,8 @@ def run_shard(
             warnings_before, time_before = cell.instability_count(), cell.time_s
             result = grasp(cell, scene, action.pose, action.gripper_width_m, _other(scene))
             summary.max_penetration_m = max(summary.max_penetration_m, cell.max_penetration_m())
+            if result.held_slip_m is not None:
+                summary.max_held_slip_m = max(summary.max_held_slip_m, result.held_slip_m)
             # MuJoCo resets unstable data silently: a changed counter or a clock that went
             # back means this attempt's physics cannot be trusted.
             if cell.instability_count() != warnings_before or cell.time_s < time_before:

@@ -169,9 +169,7 @@ def sample_unknown_shape(rng: np.random.Generator) -> ObjectSpec:
             GeomPart("box", (t, b, t), pos=(stem_x, -b - t, 0.0)),
         ]
     elif shape == "plate":
-        parts = [
-            GeomPart("box", (_size(rng, 0.04, 0.08) / 2, _size(rng, 0.04, 0.07) / 2, t * 0.6))
-        ]
+        parts = [GeomPart("box", (_size(rng, 0.04, 0.08) / 2, _size(rng, 0.04, 0.07) / 2, t * 0.6))]
     elif shape == "ring":
         radius = float(rng.uniform(0.02, 0.03))
         n = 8
@@ -180,7 +178,11 @@ def sample_unknown_shape(rng: np.random.Generator) -> ObjectSpec:
             GeomPart(
                 "box",
                 (t * 0.6, seg_half, t * 0.8),
-                pos=(radius * math.cos(k * 2 * math.pi / n), radius * math.sin(k * 2 * math.pi / n), 0),
+                pos=(
+                    radius * math.cos(k * 2 * math.pi / n),
+                    radius * math.sin(k * 2 * math.pi / n),
+                    0,
+                ),
                 quat=_rotz_quat(k * 2 * math.pi / n),
             )
             for k in range(n)

@@ -29,6 +29,8 @@ class PrimitiveResult:
     held_object_ids: list[int]
     durations_s: dict[str, float] = field(default_factory=dict)
     flags: list[str] = field(default_factory=list)
+    held_slip_m: float | None = None
+    """Sim-only: how far the held object moved relative to the hand during the transfer."""
 
     @property
     def duration_s(self) -> float:
@@ -73,12 +75,18 @@ def grasp(cell: Cell, scene: str, pose: Pose, width_m: float, drop_scene: str) -
     _lift_out(cell, scene, durations)
     success = False
     held: list[int] = []
+    slip = None
     if detected:
         target = cell.layout.home_pose(drop_scene)
         yaw = cell.trajectory.position[3]
+        lifted = cell.held_objects()
+        before = cell.object_positions()[lifted] - cell.gripper_position()[:3]
         durations["transfer"] = cell.move([*target[:3], yaw]).duration_s
         held = cell.held_objects()
         success = cell.gripper_width() > cell.config.detect_width_m and bool(held)
+        if success and held == lifted:
+            after = cell.object_positions()[held] - cell.gripper_position()[:3]
+            slip = float(np.max(np.linalg.norm(after - before, axis=1)))
         durations["release"] = cell.actuate_fingers(max(cell.config.grasp_widths_m))
     return PrimitiveResult(
         reward=1.0 if success else 0.0,
@@ -87,6 +95,7 @@ def grasp(cell: Cell, scene: str, pose: Pose, width_m: float, drop_scene: str) -
         final_gripper_width_m=final_width,
         held_object_ids=held,
         durations_s=durations,
+        held_slip_m=slip,
     )
 
 

@@ -7,10 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from foxglove_schemas_protobuf.Pose_pb2 import Pose
+from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from mcap.reader import make_reader
 from mcap.records import DataEnd
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
+from mcap_protobuf.schema import register_schema
 
 from pipeline import messages as m
 from pipeline.geometry import OrthographicCamera
@@ -323,6 +326,19 @@ def test_file_cut_in_the_summary_keeps_every_message(tmp_path: Path) -> None:
     assert result.truncated and len(result.messages) == 6
 
 
+@pytest.mark.parametrize("fraction", [0.3, 0.7])
+def test_corrupt_byte_raises_format_error(tmp_path: Path, fraction: float) -> None:
+    path = tmp_path / "corrupt.mcap"
+    _write_images(path, 20, chunk_size=8 * 1024)
+    data = bytearray(path.read_bytes())
+    data[int(len(data) * fraction)] ^= 0xFF
+    path.write_bytes(data)
+    with pytest.raises(m.LogFormatError, match="corrupt"):
+        m.read_log(path)
+    with pytest.raises(m.LogFormatError, match="corrupt"):
+        list(m.iter_log(path))
+
+
 def test_missing_file_raises_file_not_found(tmp_path: Path) -> None:
     path = tmp_path / "nothing.mcap"
     with pytest.raises(FileNotFoundError, match=r"nothing\.mcap"):
@@ -353,6 +369,19 @@ def _write_plain_mcap(path: Path, profile: str) -> None:
         channel_id = writer.register_channel("/x", "json", schema_id)
         writer.add_message(channel_id, 0, b"{}", 0)
         writer.finish()
+
+
+def test_other_writers_extra_protobuf_topics_are_kept(tmp_path: Path) -> None:
+    path = tmp_path / "other_writer.mcap"
+    with path.open("wb") as stream:
+        writer = Writer(stream)
+        writer.start(profile=m.FORMAT_NAME)
+        writer.add_metadata("format", {"name": m.FORMAT_NAME, "version": "1.3"})
+        channel_id = writer.register_channel("/arm/pose", "protobuf", register_schema(writer, Pose))
+        writer.add_message(channel_id, 5, Pose(position=Vector3(x=1.0)).SerializeToString(), 5)
+        writer.finish()
+    [message] = m.read_log(path).messages
+    assert message.topic == "/arm/pose" and message.data.position.x == 1.0
 
 
 def test_mcap_of_another_profile_raises_format_error(tmp_path: Path) -> None:
