@@ -7,9 +7,9 @@ Conventions (thesis section 3.3.2):
 * A pose is ``(x, y, z, a, b, c)`` in metres and radians: an extrinsic rotation ``a`` (alpha)
   about z, followed by intrinsic rotations ``b`` (beta) about x' and ``c`` (gamma) about y'.
   Planar actions have ``b = c = 0``.
-* The gripper frame's x axis is the closing direction of the jaws, z points from the hand
-  towards the fingertips (down, into the bin, for a top-down grasp). The tool centre point
-  (TCP) is between the fingertips.
+* The gripper frame's origin is the tool centre point (TCP) between the fingertips, x is the
+  closing direction of the jaws and z runs along the fingers from the fingertips up to the
+  hand; a planar action (b = c = 0) approaches along -z, straight down into the bin.
 * Images are top-down and orthographic: pixel ``(u, v)`` is column ``u`` and row ``v`` with
   ``(0, 0)`` at the top-left; image right is +x of the bin frame, image up is +y.
 
