@@ -1,0 +1,73 @@
+"""Networks, in a plain registry keyed by the name used in params (``NETWORKS``).
+
+:class:`GraspFCN` is the planar grasping network of thesis section 5.1.2 (Fig. 5.1): trained
+on 32 x 32 windows with one output per primitive, evaluated fully convolutionally on a whole
+(rotated) image, where an input of side X gives outputs of side X' = (X - 32) / 2 + 1
+(eq. 5.3). No pooling; a stride-2 first layer, then 3 x 3 convolutions that shrink the
+feature map by 2 each while the kernels grow from 32 to 128; leaky ReLU and batch norm in
+every hidden layer; dropout 0.3 before the output layer; a sigmoid output (applied by the
+caller on the logits, so training can use the numerically stable BCE-with-logits).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from pipeline.geometry import WINDOW_PX
+
+HIDDEN_CHANNELS = (32, 32, 32, 48, 48, 64, 64, 128)
+"""Kernels of the 8 hidden layers: a 4 x 4 stride-2 layer (32 -> 15 px), then seven 3 x 3
+layers (15 -> 1 px). Together with the 1 x 1 output layer: ~197k parameters (thesis: ~200k)."""
+FIRST_KERNEL = 4
+STRIDE = 2
+DROPOUT = 0.3
+LEAKY_SLOPE = 0.1
+
+
+def output_size(input_px: int) -> int:
+    """Output side X' for an input side X (eq. 5.3); raises if the input is smaller than a window."""
+    if input_px < WINDOW_PX:
+        raise ValueError(f"input of {input_px} px is smaller than the {WINDOW_PX} px window")
+    return (input_px - WINDOW_PX) // STRIDE + 1
+
+
+def _block(c_in: int, c_out: int, kernel: int, stride: int) -> list[nn.Module]:
+    return [
+        nn.Conv2d(c_in, c_out, kernel, stride=stride, bias=False),
+        nn.BatchNorm2d(c_out),
+        nn.LeakyReLU(LEAKY_SLOPE),
+    ]
+
+
+class GraspFCN(nn.Module):
+    """Fig. 5.1: (B, C, H, W) image -> (B, P, H', W') grasp logits, one channel per primitive.
+
+    For a 32 x 32 window the output is (B, P, 1, 1). ``in_channels`` is 4 for RGB-D
+    (height, r, g, b), 1 for depth only.
+    """
+
+    def __init__(self, in_channels: int = 4, num_primitives: int = 4) -> None:
+        super().__init__()
+        self.in_channels = in_channels
+        self.num_primitives = num_primitives
+        layers: list[nn.Module] = _block(in_channels, HIDDEN_CHANNELS[0], FIRST_KERNEL, STRIDE)
+        for c_in, c_out in zip(HIDDEN_CHANNELS[:-1], HIDDEN_CHANNELS[1:], strict=True):
+            layers += _block(c_in, c_out, 3, 1)
+        self.features = nn.Sequential(*layers)
+        self.dropout = nn.Dropout(DROPOUT)
+        self.head = nn.Conv2d(HIDDEN_CHANNELS[-1], num_primitives, 1)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """image: (B, C, H, W) float32, H, W >= 32. Returns (B, P, H', W') logits."""
+        if image.ndim != 4 or image.shape[1] != self.in_channels:
+            raise ValueError(f"expected (B, {self.in_channels}, H, W), got {tuple(image.shape)}")
+        return self.head(self.dropout(self.features(image)))
+
+
+NETWORKS: dict[str, type[nn.Module]] = {"grasp": GraspFCN}
+"""Network name (params, manifest ``network``) -> class."""
+
+
+def parameter_count(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)

@@ -1,0 +1,213 @@
+"""The tuple dataset contract: one Parquet row per action (s, a, r, s'), in ``data/tuples/``.
+
+Columns follow LeRobot's bookkeeping (``index``, ``episode_index``, ``frame_index``,
+``timestamp``) plus the action, its outcome and the images before and after it, stored as
+lossless PNG bytes at the network's pixel size (:data:`pipeline.geometry.NETWORK_PIXEL_SIZE_M`):
+
+* depth: 16-bit PNG, ``value * DEPTH_PNG_SCALE_M`` metres along the view axis, 0 = no depth;
+* colour: 8-bit RGB PNG (null where the cell logged no colour).
+
+The schema version and the units are stored in the Parquet key/value metadata. Every read
+and write goes through :func:`read_tuples` / :func:`write_tuples`, which validate columns.
+
+Inspect with polars in one line::
+
+    polars.read_parquet("data/tuples/tuples.parquet").drop("^.*_(before|after)$").describe()
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pipeline.geometry import OrthographicCamera
+
+SCHEMA_VERSION = "1.0"
+DEPTH_PNG_SCALE_M = 1e-4
+"""One unit of a 16-bit depth PNG is 0.1 mm; the range is 0.1 mm to 6.5535 m."""
+METADATA_KEY = b"primitive_manipulation"
+
+TUPLE_SCHEMA = pa.schema(
+    [
+        pa.field("index", pa.int64(), nullable=False),
+        pa.field("episode_index", pa.int64(), nullable=False),
+        pa.field("frame_index", pa.int64(), nullable=False),
+        pa.field("timestamp", pa.float64(), nullable=False),
+        pa.field("source_file", pa.string(), nullable=False),
+        pa.field("action_id", pa.int64(), nullable=False),
+        pa.field("seed", pa.int64(), nullable=False),
+        pa.field("round", pa.int64(), nullable=False),
+        pa.field("scene", pa.string(), nullable=False),
+        pa.field("object_set", pa.string(), nullable=False),
+        pa.field("policy", pa.string(), nullable=False),
+        pa.field("model_id", pa.string()),
+        pa.field("primitive", pa.string(), nullable=False),
+        pa.field("primitive_index", pa.int32(), nullable=False),
+        pa.field("pose_x", pa.float64(), nullable=False),
+        pa.field("pose_y", pa.float64(), nullable=False),
+        pa.field("pose_z", pa.float64(), nullable=False),
+        pa.field("pose_a", pa.float64(), nullable=False),
+        pa.field("pose_b", pa.float64(), nullable=False),
+        pa.field("pose_c", pa.float64(), nullable=False),
+        pa.field("rotation_index", pa.int32(), nullable=False),
+        pa.field("gripper_width_m", pa.float64(), nullable=False),
+        pa.field("estimated_reward", pa.float64()),
+        pa.field("reward", pa.float64(), nullable=False),
+        pa.field("grasp_success", pa.bool_(), nullable=False),
+        pa.field("collision", pa.bool_(), nullable=False),
+        pa.field("final_gripper_width_m", pa.float64(), nullable=False),
+        pa.field("duration_s", pa.float64(), nullable=False),
+        pa.field("flags", pa.list_(pa.string()), nullable=False),
+        pa.field("pixel_size_m", pa.float64(), nullable=False),
+        pa.field("camera_height_m", pa.float64(), nullable=False),
+        pa.field("image_width", pa.int32(), nullable=False),
+        pa.field("image_height", pa.int32(), nullable=False),
+        pa.field("depth_before", pa.binary(), nullable=False),
+        pa.field("color_before", pa.binary()),
+        pa.field("depth_after", pa.binary()),
+        pa.field("color_after", pa.binary()),
+    ]
+)
+"""Column names, types and nullability of ``data/tuples/*.parquet``."""
+
+UNITS = {
+    "timestamp": "s (cell clock)",
+    "pose_x": "m, bin frame",
+    "pose_y": "m, bin frame",
+    "pose_z": "m, bin frame",
+    "pose_a": "rad, extrinsic about z",
+    "pose_b": "rad, intrinsic about x'",
+    "pose_c": "rad, intrinsic about y'",
+    "gripper_width_m": "m",
+    "final_gripper_width_m": "m",
+    "duration_s": "s, simulated or real motion time",
+    "pixel_size_m": "m per pixel of the stored images",
+    "camera_height_m": "m above the bin floor (orthographic camera)",
+    "depth_before": f"16-bit PNG, depth = value * {DEPTH_PNG_SCALE_M} m, 0 = missing",
+    "color_before": "8-bit RGB PNG",
+}
+
+IMAGE_COLUMNS = ("depth_before", "color_before", "depth_after", "color_after")
+
+
+class TupleSchemaError(ValueError):
+    """A table or file that does not follow :data:`TUPLE_SCHEMA`."""
+
+
+def validate_table(table: pa.Table) -> pa.Table:
+    """Return ``table`` cast to :data:`TUPLE_SCHEMA` column order; raise on missing or bad columns."""
+    missing = [f.name for f in TUPLE_SCHEMA if f.name not in table.column_names]
+    if missing:
+        raise TupleSchemaError(f"tuple table lacks columns: {', '.join(missing)}")
+    extra = [n for n in table.column_names if n not in TUPLE_SCHEMA.names]
+    if extra:
+        raise TupleSchemaError(f"tuple table has unknown columns: {', '.join(extra)}")
+    table = table.select(TUPLE_SCHEMA.names)
+    try:
+        table = table.cast(TUPLE_SCHEMA)
+    except (pa.ArrowInvalid, pa.ArrowTypeError, ValueError) as error:
+        raise TupleSchemaError(f"tuple table does not match the schema: {error}") from error
+    for f in TUPLE_SCHEMA:
+        if not f.nullable and table.column(f.name).null_count:
+            raise TupleSchemaError(f"column {f.name!r} has nulls but is not nullable")
+    return table
+
+
+def _metadata(extra: dict[str, str] | None) -> dict[bytes, bytes]:
+    info = {"schema_version": SCHEMA_VERSION, "units": UNITS, **(extra or {})}
+    return {METADATA_KEY: json.dumps(info, sort_keys=True).encode()}
+
+
+def write_tuples(table: pa.Table, path: Path, extra_metadata: dict[str, str] | None = None) -> None:
+    """Validate and write atomically (temporary file, then rename); row groups of 512 rows."""
+    table = validate_table(table)
+    table = table.replace_schema_metadata(_metadata(extra_metadata))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(table, tmp, row_group_size=512, compression="zstd")
+    os.replace(tmp, path)
+
+
+def read_metadata(path: Path) -> dict:
+    """The schema version, units and extra metadata stored with a tuple file."""
+    meta = pq.read_schema(path).metadata or {}
+    if METADATA_KEY not in meta:
+        raise TupleSchemaError(f"{path} is not a tuple file (no {METADATA_KEY.decode()} metadata)")
+    return json.loads(meta[METADATA_KEY])
+
+
+def read_tuples(path: Path, columns: list[str] | None = None) -> pa.Table:
+    """Read a tuple file (or a directory of them); checks the schema version and columns."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no tuple dataset at {path}")
+    files = sorted(path.glob("*.parquet")) if path.is_dir() else [path]
+    if not files:
+        raise FileNotFoundError(f"no .parquet files in {path}")
+    for f in files:
+        version = read_metadata(f).get("schema_version", "")
+        if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
+            raise TupleSchemaError(f"{f} has schema version {version}, expected {SCHEMA_VERSION}")
+    unknown = [c for c in columns or [] if c not in TUPLE_SCHEMA.names]
+    if unknown:
+        raise TupleSchemaError(f"unknown tuple columns requested: {', '.join(unknown)}")
+    tables = [pq.read_table(f, columns=columns) for f in files]
+    table = pa.concat_tables(tables)
+    return table if columns is not None else validate_table(table)
+
+
+def encode_depth_png(depth: np.ndarray) -> bytes:
+    """(H, W) float32 metres (NaN = missing) -> 16-bit PNG bytes."""
+    if depth.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got shape {depth.shape}")
+    units = np.round(np.nan_to_num(depth, nan=0.0) / DEPTH_PNG_SCALE_M)
+    if np.any(units > np.iinfo(np.uint16).max) or np.any(units < 0):
+        raise ValueError("depth outside the 16-bit PNG range (0-6.5535 m)")
+    ok, png = cv2.imencode(".png", units.astype(np.uint16))
+    if not ok:
+        raise ValueError("PNG encoding of depth failed")
+    return png.tobytes()
+
+
+def decode_depth_png(data: bytes) -> np.ndarray:
+    """16-bit PNG bytes -> (H, W) float32 metres, NaN where the depth is missing."""
+    units = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if units is None or units.dtype != np.uint16 or units.ndim != 2:
+        raise ValueError("not a 16-bit single-channel depth PNG")
+    depth = units.astype(np.float32) * np.float32(DEPTH_PNG_SCALE_M)
+    depth[units == 0] = np.nan
+    return depth
+
+
+def encode_color_png(rgb: np.ndarray) -> bytes:
+    """(H, W, 3) uint8 RGB -> 8-bit PNG bytes."""
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise ValueError(f"colour must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+    ok, png = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise ValueError("PNG encoding of colour failed")
+    return png.tobytes()
+
+
+def decode_color_png(data: bytes) -> np.ndarray:
+    """8-bit PNG bytes -> (H, W, 3) uint8 RGB."""
+    bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ValueError("not a colour PNG")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def camera_of(row: dict) -> OrthographicCamera:
+    """The orthographic camera of a tuple row's stored images."""
+    return OrthographicCamera(
+        width_px=int(row["image_width"]),
+        height_px=int(row["image_height"]),
+        pixel_size_m=float(row["pixel_size_m"]),
+        height_m=float(row["camera_height_m"]),
+    )
