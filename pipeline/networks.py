@@ -11,6 +11,8 @@ caller on the logits, so training can use the numerically stable BCE-with-logits
 
 from __future__ import annotations
 
+import itertools
+
 import torch
 from torch import nn
 
@@ -26,7 +28,7 @@ LEAKY_SLOPE = 0.1
 
 
 def output_size(input_px: int) -> int:
-    """Output side X' for an input side X (eq. 5.3); raises if the input is smaller than a window."""
+    """Output side X' for an input side X (eq. 5.3); raises below one window."""
     if input_px < WINDOW_PX:
         raise ValueError(f"input of {input_px} px is smaller than the {WINDOW_PX} px window")
     return (input_px - WINDOW_PX) // STRIDE + 1
@@ -52,7 +54,7 @@ class GraspFCN(nn.Module):
         self.in_channels = in_channels
         self.num_primitives = num_primitives
         layers: list[nn.Module] = _block(in_channels, HIDDEN_CHANNELS[0], FIRST_KERNEL, STRIDE)
-        for c_in, c_out in zip(HIDDEN_CHANNELS[:-1], HIDDEN_CHANNELS[1:], strict=True):
+        for c_in, c_out in itertools.pairwise(HIDDEN_CHANNELS):
             layers += _block(c_in, c_out, 3, 1)
         self.features = nn.Sequential(*layers)
         self.dropout = nn.Dropout(DROPOUT)

@@ -101,7 +101,7 @@ class TupleSchemaError(ValueError):
 
 
 def validate_table(table: pa.Table) -> pa.Table:
-    """Return ``table`` cast to :data:`TUPLE_SCHEMA` column order; raise on missing or bad columns."""
+    """``table`` cast to :data:`TUPLE_SCHEMA` (column order too); raises on bad columns."""
     missing = [f.name for f in TUPLE_SCHEMA if f.name not in table.column_names]
     if missing:
         raise TupleSchemaError(f"tuple table lacks columns: {', '.join(missing)}")
