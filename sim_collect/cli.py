@@ -31,6 +31,9 @@ def main(
     policy: str = typer.Option(
         "random", "--policy", help=f"One of: {', '.join(sorted(POLICIES))}."
     ),
+    round_index: int = typer.Option(
+        0, "--round", help="Self-supervised round, recorded in the logs' metadata."
+    ),
     config: Path | None = typer.Option(
         None, "--config", help="YAML file of further cell settings (CellConfig fields)."
     ),
@@ -46,7 +49,9 @@ def main(
     values.update(object_set=object_set, num_objects=objects)
     try:
         cell_config = CellConfig.from_dict(values)
-        job = CollectJob(cell_config, attempts, seed, out, workers, shard_attempts, policy)
+        job = CollectJob(
+            cell_config, attempts, seed, out, workers, shard_attempts, policy, round_index
+        )
         summary = collect(job, force=force, progress=not quiet)
     except (ValueError, FileExistsError) as error:
         typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)

@@ -42,12 +42,13 @@ class CollectJob:
     workers: int = 1
     shard_attempts: int = 500
     policy: str = "random"
+    round: int = 0
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)
         sizes = [self.attempts // count + (i < self.attempts % count) for i in range(count)]
         return [
-            ShardSpec(i, n, self.seed, shard_path(self.out_dir, i), self.policy)
+            ShardSpec(i, n, self.seed, shard_path(self.out_dir, i), self.policy, self.round)
             for i, n in enumerate(sizes)
         ]
 

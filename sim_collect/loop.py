@@ -45,6 +45,8 @@ class ShardSpec:
     seed: int
     path: Path
     policy: str = "random"
+    round: int = 0
+    """Self-supervised round the shard belongs to (stored in the log's run metadata)."""
 
 
 @dataclass
@@ -241,6 +243,7 @@ def run_shard(
         "run": {
             "seed": str(shard.seed),
             "shard_index": str(shard.index),
+            "round": str(shard.round),
             "attempts": str(shard.attempts),
             "policy": shard.policy,
             "object_set": config.object_set,

@@ -16,7 +16,7 @@ from sim_collect.collect import CollectJob, collect
 from sim_collect.config import CellConfig
 from stages.params import load_section
 
-KEYS = {"attempts", "seed", "workers", "shard_attempts", "policy", "cell"}
+KEYS = {"attempts", "seed", "workers", "shard_attempts", "policy", "round", "cell"}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -42,6 +42,7 @@ def main(argv: list[str] | None = None) -> None:
         workers=int(section.get("workers", 1)),
         shard_attempts=int(section.get("shard_attempts", 500)),
         policy=str(section.get("policy", "random")),
+        round=int(section.get("round", 0)),
     )
     summary = collect(job, force=True)
     for line in summary.lines():
