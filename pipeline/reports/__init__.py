@@ -1,0 +1,1 @@
+"""Evaluation reports: metrics JSON, Markdown and PNG figures, written atomically."""

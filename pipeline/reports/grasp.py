@@ -1,0 +1,259 @@
+"""The planar grasping report (thesis section 5.1.3-5.1.4): Table 5.1, Figs. 5.2, 5.5, 5.7.
+
+Pure functions over measured results; the closed-loop trials themselves run in the simulated
+cell (``sim_collect.evaluate``). ``metrics.json`` is shaped
+``{"scenarios": {"<set>/<n>_of_<m>": {"grasp_rate", "grasp_rate_se", "attempts",
+"picks_per_hour", ...}}, "controller_ms": {"median", "p95"}, ...}``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pipeline.geometry import BinGeometry, OrthographicCamera
+from pipeline.reports.common import plt, save_figure, write_json_atomic, write_text_atomic
+from pipeline.windows import canvas_size_px, output_poses, rotated_canvases
+
+THESIS_TABLE_5_1 = {
+    "primitives/5_of_20": "95.9 ± 1.2 %",
+}
+"""Targets from the thesis to compare with (never written into our results)."""
+
+
+@dataclass(frozen=True)
+class HeatmapSample:
+    """One observation and the controller's rewards for the Fig. 5.2-style figure."""
+
+    title: str
+    depth: np.ndarray
+    """(H, W) float32 metres."""
+    camera: OrthographicCamera
+    rewards: np.ndarray
+    """(R, P, H', W') grasp probabilities."""
+    x: np.ndarray
+    """(R, H', W') bin-frame metres of each output."""
+    y: np.ndarray
+    chosen_xy: tuple[float, float]
+
+
+def image_heatmap(sample: HeatmapSample, cell_px: int = 2) -> np.ndarray:
+    """Mean reward over rotations and primitives in image cells of ``cell_px`` pixels.
+
+    Outputs lie 2 input pixels apart (the network's stride), so cells of 2 pixels are all
+    covered inside the bin. Returns (H // cell_px, W // cell_px), NaN where no output falls.
+    """
+    camera = sample.camera
+    values = sample.rewards.mean(axis=1).ravel()
+    u, v = camera.xy_to_pixel(sample.x.ravel(), sample.y.ravel())
+    cu = np.floor((u + 0.5) / cell_px).astype(int)
+    cv = np.floor((v + 0.5) / cell_px).astype(int)
+    shape = (camera.height_px // cell_px, camera.width_px // cell_px)
+    inside = (cu >= 0) & (cu < shape[1]) & (cv >= 0) & (cv < shape[0])
+    total = np.zeros(shape)
+    count = np.zeros(shape)
+    np.add.at(total, (cv[inside], cu[inside]), values[inside])
+    np.add.at(count, (cv[inside], cu[inside]), 1)
+    with np.errstate(invalid="ignore"):
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def heatmap_figure(samples: Sequence[HeatmapSample], path: Path) -> None:
+    """Fig. 5.2: depth images with the mean grasp reward (blue 0 to red 1) and the chosen grasp."""
+    fig, axes = plt.subplots(1, len(samples), figsize=(4.5 * len(samples), 3.2), squeeze=False)
+    for ax, sample in zip(axes[0], samples, strict=True):
+        cam = sample.camera
+        extent = (
+            -cam.view_width_m / 2,
+            cam.view_width_m / 2,
+            -cam.view_height_m / 2,
+            cam.view_height_m / 2,
+        )
+        ax.imshow(sample.depth, cmap="gray_r", extent=extent)
+        heat = ax.imshow(
+            image_heatmap(sample),
+            cmap="jet",
+            vmin=0,
+            vmax=1,
+            alpha=0.55,
+            extent=extent,
+            interpolation="nearest",
+        )
+        ax.plot(*sample.chosen_xy, "w+", markersize=14, markeredgewidth=2)
+        ax.set_title(sample.title)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+    fig.colorbar(heat, ax=axes[0].tolist(), label="grasp probability")
+    save_figure(fig, path)
+
+
+def max_reward_vs_resolution(
+    model: torch.nn.Module,
+    images: Sequence[torch.Tensor],
+    camera: OrthographicCamera,
+    bin_geometry: BinGeometry,
+    rotation_limit_rad: float,
+    rotation_counts: Sequence[int] = (1, 2, 5, 10, 20, 40),
+    output_steps: Sequence[int] = (1, 2, 3, 4, 6, 8),
+    margin_m: float = 0.01,
+) -> dict:
+    """Fig. 5.7: mean over images of the maximum grasp reward in the bin.
+
+    Rotational resolution: ``rotation_counts`` angles over +-limit (one angle: 0). Translational
+    resolution: keep every k-th output in both directions (k in ``output_steps``) at 20
+    rotations; the spacing is 2 px * k.
+    """
+    side = canvas_size_px(bin_geometry, camera.pixel_size_m)
+
+    def rewards(image: torch.Tensor, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        with torch.no_grad():
+            logits = model(rotated_canvases(image, camera, angles, side))
+        x, y = output_poses(camera, angles, side)
+        mask = bin_geometry.contains_xy(x, y, margin_m)
+        return torch.sigmoid(logits).amax(dim=1).numpy(), mask
+
+    def angles_for(count: int) -> np.ndarray:
+        return (
+            np.zeros(1)
+            if count == 1
+            else np.linspace(-rotation_limit_rad, rotation_limit_rad, count)
+        )
+
+    by_rotations = []
+    for count in rotation_counts:
+        maxima = []
+        for image in images:
+            r, mask = rewards(image, angles_for(count))
+            maxima.append(float(r[mask].max()))
+        by_rotations.append(float(np.mean(maxima)))
+    by_step = []
+    for step in output_steps:
+        maxima = []
+        for image in images:
+            r, mask = rewards(image, angles_for(20))
+            sub, sub_mask = r[:, ::step, ::step], mask[:, ::step, ::step]
+            maxima.append(float(sub[sub_mask].max()))
+        by_step.append(float(np.mean(maxima)))
+    return {
+        "rotation_counts": list(rotation_counts),
+        "rotation_resolution_deg": [
+            float(np.degrees(2 * rotation_limit_rad / max(c - 1, 1))) if c > 1 else 180.0
+            for c in rotation_counts
+        ],
+        "max_reward_by_rotations": by_rotations,
+        "output_steps": list(output_steps),
+        "translation_resolution_mm": [2 * camera.pixel_size_m * 1e3 * k for k in output_steps],
+        "max_reward_by_translation": by_step,
+    }
+
+
+def resolution_figure(sweep: dict, path: Path) -> None:
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
+    left.plot(sweep["rotation_resolution_deg"], sweep["max_reward_by_rotations"], "o-")
+    left.set_xlabel("rotational resolution (deg)")
+    left.set_ylabel("max grasp reward")
+    left.invert_xaxis()
+    right.plot(sweep["translation_resolution_mm"], sweep["max_reward_by_translation"], "o-")
+    right.set_xlabel("translational resolution (mm)")
+    right.invert_xaxis()
+    for ax in (left, right):
+        ax.grid(alpha=0.3)
+    save_figure(fig, path)
+
+
+def dataset_size_figure(rounds: Sequence[dict], path: Path) -> None:
+    """Fig. 5.5 style: collection grasp rate and model validation metrics vs dataset size."""
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
+    sizes = [r["dataset_attempts"] for r in rounds]
+    left.plot(sizes, [r["collect_grasp_rate"] for r in rounds], "o-", label="collection")
+    left.set_xlabel("attempts collected so far")
+    left.set_ylabel("grasp rate while collecting")
+    left.grid(alpha=0.3)
+    right.plot(sizes, [r.get("val_bce", np.nan) for r in rounds], "o-", label="val BCE")
+    right.plot(sizes, [r.get("val_accuracy", np.nan) for r in rounds], "s-", label="val accuracy")
+    right.set_xlabel("training set size (attempts)")
+    right.legend()
+    right.grid(alpha=0.3)
+    save_figure(fig, path)
+
+
+def percentile_summary(values: Sequence[float]) -> dict:
+    if not values:
+        return {"median": float("nan"), "p95": float("nan"), "count": 0}
+    arr = np.asarray(values, dtype=float)
+    return {
+        "median": float(np.median(arr)),
+        "p95": float(np.percentile(arr, 95)),
+        "count": int(arr.size),
+    }
+
+
+def _pct(value: float) -> str:
+    return f"{100 * value:.1f}"
+
+
+def render_markdown(metrics: dict) -> str:
+    lines = [
+        "# Planar grasping: closed-loop evaluation",
+        "",
+        f"Model `{metrics['model_id']}`, trained on {metrics['training_rows']} grasp attempts. "
+        "Evaluated in the simulated cell through the deployable controller: Top(1) after a "
+        "success, Top(10) after a failure (section 5.1.3). Picks per hour use the simulated "
+        "Ruckig motion times plus the measured controller time, not the real robot's.",
+        "",
+        "## Grasp rate (Table 5.1)",
+        "",
+        "| scenario | grasp rate (%) | ± SE | attempts | trials | picks / h | thesis |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key, s in metrics["scenarios"].items():
+        lines.append(
+            f"| {key} | {_pct(s['grasp_rate'])} | {_pct(s['grasp_rate_se'])} | {s['attempts']} "
+            f"| {s['trials']} | {s['picks_per_hour']:.0f} | {THESIS_TABLE_5_1.get(key, '')} |"
+        )
+    timing = metrics["controller_ms"]
+    lines += [
+        "",
+        "## Calculation time (section 5.1.4)",
+        "",
+        f"Controller end to end: median {timing['median']:.1f} ms, p95 {timing['p95']:.1f} ms "
+        f"over {timing['count']} decisions (backend `{metrics['backend']}`).",
+        "",
+        "| step | median (ms) |",
+        "|---|---|",
+    ]
+    for step, value in metrics["controller_steps_ms"].items():
+        lines.append(f"| {step} | {value:.2f} |")
+    lines += ["", "## Figures", ""]
+    for name, caption in (
+        ("heatmaps.png", "Mean grasp reward over rotations and widths (Fig. 5.2)"),
+        ("resolution.png", "Maximum grasp reward against resolution (Fig. 5.7)"),
+        ("dataset_size.png", "Grasp rate and validation metrics against dataset size (Fig. 5.5)"),
+    ):
+        if name in metrics["figures"]:
+            lines.append(f"![{caption}]({name})\n\n*{caption}.*\n")
+    if metrics.get("rounds"):
+        lines += [
+            "## Self-supervised rounds",
+            "",
+            "| round | attempts so far | grasp rate "
+            "while collecting (%) | val BCE | val accuracy |",
+            "|---|---|---|---|---|",
+        ]
+        nan = float("nan")
+        for r in metrics["rounds"]:
+            bce, accuracy = r.get("val_bce", nan), r.get("val_accuracy", nan)
+            lines.append(
+                f"| {r['round']} | {r['dataset_attempts']} | {_pct(r['collect_grasp_rate'])} | "
+                f"{bce:.3f} | {accuracy:.3f} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def write_report(out_dir: Path, metrics: dict) -> None:
+    write_json_atomic(out_dir / "metrics.json", metrics)
+    write_text_atomic(out_dir / "report.md", render_markdown(metrics))

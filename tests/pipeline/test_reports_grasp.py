@@ -1,0 +1,87 @@
+"""The grasp report's pure parts: heatmap binning, resolution sweep, Markdown and figures."""
+
+import numpy as np
+import torch
+
+from pipeline.geometry import BinGeometry, OrthographicCamera, rotation_angles
+from pipeline.networks import GraspFCN
+from pipeline.reports.grasp import (
+    HeatmapSample,
+    heatmap_figure,
+    image_heatmap,
+    max_reward_vs_resolution,
+    percentile_summary,
+    render_markdown,
+    resolution_figure,
+)
+from pipeline.windows import canvas_size_px, output_poses
+
+CAMERA = OrthographicCamera(96, 64, 0.003125, 0.4)
+
+
+def sample_with_constant_rewards(value: float) -> HeatmapSample:
+    angles = rotation_angles(4)
+    side = canvas_size_px(BinGeometry(), CAMERA.pixel_size_m)
+    x, y = output_poses(CAMERA, angles, side)
+    rewards = np.full((4, 2, *x.shape[1:]), value)
+    depth = np.full((64, 96), 0.4, np.float32)
+    return HeatmapSample("test", depth, CAMERA, rewards, x, y, (0.0, 0.0))
+
+
+def test_image_heatmap_bins_outputs_into_pixels():
+    heat = image_heatmap(sample_with_constant_rewards(0.25))
+    assert heat.shape == (32, 48)
+    assert np.nanmax(heat) == np.nanmin(heat) == 0.25
+    # every cell inside the bin (80 x 48 px of the 96 x 64 image) is covered
+    assert np.all(np.isfinite(heat[5:27, 5:43]))
+
+
+def test_figures_are_written(tmp_path):
+    heatmap_figure(
+        [sample_with_constant_rewards(0.1), sample_with_constant_rewards(0.9)],
+        tmp_path / "heat.png",
+    )
+    assert (tmp_path / "heat.png").stat().st_size > 1000
+
+
+def test_resolution_sweep_more_rotations_never_lower_the_max_on_nested_grids(tmp_path):
+    torch.manual_seed(0)
+    model = GraspFCN().eval()
+    image = torch.rand(4, 64, 96)
+    sweep = max_reward_vs_resolution(
+        model, [image], CAMERA, BinGeometry(), 1.484, rotation_counts=(2, 3, 5), output_steps=(1, 2)
+    )
+    # 3 and 5 angles over the same span nest 2 and 3 respectively (endpoints shared)
+    r = sweep["max_reward_by_rotations"]
+    assert r[1] >= r[0] - 1e-7 and r[2] >= r[1] - 1e-7
+    # every 2nd output is a subset of all outputs
+    t = sweep["max_reward_by_translation"]
+    assert t[0] >= t[1] - 1e-7
+    resolution_figure(sweep, tmp_path / "resolution.png")
+    assert (tmp_path / "resolution.png").is_file()
+
+
+def test_percentiles_and_markdown():
+    stats = percentile_summary([1.0, 2.0, 3.0, 4.0, 100.0])
+    assert stats["median"] == 3.0 and stats["p95"] > 4.0 and stats["count"] == 5
+    metrics = {
+        "model_id": "abc",
+        "training_rows": 10,
+        "backend": "onnx",
+        "scenarios": {
+            "primitives/5_of_20": {
+                "grasp_rate": 0.9,
+                "grasp_rate_se": 0.03,
+                "attempts": 100,
+                "trials": 20,
+                "picks_per_hour": 700.0,
+            }
+        },
+        "controller_ms": stats,
+        "controller_steps_ms": {"network": 12.0},
+        "figures": ["heatmaps.png"],
+        "rounds": [{"round": 0, "dataset_attempts": 100, "collect_grasp_rate": 0.02}],
+    }
+    text = render_markdown(metrics)
+    assert "| primitives/5_of_20 | 90.0 | 3.0 | 100 | 20 | 700 | 95.9 ± 1.2 % |" in text
+    assert "heatmaps.png" in text and "resolution.png" not in text
