@@ -33,7 +33,7 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.json_format import MessageToDict
 from google.protobuf.message import DecodeError
 from google.protobuf.timestamp_pb2 import Timestamp
-from mcap.exceptions import McapError
+from mcap.exceptions import McapError, RecordLengthLimitExceeded
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -766,6 +766,9 @@ def _scan(path: Path, topics: Collection[str] | None, result: LogReadResult) -> 
                     return
         except LogFormatError:
             raise
+        except RecordLengthLimitExceeded:
+            # A record longer than the whole file: the file was cut inside that record.
+            pass
         except _BROKEN_RECORD as err:
             if stream.tell() < size:
                 raise LogFormatError(

@@ -119,13 +119,18 @@ def validate_table(table: pa.Table) -> pa.Table:
     return table
 
 
-def _metadata(extra: dict[str, str] | None) -> dict[bytes, bytes]:
+def _metadata(extra: dict[str, object] | None) -> dict[bytes, bytes]:
     info = {"schema_version": SCHEMA_VERSION, "units": UNITS, **(extra or {})}
     return {METADATA_KEY: json.dumps(info, sort_keys=True).encode()}
 
 
-def write_tuples(table: pa.Table, path: Path, extra_metadata: dict[str, str] | None = None) -> None:
-    """Validate and write atomically (temporary file, then rename); row groups of 512 rows."""
+def write_tuples(
+    table: pa.Table, path: Path, extra_metadata: dict[str, object] | None = None
+) -> None:
+    """Validate and write atomically (temporary file, then rename); row groups of 512 rows.
+
+    ``extra_metadata`` (JSON-serialisable values) is stored beside the schema version and units.
+    """
     table = validate_table(table)
     table = table.replace_schema_metadata(_metadata(extra_metadata))
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -34,6 +34,8 @@ from sim_collect.scene import SCENES, object_body_name
 CAMERA_OPTICAL_QUAT = (0.0, 1.0, 0.0, 0.0)
 """A top-down camera's optical frame (z forward, y down) is the world rotated by pi about x."""
 TASK = "bin_picking"
+LOG_CHUNK_BYTES = 256 * 1024
+"""Chunk size of the shard logs: a killed run loses at most this much of the end."""
 
 
 @dataclass(frozen=True)
@@ -255,7 +257,9 @@ def run_shard(
     scene = SCENES[0]
     all_objects = range(len(objects))
     cell.drop_objects(all_objects, scene, rng)
-    with msg.LogWriter(shard.path, metadata=metadata, attachments=attachments) as log:
+    with msg.LogWriter(
+        shard.path, metadata=metadata, attachments=attachments, chunk_size=LOG_CHUNK_BYTES
+    ) as log:
         rec = ShardRecorder(log, cell, objects)
         rec.write_static()
         episode, failures = 0, 0

@@ -76,12 +76,19 @@ def test_foxglove_schema_names_are_exact(tmp_path):
     assert {"cell.Action", "cell.Result", "sim.GroundTruth"} <= names
 
 
-def test_truncated_log_yields_its_complete_messages(tmp_path):
-    path = tmp_path / "big.mcap"
+@pytest.fixture(scope="module")
+def thirty_attempt_log(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("log") / "big.mcap"
     run_shard(TINY, ShardSpec(index=0, attempts=30, seed=1, path=path))
+    return path
+
+
+@pytest.mark.parametrize("fraction", [0.2, 0.45, 0.6, 0.85])
+def test_truncated_log_yields_its_complete_messages(tmp_path, thirty_attempt_log, fraction):
+    path = thirty_attempt_log
     complete = msg.read_log(path)
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(path.read_bytes()[: int(path.stat().st_size * 0.6)])
+    cut.write_bytes(path.read_bytes()[: int(path.stat().st_size * fraction)])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         partial = msg.read_log(cut)

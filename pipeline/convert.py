@@ -1,0 +1,443 @@
+"""MCAP logs -> the tuple dataset: one row per complete action (s, a, r, s').
+
+Each log is decoded once (:func:`pipeline.messages.read_log`). Actions and results are paired
+by ``action_id``; the before-images are the scene's depth and colour images at the action's
+``image_time_ns``, the after-images those at the result's. Images are resampled from the
+camera's pixel size to the network's (:data:`pipeline.geometry.NETWORK_PIXEL_SIZE_M`), area
+averaged, and stored as PNG through :mod:`pipeline.schema`. Results flagged ``unstable``
+(physics the simulator could not trust) and actions whose result or before-images are missing
+(a truncated log) are counted and skipped.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+from tqdm import tqdm
+
+from pipeline.geometry import NETWORK_PIXEL_SIZE_M, OrthographicCamera
+from pipeline.messages import (
+    ACTION_TOPIC,
+    ORTHOGRAPHIC,
+    RESULT_TOPIC,
+    LogFormatError,
+    LogMessage,
+    LogReadResult,
+    calibration_topic,
+    color_topic,
+    depth_topic,
+    projection_topic,
+    read_log,
+)
+from pipeline.schema import TUPLE_SCHEMA, encode_color_png, encode_depth_png, write_tuples
+
+LOG_PATTERNS = ("*.mcap", "*.mcap.partial")
+"""File names searched for in input directories: complete and unfinished logs."""
+UNSTABLE_FLAG = "unstable"
+"""Result flag of an attempt whose physics cannot be trusted (``sim_collect.loop``)."""
+RUN_METADATA = "run"
+"""Metadata record with the log's ``seed``, ``object_set`` and ``round``."""
+
+
+class ConvertWarning(UserWarning):
+    """Convert skipped actions or read truncated logs; the counts are in the message."""
+
+
+@dataclass(frozen=True)
+class ConvertConfig:
+    """The ``convert`` section of ``params.yaml``."""
+
+    pixel_size_m: float = NETWORK_PIXEL_SIZE_M
+    """Pixel size of the stored images, metres; the network's input pixel size."""
+
+    def __post_init__(self) -> None:
+        if not self.pixel_size_m > 0:
+            raise ValueError(f"pixel_size_m must be positive, got {self.pixel_size_m}")
+
+    @classmethod
+    def from_dict(cls, values: dict) -> ConvertConfig:
+        """The config from a params section; unknown keys raise ValueError."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown convert keys: {', '.join(unknown)}; known: {sorted(known)}")
+        return cls(**{key: float(value) for key, value in values.items()})
+
+
+@dataclass(frozen=True)
+class ConvertReport:
+    """What :func:`convert_logs` did. MB are 10^6 bytes of log files read."""
+
+    files: int
+    truncated_files: int
+    actions: int
+    rows: int
+    skipped_unstable: int
+    skipped_incomplete: int
+    """Actions without a result, or without the images they reference."""
+    mb_read: float
+    seconds: float
+    mb_per_s: float
+    actions_per_s: float
+
+    def lines(self) -> list[str]:
+        """The report for people, one fact a line."""
+        return [
+            f"logs                {self.files} ({self.truncated_files} truncated)",
+            f"actions             {self.actions}",
+            f"rows                {self.rows}",
+            f"skipped unstable    {self.skipped_unstable}",
+            f"skipped incomplete  {self.skipped_incomplete}",
+            f"read                {self.mb_read:.1f} MB in {self.seconds:.2f} s",
+            f"speed               {self.mb_per_s:.1f} MB/s, {self.actions_per_s:.0f} actions/s",
+        ]
+
+
+@dataclass
+class _Counts:
+    truncated_files: int = 0
+    actions: int = 0
+    skipped_unstable: int = 0
+    skipped_incomplete: int = 0
+    truncated_names: list[str] = field(default_factory=list)
+
+
+# --- resampling ---------------------------------------------------------------------------
+
+
+def resample_depth(depth: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(H, W) float32 metres, NaN = missing -> (h, w) float32, ``size`` = (w, h).
+
+    Area averaging (``cv2.INTER_AREA``) over the valid source pixels only: an output pixel is
+    the weighted mean of the finite depths it covers, and NaN where it covers none.
+    """
+    valid = np.isfinite(depth)
+    weight = cv2.resize(valid.astype(np.float32), size, interpolation=cv2.INTER_AREA)
+    total = cv2.resize(np.where(valid, depth, 0).astype(np.float32), size, cv2.INTER_AREA)
+    out = np.full(weight.shape, np.nan, np.float32)
+    np.divide(total, weight, out=out, where=weight > 0)
+    return out
+
+
+def resample_color(rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(H, W, 3) uint8 -> (h, w, 3) uint8 by area averaging; ``size`` = (w, h)."""
+    return cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+
+
+# --- finding logs -------------------------------------------------------------------------
+
+
+def find_logs(inputs: Sequence[Path]) -> list[tuple[Path, str]]:
+    """``(path, source name)`` of every log in ``inputs``, sorted by path.
+
+    A directory is searched recursively for :data:`LOG_PATTERNS`; its logs are named relative
+    to it. A file is taken as is and named by its file name. A ``.partial`` file next to the
+    complete file of the same name is a stale leftover and skipped.
+    """
+    found: dict[Path, str] = {}
+    for root in map(Path, inputs):
+        if root.is_dir():
+            for pattern in LOG_PATTERNS:
+                found |= {p: p.relative_to(root).as_posix() for p in root.rglob(pattern)}
+        elif root.is_file():
+            found[root] = root.name
+        else:
+            raise FileNotFoundError(f"convert input does not exist: {root}")
+    stale = {p for p in found if p.name.endswith(".partial") and p.with_suffix("") in found}
+    logs = sorted((p, name) for p, name in found.items() if p not in stale)
+    if not logs:
+        patterns = " or ".join(LOG_PATTERNS)
+        raise FileNotFoundError(f"no logs ({patterns}) in {', '.join(map(str, inputs))}")
+    return logs
+
+
+# --- one log ------------------------------------------------------------------------------
+
+
+def _read(path: Path) -> LogReadResult:
+    """The whole log; a non-orthographic camera gives a ValueError that says so."""
+    # read_log rejects a projection it cannot rebuild as a LogFormatError without a subtype.
+    try:
+        return read_log(path)
+    except LogFormatError as error:
+        if "unsupported projection" in str(error):
+            raise ValueError(_not_orthographic(path, str(error.__cause__ or error))) from error
+        raise
+
+
+def _not_orthographic(path: Path, what: str) -> str:
+    return (
+        f"{path}: camera is not orthographic ({what}); re-projection to a top-down "
+        "orthographic image is not supported: log orthographic depth (docs/log_format.md)"
+    )
+
+
+def _run_fields(path: Path, log: LogReadResult) -> tuple[int, int, str]:
+    """``(seed, round, object_set)`` from the "run" metadata record; round defaults to 0."""
+    run = log.metadata.get(RUN_METADATA, {})
+    missing = [key for key in ("seed", "object_set") if key not in run]
+    if missing:
+        raise LogFormatError(
+            f"{path}: metadata record {RUN_METADATA!r} lacks {', '.join(missing)} (got {run})"
+        )
+    return int(run["seed"]), int(run.get("round", 0)), run["object_set"]
+
+
+class _Scene:
+    """The camera and images of one scene of one log, resampled and encoded on first use.
+
+    An action's after-images are usually the next action's before-images: each image is
+    resampled and PNG-encoded once.
+    """
+
+    def __init__(self, path: Path, scene: str, log: LogReadResult, pixel_size_m: float) -> None:
+        self.path, self.scene, self.pixel_size_m = path, scene, pixel_size_m
+        self.depth_topic, self.color_topic = depth_topic(scene), color_topic(scene)
+        self._images: dict[tuple[str, int], np.ndarray] = {}
+        self._png: dict[tuple[str, int], bytes | None] = {}
+        self._camera_times: list[int] = []
+        self._cameras: list[OrthographicCamera] = []
+        models = []
+        for m in log.messages:
+            if m.topic in (self.depth_topic, self.color_topic):
+                self._images[m.topic, m.log_time_ns] = m.data
+            elif m.topic == projection_topic(scene):
+                self._camera_times.append(m.log_time_ns)
+                self._cameras.append(m.data)
+            elif m.topic == calibration_topic(scene):
+                models.append(m.data.get("distortion_model", ""))
+        if not self._cameras and any(model != ORTHOGRAPHIC for model in models):
+            raise ValueError(_not_orthographic(path, f"{scene}: distortion models {models}"))
+
+    def camera(self, t_ns: int) -> OrthographicCamera:
+        """The source camera at log time ``t_ns``: the last projection at or before it."""
+        at = bisect.bisect_right(self._camera_times, t_ns)
+        if at == 0:
+            raise LogFormatError(f"{self.path}: no {projection_topic(self.scene)} before {t_ns} ns")
+        return self._cameras[at - 1]
+
+    def has_depth(self, t_ns: int) -> bool:
+        return (self.depth_topic, t_ns) in self._images
+
+    def pngs(self, t_ns: int) -> tuple[OrthographicCamera, tuple[bytes, bytes | None]]:
+        """``(resampled camera, (depth PNG, colour PNG or None))`` of the images at ``t_ns``."""
+        camera = self.camera(t_ns).resized(self.pixel_size_m)
+        return camera, (self._png_of(self.depth_topic, t_ns), self._png_of(self.color_topic, t_ns))
+
+    def _png_of(self, topic: str, t_ns: int) -> bytes | None:
+        key = (topic, t_ns)
+        if key not in self._png:
+            self._png[key] = None if key not in self._images else self._encode(topic, t_ns)
+        return self._png[key]
+
+    def _encode(self, topic: str, t_ns: int) -> bytes:
+        image = self._images[topic, t_ns]
+        source = self.camera(t_ns)
+        if image.shape[:2] != (source.height_px, source.width_px):
+            raise LogFormatError(
+                f"{self.path}: {topic} at {t_ns} ns is {image.shape[1]}x{image.shape[0]} px, "
+                f"its projection says {source.width_px}x{source.height_px}"
+            )
+        target = source.resized(self.pixel_size_m)
+        size = (target.width_px, target.height_px)
+        if topic == self.depth_topic:
+            return encode_depth_png(resample_depth(image, size))
+        return encode_color_png(resample_color(image, size))
+
+
+_ACTION_COLUMNS = (
+    "action_id",
+    "scene",
+    "policy",
+    "model_id",
+    "primitive",
+    "primitive_index",
+    "rotation_index",
+    "gripper_width_m",
+    "estimated_reward",
+)
+_RESULT_COLUMNS = (
+    "reward",
+    "grasp_success",
+    "collision",
+    "final_gripper_width_m",
+    "duration_s",
+    "flags",
+)
+_POSE_KEYS = ("x", "y", "z", "a", "b", "c")
+
+
+class _Columns:
+    """Tuple columns as Python lists, filled row by row, turned into one Arrow table."""
+
+    def __init__(self) -> None:
+        self.data: dict[str, list] = {name: [] for name in TUPLE_SCHEMA.names}
+        self._episodes: dict[tuple[str, int], int] = {}
+        self._frames: dict[int, int] = {}
+
+    def __len__(self) -> int:
+        return len(self.data["index"])
+
+    def add(self, source: str, run: tuple, action: LogMessage, result: dict, images: tuple) -> None:
+        """One row: ``run`` ``(seed, round, object_set)``, ``images`` from :func:`_row_images`."""
+        a = action.data
+        episode = self._episodes.setdefault((source, a["episode_index"]), len(self._episodes))
+        frame = self._frames.get(episode, 0)
+        self._frames[episode] = frame + 1
+        camera, (depth_before, color_before), (depth_after, color_after) = images
+        seed, round_index, object_set = run
+        row = {
+            "index": len(self),
+            "episode_index": episode,
+            "frame_index": frame,
+            "timestamp": action.log_time_ns / 1e9,
+            "source_file": source,
+            "seed": seed,
+            "round": round_index,
+            "object_set": object_set,
+            "pixel_size_m": camera.pixel_size_m,
+            "camera_height_m": camera.height_m,
+            "image_width": camera.width_px,
+            "image_height": camera.height_px,
+            "depth_before": depth_before,
+            "color_before": color_before,
+            "depth_after": depth_after,
+            "color_after": color_after,
+        }
+        row |= {name: a[name] for name in _ACTION_COLUMNS}
+        row |= {f"pose_{key}": a["pose"][key] for key in _POSE_KEYS}
+        row |= {name: result[name] for name in _RESULT_COLUMNS}
+        for name, value in row.items():
+            self.data[name].append(value)
+
+    def table(self) -> pa.Table:
+        return pa.table(self.data, schema=TUPLE_SCHEMA)
+
+
+def _convert_log(
+    path: Path, source: str, pixel_size_m: float, columns: _Columns, counts: _Counts
+) -> None:
+    """Append the complete actions of one log to ``columns`` and count the others."""
+    log = _read(path)
+    if log.truncated:
+        counts.truncated_files += 1
+        counts.truncated_names.append(source)
+    run = _run_fields(path, log)
+    actions = [m for m in log.messages if m.topic == ACTION_TOPIC]
+    results = {m.data["action_id"]: m.data for m in log.messages if m.topic == RESULT_TOPIC}
+    names = sorted({m.data["scene"] for m in actions})
+    scenes = {name: _Scene(path, name, log, pixel_size_m) for name in names}
+    counts.actions += len(actions)
+    for action in actions:
+        result = results.get(action.data["action_id"])
+        scene = scenes[action.data["scene"]]
+        before_t = action.data["image_time_ns"]
+        after_t = None if result is None else result["image_time_ns"]
+        if result is not None and UNSTABLE_FLAG in result["flags"]:
+            counts.skipped_unstable += 1
+        elif result is None or not _has_images(scene, before_t, after_t):
+            counts.skipped_incomplete += 1
+        else:
+            columns.add(source, run, action, result, _row_images(scene, before_t, after_t))
+
+
+def _has_images(scene: _Scene, before_t: int, after_t: int | None) -> bool:
+    """Whether the depth images an action and its result reference are in the log."""
+    return scene.has_depth(before_t) and (after_t is None or scene.has_depth(after_t))
+
+
+def _row_images(scene: _Scene, before_t: int, after_t: int | None) -> tuple:
+    """``(camera, (depth, colour) before, (depth, colour) after)`` PNGs of one action."""
+    camera, before = scene.pngs(before_t)
+    if after_t is None:
+        return camera, before, (None, None)
+    after_camera, after = scene.pngs(after_t)
+    if after_camera != camera:
+        raise LogFormatError(
+            f"{scene.path}: {scene.scene} camera changed between {before_t} and {after_t} ns "
+            f"({camera} -> {after_camera}); one row holds images of one camera"
+        )
+    return camera, before, after
+
+
+# --- all logs -----------------------------------------------------------------------------
+
+
+def convert_logs(
+    inputs: Sequence[Path],
+    out_path: Path,
+    pixel_size_m: float = NETWORK_PIXEL_SIZE_M,
+    progress: bool = True,
+) -> ConvertReport:
+    """Convert every log in ``inputs`` (files, or directories searched recursively) into one
+    tuple file at ``out_path``, written once, atomically, through
+    :func:`pipeline.schema.write_tuples`.
+
+    Rows follow the sorted file order, then the actions' log order: ``index`` is the global
+    row number, ``episode_index`` numbers (file, episode) in order of first appearance and
+    ``frame_index`` counts rows within an episode. Warns (:class:`ConvertWarning`) with the
+    counts of truncated files and skipped actions. Raises FileNotFoundError without logs,
+    LogFormatError (naming the file) for a file that is not a log, ValueError for a camera
+    that is not orthographic.
+    """
+    config = ConvertConfig(pixel_size_m=pixel_size_m)
+    start = time.perf_counter()
+    logs = find_logs(inputs)
+    columns, counts = _Columns(), _Counts()
+    for path, source in tqdm(logs, desc="convert", unit="log", disable=not progress):
+        _convert_log(path, source, config.pixel_size_m, columns, counts)
+    summary = {
+        "files": len(logs),
+        "truncated_files": counts.truncated_files,
+        "actions": counts.actions,
+        "rows": len(columns),
+        "skipped_unstable": counts.skipped_unstable,
+        "skipped_incomplete": counts.skipped_incomplete,
+    }
+    write_tuples(
+        columns.table(),
+        out_path,
+        extra_metadata={
+            "source_files": [source for _, source in logs],
+            "pixel_size_m": config.pixel_size_m,
+            "convert": summary,
+        },
+    )
+    _warn(counts, len(logs))
+    seconds = time.perf_counter() - start
+    mb_read = sum(path.stat().st_size for path, _ in logs) / 1e6
+    return ConvertReport(
+        **summary,
+        mb_read=mb_read,
+        seconds=seconds,
+        mb_per_s=mb_read / seconds,
+        actions_per_s=counts.actions / seconds,
+    )
+
+
+def _warn(counts: _Counts, files: int) -> None:
+    if counts.truncated_files:
+        warnings.warn(
+            f"convert: {counts.truncated_files} of {files} logs truncated "
+            f"({', '.join(counts.truncated_names)}): only their complete chunks were read",
+            ConvertWarning,
+            stacklevel=3,
+        )
+    skipped = counts.skipped_unstable + counts.skipped_incomplete
+    if skipped:
+        warnings.warn(
+            f"convert: skipped {skipped} of {counts.actions} actions: "
+            f"{counts.skipped_unstable} flagged {UNSTABLE_FLAG!r}, "
+            f"{counts.skipped_incomplete} without a result or images",
+            ConvertWarning,
+            stacklevel=3,
+        )

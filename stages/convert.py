@@ -1,0 +1,47 @@
+"""DVC stage ``convert``: MCAP logs in ``--raw`` -> the tuple dataset at ``--out``.
+
+Reads the ``convert`` section of the params file (``pipeline.convert.ConvertConfig``), prints
+the conversion report and writes it as JSON (DVC metrics) to ``--report``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from dataclasses import asdict
+from pathlib import Path
+
+from pipeline.convert import ConvertConfig, convert_logs
+from stages.params import load_section
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--params", type=Path, required=True, help="params.yaml to read")
+    parser.add_argument(
+        "--raw", type=Path, nargs="+", required=True, help="MCAP logs or directories of them"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="tuple Parquet file to write")
+    parser.add_argument(
+        "--report",
+        type=Path,
+        default=Path("data/metrics/convert.json"),
+        help="where to write the conversion report as DVC metrics",
+    )
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    try:
+        config = ConvertConfig.from_dict(load_section(args.params, "convert"))
+    except (FileNotFoundError, KeyError, ValueError) as error:
+        parser.error(str(error.args[0]))
+    report = convert_logs(args.raw, args.out, config.pixel_size_m, progress=not args.quiet)
+    print("\n".join(report.lines()))
+    args.report.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.report.with_name(f".{args.report.name}.tmp")
+    tmp.write_text(json.dumps(asdict(report), indent=2))
+    os.replace(tmp, args.report)
+
+
+if __name__ == "__main__":
+    main()
