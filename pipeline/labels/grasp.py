@@ -1,0 +1,123 @@
+"""The grasp label: the binary reward of eq. 5.1 per grasp action (thesis section 5.1.1).
+
+``r = 1`` if the grasp succeeded until filing (the object was still held above the other bin),
+else 0. With ``collision_as_failure`` (section 5.3.3, "collisions as failures", the thesis'
+default) a grasp whose approach was stopped by the force sensor counts as a failure even when
+an object ended up in the gripper, so the network learns to avoid collisions.
+
+Only grasp primitives (``primitive`` starting with ``"grasp"``) are labelled; attempts flagged
+``"unstable"`` (the simulator reset its physics during them) are left out, as their outcome
+cannot be trusted. One row per labelled tuple, sorted by ``index``; no images are copied.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import polars as pl
+import pyarrow as pa
+
+from pipeline.labels import read_labels, write_labels
+from pipeline.schema import read_tuples
+
+KIND = "grasp"
+VERSION = "1.0"
+UNSTABLE_FLAG = "unstable"
+
+GRASP_LABEL_SCHEMA = pa.schema(
+    [
+        pa.field("index", pa.int64(), nullable=False),
+        pa.field("episode_index", pa.int64(), nullable=False),
+        pa.field("round", pa.int64(), nullable=False),
+        pa.field("primitive_index", pa.int32(), nullable=False),
+        pa.field("reward", pa.float64(), nullable=False),
+    ]
+)
+"""Columns of ``data/labels/grasp.parquet``: ``index`` is the tuple row, ``reward`` 0.0 or 1.0."""
+
+TUPLE_COLUMNS = [
+    "index",
+    "episode_index",
+    "round",
+    "primitive",
+    "primitive_index",
+    "grasp_success",
+    "collision",
+    "flags",
+]
+"""The tuple columns the label is computed from (no images are read)."""
+
+
+@dataclass(frozen=True)
+class GraspLabelConfig:
+    """Params section ``label_grasp``."""
+
+    collision_as_failure: bool = True
+    """A grasp whose approach was force-stopped is a failure (section 5.3.3)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.collision_as_failure, bool):
+            raise ValueError(
+                f"collision_as_failure must be a bool, got {self.collision_as_failure}"
+            )
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GraspLabelConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            known_list = ", ".join(sorted(known))
+            raise ValueError(
+                f"unknown label_grasp keys: {', '.join(unknown)} (known: {known_list})"
+            )
+        return cls(**d)
+
+
+def grasp_labels(tuples: pa.Table, config: GraspLabelConfig) -> pa.Table:
+    """Tuple rows (at least :data:`TUPLE_COLUMNS`) -> a :data:`GRASP_LABEL_SCHEMA` table."""
+    frame = pl.from_arrow(tuples.select(TUPLE_COLUMNS))
+    success = pl.col("grasp_success")
+    if config.collision_as_failure:
+        success = success & ~pl.col("collision")
+    labels = (
+        frame.filter(
+            pl.col("primitive").str.starts_with("grasp")
+            & ~pl.col("flags").list.contains(UNSTABLE_FLAG)
+        )
+        .with_columns(reward=success.cast(pl.Float64))
+        .select(GRASP_LABEL_SCHEMA.names)
+        .sort("index")
+    )
+    if (labels["primitive_index"] < 0).any():
+        raise ValueError("grasp tuples with a negative primitive_index")
+    return labels.to_arrow().cast(GRASP_LABEL_SCHEMA)
+
+
+def write_grasp_labels(table: pa.Table, path: Path, config: GraspLabelConfig) -> None:
+    """Validate and write atomically; the options are stored in the file's metadata."""
+    write_labels(table, path, GRASP_LABEL_SCHEMA, KIND, VERSION, asdict(config))
+
+
+def read_grasp_labels(path: Path) -> pa.Table:
+    """Read and validate ``data/labels/grasp.parquet``."""
+    return read_labels(path, GRASP_LABEL_SCHEMA, KIND, VERSION)
+
+
+def label_grasp(tuples_path: Path, out_path: Path, config: GraspLabelConfig) -> dict:
+    """Label every grasp tuple of ``tuples_path`` and write ``out_path``; returns a summary."""
+    tuples = read_tuples(tuples_path, columns=TUPLE_COLUMNS)
+    labels = grasp_labels(tuples, config)
+    write_grasp_labels(labels, out_path, config)
+    grasps = pl.from_arrow(tuples).filter(pl.col("primitive").str.starts_with("grasp"))
+    stable = grasps.filter(~pl.col("flags").list.contains(UNSTABLE_FLAG))
+    rewards = labels.column("reward").to_numpy()
+    return {
+        "tuples": tuples.num_rows,
+        "grasps": grasps.height,
+        "excluded_unstable": grasps.height - stable.height,
+        "labels": labels.num_rows,
+        "successes": int(rewards.sum()),
+        "collisions": int(stable["collision"].sum()),
+        "success_rate": float(rewards.mean()) if len(rewards) else 0.0,
+    }

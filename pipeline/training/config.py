@@ -1,0 +1,102 @@
+"""The config of the grasp training stage (params section ``train_grasp``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from pipeline.geometry import DEFAULT_BIN_INNER_M
+
+BALANCE_MODES = ("oversample", "none")
+CHANNEL_MODES = ("rgbd", "depth")
+_SCALARS = {"int": int, "float": float, "str": str}
+
+
+@dataclass(frozen=True)
+class TrainGraspConfig:
+    """How the planar grasp network of section 5.1.2 is trained (section 5.1.3)."""
+
+    epochs: int = 50
+    """Maximum number of epochs; early stopping usually ends training before."""
+    batch_size: int = 64
+    """Windows per optimiser step."""
+    learning_rate: float = 1e-3
+    """Adam step size."""
+    weight_decay: float = 0.01
+    """L2 penalty on the convolution kernels, (weight_decay / 2) * |w|^2 added to the loss,
+    i.e. Adam's coupled weight decay (section 5.1.2: "l2 regularization with a low 0.01
+    weight"). Batch-norm parameters and biases are not penalised."""
+    validation_fraction: float = 0.2
+    """Fraction of episodes held out for validation, chosen by a hash of the episode index."""
+    seed: int = 0
+    """Seeds the split, the weights' initialisation, dropout, batch order and augmentation."""
+    patience: int = 10
+    """Stop after this many epochs without a lower validation BCE; the best weights are kept."""
+    balance: str = "oversample"
+    """``"oversample"``: repeat the rarer outcome so the mean reward seen in training is 0.5
+    (section 5.1.3: "an average reward of around 0.5 ... is preferred"); ``"none"``."""
+    augment: bool = True
+    """Random translation jitter and rotation by pi of the training windows (a parallel gripper
+    is symmetric under pi, so the window rotated by 180 degrees shows the same grasp)."""
+    jitter_px: int = 1
+    """Largest translation of a training window along each axis, in pixels (with ``augment``)."""
+    height_noise_m: float = 0.0
+    """Standard deviation of Gaussian noise added to every height pixel (with ``augment``)."""
+    channels: str = "rgbd"
+    """Network input: ``"rgbd"`` (height, r, g, b) or ``"depth"`` (height only)."""
+    num_threads: int = 0
+    """PyTorch CPU threads during training; 0 keeps PyTorch's default."""
+    bin_size_m: tuple[float, float, float] = DEFAULT_BIN_INNER_M
+    """Inner length, width and depth of the bin the model is meant for (written to the
+    manifest; the controller sizes its inference canvas from it)."""
+
+    def __post_init__(self) -> None:
+        positive = ("epochs", "batch_size", "learning_rate", "patience")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"train_grasp {name} must be positive, got {getattr(self, name)}")
+        if self.batch_size < 2:
+            raise ValueError("train_grasp batch_size must be at least 2 (batch norm)")
+        if self.weight_decay < 0 or self.height_noise_m < 0 or self.jitter_px < 0:
+            raise ValueError("train_grasp weight_decay, height_noise_m, jitter_px must be >= 0")
+        if not 0.0 < self.validation_fraction < 1.0:
+            raise ValueError(
+                f"train_grasp validation_fraction must be in (0, 1), got {self.validation_fraction}"
+            )
+        if self.balance not in BALANCE_MODES:
+            raise ValueError(f"train_grasp balance must be one of {BALANCE_MODES}: {self.balance}")
+        if self.channels not in CHANNEL_MODES:
+            raise ValueError(
+                f"train_grasp channels must be one of {CHANNEL_MODES}: {self.channels}"
+            )
+        if self.num_threads < 0:
+            raise ValueError(f"train_grasp num_threads must be >= 0, got {self.num_threads}")
+        if len(self.bin_size_m) != 3 or min(self.bin_size_m) <= 0:
+            raise ValueError(f"train_grasp bin_size_m must be 3 positive sizes: {self.bin_size_m}")
+
+    @property
+    def margin_px(self) -> int:
+        """Extra pixels cropped on each side of a window, room for the translation jitter."""
+        return self.jitter_px if self.augment else 0
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainGraspConfig:
+        """The config of a params section; unknown keys raise ``ValueError``."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            known_list = ", ".join(sorted(known))
+            raise ValueError(
+                f"unknown train_grasp keys: {', '.join(unknown)} (known: {known_list})"
+            )
+        d = dict(d)
+        for f in fields(cls):
+            if f.name not in d:
+                continue
+            if f.type == "bool" and not isinstance(d[f.name], bool):
+                raise ValueError(f"train_grasp {f.name} must be true or false, got {d[f.name]!r}")
+            if f.type in _SCALARS:
+                # PyYAML reads 1e-3 (no dot) as a string.
+                d[f.name] = _SCALARS[f.type](d[f.name])
+        if "bin_size_m" in d:
+            d["bin_size_m"] = tuple(float(v) for v in d["bin_size_m"])
+        return cls(**d)

@@ -1,0 +1,144 @@
+"""The training loop of the grasp network: masked BCE (eq. 5.2), Adam, early stopping.
+
+The network has one output per primitive, but each window was tried with one primitive only:
+the loss takes the executed primitive's output and no other (the Kronecker delta of eq. 5.2),
+so the other outputs get no gradient from that window. The constant factor 1/|M| of eq. 5.2
+only scales the step size and is left out. Early stopping (section 3.6.5) watches the
+validation BCE and restores the best weights.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from tqdm import tqdm
+
+from pipeline.training.config import TrainGraspConfig
+from pipeline.training.dataset import GraspWindows, augment, oversampled_order
+from pipeline.training.metrics import grasp_metrics
+
+EVAL_BATCH = 1024
+
+
+def masked_bce(
+    logits: torch.Tensor, primitive_index: torch.Tensor, reward: torch.Tensor
+) -> torch.Tensor:
+    """Eq. 5.2: (B, P) logits, (B,) executed primitive, (B,) reward -> mean BCE of the executed."""
+    executed = logits.gather(1, primitive_index[:, None])[:, 0]  # (B,)
+    return F.binary_cross_entropy_with_logits(executed, reward)
+
+
+@torch.no_grad()
+def executed_logits(model: nn.Module, data: GraspWindows) -> np.ndarray:
+    """(N,) logits of the executed primitive on the centred windows, model in eval mode."""
+    model.eval()
+    windows = data.centre()
+    out = [
+        model(windows[i : i + EVAL_BATCH]).flatten(1)  # (B, P, 1, 1) -> (B, P)
+        for i in range(0, len(windows), EVAL_BATCH)
+    ]
+    logits = torch.cat(out).gather(1, data.primitive_index[:, None])[:, 0]
+    return logits.numpy()
+
+
+def _optimizer(model: nn.Module, config: TrainGraspConfig) -> torch.optim.Optimizer:
+    kernels = [p for p in model.parameters() if p.ndim > 1]
+    others = [p for p in model.parameters() if p.ndim <= 1]
+    groups = [
+        {"params": kernels, "weight_decay": config.weight_decay},
+        {"params": others, "weight_decay": 0.0},
+    ]
+    return torch.optim.Adam(groups, lr=config.learning_rate)
+
+
+@dataclass
+class FitResult:
+    """Per-epoch metrics and where the kept weights came from."""
+
+    history: list[dict[str, float]]
+    """One dict per epoch: epoch, train_bce, train_positive_rate, val_* (see metrics)."""
+    best_epoch: int
+    train_seconds: float
+    """Wall time of the optimiser steps (without validation)."""
+    windows_seen: int
+    """Training windows processed in all epochs."""
+
+    @property
+    def best(self) -> dict[str, float]:
+        return self.history[self.best_epoch - 1]
+
+    @property
+    def windows_per_s(self) -> float:
+        return self.windows_seen / self.train_seconds if self.train_seconds > 0 else 0.0
+
+
+def _train_epoch(
+    model: nn.Module,
+    optimizer: torch.optim.Optimizer,
+    data: GraspWindows,
+    config: TrainGraspConfig,
+    rng: np.random.Generator,
+) -> tuple[float, float, int]:
+    """One pass; returns the mean training BCE, the mean reward seen and the windows seen."""
+    if config.balance == "oversample":
+        order = oversampled_order(data.reward.numpy(), rng)
+    else:
+        order = rng.permutation(len(data))
+    model.train()
+    loss_sum, reward_sum, seen = 0.0, 0.0, 0
+    for start in range(0, len(order), config.batch_size):
+        rows = torch.from_numpy(order[start : start + config.batch_size])
+        if len(rows) < 2:  # batch norm needs two windows
+            continue
+        if config.augment:
+            x = augment(data.windows[rows], data.margin_px, rng, config.height_noise_m)
+        else:
+            x = data.centre()[rows]
+        loss = masked_bce(model(x).flatten(1), data.primitive_index[rows], data.reward[rows])
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        loss_sum += loss.item() * len(rows)
+        reward_sum += float(data.reward[rows].sum())
+        seen += len(rows)
+    return loss_sum / seen, reward_sum / seen, seen
+
+
+def fit(
+    model: nn.Module,
+    train: GraspWindows,
+    val: GraspWindows,
+    config: TrainGraspConfig,
+    rng: np.random.Generator,
+) -> FitResult:
+    """Train ``model`` in place until ``config.epochs`` or early stopping; keeps the best one."""
+    optimizer = _optimizer(model, config)
+    history: list[dict[str, float]] = []
+    best_bce, best_epoch, best_state = float("inf"), 0, None
+    train_seconds, windows_seen = 0.0, 0
+    progress = tqdm(range(1, config.epochs + 1), desc="train_grasp", unit="epoch")
+    for epoch in progress:
+        start = time.perf_counter()
+        train_bce, train_rate, seen = _train_epoch(model, optimizer, train, config, rng)
+        train_seconds += time.perf_counter() - start
+        windows_seen += seen
+        val_metrics = grasp_metrics(executed_logits(model, val), val.reward.numpy())
+        record = {"epoch": epoch, "train_bce": train_bce, "train_positive_rate": train_rate}
+        record |= {f"val_{k}": v for k, v in val_metrics.items()}
+        history.append(record)
+        progress.set_postfix(train_bce=f"{train_bce:.3f}", val_bce=f"{record['val_bce']:.3f}")
+        if record["val_bce"] < best_bce:
+            best_bce, best_epoch = record["val_bce"], epoch
+            best_state = copy.deepcopy(model.state_dict())
+        elif epoch - best_epoch >= config.patience:
+            break
+    progress.close()
+    model.load_state_dict(best_state)
+    model.eval()
+    return FitResult(history, best_epoch, train_seconds, windows_seen)
