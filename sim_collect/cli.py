@@ -31,6 +31,15 @@ def main(
     policy: str = typer.Option(
         "random", "--policy", help=f"One of: {', '.join(sorted(POLICIES))}."
     ),
+    model: Path | None = typer.Option(
+        None, "--model", help="Model folder for --policy model (data/models/grasp)."
+    ),
+    strategy: str | None = typer.Option(
+        None,
+        "--strategy",
+        help="Selection for --policy model: top:N, prob:n, egreedy:EPS:<fallback>:<greedy>, "
+        "random (default prob:2).",
+    ),
     round_index: int = typer.Option(
         0, "--round", help="Self-supervised round, recorded in the logs' metadata."
     ),
@@ -50,7 +59,16 @@ def main(
     try:
         cell_config = CellConfig.from_dict(values)
         job = CollectJob(
-            cell_config, attempts, seed, out, workers, shard_attempts, policy, round_index
+            cell_config,
+            attempts,
+            seed,
+            out,
+            workers,
+            shard_attempts,
+            policy,
+            round_index,
+            model_dir=model,
+            strategy=strategy,
         )
         summary = collect(job, force=force, progress=not quiet)
     except (ValueError, FileExistsError) as error:

@@ -11,18 +11,20 @@ import json
 import math
 import multiprocessing as mp
 import os
+import pickle
 import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import torch
 from tqdm import tqdm
 
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_objects
 from sim_collect.objects import OBJECT_SETS
-from sim_collect.policies import POLICIES
+from sim_collect.policies import POLICIES, make_policy
 
 SUMMARY_FILE = "collect_summary.json"
 
@@ -43,14 +45,49 @@ class CollectJob:
     shard_attempts: int = 500
     policy: str = "random"
     round: int = 0
+    model_dir: Path | None = None
+    """Model folder of the ``"model"`` policy."""
+    strategy: str | None = None
+    """Selection strategy of the ``"model"`` policy, e.g. ``"prob:2"`` (section 3.7)."""
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)
         sizes = [self.attempts // count + (i < self.attempts % count) for i in range(count)]
         return [
-            ShardSpec(i, n, self.seed, shard_path(self.out_dir, i), self.policy, self.round)
+            ShardSpec(
+                i,
+                n,
+                self.seed,
+                shard_path(self.out_dir, i),
+                self.policy,
+                self.round,
+                model_dir=self.model_dir,
+                strategy=self.strategy,
+            )
             for i, n in enumerate(sizes)
         ]
+
+
+def _validate_policy(job: CollectJob) -> None:
+    if job.policy not in POLICIES:
+        raise ValueError(f"unknown policy {job.policy!r}; known: {', '.join(sorted(POLICIES))}")
+    if job.policy != "model":
+        if job.model_dir is not None or job.strategy is not None:
+            raise ValueError(
+                f"a model folder and strategy apply to policy 'model', not {job.policy!r}"
+            )
+        return
+    if job.model_dir is None:
+        raise ValueError("policy 'model' needs a model folder (--model)")
+    if not Path(job.model_dir).is_dir():
+        raise ValueError(f"no model folder at {job.model_dir}")
+    options = job.shards()[0].policy_options()
+    try:
+        policy = make_policy(job.policy, job.config.grasp_widths_m, **options)
+    except (pickle.UnpicklingError, RuntimeError) as error:
+        raise ValueError(f"cannot load the model at {job.model_dir}: {error}") from error
+    if policy.controller.needs_color and not job.config.render_color:
+        raise ValueError(f"the model at {job.model_dir} needs colour images: set render_color")
 
 
 def validate(job: CollectJob, force: bool) -> None:
@@ -60,8 +97,7 @@ def validate(job: CollectJob, force: bool) -> None:
         raise ValueError(
             f"unknown object set {cfg.object_set!r}; known sets: {', '.join(sorted(OBJECT_SETS))}"
         )
-    if job.policy not in POLICIES:
-        raise ValueError(f"unknown policy {job.policy!r}; known: {', '.join(sorted(POLICIES))}")
+    _validate_policy(job)
     if job.attempts < 1:
         raise ValueError(f"attempts must be >= 1, got {job.attempts}")
     if job.workers < 1:
@@ -85,6 +121,12 @@ def validate(job: CollectJob, force: bool) -> None:
         raise FileExistsError(f"output path {out} exists and is not a directory")
     if out.exists() and any(out.iterdir()) and not force:
         raise FileExistsError(f"output directory {out} is not empty; pass --force to replace it")
+
+
+def _share_cores(workers: int) -> None:
+    """Worker initializer: split the cores between the workers' PyTorch thread pools, so that
+    the model policy in several processes does not oversubscribe the CPU."""
+    torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))
 
 
 def _run_with_queue(config: CellConfig, shard: ShardSpec, queue) -> ShardSummary:
@@ -162,7 +204,12 @@ def collect(job: CollectJob, *, force: bool = False, progress: bool = True) -> C
             results.append(run_shard(job.config, shard, progress=bar.update))
     else:
         ctx = mp.get_context("spawn")
-        with mp.Manager() as manager, ProcessPoolExecutor(job.workers, mp_context=ctx) as pool:
+        with (
+            mp.Manager() as manager,
+            ProcessPoolExecutor(
+                job.workers, mp_context=ctx, initializer=_share_cores, initargs=(job.workers,)
+            ) as pool,
+        ):
             queue = manager.Queue()
             futures = [pool.submit(_run_with_queue, job.config, s, queue) for s in shards]
             pending = set(futures)

@@ -49,6 +49,15 @@ class ShardSpec:
     policy: str = "random"
     round: int = 0
     """Self-supervised round the shard belongs to (stored in the log's run metadata)."""
+    model_dir: Path | None = None
+    """Model folder of the ``"model"`` policy."""
+    strategy: str | None = None
+    """Selection strategy spec of the ``"model"`` policy (:mod:`pipeline.selection`)."""
+
+    def policy_options(self) -> dict:
+        """The keyword arguments of :func:`make_policy` beyond the policy name and widths."""
+        options = {"model_dir": self.model_dir, "strategy": self.strategy}
+        return {k: v for k, v in options.items() if v is not None}
 
 
 @dataclass
@@ -237,7 +246,7 @@ def run_shard(
     """Run ``shard.attempts`` grasp attempts and write them to ``shard.path`` (atomically)."""
     wall_start = time.perf_counter()
     objects, rng = shard_objects(config, shard)
-    policy = make_policy(shard.policy, config.grasp_widths_m)
+    policy = make_policy(shard.policy, config.grasp_widths_m, **shard.policy_options())
     cell = Cell(config, objects)
     summary = ShardSummary(index=shard.index, path=str(shard.path))
     metadata = {
@@ -248,6 +257,7 @@ def run_shard(
             "round": str(shard.round),
             "attempts": str(shard.attempts),
             "policy": shard.policy,
+            **{k: str(v) for k, v in shard.policy_options().items()},
             "object_set": config.object_set,
             "code_revision": code_revision(),
         },

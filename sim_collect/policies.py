@@ -1,17 +1,20 @@
 """Policies choose the next action from an observation; a plain dict registry by name.
 
 The random policy samples uniformly over rotations x pixels inside the bin mask x primitives
-(the exploration of round 0, section 5.1.3). Policies that run an exported model through
-``pipeline``'s controller register here under their own name.
+(the exploration of round 0, section 5.1.3). The model policy runs a model folder through
+``pipeline``'s deployable controller with a selection strategy of section 3.7, so the cell
+collects with exactly the code that is deployed (later rounds, section 5.1.3).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from pipeline.controller import DEFAULT_BACKEND, GraspController
 from pipeline.geometry import (
     NUM_ROTATIONS,
     BinGeometry,
@@ -20,6 +23,7 @@ from pipeline.geometry import (
     rotation_index_to_angle,
 )
 from pipeline.grasp_height import action_height
+from pipeline.selection import parse_strategy
 
 
 @dataclass(frozen=True)
@@ -93,11 +97,69 @@ class RandomPolicy:
         )
 
 
-POLICIES: dict[str, Callable[..., RandomPolicy]] = {"random": RandomPolicy}
-"""Policy name (``--policy``) -> constructor taking the grasp widths."""
+DEFAULT_MODEL_STRATEGY = "prob:2"
+"""Exploration with a model during training (section 5.1.3: mostly Prob(1) and Prob(2))."""
 
 
-def make_policy(name: str, widths_m: tuple[float, ...]):
+class ModelPolicy:
+    """A model folder run by :class:`pipeline.controller.GraspController`, chosen by a strategy.
+
+    ``strategy`` is a spec of :func:`pipeline.selection.parse_strategy`, e.g. ``"prob:2"`` or
+    ``"egreedy:0.2:prob:2:top:25"``; the actions are logged with policy ``model:<spec>``, the
+    model's id and the estimated reward of the chosen action.
+    """
+
+    name = "model"
+
+    def __init__(
+        self,
+        widths_m: tuple[float, ...],
+        model_dir: Path,
+        strategy: str = DEFAULT_MODEL_STRATEGY,
+        backend: str = DEFAULT_BACKEND,
+    ) -> None:
+        self.controller = GraspController.from_folder(
+            model_dir, backend=backend, mask_margin_m=BIN_MASK_MARGIN_M
+        )
+        self.strategy = parse_strategy(strategy)
+        model_widths = tuple(p.gripper_width_m for p in self.controller.manifest.primitives)
+        if len(model_widths) != len(widths_m) or not np.allclose(model_widths, widths_m):
+            raise ValueError(
+                f"the model at {model_dir} grasps with widths {model_widths} m but the cell is "
+                f"configured for {tuple(widths_m)} m"
+            )
+        self.policy_name = f"{self.name}:{self.strategy.spec}"
+
+    def select(self, observation: Observation, rng: np.random.Generator) -> Action:
+        inference = self.controller.infer(
+            observation.depth, observation.color, observation.camera, observation.bin
+        )
+        decision = self.controller.select(
+            inference, self.strategy, rng, observation.depth, observation.camera
+        )
+        return Action(
+            primitive=decision.primitive,
+            primitive_index=decision.primitive_index,
+            pose=decision.pose,
+            pixel=decision.pixel,
+            rotation_index=decision.rotation_index,
+            gripper_width_m=decision.gripper_width_m,
+            policy=self.policy_name,
+            estimated_reward=decision.estimated_reward,
+            model_id=self.controller.manifest.model_id,
+        )
+
+
+POLICIES: dict[str, Callable[..., RandomPolicy | ModelPolicy]] = {
+    "random": RandomPolicy,
+    "model": ModelPolicy,
+}
+"""Policy name (``--policy``) -> constructor taking the grasp widths and its own options."""
+
+
+def make_policy(name: str, widths_m: tuple[float, ...], **options):
+    """The policy ``name`` for the cell's grasp widths; ``options`` are its own keyword
+    arguments (``model_dir`` and ``strategy`` for ``"model"``)."""
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}; known: {', '.join(sorted(POLICIES))}")
-    return POLICIES[name](widths_m)
+    return POLICIES[name](widths_m, **options)

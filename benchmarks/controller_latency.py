@@ -1,0 +1,215 @@
+"""Controller latency end to end (thesis section 5.1.4, "Calculation Duration": 23.2 ms).
+
+Renders one RGBD image of the default bin with 20 objects in the simulated cell (192 x 128 px
+at 1.5625 mm, downsampled by the controller to the network's 3.125 mm), then times
+``infer`` + ``select`` (Top(1)) per backend after a warm-up: median and p95 over ``--runs``,
+and the median of every step. Also prints the largest difference of each backend's rewards
+from fp32 PyTorch inside the bin, and the speed-up of the FCN over cropping every window and
+running the network on each separately (fp32 PyTorch both; the per-window time is measured on
+``--windows`` windows and extrapolated linearly to all outputs).
+
+    MUJOCO_GL=egl python benchmarks/controller_latency.py [--model DIR] [--runs 50]
+
+Without ``--model`` an untrained GraspFCN is exported to a temporary folder (timings do not
+depend on the weights). The last line is ``median_ms=<value>`` of the default backend.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pipeline.artifacts import (
+    ONNX_FILE,
+    ModelManifest,
+    PrimitiveInfo,
+    load_torch_model,
+    save_artifact,
+)
+from pipeline.controller import BACKENDS, DEFAULT_BACKEND, GraspController, Inference
+from pipeline.convert import resample_color, resample_depth
+from pipeline.export import export_onnx
+from pipeline.geometry import (
+    DEFAULT_BIN_INNER_M,
+    GRASP_WIDTHS_M,
+    NETWORK_PIXEL_SIZE_M,
+    NUM_ROTATIONS,
+    ROTATION_LIMIT_RAD,
+    WINDOW_PX,
+    BinGeometry,
+    OrthographicCamera,
+)
+from pipeline.networks import STRIDE, GraspFCN
+from pipeline.windows import (
+    CHANNELS_RGBD,
+    HEIGHT_SCALE_M,
+    crop_windows,
+    network_input,
+    rotated_canvases,
+)
+
+PER_WINDOW_BATCH = 512
+"""Windows per network call when every window is cropped and run separately."""
+
+
+def untrained_model(folder: Path) -> Path:
+    """A fresh GraspFCN written as a deployable folder (weights, ONNX, manifest)."""
+    manifest = ModelManifest(
+        network="grasp",
+        network_args={"in_channels": len(CHANNELS_RGBD), "num_primitives": len(GRASP_WIDTHS_M)},
+        input_channels=CHANNELS_RGBD,
+        pixel_size_m=NETWORK_PIXEL_SIZE_M,
+        height_scale_m=HEIGHT_SCALE_M,
+        window_px=WINDOW_PX,
+        stride=STRIDE,
+        num_rotations=NUM_ROTATIONS,
+        rotation_limit_rad=ROTATION_LIMIT_RAD,
+        primitives=tuple(
+            PrimitiveInfo(f"grasp_{i}", "grasp", w) for i, w in enumerate(GRASP_WIDTHS_M)
+        ),
+        bin_size_m=DEFAULT_BIN_INNER_M,
+        training_data_hash="untrained",
+        code_revision="benchmark",
+    )
+    model = GraspFCN(len(CHANNELS_RGBD), len(GRASP_WIDTHS_M)).eval()
+    save_artifact(folder, model, manifest, onnx_writer=export_onnx)
+    return folder
+
+
+def cell_image(num_objects: int, seed: int) -> tuple[np.ndarray, np.ndarray, OrthographicCamera]:
+    """Depth, colour and camera of the first bin of the simulated cell after a random drop."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from sim_collect.cell import Cell  # imported here: only this step needs MuJoCo and GL
+    from sim_collect.config import CellConfig
+    from sim_collect.objects import sample_objects
+
+    config = CellConfig(num_objects=num_objects)
+    rng = np.random.default_rng(seed)
+    cell = Cell(config, sample_objects(config.object_set, num_objects, rng))
+    cell.drop_objects(range(num_objects), "bin_a", rng)
+    depth, color = cell.render("bin_a", color=True)
+    camera = cell.camera
+    cell.close()
+    return depth, color, camera
+
+
+def time_backend(
+    controller: GraspController, images: tuple, bin_geometry: BinGeometry, runs: int
+) -> tuple[np.ndarray, dict[str, float], Inference]:
+    """End-to-end milliseconds of ``runs`` infer + select calls, step medians, one inference."""
+    depth, color, camera = images
+    controller.warm_up(camera, bin_geometry)
+    rng = np.random.default_rng(0)
+    totals, steps = [], {}
+    for _ in range(runs):
+        start = time.perf_counter()
+        inference = controller.infer(depth, color, camera, bin_geometry)
+        decision = controller.select(inference, "top:1", rng, depth, camera)
+        totals.append((time.perf_counter() - start) * 1e3)
+        for step, ms in decision.timings_ms.items():
+            steps.setdefault(step, []).append(ms)
+    return np.array(totals), {k: float(np.median(v)) for k, v in steps.items()}, inference
+
+
+def fcn_speedup(folder: Path, inference: Inference, images: tuple, windows: int) -> dict:
+    """fp32 PyTorch: the FCN on the 20 full canvases vs cropping and running every window."""
+    model, _ = load_torch_model(folder)
+    plan = inference.plan
+    depth, color, _ = images
+    size = (plan.camera.width_px, plan.camera.height_px)
+    small = network_input(resample_depth(depth, size), resample_color(color, size), plan.camera)
+    image = torch.from_numpy(small)[None]  # (1, C, H, W) as the controller builds it
+    with torch.inference_mode():
+        canvases = rotated_canvases(image[0], plan.camera, plan.angles, plan.side_px)
+        model(canvases)
+        fcn_runs = []
+        for _ in range(3):
+            start = time.perf_counter()
+            model(canvases)
+            fcn_runs.append((time.perf_counter() - start) * 1e3)
+        fcn_ms = float(np.median(fcn_runs))
+        outputs = plan.x.size
+        rng = np.random.default_rng(0)
+        picked = rng.choice(outputs, size=min(windows, outputs), replace=False)
+        r = np.unravel_index(picked, plan.x.shape)[0]
+        poses = np.stack([plan.x.ravel()[picked], plan.y.ravel()[picked], plan.angles[r]], axis=1)
+        start = time.perf_counter()
+        for k in range(0, len(poses), PER_WINDOW_BATCH):
+            batch = poses[k : k + PER_WINDOW_BATCH]
+            model(crop_windows(image.expand(len(batch), -1, -1, -1), plan.camera, batch))
+        per_window_ms = (time.perf_counter() - start) * 1e3 / len(poses)
+    return {
+        "outputs": outputs,
+        "measured_windows": len(poses),
+        "fcn_ms": fcn_ms,
+        "per_window_total_ms": per_window_ms * outputs,
+        "per_window_in_mask_ms": per_window_ms * int(plan.mask.sum()),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", type=Path, help="model folder (default: an untrained one)")
+    parser.add_argument("--runs", type=int, default=50, help="timed runs per backend")
+    parser.add_argument("--windows", type=int, default=2048, help="windows run one by one")
+    parser.add_argument("--objects", type=int, default=20, help="objects in the rendered bin")
+    parser.add_argument(
+        "--backends", nargs="+", default=list(BACKENDS), help=f"of {', '.join(BACKENDS)}"
+    )
+    args = parser.parse_args()
+    torch.set_num_threads(min(2, os.cpu_count() or 1))
+    images = cell_image(args.objects, seed=0)
+    bin_geometry = BinGeometry()
+    print(
+        f"image {images[2].width_px} x {images[2].height_px} px at "
+        f"{images[2].pixel_size_m * 1e3:.4g} mm, {torch.get_num_threads()} threads"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = args.model or untrained_model(Path(tmp) / "model")
+        backends = sorted(set(args.backends) | {"torch", DEFAULT_BACKEND}, key=list(BACKENDS).index)
+        if "onnx" in backends and not (folder / ONNX_FILE).is_file():
+            print(f"{folder} has no {ONNX_FILE}: skipping the onnx backend")
+            backends.remove("onnx")
+        results = {}
+        for name in backends:
+            controller = GraspController.from_folder(folder, backend=name)
+            results[name] = time_backend(controller, images, bin_geometry, args.runs)
+        reference = results["torch"][2]
+        valid = np.broadcast_to(reference.mask[:, None], reference.rewards.shape)
+        print(
+            f"outputs {reference.rewards.shape} (R, P, H', W'), {int(reference.mask.sum())} "
+            "poses in the bin"
+        )
+        for name, (totals, steps, inference) in results.items():
+            diff = float(np.max(np.abs(inference.rewards - reference.rewards)[valid]))
+            step_text = " ".join(f"{k}={v:.2f}" for k, v in steps.items() if k != "total")
+            print(
+                f"{name:<11} median {np.median(totals):6.1f} ms  p95 "
+                f"{np.percentile(totals, 95):6.1f} ms  max|diff| vs fp32 {diff:.1e}  "
+                f"[{step_text}]"
+            )
+        speed = fcn_speedup(folder, reference, images, args.windows)
+    print(
+        f"FCN on 20 full canvases (fp32 torch): {speed['fcn_ms']:.0f} ms for "
+        f"{speed['outputs']} outputs; cropping each window: "
+        f"{speed['per_window_total_ms'] / 1e3:.2f} s (measured on "
+        f"{speed['measured_windows']} windows, extrapolated) -> "
+        f"{speed['per_window_total_ms'] / speed['fcn_ms']:.0f}x"
+    )
+    default_median = float(np.median(results[DEFAULT_BACKEND][0]))
+    print(
+        f"windows inside the bin only: {speed['per_window_in_mask_ms'] / 1e3:.2f} s vs "
+        f"{DEFAULT_BACKEND} controller {default_median:.1f} ms -> "
+        f"{speed['per_window_in_mask_ms'] / default_median:.0f}x"
+    )
+    print(f"median_ms={default_median:.2f}")
+
+
+if __name__ == "__main__":
+    main()

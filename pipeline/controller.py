@@ -1,0 +1,646 @@
+"""The deployable grasp controller: images in, a primitive at a pose out (thesis section 5.1).
+
+:class:`GraspController` loads one model folder (:mod:`pipeline.artifacts`) and nothing else:
+the manifest plus ``weights.pt`` (``weights_only``) or ``model.onnx``, so a model from
+elsewhere cannot run code. The simulated cell, the evaluation and a real cell call the same
+two steps:
+
+1. :meth:`GraspController.infer` -- the reward tensor Q of section 5.1.2: the image is
+   resampled to the model's pixel size, turned into network channels, rotated once per
+   rotation index (20 over +-1.484 rad) and the FCN is evaluated on each rotated canvas,
+   giving ``rewards`` (R, P, H', W') = sigmoid of the logits, one per primitive (gripper
+   width) at every output pose (eq. 5.3).
+2. :meth:`GraspController.select` -- a selection policy sigma of section 3.7 (Top(N),
+   Prob(n), eps-greedy; :mod:`pipeline.selection`) over the outputs inside the bin, then the
+   height z from the depth image (section 5.1.1) and the heatmap of Fig. 5.2.
+
+Work reduction: the output grid is that of the square canvas of
+:func:`pipeline.windows.canvas_size_px` (48 x 48 per rotation for the default bin), but per
+rotation only the rectangle of outputs that covers the bin mask is computed (about 60 % of the
+network's work for the default bin). Rotations of similar rectangles run as one batch.
+Outputs outside the evaluated rectangles are 0 and never valid.
+
+Backends (:data:`BACKENDS`), all fed the same float32 canvases:
+
+* ``"onnx"`` -- ONNX Runtime, fp32, the exported ``model.onnx``.
+* ``"torch"`` -- the PyTorch network in eval mode, fp32, exactly as trained.
+* ``"torch-bf16"`` -- batch norm folded into the convolutions, weights and activations in
+  bfloat16, channels-last, ``torch.jit`` trace + freeze per input shape, run under the oneDNN
+  Graph fuser (``torch.jit.fuser("fuser3")``). The default: ~10-14 ms end to end on 2 cores
+  with AVX512-BF16/AMX (fp32: ~50-60 ms); on CPUs without native bf16 use ``"onnx"``. bf16
+  keeps ~3 significant digits: rewards differ from fp32 by up to ~1e-2 when the logits spread
+  like a trained network's, so Top(1) may pick another of near-equal candidates
+  (``benchmarks/controller_latency.py`` prints the difference for a given model).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import torch
+from torch import nn
+
+from pipeline.artifacts import (
+    ONNX_FILE,
+    ArtifactError,
+    ModelManifest,
+    load_manifest,
+    load_torch_model,
+)
+from pipeline.convert import resample_color, resample_depth
+from pipeline.geometry import (
+    ROTATION_LIMIT_RAD,
+    WINDOW_PX,
+    BinGeometry,
+    OrthographicCamera,
+    Pose,
+    rotation_angles,
+)
+from pipeline.grasp_height import action_height
+from pipeline.networks import STRIDE, output_size
+from pipeline.selection import Strategy, parse_strategy
+from pipeline.windows import (
+    CHANNELS_RGBD,
+    HEIGHT_SCALE_M,
+    _sample,
+    canvas_size_px,
+    network_input,
+    output_poses,
+    sampling_grid,
+)
+
+MASK_MARGIN_M = 0.01
+"""Outputs whose window centre is closer than this to the bin's inner walls are invalid."""
+MIN_VALID_DEPTH_FRACTION = 0.5
+"""An image with less valid (finite) depth than this is rejected as a camera fault."""
+GROUP_SIZE = 4
+"""Rotations evaluated in one network call."""
+DEFAULT_BACKEND = "torch-bf16"
+PLAN_CACHE_SIZE = 8
+"""Evaluation plans kept per controller, one per (camera, bin)."""
+
+
+class ControllerError(ValueError):
+    """Inputs the controller cannot act on; the message says what is wrong."""
+
+
+# --- backends -------------------------------------------------------------------------
+
+
+def fold_batch_norm(model: nn.Module) -> nn.Sequential:
+    """GraspFCN in eval mode -> an equivalent Sequential with each BatchNorm folded into its conv.
+
+    BN(conv(x)) = conv'(x) with w' = w * g / sqrt(v + eps), b' = (b - m) * g / sqrt(v + eps) + beta.
+    Dropout is the identity at inference and is dropped.
+    """
+    layers: list[nn.Module] = []
+    modules = list(model.features)
+    k = 0
+    while k < len(modules):
+        conv = modules[k]
+        bn = modules[k + 1] if k + 1 < len(modules) else None
+        if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d):
+            scale = bn.weight.detach() / torch.sqrt(bn.running_var + bn.eps)
+            bias = conv.bias.detach() if conv.bias is not None else torch.zeros_like(scale)
+            fused = nn.Conv2d(
+                conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, bias=True
+            )
+            with torch.no_grad():
+                fused.weight.copy_(conv.weight * scale[:, None, None, None])
+                fused.bias.copy_((bias - bn.running_mean) * scale + bn.bias)
+            layers.append(fused)
+            k += 2
+        else:
+            layers.append(modules[k])
+            k += 1
+    layers.append(model.head)
+    return nn.Sequential(*layers).eval().requires_grad_(False)
+
+
+class TorchBackend:
+    """fp32 PyTorch, the network exactly as trained (the reference)."""
+
+    def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
+        self.model, _ = load_torch_model(folder)
+
+    def __call__(self, canvases: torch.Tensor) -> torch.Tensor:
+        with torch.inference_mode():
+            return self.model(canvases)
+
+
+class TorchBf16Backend:
+    """bfloat16, folded batch norm, channels-last, traced and frozen per shape, oneDNN Graph."""
+
+    def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
+        model, _ = load_torch_model(folder)
+        self.module = fold_batch_norm(model).to(torch.bfloat16)
+        self.module = self.module.to(memory_format=torch.channels_last)
+        self._traced: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
+
+    def __call__(self, canvases: torch.Tensor) -> torch.Tensor:
+        batch = canvases.to(torch.bfloat16).contiguous(memory_format=torch.channels_last)
+        shape = tuple(batch.shape)
+        with torch.no_grad():
+            if shape not in self._traced:
+                with warnings.catch_warnings():
+                    # TorchScript is deprecated in torch 2.13, yet it is the way to the oneDNN
+                    # Graph fuser without a compile step (torch.compile: ~25 s per shape here).
+                    warnings.simplefilter("ignore", DeprecationWarning)
+                    self._traced[shape] = torch.jit.freeze(torch.jit.trace(self.module, batch))
+            with torch.jit.fuser("fuser3"):
+                return self._traced[shape](batch).float()
+
+
+class OnnxBackend:
+    """fp32 ONNX Runtime on ``model.onnx``."""
+
+    def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
+        path = Path(folder) / ONNX_FILE
+        if not path.is_file():
+            raise ArtifactError(
+                f"{folder} has no {ONNX_FILE}: export it first (stages/export.py), or use a "
+                "torch backend"
+            )
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = num_threads or 0
+        options.inter_op_num_threads = 1
+        self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        (model_input,) = self.session.get_inputs()
+        self.input_name = model_input.name
+        if model_input.shape[1] != len(manifest.input_channels):
+            raise ArtifactError(
+                f"{path} takes {model_input.shape[1]} channels but the manifest names "
+                f"{len(manifest.input_channels)}"
+            )
+
+    def __call__(self, canvases: torch.Tensor) -> torch.Tensor:
+        (logits,) = self.session.run(None, {self.input_name: canvases.numpy()})
+        return torch.from_numpy(logits)
+
+
+Backend = Callable[[torch.Tensor], torch.Tensor]
+"""(B, C, H, W) float32 canvases -> (B, P, H', W') float32 logits."""
+
+BACKENDS: dict[str, Callable[[Path, ModelManifest, int | None], Backend]] = {
+    "onnx": OnnxBackend,
+    "torch": TorchBackend,
+    "torch-bf16": TorchBf16Backend,
+}
+"""Backend name (``backend=``) -> constructor taking (folder, manifest, num_threads)."""
+
+
+# --- what to evaluate for a camera and a bin ----------------------------------------------
+
+
+@dataclass(frozen=True)
+class RotationGroup:
+    """Rotations evaluated in one network call, each on its own crop of its canvas."""
+
+    rotations: np.ndarray
+    """(G,) rotation indices."""
+    rows: np.ndarray
+    """(G,) first output row i of each rotation's evaluated rectangle."""
+    cols: np.ndarray
+    """(G,) first output column j."""
+    shape: tuple[int, int]
+    """Outputs (h, w) of the rectangle, the same for the whole group."""
+    grid: torch.Tensor
+    """(G, (h-1)*2+32, (w-1)*2+32, 2) ``grid_sample`` grid of the canvas crops."""
+
+
+@dataclass(frozen=True)
+class EvaluationPlan:
+    """Everything about one (camera, bin) that does not depend on the image."""
+
+    camera: OrthographicCamera
+    """The camera resampled to the model's pixel size (what the network sees)."""
+    resample_factor: int
+    """Integer ratio of model to camera pixel size (1: used as is)."""
+    angles: np.ndarray
+    """(R,) rotation angles alpha, radians."""
+    side_px: int
+    """Side of the square canvas whose output grid the results live on."""
+    x: np.ndarray
+    """(R, H', W') bin-frame x of every output, metres."""
+    y: np.ndarray
+    mask: np.ndarray
+    """(R, H', W') bool: window centre inside the bin, ``MASK_MARGIN_M`` from the walls."""
+    groups: tuple[RotationGroup, ...]
+    heatmap_grid: torch.Tensor
+    """(R, H', W', 2) where each cell of the unrotated output grid lies in rotation r's grid."""
+
+    @property
+    def output_px(self) -> int:
+        return self.x.shape[-1]
+
+
+def _crop_px(outputs: int) -> int:
+    """Canvas pixels needed for ``outputs`` consecutive outputs (eq. 5.3 inverted)."""
+    return (outputs - 1) * STRIDE + WINDOW_PX
+
+
+def _heatmap_grid(camera: OrthographicCamera, angles: np.ndarray, side_px: int) -> torch.Tensor:
+    """Normalised (R, n, n, 2) positions of the unrotated output grid in each rotation's grid.
+
+    Inverts :func:`pipeline.windows.output_poses`: a point (x, y) has canvas offsets
+    (dx, dy) = Rot(-alpha) (x, y) and lies at j = (dx / s - 15.5 + c) / 2, i = (c - 15.5 - dy / s)
+    / 2 with c the canvas centre and s the pixel size.
+    """
+    n = output_size(side_px)
+    gx, gy = output_poses(camera, np.zeros(1), side_px)  # (1, n, n) each
+    cos, sin = np.cos(angles)[:, None, None], np.sin(angles)[:, None, None]
+    dx = (cos * gx + sin * gy) / camera.pixel_size_m
+    dy = (-sin * gx + cos * gy) / camera.pixel_size_m
+    centre, half = (side_px - 1) / 2, (WINDOW_PX - 1) / 2
+    j = (dx - half + centre) / STRIDE
+    i = (centre - half - dy) / STRIDE
+    grid = np.stack([j / (n - 1) * 2 - 1, i / (n - 1) * 2 - 1], axis=-1)
+    return torch.from_numpy(grid.astype(np.float32))
+
+
+def _group(
+    members: list[int], boxes: dict[int, tuple[int, int, int, int]], grid: torch.Tensor, n: int
+) -> RotationGroup:
+    """One batch of rotations: a common (h, w) rectangle centred on each member's mask box.
+
+    boxes: rotation -> (first row, end row, first column, end column) of its mask;
+    grid: (R, side, side, 2) sampling grid of the full canvases; n: outputs per side.
+    """
+    h = max(boxes[r][1] - boxes[r][0] for r in members)
+    w = max(boxes[r][3] - boxes[r][2] for r in members)
+
+    def start(first: int, end: int, size: int) -> int:
+        return min(max(first - (size - (end - first)) // 2, 0), n - size)
+
+    rows = [start(boxes[r][0], boxes[r][1], h) for r in members]
+    cols = [start(boxes[r][2], boxes[r][3], w) for r in members]
+    crops = [
+        grid[r, STRIDE * i : STRIDE * i + _crop_px(h), STRIDE * j : STRIDE * j + _crop_px(w)]
+        for r, i, j in zip(members, rows, cols, strict=True)
+    ]
+    return RotationGroup(
+        rotations=np.array(members),
+        rows=np.array(rows),
+        cols=np.array(cols),
+        shape=(h, w),
+        grid=torch.stack(crops).contiguous(),
+    )
+
+
+def evaluation_plan(
+    camera: OrthographicCamera,
+    bin_geometry: BinGeometry,
+    angles: np.ndarray,
+    resample_factor: int = 1,
+    margin_m: float = MASK_MARGIN_M,
+    group_size: int = GROUP_SIZE,
+) -> EvaluationPlan:
+    """The output grid, the bin mask and the canvas crops to evaluate for one camera and bin.
+
+    ``camera`` is at the network's pixel size. Rotations are grouped in order of |alpha| (a
+    centred bin's rectangles are symmetric in alpha); a group's rectangle is the largest of its
+    members, each placed over its own bounding box of the mask.
+    """
+    side = canvas_size_px(bin_geometry, camera.pixel_size_m)
+    n = output_size(side)
+    x, y = output_poses(camera, angles, side)
+    mask = np.asarray(bin_geometry.contains_xy(x, y, margin_m))
+    if not mask.any():
+        raise ControllerError(
+            f"no output pose lies inside the bin {bin_geometry} with a {margin_m} m margin"
+        )
+    full_grid = sampling_grid(camera, np.zeros((len(angles), 2)), angles, side, side)
+    boxes = {}
+    for r in range(len(angles)):
+        rows, cols = np.flatnonzero(mask[r].any(axis=1)), np.flatnonzero(mask[r].any(axis=0))
+        if rows.size:
+            boxes[r] = (rows[0], rows[-1] + 1, cols[0], cols[-1] + 1)
+    order = [int(r) for r in np.argsort(np.abs(angles), kind="stable") if r in boxes]
+    groups = [
+        _group(order[k : k + group_size], boxes, full_grid, n)
+        for k in range(0, len(order), group_size)
+    ]
+    return EvaluationPlan(
+        camera=camera,
+        resample_factor=resample_factor,
+        angles=angles,
+        side_px=side,
+        x=x,
+        y=y,
+        mask=mask,
+        groups=tuple(groups),
+        heatmap_grid=_heatmap_grid(camera, angles, side),
+    )
+
+
+# --- results ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Inference:
+    """The estimated rewards of every action for one image (section 5.1.2)."""
+
+    rewards: np.ndarray
+    """(R, P, H', W') float32 grasp probabilities; 0 outside the evaluated rectangles."""
+    plan: EvaluationPlan
+    timings_ms: dict[str, float]
+    """preprocess, rotate, network, postprocess, total."""
+
+    @property
+    def x(self) -> np.ndarray:
+        """(R, H', W') bin-frame x of each output, metres."""
+        return self.plan.x
+
+    @property
+    def y(self) -> np.ndarray:
+        return self.plan.y
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(R, H', W') bool: the outputs that may be selected."""
+        return self.plan.mask
+
+    @property
+    def angles(self) -> np.ndarray:
+        return self.plan.angles
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The selected action, with its estimated reward and how long it took."""
+
+    primitive_index: int
+    primitive: str
+    gripper_width_m: float
+    rotation_index: int
+    output_index: tuple[int, int]
+    """(i, j) in the rotation's output grid."""
+    pose: Pose
+    """(x, y, z, a) in the bin frame; z from the depth image (section 5.1.1)."""
+    pixel: tuple[float, float]
+    """(u, v) of (x, y) in the input camera."""
+    estimated_reward: float
+    heatmap: np.ndarray
+    """(H', W') mean reward over rotations and primitives (Fig. 5.2) on the unrotated output
+    grid (``output_poses(camera, [0], side)``), averaged over valid outputs only; 0 outside."""
+    timings_ms: dict[str, float]
+    """The inference steps, then select, height, heatmap and the end-to-end total."""
+
+
+def _ms(start: float) -> float:
+    return (time.perf_counter() - start) * 1e3
+
+
+# --- the controller -----------------------------------------------------------------------
+
+
+def _check_manifest(manifest: ModelManifest) -> None:
+    channels = tuple(manifest.input_channels)
+    if channels not in (CHANNELS_RGBD, CHANNELS_RGBD[:1]):
+        raise ArtifactError(f"unsupported input channels {channels}; expected {CHANNELS_RGBD}")
+    if manifest.network_args.get("in_channels", len(channels)) != len(channels):
+        raise ArtifactError(f"network_args {manifest.network_args} disagree with {channels}")
+    if manifest.network_args.get("num_primitives", len(manifest.primitives)) != len(
+        manifest.primitives
+    ):
+        raise ArtifactError("network_args num_primitives disagrees with the primitives listed")
+    if manifest.window_px != WINDOW_PX or manifest.stride != STRIDE:
+        raise ArtifactError(
+            f"the controller's geometry is a {WINDOW_PX} px window at stride {STRIDE}, the "
+            f"model has {manifest.window_px} px at stride {manifest.stride}"
+        )
+    if not math.isclose(manifest.rotation_limit_rad, ROTATION_LIMIT_RAD):
+        raise ArtifactError(
+            f"rotation limit {manifest.rotation_limit_rad} rad differs from {ROTATION_LIMIT_RAD}"
+        )
+    for primitive in manifest.primitives:
+        if primitive.kind != "grasp" or primitive.gripper_width_m is None:
+            raise ArtifactError(f"the grasp controller cannot run primitive {primitive}")
+
+
+def _check_images(
+    depth: np.ndarray, color: np.ndarray | None, camera: OrthographicCamera, needs_color: bool
+) -> None:
+    if not isinstance(camera, OrthographicCamera):
+        raise ControllerError(f"the camera must be an OrthographicCamera, got {type(camera)}")
+    if not isinstance(depth, np.ndarray) or depth.ndim != 2:
+        raise ControllerError(f"depth must be an (H, W) array, got {np.shape(depth)}")
+    if depth.dtype != np.float32:
+        raise ControllerError(f"depth must be float32 metres, got {depth.dtype}")
+    if depth.shape != (camera.height_px, camera.width_px):
+        raise ControllerError(
+            f"depth of shape {depth.shape} does not match the camera's "
+            f"({camera.height_px}, {camera.width_px})"
+        )
+    if needs_color and color is None:
+        raise ControllerError("the model takes RGB-D input (4 channels) but no colour was given")
+    if color is not None and (
+        not isinstance(color, np.ndarray)
+        or color.shape != (*depth.shape, 3)
+        or color.dtype != np.uint8
+    ):
+        raise ControllerError(
+            f"colour must be {(*depth.shape, 3)} uint8, got {np.shape(color)} "
+            f"{getattr(color, 'dtype', type(color))}"
+        )
+    valid = float(np.isfinite(depth).mean())
+    if valid == 0:
+        raise ControllerError("the depth image has no valid pixel (all NaN or infinite)")
+    if valid < MIN_VALID_DEPTH_FRACTION:
+        raise ControllerError(
+            f"only {valid:.0%} of the depth image is valid (at least "
+            f"{MIN_VALID_DEPTH_FRACTION:.0%} needed): is the camera working?"
+        )
+
+
+class GraspController:
+    """Planar grasping with a model folder: :meth:`infer` then :meth:`select` (section 5.1)."""
+
+    def __init__(
+        self,
+        manifest: ModelManifest,
+        backend: Backend,
+        backend_name: str,
+        mask_margin_m: float = MASK_MARGIN_M,
+    ) -> None:
+        _check_manifest(manifest)
+        self.manifest = manifest
+        self.backend = backend
+        self.backend_name = backend_name
+        self.mask_margin_m = mask_margin_m
+        self.angles = rotation_angles(manifest.num_rotations)
+        self._plans: dict[tuple[OrthographicCamera, BinGeometry], EvaluationPlan] = {}
+
+    @classmethod
+    def from_folder(
+        cls,
+        folder: Path,
+        backend: str = DEFAULT_BACKEND,
+        num_threads: int | None = None,
+        mask_margin_m: float = MASK_MARGIN_M,
+    ) -> GraspController:
+        """Load a model folder; ``num_threads`` (if given) sets PyTorch's and ONNX Runtime's."""
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; known: {', '.join(sorted(BACKENDS))}")
+        manifest = load_manifest(folder)
+        if num_threads is not None:
+            torch.set_num_threads(num_threads)
+        return cls(
+            manifest, BACKENDS[backend](Path(folder), manifest, num_threads), backend, mask_margin_m
+        )
+
+    @property
+    def needs_color(self) -> bool:
+        return len(self.manifest.input_channels) > 1
+
+    def plan(self, camera: OrthographicCamera, bin_geometry: BinGeometry) -> EvaluationPlan:
+        """The (cached) evaluation plan for images of ``camera`` looking at ``bin_geometry``."""
+        key = (camera, bin_geometry)
+        if key not in self._plans:
+            factor = self.manifest.pixel_size_m / camera.pixel_size_m
+            k = round(factor)
+            if k < 1 or not math.isclose(factor, k, rel_tol=1e-6):
+                raise ControllerError(
+                    f"camera pixel size {camera.pixel_size_m * 1e3:.4g} mm does not match the "
+                    f"model's {self.manifest.pixel_size_m * 1e3:.4g} mm and the ratio "
+                    f"{factor:.4g} is not an integer >= 1 to downsample by"
+                )
+            if camera.width_px % k or camera.height_px % k:
+                raise ControllerError(
+                    f"a {camera.width_px} x {camera.height_px} image cannot be downsampled by "
+                    f"{k} exactly"
+                )
+            network_camera = camera.resized(self.manifest.pixel_size_m) if k > 1 else camera
+            if len(self._plans) >= PLAN_CACHE_SIZE:
+                self._plans.pop(next(iter(self._plans)))
+            self._plans[key] = evaluation_plan(
+                network_camera, bin_geometry, self.angles, k, self.mask_margin_m
+            )
+        return self._plans[key]
+
+    def infer(
+        self,
+        depth: np.ndarray,
+        color: np.ndarray | None,
+        camera: OrthographicCamera,
+        bin_geometry: BinGeometry,
+    ) -> Inference:
+        """Rewards of every action for one top-down image.
+
+        depth: (H, W) float32 metres along the view axis (NaN = missing); color: (H, W, 3)
+        uint8 RGB or None (depth-only models); camera: the image's orthographic camera, at the
+        model's pixel size or an integer multiple finer (then area-downsampled like the tuples,
+        :func:`pipeline.convert.resample_depth`). Returns rewards (R, P, H', W').
+        """
+        start = time.perf_counter()
+        _check_images(depth, color, camera, self.needs_color)
+        plan = self.plan(camera, bin_geometry)
+        color = color if self.needs_color else None
+        if plan.resample_factor > 1:
+            size = (plan.camera.width_px, plan.camera.height_px)
+            depth = resample_depth(depth, size)
+            color = resample_color(color, size) if color is not None else None
+        image = network_input(depth, color, plan.camera)  # (C, H, W)
+        if self.manifest.height_scale_m != HEIGHT_SCALE_M:
+            image[0] *= HEIGHT_SCALE_M / self.manifest.height_scale_m
+        source = torch.from_numpy(image)[None]  # (1, C, H, W)
+        timings = {"preprocess": _ms(start)}
+
+        step = time.perf_counter()
+        canvases = [
+            _sample(source.expand(len(g.rotations), -1, -1, -1), g.grid) for g in plan.groups
+        ]  # each (G, C, (h-1)*2+32, (w-1)*2+32)
+        timings["rotate"] = _ms(step)
+
+        step = time.perf_counter()
+        logits = [self.backend(c) for c in canvases]  # each (G, P, h, w)
+        timings["network"] = _ms(step)
+
+        step = time.perf_counter()
+        n = plan.output_px
+        rewards = np.zeros((len(plan.angles), len(self.manifest.primitives), n, n), np.float32)
+        for group, group_logits in zip(plan.groups, logits, strict=True):
+            h, w = group.shape
+            probabilities = torch.sigmoid(group_logits).numpy()
+            for k, (r, i, j) in enumerate(
+                zip(group.rotations, group.rows, group.cols, strict=True)
+            ):
+                rewards[r, :, i : i + h, j : j + w] = probabilities[k]
+        timings["postprocess"] = _ms(step)
+        timings["total"] = _ms(start)
+        return Inference(rewards, plan, timings)
+
+    def heatmap(self, inference: Inference) -> np.ndarray:
+        """(H', W') mean reward over rotations and primitives on the unrotated output grid."""
+        plan = inference.plan
+        mask = torch.from_numpy(plan.mask[:, None].astype(np.float32))  # (R, 1, n, n)
+        values = torch.from_numpy(inference.rewards).mean(dim=1, keepdim=True) * mask
+        stacked = torch.cat([values, mask], dim=1)  # (R, 2, n, n)
+        rotated_back = torch.nn.functional.grid_sample(
+            stacked, plan.heatmap_grid, mode="bilinear", padding_mode="zeros", align_corners=True
+        ).sum(dim=0)  # (2, n, n)
+        total, weight = rotated_back[0].numpy(), rotated_back[1].numpy()
+        heat = np.zeros_like(total)
+        np.divide(total, weight, out=heat, where=weight > 1e-6)
+        return heat
+
+    def select(
+        self,
+        inference: Inference,
+        strategy: Strategy | str,
+        rng: np.random.Generator,
+        depth: np.ndarray,
+        camera: OrthographicCamera,
+    ) -> Decision:
+        """Choose one valid action by ``strategy`` (section 3.7) and complete its pose.
+
+        depth and camera are the images given to :meth:`infer` (any pixel size): z is read
+        from them by :func:`pipeline.grasp_height.action_height` for the chosen width.
+        """
+        start = time.perf_counter()
+        strategy = parse_strategy(strategy)
+        rewards = inference.rewards
+        valid = np.broadcast_to(inference.mask[:, None], rewards.shape)
+        index = strategy.choose(rewards, valid, rng)
+        r, p, i, j = (int(v) for v in np.unravel_index(index, rewards.shape))
+        timings = dict(inference.timings_ms)
+        timings["select"] = _ms(start)
+
+        step = time.perf_counter()
+        primitive = self.manifest.primitives[p]
+        x, y = float(inference.x[r, i, j]), float(inference.y[r, i, j])
+        angle = float(inference.angles[r])
+        z = action_height(depth, camera, x, y, angle, primitive.gripper_width_m)
+        u, v = camera.xy_to_pixel(x, y)
+        timings["height"] = _ms(step)
+
+        step = time.perf_counter()
+        heatmap = self.heatmap(inference)
+        timings["heatmap"] = _ms(step)
+        timings["total"] = inference.timings_ms["total"] + _ms(start)
+        return Decision(
+            primitive_index=p,
+            primitive=primitive.name,
+            gripper_width_m=float(primitive.gripper_width_m),
+            rotation_index=r,
+            output_index=(i, j),
+            pose=Pose(x, y, z, angle),
+            pixel=(float(u), float(v)),
+            estimated_reward=float(rewards[r, p, i, j]),
+            heatmap=heatmap,
+            timings_ms=timings,
+        )
+
+    def warm_up(self, camera: OrthographicCamera, bin_geometry: BinGeometry, runs: int = 3) -> None:
+        """Build the plan and let the backend trace and optimise for its shapes (a flat scene)."""
+        depth = np.full((camera.height_px, camera.width_px), camera.height_m, np.float32)
+        color = np.zeros((*depth.shape, 3), np.uint8) if self.needs_color else None
+        for _ in range(runs):
+            self.infer(depth, color, camera, bin_geometry)

@@ -1,0 +1,266 @@
+"""The deployable controller: validation, shapes, FCN = cropped window, mask, selection, heatmap."""
+
+from __future__ import annotations
+
+import pickle
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline.artifacts import ONNX_FILE, ArtifactError, load_torch_model
+from pipeline.controller import (
+    BACKENDS,
+    MASK_MARGIN_M,
+    ControllerError,
+    GraspController,
+    Inference,
+    fold_batch_norm,
+)
+from pipeline.convert import resample_color, resample_depth
+from pipeline.geometry import BinGeometry, OrthographicCamera
+from pipeline.grasp_height import action_height
+from pipeline.windows import crop_windows, network_input, output_poses, rotated_canvases
+from tests.pipeline.test_export import poison_weights, write_model_folder
+
+BIN = BinGeometry()
+CELL_CAMERA = OrthographicCamera(width_px=192, height_px=128, pixel_size_m=0.0015625, height_m=0.4)
+"""The simulated cell's camera: the bin plus 2.5 cm, at half the network's pixel size."""
+NETWORK_CAMERA = CELL_CAMERA.resized(0.003125)
+
+
+def scene_images(camera: OrthographicCamera, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Depth (H, W) float32 and colour (H, W, 3) uint8 of a bin with a few boxes on its floor."""
+    rng = np.random.default_rng(seed)
+    u, v = np.meshgrid(np.arange(camera.width_px), np.arange(camera.height_px))
+    x, y = camera.pixel_to_xy(u, v)
+    z = np.where(BIN.contains_xy(x, y), 0.0, BIN.depth_m)
+    color = np.full((*z.shape, 3), 200, np.uint8)
+    for _ in range(6):
+        cx, cy = rng.uniform(-0.1, 0.1), rng.uniform(-0.06, 0.06)
+        half = rng.uniform(0.01, 0.03, 2)
+        box = (np.abs(x - cx) < half[0]) & (np.abs(y - cy) < half[1])
+        z = np.where(box, rng.uniform(0.02, 0.06), z)
+        color[box] = rng.integers(0, 255, 3)
+    depth = camera.z_to_depth(z).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.02] = np.nan  # stereo-like holes
+    return depth, color
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("models")
+    write_model_folder(root / "rgbd", onnx=True)
+    write_model_folder(root / "depth", in_channels=1, seed=3)
+    return {"rgbd": root / "rgbd", "depth": root / "depth"}
+
+
+@pytest.fixture(scope="module")
+def controller(folders) -> GraspController:
+    return GraspController.from_folder(folders["rgbd"], backend="torch")
+
+
+@pytest.fixture(scope="module")
+def images() -> tuple[np.ndarray, np.ndarray]:
+    return scene_images(CELL_CAMERA)
+
+
+@pytest.fixture(scope="module")
+def inference(controller, images) -> Inference:
+    depth, color = images
+    return controller.infer(depth, color, CELL_CAMERA, BIN)
+
+
+def network_image(depth: np.ndarray, color: np.ndarray | None) -> torch.Tensor:
+    """(1, C, H, W) network input of cell images, downsampled as the tuples are."""
+    size = (NETWORK_CAMERA.width_px, NETWORK_CAMERA.height_px)
+    small_color = resample_color(color, size) if color is not None else None
+    return torch.from_numpy(
+        network_input(resample_depth(depth, size), small_color, NETWORK_CAMERA)
+    )[None]
+
+
+def test_rewards_cover_rotations_primitives_and_outputs(inference):
+    assert inference.rewards.shape == (20, 4, 48, 48)
+    assert inference.x.shape == inference.y.shape == inference.mask.shape == (20, 48, 48)
+    assert inference.rewards.dtype == np.float32
+    assert inference.rewards.min() >= 0 and inference.rewards.max() <= 1
+    assert set(inference.timings_ms) == {"preprocess", "rotate", "network", "postprocess", "total"}
+
+
+def test_reduced_evaluation_equals_the_full_canvases_inside_the_mask(controller, images, inference):
+    model = controller.backend.model
+    plan = inference.plan
+    canvases = rotated_canvases(network_image(*images)[0], plan.camera, plan.angles, plan.side_px)
+    with torch.no_grad():
+        full = torch.sigmoid(model(canvases)).numpy()  # (R, P, 48, 48)
+    valid = np.broadcast_to(inference.mask[:, None], full.shape)
+    assert np.max(np.abs(full - inference.rewards)[valid]) < 1e-5
+
+
+def test_output_equals_the_network_on_the_window_at_the_decision_pose(
+    controller, images, inference
+):
+    depth, color = images
+    model = controller.backend.model
+    image = network_image(depth, color)
+    rng = np.random.default_rng(0)
+    decisions = [controller.select(inference, "random", rng, depth, CELL_CAMERA) for _ in range(40)]
+    poses = np.array([(d.pose.x, d.pose.y, d.pose.a) for d in decisions])
+    windows = crop_windows(image.expand(len(poses), -1, -1, -1), NETWORK_CAMERA, poses)
+    with torch.no_grad():
+        expected = torch.sigmoid(model(windows))[:, :, 0, 0].numpy()  # (B, P)
+    for k, decision in enumerate(decisions):
+        assert decision.estimated_reward == pytest.approx(
+            expected[k, decision.primitive_index], abs=1e-5
+        )
+        assert decision.pose.a == inference.angles[decision.rotation_index]
+    assert len({d.rotation_index for d in decisions}) > 5
+
+
+def test_mask_is_the_bin_with_a_margin(inference):
+    inside = BIN.contains_xy(inference.x, inference.y, MASK_MARGIN_M)
+    np.testing.assert_array_equal(inference.mask, inside)
+    assert inference.mask.any() and not inference.mask.all()
+    assert np.all(
+        inference.rewards[~np.broadcast_to(inference.mask[:, None], (20, 4, 48, 48))] >= 0
+    )
+
+
+def test_every_selected_pose_lies_inside_the_bin(controller, images, inference):
+    depth, _ = images
+    rng = np.random.default_rng(1)
+    for spec in ("random", "prob:0", "top:50"):
+        for _ in range(40):
+            pose = controller.select(inference, spec, rng, depth, CELL_CAMERA).pose
+            assert BIN.contains_xy(pose.x, pose.y, MASK_MARGIN_M - 1e-9)
+
+
+def test_top1_picks_the_argmax_and_completes_the_pose(controller, images, inference):
+    depth, _ = images
+    decision = controller.select(inference, "top:1", np.random.default_rng(0), depth, CELL_CAMERA)
+    valid = np.broadcast_to(inference.mask[:, None], inference.rewards.shape)
+    assert decision.estimated_reward == inference.rewards[valid].max()
+    r, (i, j) = decision.rotation_index, decision.output_index
+    assert (decision.pose.x, decision.pose.y) == (inference.x[r, i, j], inference.y[r, i, j])
+    width = controller.manifest.primitives[decision.primitive_index].gripper_width_m
+    assert decision.gripper_width_m == width
+    assert decision.primitive == f"grasp_{decision.primitive_index}"
+    z = action_height(depth, CELL_CAMERA, decision.pose.x, decision.pose.y, decision.pose.a, width)
+    assert decision.pose.z == z
+    u, v = CELL_CAMERA.xy_to_pixel(decision.pose.x, decision.pose.y)
+    assert decision.pixel == (u, v)
+    assert decision.heatmap.shape == (48, 48)
+    assert {"select", "height", "heatmap", "total"} <= set(decision.timings_ms)
+    assert decision.timings_ms["total"] >= inference.timings_ms["total"]
+
+
+def test_heatmap_rotates_every_rotation_back_onto_the_bin_frame(controller, inference):
+    """Rewards that are a linear function of (x, y) average back to that function (Fig. 5.2)."""
+
+    def f(x, y):
+        return 0.5 + 1.5 * x - 2.0 * y
+
+    rewards = np.repeat(f(inference.x, inference.y)[:, None], 4, axis=1).astype(np.float32)
+    heatmap = controller.heatmap(Inference(rewards, inference.plan, {}))
+    gx, gy = output_poses(inference.plan.camera, np.zeros(1), inference.plan.side_px)
+    interior = BIN.contains_xy(gx[0], gy[0], MASK_MARGIN_M + 0.01)
+    np.testing.assert_allclose(heatmap[interior], f(gx[0], gy[0])[interior], atol=1e-5)
+    assert np.all(heatmap[~BIN.contains_xy(gx[0], gy[0])] == 0)
+
+
+def test_onnx_and_bf16_backends_agree_with_torch(folders, images, inference):
+    depth, color = images
+    valid = np.broadcast_to(inference.mask[:, None], inference.rewards.shape)
+    tolerances = {"onnx": 1e-5, "torch-bf16": 2e-2}
+    for backend, tolerance in tolerances.items():
+        other = GraspController.from_folder(folders["rgbd"], backend=backend)
+        rewards = other.infer(depth, color, CELL_CAMERA, BIN).rewards
+        assert np.max(np.abs(rewards - inference.rewards)[valid]) <= tolerance, backend
+    assert set(BACKENDS) == set(tolerances) | {"torch"}
+
+
+def test_folded_batch_norm_is_the_same_function(folders):
+    model, _ = load_torch_model(folders["rgbd"])
+    image = torch.rand(2, 4, 40, 50)
+    with torch.no_grad():
+        np.testing.assert_allclose(fold_batch_norm(model)(image), model(image), atol=1e-5)
+
+
+def test_images_at_the_network_pixel_size_give_the_same_rewards(controller, images, inference):
+    depth, color = images
+    size = (NETWORK_CAMERA.width_px, NETWORK_CAMERA.height_px)
+    small = controller.infer(
+        resample_depth(depth, size), resample_color(color, size), NETWORK_CAMERA, BIN
+    )
+    np.testing.assert_array_equal(small.rewards, inference.rewards)
+    np.testing.assert_array_equal(small.x, inference.x)
+
+
+def test_a_depth_only_model_ignores_colour(folders, images):
+    depth, color = images
+    controller = GraspController.from_folder(folders["depth"], backend="torch")
+    without = controller.infer(depth, None, CELL_CAMERA, BIN)
+    with_color = controller.infer(depth, color, CELL_CAMERA, BIN)
+    assert without.rewards.shape == (20, 4, 48, 48)
+    np.testing.assert_array_equal(without.rewards, with_color.rewards)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"depth": "float64"}, "depth must be float32 metres, got float64"),
+        ({"depth": "3d"}, r"depth must be an \(H, W\) array"),
+        ({"depth": "small"}, "does not match the camera"),
+        ({"color": None}, "no colour was given"),
+        ({"color": "float"}, "colour must be"),
+        ({"depth": "nan"}, "no valid pixel"),
+        ({"depth": "holes"}, r"only \d+% of the depth image is valid"),
+        (
+            {"camera": OrthographicCamera(192, 128, 0.002, 0.4)},
+            "ratio 1.562 is not an integer",
+        ),
+        ({"camera": OrthographicCamera(192, 128, 0.00625, 0.4)}, "ratio 0.5 is not an integer"),
+    ],
+)
+def test_bad_inputs_are_rejected_with_a_clear_message(controller, images, change, message):
+    depth, color = images
+    variants = {
+        "float64": depth.astype(np.float64),
+        "3d": depth[..., None],
+        "small": depth[:-2],
+        "nan": np.full_like(depth, np.nan),
+        "holes": np.where(np.random.default_rng(0).random(depth.shape) < 0.3, depth, np.nan),
+        "float": color.astype(np.float32),
+    }
+    values = {"depth": depth, "color": color, "camera": CELL_CAMERA}
+    values.update({k: variants.get(v, v) if isinstance(v, str) else v for k, v in change.items()})
+    with pytest.raises(ControllerError, match=message):
+        controller.infer(values["depth"], values["color"], values["camera"], BIN)
+
+
+def test_an_image_that_does_not_downsample_exactly_is_rejected(controller):
+    camera = OrthographicCamera(191, 128, 0.0015625, 0.4)
+    depth = np.full((128, 191), 0.4, np.float32)
+    color = np.zeros((128, 191, 3), np.uint8)
+    with pytest.raises(ControllerError, match="cannot be downsampled by 2 exactly"):
+        controller.infer(depth, color, camera, BIN)
+
+
+def test_loading_needs_the_backend_file_and_never_unpickles(folders, tmp_path):
+    with pytest.raises(ArtifactError, match=r"no model\.onnx"):
+        GraspController.from_folder(folders["depth"], backend="onnx")
+    with pytest.raises(ValueError, match="unknown backend 'tflite'"):
+        GraspController.from_folder(folders["rgbd"], backend="tflite")
+    folder = tmp_path / "poisoned"
+    shutil.copytree(folders["rgbd"], folder)
+    marker = tmp_path / "code_ran"
+    poison_weights(folder, marker)
+    for backend in ("torch", "torch-bf16"):
+        with pytest.raises(pickle.UnpicklingError):
+            GraspController.from_folder(folder, backend=backend)
+    onnx_only = GraspController.from_folder(folder, backend="onnx")
+    assert (folder / ONNX_FILE).is_file() and onnx_only.backend_name == "onnx"
+    assert not marker.exists()

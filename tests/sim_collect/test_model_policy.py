@@ -1,0 +1,104 @@
+"""The cell collecting with a model: policy "model" runs the deployable controller (5.1.3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from pipeline import messages as msg
+from pipeline.artifacts import ModelManifest
+from sim_collect.cli import app
+from sim_collect.collect import CollectJob, validate
+from sim_collect.config import CellConfig
+from sim_collect.loop import ShardSpec, run_shard
+from sim_collect.policies import POLICIES, ModelPolicy, RandomPolicy, make_policy
+from tests.pipeline.test_export import write_model_folder
+
+TINY = CellConfig(num_objects=3, render_color=True)
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory) -> tuple[Path, ModelManifest]:
+    folder = tmp_path_factory.mktemp("model") / "grasp"
+    return folder, write_model_folder(folder)
+
+
+def test_make_policy_builds_both_policies_compatibly(model):
+    folder, manifest = model
+    assert isinstance(make_policy("random", TINY.grasp_widths_m), RandomPolicy)
+    policy = make_policy("model", TINY.grasp_widths_m, model_dir=folder, strategy="top:5")
+    assert isinstance(policy, ModelPolicy) and POLICIES["model"] is ModelPolicy
+    assert policy.policy_name == "model:top:5"
+    assert policy.controller.manifest.model_id == manifest.model_id
+    with pytest.raises(ValueError, match="grasps with widths"):
+        make_policy("model", (0.03, 0.06), model_dir=folder)
+
+
+def test_a_shard_with_the_model_policy_logs_estimated_reward_and_model_id(model, tmp_path):
+    folder, manifest = model
+    path = tmp_path / "model.mcap"
+    shard = ShardSpec(0, 3, 7, path, policy="model", model_dir=folder, strategy="prob:2")
+    summary = run_shard(TINY, shard)
+    assert summary.attempts == 3
+    log = msg.read_log(path)
+    actions = [m.data for m in log.messages if m.topic == msg.ACTION_TOPIC]
+    assert len(actions) == 3
+    for action in actions:
+        assert action["policy"] == "model:prob:2"
+        assert action["model_id"] == manifest.model_id
+        assert 0.0 <= action["estimated_reward"] <= 1.0
+        assert abs(action["pose"]["x"]) < TINY.bin.length_m / 2
+    assert log.metadata["run"]["policy"] == "model"
+    assert log.metadata["run"]["strategy"] == "prob:2"
+
+
+def test_collecting_with_a_model_is_deterministic(model, tmp_path):
+    folder, _ = model
+    logs = []
+    for name in ("a", "b"):
+        path = tmp_path / f"{name}.mcap"
+        run_shard(TINY, ShardSpec(0, 2, 11, path, policy="model", model_dir=folder))
+        logs.append([m.data for m in msg.read_log(path).messages if m.topic == msg.ACTION_TOPIC])
+    assert logs[0] == logs[1]
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"policy": "model"}, "needs a model folder"),
+        ({"policy": "model", "model_dir": "<missing>"}, "no model folder at"),
+        ({"policy": "model", "model_dir": "<model>", "strategy": "best:1"}, "unknown strategy"),
+        ({"strategy": "top:1"}, "apply to policy 'model'"),
+        (
+            {
+                "policy": "model",
+                "model_dir": "<model>",
+                "config": CellConfig(num_objects=3, render_color=False),
+            },
+            "needs colour images",
+        ),
+    ],
+)
+def test_bad_model_jobs_are_rejected_before_any_work(model, tmp_path, change, message):
+    paths = {"<model>": model[0], "<missing>": tmp_path / "missing"}
+    values = {"config": TINY, "attempts": 2, "seed": 0, "out_dir": tmp_path / "out"}
+    values.update({k: paths.get(v, v) if isinstance(v, str) else v for k, v in change.items()})
+    with pytest.raises(ValueError, match=message):
+        validate(CollectJob(**values), force=False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_passes_model_and_strategy(model, tmp_path):
+    folder, _ = model
+    out = tmp_path / "raw"
+    args = ["-n", "2", "-m", "2", "-o", str(out), "-q", "--policy", "model"]
+    result = CliRunner().invoke(app, [*args, "--model", str(folder), "--strategy", "top:3"])
+    assert result.exit_code == 0, result.output
+    actions = [
+        m.data
+        for m in msg.read_log(out / "shard-0000.mcap").messages
+        if m.topic == msg.ACTION_TOPIC
+    ]
+    assert [a["policy"] for a in actions] == ["model:top:3"] * 2
