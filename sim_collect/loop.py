@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import platform
-import subprocess
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ import numpy as np
 
 from pipeline import messages as msg
 from pipeline.geometry import Pose
+from pipeline.provenance import code_revision
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import ObjectSpec, sample_objects
@@ -93,23 +93,6 @@ def _versions() -> dict[str, str]:
         except importlib_metadata.PackageNotFoundError:
             versions[name] = "not installed"
     return versions
-
-
-def code_revision() -> str:
-    """The git commit of the code (with ``-dirty`` if modified), or ``unknown``."""
-    root = Path(__file__).resolve().parent.parent
-    try:
-        rev = subprocess.run(
-            ["git", "describe", "--always", "--dirty", "--abbrev=12"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return rev or "unknown"
 
 
 class ShardRecorder:

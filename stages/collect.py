@@ -1,7 +1,9 @@
 """DVC stage ``collect``: run the simulated cell and write MCAP shards to ``--out``.
 
-Reads the ``collect`` section of the params file (see ``params.yaml``) and writes a metrics
-file with the collection summary.
+Reads one section of the params file (``--section``, e.g. ``collect_r1`` for round 1 of the
+self-supervised loop) and writes a metrics file with the collection summary. Rounds after
+the first name the previous round's exported model (``model``) and a selection strategy
+(``strategy``, section 3.7).
 """
 
 from __future__ import annotations
@@ -16,12 +18,23 @@ from sim_collect.collect import CollectJob, collect
 from sim_collect.config import CellConfig
 from stages.params import load_section
 
-KEYS = {"attempts", "seed", "workers", "shard_attempts", "policy", "round", "cell"}
+KEYS = {
+    "attempts",
+    "seed",
+    "workers",
+    "shard_attempts",
+    "policy",
+    "model",
+    "strategy",
+    "round",
+    "cell",
+}
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--params", type=Path, required=True, help="params.yaml to read")
+    parser.add_argument("--section", default="collect", help="params section to read")
     parser.add_argument("--out", type=Path, required=True, help="directory for the MCAP shards")
     parser.add_argument(
         "--metrics",
@@ -30,10 +43,10 @@ def main(argv: list[str] | None = None) -> None:
         help="where to write the summary as DVC metrics",
     )
     args = parser.parse_args(argv)
-    section = load_section(args.params, "collect")
+    section = load_section(args.params, args.section)
     unknown = sorted(set(section) - KEYS)
     if unknown:
-        parser.error(f"unknown keys in params 'collect': {', '.join(unknown)}")
+        parser.error(f"unknown keys in params '{args.section}': {', '.join(unknown)}")
     job = CollectJob(
         config=CellConfig.from_dict(section.get("cell", {})),
         attempts=int(section["attempts"]),
@@ -43,8 +56,13 @@ def main(argv: list[str] | None = None) -> None:
         shard_attempts=int(section.get("shard_attempts", 500)),
         policy=str(section.get("policy", "random")),
         round=int(section.get("round", 0)),
+        model_dir=Path(section["model"]) if section.get("model") else None,
+        strategy=section.get("strategy"),
     )
-    summary = collect(job, force=True)
+    try:
+        summary = collect(job, force=True)
+    except ValueError as error:
+        parser.error(str(error))
     for line in summary.lines():
         print(line)
     metrics = {k: v for k, v in asdict(summary).items() if k != "shards"}

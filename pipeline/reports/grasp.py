@@ -39,17 +39,25 @@ class HeatmapSample:
     """(R, H', W') bin-frame metres of each output."""
     y: np.ndarray
     chosen_xy: tuple[float, float]
+    mask: np.ndarray | None = None
+    """(R, H', W') outputs that count (inside the bin); None: all."""
+    output_spacing_m: float = 0.00625
+    """Distance between neighbouring outputs (network stride x its pixel size)."""
+    color: np.ndarray | None = None
+    """(H, W, 3) uint8 RGB of the same view, if rendered."""
 
 
-def image_heatmap(sample: HeatmapSample, cell_px: int = 2) -> np.ndarray:
-    """Mean reward over rotations and primitives in image cells of ``cell_px`` pixels.
+def image_heatmap(sample: HeatmapSample) -> np.ndarray:
+    """Mean reward over rotations and primitives in image cells of the output spacing.
 
-    Outputs lie 2 input pixels apart (the network's stride), so cells of 2 pixels are all
-    covered inside the bin. Returns (H // cell_px, W // cell_px), NaN where no output falls.
+    Cells as large as the output spacing are all covered inside the bin. Returns
+    (H // cell, W // cell) for cells of ``cell`` camera pixels, NaN where no output falls.
     """
     camera = sample.camera
-    values = sample.rewards.mean(axis=1).ravel()
-    u, v = camera.xy_to_pixel(sample.x.ravel(), sample.y.ravel())
+    cell_px = max(1, round(sample.output_spacing_m / camera.pixel_size_m))
+    keep = np.ones(sample.x.shape, bool) if sample.mask is None else sample.mask
+    values = sample.rewards.mean(axis=1)[keep]
+    u, v = camera.xy_to_pixel(sample.x[keep], sample.y[keep])
     cu = np.floor((u + 0.5) / cell_px).astype(int)
     cv = np.floor((v + 0.5) / cell_px).astype(int)
     shape = (camera.height_px // cell_px, camera.width_px // cell_px)

@@ -19,8 +19,8 @@ import pyarrow.compute as pc
 import torch
 
 from pipeline.geometry import WINDOW_PX, OrthographicCamera
+from pipeline.provenance import DataHasher
 from pipeline.schema import decode_color_png, decode_depth_png, read_tuples
-from pipeline.training.provenance import DataHasher
 from pipeline.windows import CHANNELS_RGBD, HEIGHT_SCALE_M, crop_windows, network_input
 
 INPUT_CHANNELS = {"rgbd": CHANNELS_RGBD, "depth": CHANNELS_RGBD[:1]}

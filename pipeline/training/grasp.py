@@ -35,11 +35,11 @@ from pipeline.geometry import (
 )
 from pipeline.labels.grasp import read_grasp_labels
 from pipeline.networks import STRIDE, GraspFCN
+from pipeline.provenance import code_revision
 from pipeline.training.config import TrainGraspConfig
 from pipeline.training.dataset import INPUT_CHANNELS, load_grasp_windows, validation_mask
 from pipeline.training.loop import FitResult, fit
 from pipeline.training.plots import plot_curves, write_curves_csv
-from pipeline.training.provenance import code_revision
 from pipeline.windows import HEIGHT_SCALE_M
 
 NETWORK = "grasp"

@@ -25,7 +25,8 @@ def sample_with_constant_rewards(value: float) -> HeatmapSample:
     x, y = output_poses(CAMERA, angles, side)
     rewards = np.full((4, 2, *x.shape[1:]), value)
     depth = np.full((64, 96), 0.4, np.float32)
-    return HeatmapSample("test", depth, CAMERA, rewards, x, y, (0.0, 0.0))
+    mask = BinGeometry().contains_xy(x, y)
+    return HeatmapSample("test", depth, CAMERA, rewards, x, y, (0.0, 0.0), mask, 0.00625)
 
 
 def test_image_heatmap_bins_outputs_into_pixels():

@@ -12,7 +12,7 @@ import pyarrow as pa
 
 def code_revision() -> str:
     """The git commit of the code (with ``-dirty`` if modified), or ``unknown``."""
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[1]
     try:
         rev = subprocess.run(
             ["git", "describe", "--always", "--dirty", "--abbrev=12"],

@@ -1,0 +1,183 @@
+"""DVC stage ``evaluate_grasp``: closed-loop evaluation of the exported grasp model.
+
+Runs the n-out-of-m scenarios of Table 5.1 in the simulated cell through the deployable
+controller, sweeps the maximum grasp reward against rotational and translational resolution
+(Fig. 5.7), draws heatmaps (Fig. 5.2) and the rounds' grasp rate against dataset size
+(Fig. 5.5), and writes ``report.md``, PNG figures and ``metrics.json`` to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from pipeline.artifacts import load_torch_model
+from pipeline.controller import BACKENDS, GraspController
+from pipeline.convert import resample_color, resample_depth
+from pipeline.reports.grasp import (
+    HeatmapSample,
+    dataset_size_figure,
+    heatmap_figure,
+    max_reward_vs_resolution,
+    percentile_summary,
+    resolution_figure,
+    write_report,
+)
+from pipeline.windows import network_input
+from sim_collect.config import CellConfig
+from sim_collect.evaluate import Scenario, evaluate_scenario
+from stages.params import load_section
+
+HEATMAP_SAMPLES = 2
+
+
+@dataclass(frozen=True)
+class EvaluateGraspConfig:
+    """The ``evaluate_grasp`` params section."""
+
+    scenarios: tuple[str, ...] = ("primitives/5_of_20",)
+    """Scenario keys ``<object set>/<n>_of_<m>`` (Table 5.1)."""
+    trials: int = 5
+    """Trials per scenario; each fills the bin anew."""
+    seed: int = 0
+    backend: str = "torch-bf16"
+    """Controller backend (``pipeline.controller.BACKENDS``)."""
+    cell: dict | None = None
+    """CellConfig fields for the evaluation cell (object set and count come per scenario)."""
+
+    @classmethod
+    def from_dict(cls, values: dict) -> EvaluateGraspConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown keys in params 'evaluate_grasp': {', '.join(unknown)}")
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        config = cls(**values)
+        if config.backend not in BACKENDS:
+            raise ValueError(f"unknown backend {config.backend!r}; known: {sorted(BACKENDS)}")
+        if config.trials < 1:
+            raise ValueError("trials must be >= 1")
+        for key in config.scenarios:
+            Scenario.parse(key)
+        return config
+
+
+def _round_history(pairs: list[str]) -> list[dict]:
+    """``collect_metrics.json:train_folder`` pairs -> per-round rows for Fig. 5.5."""
+    rows, total = [], 0
+    for number, pair in enumerate(pairs):
+        collect_path, _, train_folder = pair.partition(":")
+        collect = json.loads(Path(collect_path).read_text())
+        total += int(collect["attempts"])
+        row = {
+            "round": number,
+            "dataset_attempts": total,
+            "collect_grasp_rate": float(collect["grasp_rate"]),
+        }
+        if train_folder:
+            train = json.loads((Path(train_folder) / "metrics.json").read_text())
+            row.update({k: train[k] for k in ("val_bce", "val_accuracy") if k in train})
+        rows.append(row)
+    return rows
+
+
+def _network_images(
+    samples: list[HeatmapSample], controller: GraspController, bin_geometry
+) -> tuple[list[torch.Tensor], object]:
+    """The samples' images as (C, H, W) network inputs at the model's pixel size."""
+    images = []
+    for sample in samples:
+        plan = controller.plan(sample.camera, bin_geometry)
+        size = (plan.camera.width_px, plan.camera.height_px)
+        depth = resample_depth(sample.depth, size)
+        color = resample_color(sample.color, size) if sample.color is not None else None
+        images.append(torch.from_numpy(network_input(depth, color, plan.camera)))
+    return images, plan.camera
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--params", type=Path, required=True, help="params.yaml to read")
+    parser.add_argument("--model", type=Path, required=True, help="exported model folder")
+    parser.add_argument("--out", type=Path, required=True, help="report folder to write")
+    parser.add_argument(
+        "--rounds",
+        nargs="*",
+        default=[],
+        help="per round, in order: <collect metrics json>:<train folder>",
+    )
+    args = parser.parse_args(argv)
+    try:
+        config = EvaluateGraspConfig.from_dict(load_section(args.params, "evaluate_grasp"))
+        cell_config = CellConfig.from_dict(config.cell or {})
+        controller = GraspController.from_folder(args.model, backend=config.backend)
+    except (ValueError, KeyError, FileNotFoundError) as error:
+        parser.error(str(error))
+
+    samples: list[HeatmapSample] = []
+
+    def keep(sample: HeatmapSample) -> None:
+        if len(samples) < HEATMAP_SAMPLES and not sample.title.endswith("/1_of_1"):
+            samples.append(sample)
+
+    results = {}
+    start = time.perf_counter()
+    for key in tqdm(config.scenarios, desc="scenarios"):
+        scenario = Scenario.parse(key)
+        results[key] = evaluate_scenario(
+            controller, cell_config, scenario, config.trials, config.seed, keep
+        )
+    wall_s = time.perf_counter() - start
+
+    model, manifest = load_torch_model(args.model)
+    figures = []
+    args.out.mkdir(parents=True, exist_ok=True)
+    sweep = {}
+    if samples:
+        heatmap_figure(samples, args.out / "heatmaps.png")
+        images, network_camera = _network_images(samples, controller, cell_config.bin)
+        sweep = max_reward_vs_resolution(
+            model, images, network_camera, cell_config.bin, manifest.rotation_limit_rad
+        )
+        resolution_figure(sweep, args.out / "resolution.png")
+        figures += ["heatmaps.png", "resolution.png"]
+    rounds = _round_history(args.rounds)
+    if rounds:
+        dataset_size_figure(rounds, args.out / "dataset_size.png")
+        figures.append("dataset_size.png")
+
+    controller_ms = [ms for r in results.values() for ms in r.controller_ms]
+    steps: dict[str, list[float]] = {}
+    for r in results.values():
+        for step, values in r.step_ms.items():
+            steps.setdefault(step, []).extend(values)
+    metrics = {
+        "model_id": manifest.model_id,
+        "training_rows": int(manifest.metrics.get("num_train", 0))
+        + int(manifest.metrics.get("num_val", 0)),
+        "backend": config.backend,
+        "scenarios": {k: r.metrics() for k, r in results.items()},
+        "controller_ms": percentile_summary(controller_ms),
+        "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},
+        "resolution": sweep,
+        "rounds": rounds,
+        "figures": figures,
+        "evaluation_wall_s": wall_s,
+    }
+    write_report(args.out, metrics)
+    for key, r in results.items():
+        print(
+            f"{key:<26} {100 * r.grasp_rate:5.1f} % ± {100 * r.grasp_rate_se:.1f} "
+            f"({r.attempts} attempts, {r.picks_per_hour:.0f} picks/h)"
+        )
+
+
+if __name__ == "__main__":
+    main()
