@@ -143,6 +143,8 @@ class TorchBf16Backend:
         self.module = fold_batch_norm(model).to(torch.bfloat16)
         self.module = self.module.to(memory_format=torch.channels_last)
         self._traced: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
+        # Once, not per call: the fuser context manager logs a deprecation line on every use.
+        torch.jit.enable_onednn_fusion(True)
 
     def __call__(self, canvases: torch.Tensor) -> torch.Tensor:
         batch = canvases.to(torch.bfloat16).contiguous(memory_format=torch.channels_last)
@@ -154,8 +156,7 @@ class TorchBf16Backend:
                     # Graph fuser without a compile step (torch.compile: ~25 s per shape here).
                     warnings.simplefilter("ignore", DeprecationWarning)
                     self._traced[shape] = torch.jit.freeze(torch.jit.trace(self.module, batch))
-            with torch.jit.fuser("fuser3"):
-                return self._traced[shape](batch).float()
+            return self._traced[shape](batch).float()
 
 
 class OnnxBackend:

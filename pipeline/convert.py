@@ -139,21 +139,30 @@ def resample_color(rgb: np.ndarray, size: tuple[int, int]) -> np.ndarray:
 def find_logs(inputs: Sequence[Path]) -> list[tuple[Path, str]]:
     """``(path, source name)`` of every log in ``inputs``, sorted by path.
 
-    A directory is searched recursively for :data:`LOG_PATTERNS`; its logs are named relative
-    to it. A file is taken as is and named by its file name. A ``.partial`` file next to the
-    complete file of the same name is a stale leftover and skipped.
+    A directory is searched recursively for :data:`LOG_PATTERNS`; its logs are named by the
+    directory's own name and their path inside it (``r1/shard-0000.mcap``), so logs of
+    several input directories keep distinct names. A file is taken as is and named by its
+    file name. A ``.partial`` file next to the complete file of the same name is a stale
+    leftover and skipped. Two logs of the same name are an error.
     """
     found: dict[Path, str] = {}
     for root in map(Path, inputs):
         if root.is_dir():
             for pattern in LOG_PATTERNS:
-                found |= {p: p.relative_to(root).as_posix() for p in root.rglob(pattern)}
+                found |= {
+                    p: p.relative_to(root.resolve().parent).as_posix()
+                    for p in root.resolve().rglob(pattern)
+                }
         elif root.is_file():
-            found[root] = root.name
+            found[root.resolve()] = root.name
         else:
             raise FileNotFoundError(f"convert input does not exist: {root}")
     stale = {p for p in found if p.name.endswith(".partial") and p.with_suffix("") in found}
     logs = sorted((p, name) for p, name in found.items() if p not in stale)
+    names = [name for _, name in logs]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise ValueError(f"several input logs share the names {', '.join(duplicates)}")
     if not logs:
         patterns = " or ".join(LOG_PATTERNS)
         raise FileNotFoundError(f"no logs ({patterns}) in {', '.join(map(str, inputs))}")

@@ -60,14 +60,14 @@ def on_topic(log: msg.LogReadResult, topic: str) -> list[msg.LogMessage]:
     return [m for m in log.messages if m.topic == topic]
 
 
-def test_one_row_per_complete_action_with_a_valid_schema(tuples, log):
+def test_one_row_per_complete_action_with_a_valid_schema(tuples, log, raw):
     results = {m.data["action_id"]: m.data for m in on_topic(log, msg.RESULT_TOPIC)}
     complete = [a for a, r in results.items() if "unstable" not in r["flags"]]
     table = read_tuples(tuples)
     assert table.schema.remove_metadata() == TUPLE_SCHEMA
     assert table.num_rows == len(complete) == ATTEMPTS
     meta = read_metadata(tuples)
-    assert meta["source_files"] == ["a.mcap"]
+    assert meta["source_files"] == [f"{raw.name}/a.mcap"]
     assert meta["pixel_size_m"] == NETWORK_PIXEL_SIZE_M
     assert meta["convert"]["rows"] == ATTEMPTS
 
@@ -118,8 +118,8 @@ def test_episodes_are_global_and_frames_count_within_them(raw, tmp_path):
     frame = pl.read_parquet(out).drop("^.*_(before|after)$")
     assert frame["index"].to_list() == list(range(2 * ATTEMPTS))
     assert frame["source_file"].unique(maintain_order=True).to_list() == [
-        "a.mcap",
-        "sub/b.mcap.partial",
+        "raw/a.mcap",
+        "raw/sub/b.mcap.partial",
     ]
     first, second = frame.partition_by("source_file", maintain_order=True)
     assert set(first["episode_index"]).isdisjoint(second["episode_index"])
@@ -127,6 +127,26 @@ def test_episodes_are_global_and_frames_count_within_them(raw, tmp_path):
     for episode in frame.partition_by("episode_index"):
         assert episode["frame_index"].to_list() == list(range(episode.height))
         assert episode["timestamp"].is_sorted()
+
+
+def test_logs_of_several_round_directories_keep_distinct_names_and_episodes(raw, tmp_path):
+    for round_dir in ("r0", "r1"):
+        (tmp_path / round_dir).mkdir()
+        shutil.copy(raw / "a.mcap", tmp_path / round_dir / "shard-0000.mcap")
+    out = tmp_path / "t.parquet"
+    convert_logs([tmp_path / "r0", tmp_path / "r1"], out, progress=False)
+    frame = pl.read_parquet(out).drop("^.*_(before|after)$")
+    r0, r1 = frame.partition_by("source_file", maintain_order=True)
+    assert r0["source_file"][0] == "r0/shard-0000.mcap"
+    assert r1["source_file"][0] == "r1/shard-0000.mcap"
+    assert set(r0["episode_index"]).isdisjoint(r1["episode_index"])
+
+
+def test_logs_of_the_same_name_are_refused(raw, tmp_path):
+    (tmp_path / "x").mkdir()
+    shutil.copy(raw / "a.mcap", tmp_path / "x" / "a.mcap")
+    with pytest.raises(ValueError, match="share the names"):
+        convert_logs([raw / "a.mcap", tmp_path / "x" / "a.mcap"], tmp_path / "t.parquet")
 
 
 def test_truncated_log_converts_with_a_warning_and_fewer_rows(raw, tmp_path):
