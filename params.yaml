@@ -18,7 +18,7 @@ collect_r0:
   cell: *cell
 collect_r1:
   round: 1
-  attempts: 1500
+  attempts: 2500
   seed: 1
   workers: 2
   shard_attempts: 500
@@ -28,7 +28,7 @@ collect_r1:
   cell: *cell
 collect_r2:
   round: 2
-  attempts: 1500
+  attempts: 2500
   seed: 2
   workers: 2
   shard_attempts: 500

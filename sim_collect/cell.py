@@ -380,8 +380,9 @@ class Cell:
     def render(self, scene: str, color: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """Top-down images of a bin: depth (H, W) float32 metres and colour (H, W, 3) uint8.
 
-        The gripper is not rendered (the arm is out of the camera's view when it takes an
-        image); the depth is the orthographic distance along the viewing axis.
+        Neither the gripper nor any site marker is rendered (the arm is out of the camera's
+        view when it takes an image); the depth is the orthographic distance along the
+        viewing axis.
         """
         if self._renderer is None:
             self._renderer = mujoco.Renderer(
@@ -389,6 +390,8 @@ class Cell:
             )
             self._scene_option = mujoco.MjvOption()
             self._scene_option.geomgroup[GRIPPER_GROUP] = 0
+            # Sites are markers, not surfaces: a camera must not see them.
+            self._scene_option.sitegroup[:] = 0
         renderer = self._renderer
         camera = f"camera_{scene}"
         renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)
