@@ -23,11 +23,14 @@ lint: $(STAMP)
 test: $(STAMP) lint
 	$(BIN)/pytest -q
 
+# PROFILE=profiles/thesis.yaml runs another params profile (copied over params.yaml).
 repro: $(STAMP)
+	$(if $(PROFILE),cp $(PROFILE) params.yaml)
 	PATH=$(abspath $(BIN)):$$PATH $(BIN)/dvc repro
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/collect_throughput.py
+	$(BIN)/python benchmarks/controller_latency.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

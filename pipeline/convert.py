@@ -12,7 +12,6 @@ averaged, and stored as PNG through :mod:`pipeline.schema`. Results flagged ``un
 from __future__ import annotations
 
 import bisect
-import dataclasses
 import time
 import warnings
 from collections.abc import Sequence
@@ -24,6 +23,7 @@ import numpy as np
 import pyarrow as pa
 from tqdm import tqdm
 
+from pipeline.config import check_fields
 from pipeline.geometry import NETWORK_PIXEL_SIZE_M, OrthographicCamera
 from pipeline.messages import (
     ACTION_TOPIC,
@@ -66,10 +66,7 @@ class ConvertConfig:
     @classmethod
     def from_dict(cls, values: dict) -> ConvertConfig:
         """The config from a params section; unknown keys raise ValueError."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"unknown convert keys: {', '.join(unknown)}; known: {sorted(known)}")
+        check_fields(cls, values, "convert")
         return cls(**{key: float(value) for key, value in values.items()})
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from pipeline.config import check_fields
 from pipeline.geometry import DEFAULT_BIN_INNER_M, GRASP_WIDTHS_M, BinGeometry
 
 FRANKA_CARTESIAN_LIMITS = {
@@ -96,9 +97,6 @@ class CellConfig:
     @classmethod
     def from_dict(cls, values: dict) -> CellConfig:
         """Build from a mapping (e.g. a ``params.yaml`` section); unknown keys raise."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"unknown cell config keys: {', '.join(unknown)}")
+        check_fields(cls, values, "cell")
         converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         return cls(**converted)

@@ -14,6 +14,7 @@ import os
 from dataclasses import asdict
 from pathlib import Path
 
+from pipeline.config import check_keys
 from sim_collect.collect import CollectJob, collect
 from sim_collect.config import CellConfig
 from stages.params import load_section
@@ -44,9 +45,10 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     section = load_section(args.params, args.section)
-    unknown = sorted(set(section) - KEYS)
-    if unknown:
-        parser.error(f"unknown keys in params '{args.section}': {', '.join(unknown)}")
+    try:
+        check_keys(section, KEYS, args.section)
+    except ValueError as error:
+        parser.error(str(error))
     job = CollectJob(
         config=CellConfig.from_dict(section.get("cell", {})),
         attempts=int(section["attempts"]),

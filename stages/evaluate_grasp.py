@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +19,7 @@ import torch
 from tqdm import tqdm
 
 from pipeline.artifacts import load_torch_model
+from pipeline.config import check_fields
 from pipeline.controller import BACKENDS, GraspController
 from pipeline.convert import resample_color, resample_depth
 from pipeline.reports.grasp import (
@@ -54,10 +55,7 @@ class EvaluateGraspConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> EvaluateGraspConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"unknown keys in params 'evaluate_grasp': {', '.join(unknown)}")
+        check_fields(cls, values, "evaluate_grasp")
         values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         config = cls(**values)
         if config.backend not in BACKENDS:

@@ -12,12 +12,13 @@ cannot be trusted. One row per labelled tuple, sorted by ``index``; no images ar
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import polars as pl
 import pyarrow as pa
 
+from pipeline.config import check_fields
 from pipeline.labels import read_labels, write_labels
 from pipeline.schema import read_tuples
 
@@ -64,13 +65,7 @@ class GraspLabelConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> GraspLabelConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            known_list = ", ".join(sorted(known))
-            raise ValueError(
-                f"unknown label_grasp keys: {', '.join(unknown)} (known: {known_list})"
-            )
+        check_fields(cls, d, "label_grasp")
         return cls(**d)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+from pipeline.config import check_fields
 from pipeline.geometry import DEFAULT_BIN_INNER_M
 
 BALANCE_MODES = ("oversample", "none")
@@ -81,13 +82,7 @@ class TrainGraspConfig:
     @classmethod
     def from_dict(cls, d: dict) -> TrainGraspConfig:
         """The config of a params section; unknown keys raise ``ValueError``."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            known_list = ", ".join(sorted(known))
-            raise ValueError(
-                f"unknown train_grasp keys: {', '.join(unknown)} (known: {known_list})"
-            )
+        check_fields(cls, d, "train_grasp")
         d = dict(d)
         for f in fields(cls):
             if f.name not in d:

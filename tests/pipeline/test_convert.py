@@ -252,7 +252,7 @@ def test_stage_runs_end_to_end_and_writes_the_report(raw, tmp_path):
 @pytest.mark.parametrize(
     ("params", "message"),
     [
-        ("convert:\n  pixel_size: 0.003\n", "unknown convert keys"),
+        ("convert:\n  pixel_size: 0.003\n", "unknown keys in params 'convert'"),
         ("collect: {}\n", "no 'convert'"),
     ],
 )

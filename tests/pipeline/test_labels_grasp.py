@@ -163,4 +163,4 @@ def test_stage_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     params.write_text("label_grasp:\n  collision_as_failure: true\n  typo: 1\n")
     with pytest.raises(SystemExit):
         stage.main(["--params", str(params), "--tuples", str(tuples), "--out", str(out)])
-    assert "unknown label_grasp keys: typo" in capsys.readouterr().err
+    assert "unknown keys in params 'label_grasp': typo" in capsys.readouterr().err

@@ -255,7 +255,7 @@ def test_bad_inputs_fail_clearly(dataset: tuple[Path, Path], tmp_path: Path) -> 
     depth_only = replace(TINY, channels="depth")
     with pytest.raises(ValueError, match="split leaves no"):
         train_grasp(few, one_episode, tmp_path / "m", depth_only)
-    with pytest.raises(ValueError, match="unknown train_grasp keys: epoch"):
+    with pytest.raises(ValueError, match="unknown keys in params 'train_grasp': epoch"):
         TrainGraspConfig.from_dict({"epoch": 3})
     assert not (tmp_path / "m").exists()
 
