@@ -34,8 +34,9 @@ from sim_collect.scene import SCENES, object_body_name
 CAMERA_OPTICAL_QUAT = (0.0, 1.0, 0.0, 0.0)
 """A top-down camera's optical frame (z forward, y down) is the world rotated by pi about x."""
 TASK = "bin_picking"
-LOG_CHUNK_BYTES = 256 * 1024
-"""Chunk size of the shard logs: a killed run loses at most this much of the end."""
+LOG_CHUNK_BYTES = 1024 * 1024
+"""Chunk size of the shard logs: a killed run loses at most this much of its end (about 30
+attempts); smaller chunks compress worse (256 KiB: 48 MB per 1000 attempts, 1 MiB: 30 MB)."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,8 @@ class ShardSpec:
     policy: str = "random"
     round: int = 0
     """Self-supervised round the shard belongs to (stored in the log's run metadata)."""
+    chunk_bytes: int = LOG_CHUNK_BYTES
+    """MCAP chunk size of the log."""
     model_dir: Path | None = None
     """Model folder of the ``"model"`` policy."""
     strategy: str | None = None
@@ -251,7 +254,7 @@ def run_shard(
     all_objects = range(len(objects))
     cell.drop_objects(all_objects, scene, rng)
     with msg.LogWriter(
-        shard.path, metadata=metadata, attachments=attachments, chunk_size=LOG_CHUNK_BYTES
+        shard.path, metadata=metadata, attachments=attachments, chunk_size=shard.chunk_bytes
     ) as log:
         rec = ShardRecorder(log, cell, objects)
         rec.write_static()

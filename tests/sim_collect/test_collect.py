@@ -79,7 +79,7 @@ def test_foxglove_schema_names_are_exact(tmp_path):
 @pytest.fixture(scope="module")
 def thirty_attempt_log(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("log") / "big.mcap"
-    run_shard(TINY, ShardSpec(index=0, attempts=30, seed=1, path=path))
+    run_shard(TINY, ShardSpec(index=0, attempts=30, seed=1, path=path, chunk_bytes=64 * 1024))
     return path
 
 
