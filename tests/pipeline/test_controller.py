@@ -23,7 +23,7 @@ from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height
 from pipeline.windows import crop_windows, network_input, output_poses, rotated_canvases
-from tests.pipeline.test_export import poison_weights, write_model_folder
+from tests.models import poison_weights, write_model_folder
 
 BIN = BinGeometry()
 CELL_CAMERA = OrthographicCamera(width_px=192, height_px=128, pixel_size_m=0.0015625, height_m=0.4)

@@ -6,7 +6,7 @@ import pytest
 from pipeline.controller import GraspController
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import Scenario, ScenarioResult, evaluate_scenario
-from tests.pipeline.test_export import write_model_folder
+from tests.models import write_model_folder
 
 
 def test_scenario_keys_round_trip_and_bad_keys_fail():

@@ -14,7 +14,7 @@ from sim_collect.collect import CollectJob, validate
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, run_shard
 from sim_collect.policies import POLICIES, ModelPolicy, RandomPolicy, make_policy
-from tests.pipeline.test_export import write_model_folder
+from tests.models import write_model_folder
 
 TINY = CellConfig(num_objects=3, render_color=True)
 
