@@ -7,7 +7,7 @@ cell: &cell                  # sim_collect.config.CellConfig fields shared by th
   num_objects: 20
 
 # Self-supervised rounds (section 5.1.3): random first, then the previous round's model with
-# Prob(n) and rising n, then epsilon-greedy Prob(2) / Top(25).
+# Prob(n) and rising n (2, 4), then epsilon-greedy: Prob(2) with probability 0.3, else Top(25).
 collect_r0:
   round: 0
   attempts: 3000
@@ -34,7 +34,17 @@ collect_r2:
   shard_attempts: 500
   policy: model
   model: data/models/grasp_r1
-  strategy: egreedy:0.5:prob:2:top:25
+  strategy: prob:4
+  cell: *cell
+collect_r3:
+  round: 3
+  attempts: 3000
+  seed: 3
+  workers: 2
+  shard_attempts: 500
+  policy: model
+  model: data/models/grasp_r2
+  strategy: egreedy:0.3:prob:2:top:25
   cell: *cell
 
 convert:

@@ -19,7 +19,7 @@ collect_r0:
   cell: *cell
 collect_r1:
   round: 1
-  attempts: 10000
+  attempts: 7500
   seed: 1
   workers: 2
   shard_attempts: 500
@@ -29,13 +29,23 @@ collect_r1:
   cell: *cell
 collect_r2:
   round: 2
-  attempts: 10000
+  attempts: 7500
   seed: 2
   workers: 2
   shard_attempts: 500
   policy: model
   model: data/models/grasp_r1
-  strategy: egreedy:0.5:prob:2:top:25
+  strategy: prob:4
+  cell: *cell
+collect_r3:
+  round: 3
+  attempts: 5000
+  seed: 3
+  workers: 2
+  shard_attempts: 500
+  policy: model
+  model: data/models/grasp_r2
+  strategy: egreedy:0.2:prob:2:top:25
   cell: *cell
 
 convert:
