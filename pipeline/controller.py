@@ -56,6 +56,7 @@ from pipeline.artifacts import (
 )
 from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import (
+    BIN_MARGIN_M,
     ROTATION_LIMIT_RAD,
     WINDOW_PX,
     BinGeometry,
@@ -76,7 +77,7 @@ from pipeline.windows import (
     sampling_grid,
 )
 
-MASK_MARGIN_M = 0.01
+MASK_MARGIN_M = BIN_MARGIN_M
 """Outputs whose window centre is closer than this to the bin's inner walls are invalid."""
 MIN_VALID_DEPTH_FRACTION = 0.5
 """An image with less valid (finite) depth than this is rejected as a camera fault."""
@@ -505,6 +506,13 @@ class GraspController:
         """The (cached) evaluation plan for images of ``camera`` looking at ``bin_geometry``."""
         key = (camera, bin_geometry)
         if key not in self._plans:
+            trained = self.manifest.bin_size_m
+            given = (bin_geometry.length_m, bin_geometry.width_m, bin_geometry.depth_m)
+            if not np.allclose(trained, given, atol=1e-4):
+                warnings.warn(
+                    f"the model was trained for a {trained} m bin, used on a {given} m bin",
+                    stacklevel=2,
+                )
             factor = self.manifest.pixel_size_m / camera.pixel_size_m
             k = round(factor)
             if k < 1 or not math.isclose(factor, k, rel_tol=1e-6):
@@ -541,17 +549,8 @@ class GraspController:
         :func:`pipeline.convert.resample_depth`). Returns rewards (R, P, H', W').
         """
         start = time.perf_counter()
-        _check_images(depth, color, camera, self.needs_color)
         plan = self.plan(camera, bin_geometry)
-        color = color if self.needs_color else None
-        if plan.resample_factor > 1:
-            size = (plan.camera.width_px, plan.camera.height_px)
-            depth = resample_depth(depth, size)
-            color = resample_color(color, size) if color is not None else None
-        image = network_input(depth, color, plan.camera)  # (C, H, W)
-        if self.manifest.height_scale_m != HEIGHT_SCALE_M:
-            image[0] *= HEIGHT_SCALE_M / self.manifest.height_scale_m
-        source = torch.from_numpy(image)[None]  # (1, C, H, W)
+        source = self.network_image(depth, color, camera, bin_geometry)[None]  # (1, C, H, W)
         timings = {"preprocess": _ms(start)}
 
         step = time.perf_counter()
@@ -577,6 +576,26 @@ class GraspController:
         timings["postprocess"] = _ms(step)
         timings["total"] = _ms(start)
         return Inference(rewards, plan, timings)
+
+    def network_image(
+        self,
+        depth: np.ndarray,
+        color: np.ndarray | None,
+        camera: OrthographicCamera,
+        bin_geometry: BinGeometry,
+    ) -> torch.Tensor:
+        """The checked, resampled (C, H, W) network input of one image (see :meth:`infer`)."""
+        _check_images(depth, color, camera, self.needs_color)
+        plan = self.plan(camera, bin_geometry)
+        color = color if self.needs_color else None
+        if plan.resample_factor > 1:
+            size = (plan.camera.width_px, plan.camera.height_px)
+            depth = resample_depth(depth, size)
+            color = resample_color(color, size) if color is not None else None
+        image = network_input(depth, color, plan.camera)  # (C, H, W)
+        if self.manifest.height_scale_m != HEIGHT_SCALE_M:
+            image[0] *= HEIGHT_SCALE_M / self.manifest.height_scale_m
+        return torch.from_numpy(image)
 
     def heatmap(self, inference: Inference) -> np.ndarray:
         """(H', W') mean reward over rotations and primitives on the unrotated output grid."""

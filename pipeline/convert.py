@@ -27,6 +27,7 @@ from pipeline.config import check_fields
 from pipeline.geometry import NETWORK_PIXEL_SIZE_M, OrthographicCamera
 from pipeline.messages import (
     ACTION_TOPIC,
+    FLAG_UNSTABLE,
     ORTHOGRAPHIC,
     RESULT_TOPIC,
     LogFormatError,
@@ -42,7 +43,6 @@ from pipeline.schema import TUPLE_SCHEMA, encode_color_png, encode_depth_png, wr
 
 LOG_PATTERNS = ("*.mcap", "*.mcap.partial")
 """File names searched for in input directories: complete and unfinished logs."""
-UNSTABLE_FLAG = "unstable"
 """Result flag of an attempt whose physics cannot be trusted (``sim_collect.loop``)."""
 RUN_METADATA = "run"
 """Metadata record with the log's ``seed``, ``object_set`` and ``round``."""
@@ -119,7 +119,9 @@ def resample_depth(depth: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """
     valid = np.isfinite(depth)
     weight = cv2.resize(valid.astype(np.float32), size, interpolation=cv2.INTER_AREA)
-    total = cv2.resize(np.where(valid, depth, 0).astype(np.float32), size, cv2.INTER_AREA)
+    total = cv2.resize(
+        np.where(valid, depth, 0).astype(np.float32), size, interpolation=cv2.INTER_AREA
+    )
     out = np.full(weight.shape, np.nan, np.float32)
     np.divide(total, weight, out=out, where=weight > 0)
     return out
@@ -348,7 +350,7 @@ def _convert_log(
         scene = scenes[action.data["scene"]]
         before_t = action.data["image_time_ns"]
         after_t = None if result is None else result["image_time_ns"]
-        if result is not None and UNSTABLE_FLAG in result["flags"]:
+        if result is not None and FLAG_UNSTABLE in result["flags"]:
             counts.skipped_unstable += 1
         elif result is None or not _has_images(scene, before_t, after_t):
             counts.skipped_incomplete += 1
@@ -442,7 +444,7 @@ def _warn(counts: _Counts, files: int) -> None:
     if skipped:
         warnings.warn(
             f"convert: skipped {skipped} of {counts.actions} actions: "
-            f"{counts.skipped_unstable} flagged {UNSTABLE_FLAG!r}, "
+            f"{counts.skipped_unstable} flagged {FLAG_UNSTABLE!r}, "
             f"{counts.skipped_incomplete} without a result or images",
             ConvertWarning,
             stacklevel=3,

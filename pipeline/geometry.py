@@ -44,10 +44,18 @@ SHIFT_DISTANCE_M = 0.03
 GRASP_DEPTH_OFFSET_M = 0.025
 """The grasp TCP goes this far below the surface read in the depth image (section 5.1.1)."""
 
+BIN_MARGIN_M = 0.01
+"""Actions keep their TCP this far inside the bin's inner walls (the bin mask, section 4.1)."""
+
 DEFAULT_BIN_INNER_M = (0.25, 0.15, 0.09)
 """Inner length (x), width (y) and depth (z) of the default bin (15 x 25 x 9 cm)."""
 SHIFT_BIN_INNER_M = (0.28, 0.18, 0.09)
 """Inner size of the small bin of the shifting experiments (18 x 28 cm, section 5.4.3)."""
+
+
+def grasp_primitive_name(index: int) -> str:
+    """Name of grasp primitive ``index`` (one per pre-shaped width, section 5.1.1)."""
+    return f"grasp_{index}"
 
 
 def rotation_angles(num_rotations: int = NUM_ROTATIONS) -> np.ndarray:

@@ -51,6 +51,11 @@ FORMAT_VERSION = "1.0"
 FORMAT_METADATA = "format"
 """Name of the metadata record that holds ``{"name": FORMAT_NAME, "version": ...}``."""
 
+FLAG_UNSTABLE = "unstable"
+"""Result flag: the physics went wrong during the action; its outcome must not be learned from."""
+FLAG_OBJECTS_RESET = "objects_reset"
+"""Result flag: objects that left the workspace were put back after the action."""
+
 TF_TOPIC = "/tf"
 ACTION_TOPIC = "/cell/action"
 RESULT_TOPIC = "/cell/result"

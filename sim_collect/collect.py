@@ -7,10 +7,8 @@ so the logs do not depend on how many worker processes ran them. The same
 
 from __future__ import annotations
 
-import json
 import math
 import multiprocessing as mp
-import os
 import pickle
 import shutil
 import time
@@ -18,9 +16,9 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import torch
 from tqdm import tqdm
 
+from pipeline.atomic import write_json_atomic
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_objects
 from sim_collect.objects import OBJECT_SETS
@@ -123,12 +121,6 @@ def validate(job: CollectJob, force: bool) -> None:
         raise FileExistsError(f"output directory {out} is not empty; pass --force to replace it")
 
 
-def _share_cores(workers: int) -> None:
-    """Worker initializer: split the cores between the workers' PyTorch thread pools, so that
-    the model policy in several processes does not oversubscribe the CPU."""
-    torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))
-
-
 def _run_with_queue(config: CellConfig, shard: ShardSpec, queue) -> ShardSummary:
     return run_shard(config, shard, progress=queue.put)
 
@@ -206,9 +198,7 @@ def collect(job: CollectJob, *, force: bool = False, progress: bool = True) -> C
         ctx = mp.get_context("spawn")
         with (
             mp.Manager() as manager,
-            ProcessPoolExecutor(
-                job.workers, mp_context=ctx, initializer=_share_cores, initargs=(job.workers,)
-            ) as pool,
+            ProcessPoolExecutor(job.workers, mp_context=ctx) as pool,
         ):
             queue = manager.Queue()
             futures = [pool.submit(_run_with_queue, job.config, s, queue) for s in shards]
@@ -225,7 +215,5 @@ def collect(job: CollectJob, *, force: bool = False, progress: bool = True) -> C
                 bar.update(queue.get())
     bar.close()
     summary = summarise(results, time.perf_counter() - start, job.workers)
-    tmp = job.out_dir / f".{SUMMARY_FILE}.tmp"
-    tmp.write_text(json.dumps(asdict(summary), indent=2))
-    os.replace(tmp, job.out_dir / SUMMARY_FILE)
+    write_json_atomic(job.out_dir / SUMMARY_FILE, asdict(summary))
     return summary

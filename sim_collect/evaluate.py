@@ -26,6 +26,8 @@ from sim_collect.primitives import grasp
 EVAL_SCENE, FILING_SCENE = "bin_a", "bin_b"
 STRATEGY_AFTER_SUCCESS = "top:1"
 STRATEGY_AFTER_FAILURE = "top:10"
+ATTEMPTS_PER_OBJECT, EXTRA_ATTEMPTS = 3, 20
+"""A trial stops after 3 n + 20 attempts; such trials count as incomplete in the report."""
 
 
 @dataclass(frozen=True)
@@ -163,6 +165,6 @@ def evaluate_scenario(
     set_code = sum(map(ord, scenario.object_set))
     for t in range(trials):
         rng = np.random.default_rng([seed, set_code, scenario.n, scenario.m, t])
-        max_attempts = 2 * scenario.n + 10
+        max_attempts = ATTEMPTS_PER_OBJECT * scenario.n + EXTRA_ATTEMPTS
         run_trial(controller, config, scenario, rng, result, max_attempts, snapshot)
     return result

@@ -284,7 +284,7 @@ def run_shard(
             # MuJoCo resets unstable data silently: a changed counter or a clock that went
             # back means this attempt's physics cannot be trusted.
             if cell.instability_count() != warnings_before or cell.time_s < time_before:
-                result.flags.append("unstable")
+                result.flags.append(msg.FLAG_UNSTABLE)
                 result.reward, result.grasp_success = 0.0, False
                 summary.flagged_unstable += 1
                 cell.recover(time_before + result.duration_s, scene, rng)
@@ -293,7 +293,7 @@ def run_shard(
             else:
                 lost = [i for i, s in enumerate(cell.scene_of_objects()) if s is None]
                 if lost:
-                    result.flags.append("objects_reset")
+                    result.flags.append(msg.FLAG_OBJECTS_RESET)
                     summary.objects_reset += len(lost)
                     cell.drop_objects(lost, scene, rng)
                 observation = rec.observe(scene)

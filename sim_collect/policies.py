@@ -16,10 +16,12 @@ import numpy as np
 
 from pipeline.controller import DEFAULT_BACKEND, GraspController
 from pipeline.geometry import (
+    BIN_MARGIN_M,
     NUM_ROTATIONS,
     BinGeometry,
     OrthographicCamera,
     Pose,
+    grasp_primitive_name,
     rotation_index_to_angle,
 )
 from pipeline.grasp_height import action_height
@@ -55,13 +57,13 @@ class Action:
     model_id: str | None = None
 
 
+MODEL_POLICY_THREADS = 1
+"""PyTorch threads of the model policy in each collection process."""
+
+
 def grasp_primitives(widths_m: tuple[float, ...]) -> list[tuple[str, float]]:
     """Names and pre-shaped widths of the grasp primitives, one per width (section 5.1.1)."""
-    return [(f"grasp_{i}", w) for i, w in enumerate(widths_m)]
-
-
-BIN_MASK_MARGIN_M = 0.01
-"""The TCP of a sampled action stays this far inside the bin's inner walls."""
+    return [(grasp_primitive_name(i), w) for i, w in enumerate(widths_m)]
 
 
 class RandomPolicy:
@@ -74,7 +76,7 @@ class RandomPolicy:
         self.num_rotations = num_rotations
 
     def select(self, observation: Observation, rng: np.random.Generator) -> Action:
-        mask = observation.bin.pixel_mask(observation.camera, BIN_MASK_MARGIN_M)
+        mask = observation.bin.pixel_mask(observation.camera, BIN_MARGIN_M)
         rows, cols = np.nonzero(mask)
         if len(rows) == 0:
             raise ValueError("the bin mask is empty: is the camera looking at the bin?")
@@ -118,8 +120,9 @@ class ModelPolicy:
         strategy: str = DEFAULT_MODEL_STRATEGY,
         backend: str = DEFAULT_BACKEND,
     ) -> None:
+        # One thread per shard, whatever the number of workers: a log must not depend on it.
         self.controller = GraspController.from_folder(
-            model_dir, backend=backend, mask_margin_m=BIN_MASK_MARGIN_M
+            model_dir, backend=backend, num_threads=MODEL_POLICY_THREADS, mask_margin_m=BIN_MARGIN_M
         )
         self.strategy = parse_strategy(strategy)
         model_widths = tuple(p.gripper_width_m for p in self.controller.manifest.primitives)

@@ -9,11 +9,10 @@ the first name the previous round's exported model (``model``) and a selection s
 from __future__ import annotations
 
 import argparse
-import json
-import os
 from dataclasses import asdict
 from pathlib import Path
 
+from pipeline.atomic import write_json_atomic
 from pipeline.config import check_keys
 from sim_collect.collect import CollectJob, collect
 from sim_collect.config import CellConfig
@@ -68,10 +67,7 @@ def main(argv: list[str] | None = None) -> None:
     for line in summary.lines():
         print(line)
     metrics = {k: v for k, v in asdict(summary).items() if k != "shards"}
-    args.metrics.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.metrics.with_suffix(".tmp")
-    tmp.write_text(json.dumps(metrics, indent=2))
-    os.replace(tmp, args.metrics)
+    write_json_atomic(args.metrics, metrics)
 
 
 if __name__ == "__main__":

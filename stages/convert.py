@@ -7,11 +7,10 @@ the conversion report and writes it as JSON (DVC metrics) to ``--report``.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 from dataclasses import asdict
 from pathlib import Path
 
+from pipeline.atomic import write_json_atomic
 from pipeline.convert import ConvertConfig, convert_logs
 from stages.params import load_section
 
@@ -37,10 +36,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(error.args[0]))
     report = convert_logs(args.raw, args.out, config.pixel_size_m, progress=not args.quiet)
     print("\n".join(report.lines()))
-    args.report.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.report.with_name(f".{args.report.name}.tmp")
-    tmp.write_text(json.dumps(asdict(report), indent=2))
-    os.replace(tmp, args.report)
+    write_json_atomic(args.report, asdict(report))
 
 
 if __name__ == "__main__":

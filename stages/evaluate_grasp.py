@@ -21,7 +21,6 @@ from tqdm import tqdm
 from pipeline.artifacts import load_torch_model
 from pipeline.config import check_fields
 from pipeline.controller import BACKENDS, GraspController
-from pipeline.convert import resample_color, resample_depth
 from pipeline.reports.grasp import (
     HeatmapSample,
     dataset_size_figure,
@@ -31,7 +30,6 @@ from pipeline.reports.grasp import (
     resolution_figure,
     write_report,
 )
-from pipeline.windows import network_input
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import Scenario, evaluate_scenario
 from stages.params import load_section
@@ -73,12 +71,13 @@ def _round_history(pairs: list[str]) -> list[dict]:
     for number, pair in enumerate(pairs):
         collect_path, _, train_folder = pair.partition(":")
         collect = json.loads(Path(collect_path).read_text())
-        total += int(collect["attempts"])
         row = {
             "round": number,
-            "dataset_attempts": total,
+            "attempts_before": total,
             "collect_grasp_rate": float(collect["grasp_rate"]),
         }
+        total += int(collect["attempts"])
+        row["dataset_attempts"] = total
         if train_folder:
             train = json.loads((Path(train_folder) / "metrics.json").read_text())
             row.update({k: train[k] for k in ("val_bce", "val_accuracy") if k in train})
@@ -90,14 +89,8 @@ def _network_images(
     samples: list[HeatmapSample], controller: GraspController, bin_geometry
 ) -> tuple[list[torch.Tensor], object]:
     """The samples' images as (C, H, W) network inputs at the model's pixel size."""
-    images = []
-    for sample in samples:
-        plan = controller.plan(sample.camera, bin_geometry)
-        size = (plan.camera.width_px, plan.camera.height_px)
-        depth = resample_depth(sample.depth, size)
-        color = resample_color(sample.color, size) if sample.color is not None else None
-        images.append(torch.from_numpy(network_input(depth, color, plan.camera)))
-    return images, plan.camera
+    images = [controller.network_image(s.depth, s.color, s.camera, bin_geometry) for s in samples]
+    return images, controller.plan(samples[-1].camera, bin_geometry).camera
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -122,8 +115,7 @@ def main(argv: list[str] | None = None) -> None:
     samples: list[HeatmapSample] = []
 
     def keep(sample: HeatmapSample) -> None:
-        if len(samples) < HEATMAP_SAMPLES and not sample.title.endswith("/1_of_1"):
-            samples.append(sample)
+        samples.append(sample)
 
     results = {}
     start = time.perf_counter()
@@ -138,6 +130,8 @@ def main(argv: list[str] | None = None) -> None:
     figures = []
     args.out.mkdir(parents=True, exist_ok=True)
     sweep = {}
+    # Prefer views of clutter; a 1-of-1 view only when nothing else was evaluated.
+    samples = ([s for s in samples if not s.title.endswith("/1_of_1")] or samples)[:HEATMAP_SAMPLES]
     if samples:
         heatmap_figure(samples, args.out / "heatmaps.png")
         images, network_camera = _network_images(samples, controller, cell_config.bin)

@@ -36,7 +36,13 @@ def test_the_chain_at_a_tiny_size(tmp_path):
         },
         "convert": {"pixel_size_m": 0.003125},
         "label_grasp": {"collision_as_failure": False},
-        "train_grasp": {"epochs": 2, "patience": 2, "seed": 0, "num_threads": 2},
+        "train_grasp": {
+            "epochs": 2,
+            "patience": 2,
+            "seed": 0,
+            "num_threads": 2,
+            "bin_size_m": CELL["bin_inner_m"],
+        },
         "evaluate_grasp": {"trials": 1, "scenarios": ["primitives/1_of_3"], "cell": CELL},
     }
     p = d / "params.yaml"

@@ -1,9 +1,12 @@
 """The grasp label: the binary reward of eq. 5.1 per grasp action (thesis section 5.1.1).
 
 ``r = 1`` if the grasp succeeded until filing (the object was still held above the other bin),
-else 0. With ``collision_as_failure`` (section 5.3.3, "collisions as failures", the thesis'
-default) a grasp whose approach was stopped by the force sensor counts as a failure even when
-an object ended up in the gripper, so the network learns to avoid collisions.
+else 0. With ``collision_as_failure`` (section 5.3.3, "collisions as failures"; off by
+default, as planar grasping in section 5.1 uses eq. 5.1 alone) a grasp whose approach was
+stopped by the force sensor counts as a failure even when an object ended up in the gripper,
+so the network learns to avoid collisions. Section 5.3.3 also keeps the pose just above the
+collision as an extra successful sample; that part is not implemented (the planar network
+does not take z as an input).
 
 Only grasp primitives (``primitive`` starting with ``"grasp"``) are labelled; attempts flagged
 ``"unstable"`` (the simulator reset its physics during them) are left out, as their outcome
@@ -20,11 +23,11 @@ import pyarrow as pa
 
 from pipeline.config import check_fields
 from pipeline.labels import read_labels, write_labels
+from pipeline.messages import FLAG_UNSTABLE
 from pipeline.schema import read_tuples
 
 KIND = "grasp"
 VERSION = "1.0"
-UNSTABLE_FLAG = "unstable"
 
 GRASP_LABEL_SCHEMA = pa.schema(
     [
@@ -54,7 +57,7 @@ TUPLE_COLUMNS = [
 class GraspLabelConfig:
     """Params section ``label_grasp``."""
 
-    collision_as_failure: bool = True
+    collision_as_failure: bool = False
     """A grasp whose approach was force-stopped is a failure (section 5.3.3)."""
 
     def __post_init__(self) -> None:
@@ -78,7 +81,7 @@ def grasp_labels(tuples: pa.Table, config: GraspLabelConfig) -> pa.Table:
     labels = (
         frame.filter(
             pl.col("primitive").str.starts_with("grasp")
-            & ~pl.col("flags").list.contains(UNSTABLE_FLAG)
+            & ~pl.col("flags").list.contains(FLAG_UNSTABLE)
         )
         .with_columns(reward=success.cast(pl.Float64))
         .select(GRASP_LABEL_SCHEMA.names)
@@ -105,7 +108,7 @@ def label_grasp(tuples_path: Path, out_path: Path, config: GraspLabelConfig) -> 
     labels = grasp_labels(tuples, config)
     write_grasp_labels(labels, out_path, config)
     grasps = pl.from_arrow(tuples).filter(pl.col("primitive").str.starts_with("grasp"))
-    stable = grasps.filter(~pl.col("flags").list.contains(UNSTABLE_FLAG))
+    stable = grasps.filter(~pl.col("flags").list.contains(FLAG_UNSTABLE))
     rewards = labels.column("reward").to_numpy()
     return {
         "tuples": tuples.num_rows,

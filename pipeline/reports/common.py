@@ -1,8 +1,7 @@
-"""Helpers shared by the reports: atomic writes and a headless matplotlib."""
+"""Helpers shared by the reports: a headless matplotlib and atomic PNG writes."""
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -11,17 +10,6 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def write_json_atomic(path: Path, value: dict) -> None:
-    write_text_atomic(path, json.dumps(value, indent=2, sort_keys=True))
 
 
 def save_figure(figure: plt.Figure, path: Path) -> None:

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pipeline.geometry import BinGeometry, OrthographicCamera
-from pipeline.reports.common import plt, save_figure, write_json_atomic, write_text_atomic
+from pipeline.atomic import write_json_atomic, write_text_atomic
+from pipeline.geometry import BIN_MARGIN_M, BinGeometry, OrthographicCamera
+from pipeline.reports.common import plt, save_figure
 from pipeline.windows import canvas_size_px, output_poses, rotated_canvases
 
 THESIS_TABLE_5_1 = {
@@ -107,7 +108,7 @@ def max_reward_vs_resolution(
     rotation_limit_rad: float,
     rotation_counts: Sequence[int] = (1, 2, 5, 10, 20, 40),
     output_steps: Sequence[int] = (1, 2, 3, 4, 6, 8),
-    margin_m: float = 0.01,
+    margin_m: float = BIN_MARGIN_M,
 ) -> dict:
     """Fig. 5.7: mean over images of the maximum grasp reward in the bin.
 
@@ -176,9 +177,10 @@ def resolution_figure(sweep: dict, path: Path) -> None:
 def dataset_size_figure(rounds: Sequence[dict], path: Path) -> None:
     """Fig. 5.5 style: collection grasp rate and model validation metrics vs dataset size."""
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
+    before = [r["attempts_before"] for r in rounds]
     sizes = [r["dataset_attempts"] for r in rounds]
-    left.plot(sizes, [r["collect_grasp_rate"] for r in rounds], "o-", label="collection")
-    left.set_xlabel("attempts collected so far")
+    left.plot(before, [r["collect_grasp_rate"] for r in rounds], "o-", label="collection")
+    left.set_xlabel("attempts the collecting model was trained on")
     left.set_ylabel("grasp rate while collecting")
     left.grid(alpha=0.3)
     right.plot(sizes, [r.get("val_bce", np.nan) for r in rounds], "o-", label="val BCE")
@@ -210,18 +212,21 @@ def render_markdown(metrics: dict) -> str:
         "",
         f"Model `{metrics['model_id']}`, trained on {metrics['training_rows']} grasp attempts. "
         "Evaluated in the simulated cell through the deployable controller: Top(1) after a "
-        "success, Top(10) after a failure (section 5.1.3). Picks per hour use the simulated "
-        "Ruckig motion times plus the measured controller time, not the real robot's.",
+        "success, Top(10) after a failure (section 5.1.3). A trial that has not taken n objects "
+        "after 3 n + 20 attempts stops and counts as incomplete. Picks per hour use the "
+        "simulated Ruckig motion times plus the measured controller time, not the real robot's.",
         "",
         "## Grasp rate (Table 5.1)",
         "",
-        "| scenario | grasp rate (%) | ± SE | attempts | trials | picks / h | thesis |",
+        "| scenario | grasp rate (%) | ± SE | attempts | trials (incomplete) | picks / h "
+        "| thesis |",
         "|---|---|---|---|---|---|---|",
     ]
     for key, s in metrics["scenarios"].items():
         lines.append(
             f"| {key} | {_pct(s['grasp_rate'])} | {_pct(s['grasp_rate_se'])} | {s['attempts']} "
-            f"| {s['trials']} | {s['picks_per_hour']:.0f} | {THESIS_TABLE_5_1.get(key, '')} |"
+            f"| {s['trials']} ({s.get('incomplete_trials', 0)}) | {s['picks_per_hour']:.0f} "
+            f"| {THESIS_TABLE_5_1.get(key, '')} |"
         )
     timing = metrics["controller_ms"]
     lines += [
@@ -248,16 +253,19 @@ def render_markdown(metrics: dict) -> str:
         lines += [
             "## Self-supervised rounds",
             "",
-            "| round | attempts so far | grasp rate "
-            "while collecting (%) | val BCE | val accuracy |",
-            "|---|---|---|---|---|",
+            "The grasp rate while collecting is that of the previous round's model; the "
+            "validation metrics are each round's own model on its own validation split.",
+            "",
+            "| round | collected with a model of (attempts) | grasp rate while collecting (%) "
+            "| model trained on (attempts) | val BCE | val accuracy |",
+            "|---|---|---|---|---|---|",
         ]
         nan = float("nan")
         for r in metrics["rounds"]:
             bce, accuracy = r.get("val_bce", nan), r.get("val_accuracy", nan)
             lines.append(
-                f"| {r['round']} | {r['dataset_attempts']} | {_pct(r['collect_grasp_rate'])} | "
-                f"{bce:.3f} | {accuracy:.3f} |"
+                f"| {r['round']} | {r['attempts_before']} | {_pct(r['collect_grasp_rate'])} | "
+                f"{r['dataset_attempts']} | {bce:.3f} | {accuracy:.3f} |"
             )
     return "\n".join(lines) + "\n"
 

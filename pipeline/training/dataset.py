@@ -18,9 +18,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import torch
 
-from pipeline.geometry import WINDOW_PX, OrthographicCamera
+from pipeline.geometry import WINDOW_PX
 from pipeline.provenance import DataHasher
-from pipeline.schema import decode_color_png, decode_depth_png, read_tuples
+from pipeline.schema import camera_of, decode_color_png, decode_depth_png, read_tuples
 from pipeline.windows import CHANNELS_RGBD, HEIGHT_SCALE_M, crop_windows, network_input
 
 INPUT_CHANNELS = {"rgbd": CHANNELS_RGBD, "depth": CHANNELS_RGBD[:1]}
@@ -167,7 +167,14 @@ def load_grasp_windows(
         hasher.add_bytes(depth_png)
         hasher.add_bytes(color_png if use_color else None)
         width, height, pixel_size, camera_height = cameras[i]
-        camera = OrthographicCamera(int(width), int(height), pixel_size, camera_height)
+        camera = camera_of(
+            {
+                "image_width": width,
+                "image_height": height,
+                "pixel_size_m": pixel_size,
+                "camera_height_m": camera_height,
+            }
+        )
         color = decode_color_png(color_png) if use_color else None
         image = network_input(decode_depth_png(depth_png), color, camera)  # (C, H, W)
         windows[i] = crop_windows(torch.from_numpy(image)[None], camera, poses[i : i + 1], size)[0]

@@ -32,6 +32,7 @@ from pipeline.geometry import (
     NUM_ROTATIONS,
     ROTATION_LIMIT_RAD,
     WINDOW_PX,
+    grasp_primitive_name,
 )
 from pipeline.labels.grasp import read_grasp_labels
 from pipeline.networks import STRIDE, GraspFCN
@@ -62,7 +63,8 @@ def _torch_threads(num_threads: int) -> Iterator[None]:
 def grasp_primitives() -> tuple[PrimitiveInfo, ...]:
     """The network's output channels: one grasp primitive per pre-shaped width (5.1.1)."""
     return tuple(
-        PrimitiveInfo(f"grasp_{i}", "grasp", width) for i, width in enumerate(GRASP_WIDTHS_M)
+        PrimitiveInfo(grasp_primitive_name(i), "grasp", width)
+        for i, width in enumerate(GRASP_WIDTHS_M)
     )
 
 

@@ -283,6 +283,19 @@ def test_depth_resampling_averages_valid_pixels_only():
     np.testing.assert_allclose(out[1], [0.4, 0.6], rtol=1e-6)
 
 
+@pytest.mark.parametrize("factor", [2, 3, 4])
+def test_depth_resampling_is_the_block_mean_for_integer_factors(factor):
+    rng = np.random.default_rng(factor)
+    depth = rng.uniform(0.3, 0.4, (6 * factor, 9 * factor)).astype(np.float32)
+    depth[rng.random(depth.shape) < 0.2] = np.nan
+    out = resample_depth(depth, (9, 6))
+    blocks = depth.reshape(6, factor, 9, factor).transpose(0, 2, 1, 3).reshape(6, 9, -1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN blocks
+        expected = np.nanmean(blocks, axis=2)
+    np.testing.assert_allclose(out, expected, rtol=1e-5)
+
+
 def test_color_resampling_averages_blocks():
     rgb = np.zeros((2, 4, 3), np.uint8)
     rgb[:, :2] = 200

@@ -124,7 +124,7 @@ def test_label_file_round_trip_and_summary(tmp_path: Path) -> None:
     tuples = tmp_path / "tuples.parquet"
     write_tuples(_cases(), tuples)
     out = tmp_path / "labels" / "grasp.parquet"
-    summary = label_grasp(tuples, out, GraspLabelConfig())
+    summary = label_grasp(tuples, out, GraspLabelConfig(collision_as_failure=True))
     assert summary["labels"] == 5
     assert summary["excluded_unstable"] == 1
     assert summary["successes"] == 2

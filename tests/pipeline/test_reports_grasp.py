@@ -81,8 +81,11 @@ def test_percentiles_and_markdown():
         "controller_ms": stats,
         "controller_steps_ms": {"network": 12.0},
         "figures": ["heatmaps.png"],
-        "rounds": [{"round": 0, "dataset_attempts": 100, "collect_grasp_rate": 0.02}],
+        "rounds": [
+            {"round": 0, "attempts_before": 0, "dataset_attempts": 100, "collect_grasp_rate": 0.02}
+        ],
     }
     text = render_markdown(metrics)
-    assert "| primitives/5_of_20 | 90.0 | 3.0 | 100 | 20 | 700 | 95.9 ± 1.2 % |" in text
+    assert "| primitives/5_of_20 | 90.0 | 3.0 | 100 | 20 (0) | 700 | 95.9 ± 1.2 % |" in text
+    assert "| 0 | 0 | 2.0 | 100 | nan | nan |" in text
     assert "heatmaps.png" in text and "resolution.png" not in text

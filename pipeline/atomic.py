@@ -1,0 +1,19 @@
+"""Writes that never leave half a file: write a temporary sibling, then rename it."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_json_atomic(path: Path, value: dict) -> None:
+    write_text_atomic(path, json.dumps(value, indent=2, sort_keys=True))
