@@ -126,7 +126,8 @@ stages:
       data/metrics/collect_r1.json:data/train/grasp_r1
       data/metrics/collect_r2.json:data/train/grasp_r2
       data/metrics/collect_r3.json:data/train/grasp_r3
-    deps: [data/models/grasp, sim_collect, pipeline, stages/evaluate_grasp.py, data/train/grasp_r0, data/train/grasp_r1, data/train/grasp_r2, data/train/grasp_r3, data/metrics/collect_r0.json, data/metrics/collect_r1.json, data/metrics/collect_r2.json, data/metrics/collect_r3.json]
+      --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet
+    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, data/models/grasp, sim_collect, pipeline, stages/evaluate_grasp.py, data/train/grasp_r0, data/train/grasp_r1, data/train/grasp_r2, data/train/grasp_r3, data/metrics/collect_r0.json, data/metrics/collect_r1.json, data/metrics/collect_r2.json, data/metrics/collect_r3.json]
     params: [evaluate_grasp]
     outs:
       - data/reports/grasp/report.md

@@ -28,6 +28,7 @@ from pipeline.reports.grasp import (
     max_reward_vs_resolution,
     percentile_summary,
     resolution_figure,
+    score_on_final_validation,
     write_report,
 )
 from sim_collect.config import CellConfig
@@ -65,9 +66,13 @@ class EvaluateGraspConfig:
         return config
 
 
-def _round_history(pairs: list[str]) -> list[dict]:
-    """``collect_metrics.json:train_folder`` pairs -> per-round rows for Fig. 5.5."""
-    rows, total = [], 0
+def _round_history(pairs: list[str], tuples: Path | None, labels: Path | None) -> list[dict]:
+    """``collect_metrics.json:train_folder`` pairs -> per-round rows for Fig. 5.5.
+
+    With the final ``tuples`` and ``labels``, every round's model is also scored on the final
+    dataset's validation episodes (``final_val_*``).
+    """
+    rows, total, folders = [], 0, []
     for number, pair in enumerate(pairs):
         collect_path, _, train_folder = pair.partition(":")
         collect = json.loads(Path(collect_path).read_text())
@@ -81,7 +86,12 @@ def _round_history(pairs: list[str]) -> list[dict]:
         if train_folder:
             train = json.loads((Path(train_folder) / "metrics.json").read_text())
             row.update({k: train[k] for k in ("val_bce", "val_accuracy") if k in train})
+            folders.append((row, Path(train_folder)))
         rows.append(row)
+    if tuples is not None and labels is not None and folders:
+        scores = score_on_final_validation([f for _, f in folders], tuples, labels)
+        for (row, _), score in zip(folders, scores, strict=True):
+            row.update({f"final_val_{k}": v for k, v in score.items()})
     return rows
 
 
@@ -104,6 +114,8 @@ def main(argv: list[str] | None = None) -> None:
         default=[],
         help="per round, in order: <collect metrics json>:<train folder>",
     )
+    parser.add_argument("--tuples", type=Path, help="final tuples, to score every round's model")
+    parser.add_argument("--labels", type=Path, help="final grasp labels (with --tuples)")
     args = parser.parse_args(argv)
     try:
         config = EvaluateGraspConfig.from_dict(load_section(args.params, "evaluate_grasp"))
@@ -140,7 +152,7 @@ def main(argv: list[str] | None = None) -> None:
         )
         resolution_figure(sweep, args.out / "resolution.png")
         figures += ["heatmaps.png", "resolution.png"]
-    rounds = _round_history(args.rounds)
+    rounds = _round_history(args.rounds, args.tuples, args.labels)
     if rounds:
         dataset_size_figure(rounds, args.out / "dataset_size.png")
         figures.append("dataset_size.png")

@@ -96,6 +96,10 @@ def test_the_chain_at_a_tiny_size(tmp_path):
             "--rounds",
             f"{d / 'm/c0.json'}:{d / 'train/grasp_r0'}",
             str(d / "m/c1.json"),
+            "--tuples",
+            str(d / "t.parquet"),
+            "--labels",
+            str(d / "g.parquet"),
         ]
     )
     metrics = json.loads((d / "rep/metrics.json").read_text())
@@ -105,3 +109,5 @@ def test_the_chain_at_a_tiny_size(tmp_path):
     assert metrics["controller_ms"]["count"] == scenario["attempts"]
     assert (d / "rep/report.md").read_text().startswith("# Planar grasping")
     assert {"heatmaps.png", "resolution.png", "dataset_size.png"} <= set(metrics["figures"])
+    assert 0.0 <= metrics["rounds"][0]["final_val_positive_rate"] <= 1.0
+    assert "final_val_positive_rate" not in metrics["rounds"][1]  # round 1 has no model here

@@ -15,9 +15,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pipeline.artifacts import load_torch_model
 from pipeline.atomic import write_json_atomic, write_text_atomic
-from pipeline.geometry import BIN_MARGIN_M, BinGeometry, OrthographicCamera
+from pipeline.geometry import BIN_MARGIN_M, GRASP_WIDTHS_M, BinGeometry, OrthographicCamera
+from pipeline.labels.grasp import read_grasp_labels
 from pipeline.reports.common import plt, save_figure
+from pipeline.training.dataset import load_grasp_windows, validation_mask
+from pipeline.training.loop import executed_logits
+from pipeline.training.metrics import grasp_metrics
 from pipeline.windows import canvas_size_px, output_poses, rotated_canvases
 
 THESIS_TABLE_5_1 = {
@@ -183,9 +188,14 @@ def dataset_size_figure(rounds: Sequence[dict], path: Path) -> None:
     left.set_xlabel("attempts the collecting model was trained on")
     left.set_ylabel("grasp rate while collecting")
     left.grid(alpha=0.3)
-    right.plot(sizes, [r.get("val_bce", np.nan) for r in rounds], "o-", label="val BCE")
-    right.plot(sizes, [r.get("val_accuracy", np.nan) for r in rounds], "s-", label="val accuracy")
-    right.set_xlabel("training set size (attempts)")
+    right.plot(sizes, [r.get("final_val_bce", np.nan) for r in rounds], "o-", label="BCE")
+    right.plot(
+        sizes,
+        [r.get("final_val_precision_top5", np.nan) for r in rounds],
+        "s-",
+        label="precision of the top 5 %",
+    )
+    right.set_xlabel("training set size (attempts), scored on the final validation split")
     right.legend()
     right.grid(alpha=0.3)
     save_figure(fig, path)
@@ -253,19 +263,21 @@ def render_markdown(metrics: dict) -> str:
         lines += [
             "## Self-supervised rounds",
             "",
-            "The grasp rate while collecting is that of the previous round's model; the "
-            "validation metrics are each round's own model on its own validation split.",
+            "The grasp rate while collecting is that of the previous round's model. Each "
+            "round's model is scored on the validation episodes of the final dataset (section "
+            "5.1.3, Fig. 5.5); a random ranking's precision is the positive rate.",
             "",
             "| round | collected with a model of (attempts) | grasp rate while collecting (%) "
-            "| model trained on (attempts) | val BCE | val accuracy |",
-            "|---|---|---|---|---|---|",
+            "| model trained on (attempts) | BCE | precision of the top 5 % | positive rate |",
+            "|---|---|---|---|---|---|---|",
         ]
         nan = float("nan")
         for r in metrics["rounds"]:
-            bce, accuracy = r.get("val_bce", nan), r.get("val_accuracy", nan)
             lines.append(
                 f"| {r['round']} | {r['attempts_before']} | {_pct(r['collect_grasp_rate'])} | "
-                f"{r['dataset_attempts']} | {bce:.3f} | {accuracy:.3f} |"
+                f"{r['dataset_attempts']} | {r.get('final_val_bce', nan):.3f} | "
+                f"{r.get('final_val_precision_top5', nan):.3f} | "
+                f"{r.get('final_val_positive_rate', nan):.3f} |"
             )
     return "\n".join(lines) + "\n"
 
@@ -273,3 +285,27 @@ def render_markdown(metrics: dict) -> str:
 def write_report(out_dir: Path, metrics: dict) -> None:
     write_json_atomic(out_dir / "metrics.json", metrics)
     write_text_atomic(out_dir / "report.md", render_markdown(metrics))
+
+
+def score_on_final_validation(train_folders: Sequence[Path], tuples: Path, labels: Path) -> list:
+    """Every round's model on the validation episodes of the final dataset (Fig. 5.5).
+
+    The thesis validates each training-set size "on the evaluation set of the final dataset";
+    the split is by a seeded hash of the episode, so an episode validated here was never in
+    any round's training data. Returns one :func:`grasp_metrics` dict per folder.
+    """
+    _, final = load_torch_model(train_folders[-1])
+    config = final.training
+    data = load_grasp_windows(
+        tuples, read_grasp_labels(labels), config["channels"], 0, GRASP_WIDTHS_M
+    )
+    validation = data.subset(
+        validation_mask(data.episode_index, config["validation_fraction"], config["seed"])
+    )
+    scores = []
+    for folder in train_folders:
+        model, _ = load_torch_model(folder)
+        with torch.no_grad():
+            logits = executed_logits(model, validation)
+        scores.append(grasp_metrics(logits, validation.reward.numpy()))
+    return scores
