@@ -181,11 +181,11 @@ def resolution_figure(sweep: dict, path: Path) -> None:
 
 def dataset_size_figure(rounds: Sequence[dict], path: Path) -> None:
     """Fig. 5.5 style: collection grasp rate and model validation metrics vs dataset size."""
-    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.2))
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.4))
     before = [r["attempts_before"] for r in rounds]
     sizes = [r["dataset_attempts"] for r in rounds]
     left.plot(before, [r["collect_grasp_rate"] for r in rounds], "o-", label="collection")
-    left.set_xlabel("attempts the collecting model was trained on")
+    left.set_xlabel("attempts the collecting model saw")
     left.set_ylabel("grasp rate while collecting")
     left.grid(alpha=0.3)
     right.plot(sizes, [r.get("final_val_bce", np.nan) for r in rounds], "o-", label="BCE")
@@ -195,7 +195,7 @@ def dataset_size_figure(rounds: Sequence[dict], path: Path) -> None:
         "s-",
         label="precision of the top 5 %",
     )
-    right.set_xlabel("training set size (attempts), scored on the final validation split")
+    right.set_xlabel("training attempts (scored on the final val split)")
     right.legend()
     right.grid(alpha=0.3)
     save_figure(fig, path)
