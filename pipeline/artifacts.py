@@ -36,7 +36,11 @@ class PrimitiveInfo:
 
     name: str
     kind: str
+    """``"grasp"`` or ``"shift"``."""
     gripper_width_m: float | None = None
+    """Pre-shaped width of a grasp primitive."""
+    shift_direction: str | None = None
+    """Direction of a shift primitive in the gripper frame (``SHIFT_DIRECTIONS``)."""
 
 
 @dataclass(frozen=True)

@@ -58,6 +58,8 @@ from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import (
     BIN_MARGIN_M,
     ROTATION_LIMIT_RAD,
+    SHIFT_DIRECTIONS,
+    SHIFT_HEIGHT_M,
     WINDOW_PX,
     BinGeometry,
     OrthographicCamera,
@@ -65,7 +67,7 @@ from pipeline.geometry import (
     rotation_angles,
 )
 from pipeline.grasp_height import action_height
-from pipeline.networks import STRIDE, output_size
+from pipeline.networks import STRIDE, num_outputs, output_size
 from pipeline.selection import Strategy, parse_strategy
 from pipeline.windows import (
     CHANNELS_RGBD,
@@ -95,12 +97,26 @@ class ControllerError(ValueError):
 # --- backends -------------------------------------------------------------------------
 
 
-def fold_batch_norm(model: nn.Module) -> nn.Sequential:
+class ConcatOutputs(nn.Module):
+    """Runs each branch on the same input and concatenates their outputs along channels."""
+
+    def __init__(self, branches: list[nn.Module]) -> None:
+        super().__init__()
+        self.branches = nn.ModuleList(branches)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        return torch.cat([branch(image) for branch in self.branches], dim=1)
+
+
+def fold_batch_norm(model: nn.Module) -> nn.Module:
     """GraspFCN in eval mode -> an equivalent Sequential with each BatchNorm folded into its conv.
 
     BN(conv(x)) = conv'(x) with w' = w * g / sqrt(v + eps), b' = (b - m) * g / sqrt(v + eps) + beta.
-    Dropout is the identity at inference and is dropped.
+    Dropout is the identity at inference and is dropped. A network of branches
+    (:class:`~pipeline.networks.GraspShiftFCN`) is folded branch by branch.
     """
+    if hasattr(model, "branches"):
+        return ConcatOutputs([fold_batch_norm(b) for b in model.branches]).eval()
     layers: list[nn.Module] = []
     modules = list(model.features)
     k = 0
@@ -379,19 +395,24 @@ class Decision:
     """The selected action, with its estimated reward and how long it took."""
 
     primitive_index: int
+    """Output channel of the network (grasp primitives first, then shifts)."""
     primitive: str
+    kind: str
+    """``"grasp"`` or ``"shift"``."""
     gripper_width_m: float
+    """Pre-shaped width of a grasp; 0 for a shift (closed fingers)."""
     rotation_index: int
     output_index: tuple[int, int]
     """(i, j) in the rotation's output grid."""
     pose: Pose
-    """(x, y, z, a) in the bin frame; z from the depth image (section 5.1.1)."""
+    """(x, y, z, a) in the bin frame; a grasp's z from the depth image (section 5.1.1), a
+    shift's ``SHIFT_HEIGHT_M`` (its guarded approach stops on whatever is in the way)."""
     pixel: tuple[float, float]
     """(u, v) of (x, y) in the input camera."""
     estimated_reward: float
     heatmap: np.ndarray
-    """(H', W') mean reward over rotations and primitives (Fig. 5.2) on the unrotated output
-    grid (``output_poses(camera, [0], side)``), averaged over valid outputs only; 0 outside."""
+    """(H', W') mean reward over rotations and the chosen kind's primitives (Fig. 5.2) on the
+    unrotated output grid (``output_poses(camera, [0], side)``), over valid outputs only."""
     timings_ms: dict[str, float]
     """The inference steps, then select, height, heatmap and the end-to-end total."""
 
@@ -409,10 +430,8 @@ def _check_manifest(manifest: ModelManifest) -> None:
         raise ArtifactError(f"unsupported input channels {channels}; expected {CHANNELS_RGBD}")
     if manifest.network_args.get("in_channels", len(channels)) != len(channels):
         raise ArtifactError(f"network_args {manifest.network_args} disagree with {channels}")
-    if manifest.network_args.get("num_primitives", len(manifest.primitives)) != len(
-        manifest.primitives
-    ):
-        raise ArtifactError("network_args num_primitives disagrees with the primitives listed")
+    if num_outputs(manifest.network_args) != len(manifest.primitives):
+        raise ArtifactError("the network's outputs disagree with the primitives listed")
     if manifest.window_px != WINDOW_PX or manifest.stride != STRIDE:
         raise ArtifactError(
             f"the controller's geometry is a {WINDOW_PX} px window at stride {STRIDE}, the "
@@ -423,8 +442,12 @@ def _check_manifest(manifest: ModelManifest) -> None:
             f"rotation limit {manifest.rotation_limit_rad} rad differs from {ROTATION_LIMIT_RAD}"
         )
     for primitive in manifest.primitives:
-        if primitive.kind != "grasp" or primitive.gripper_width_m is None:
-            raise ArtifactError(f"the grasp controller cannot run primitive {primitive}")
+        grasp = primitive.kind == "grasp" and primitive.gripper_width_m is not None
+        shift = primitive.kind == "shift" and primitive.shift_direction in SHIFT_DIRECTIONS
+        if not (grasp or shift):
+            raise ArtifactError(f"the controller cannot run primitive {primitive}")
+    if not any(p.kind == "grasp" for p in manifest.primitives):
+        raise ArtifactError("the model has no grasp primitive")
 
 
 def _check_images(
@@ -463,7 +486,11 @@ def _check_images(
 
 
 class GraspController:
-    """Planar grasping with a model folder: :meth:`infer` then :meth:`select` (section 5.1)."""
+    """Planar actions with a model folder: :meth:`infer` then :meth:`select` (section 5.1).
+
+    A grasp model has grasp primitives only; a combined model (section 5.4.2) has grasp and
+    shift primitives, and :meth:`select` picks among the primitives of one ``kind``.
+    """
 
     def __init__(
         self,
@@ -501,6 +528,27 @@ class GraspController:
     @property
     def needs_color(self) -> bool:
         return len(self.manifest.input_channels) > 1
+
+    def primitive_indices(self, kind: str | None = None) -> np.ndarray:
+        """Output channels of the primitives of ``kind`` (``None``: every primitive)."""
+        indices = [
+            k for k, p in enumerate(self.manifest.primitives) if kind is None or p.kind == kind
+        ]
+        return np.array(indices, dtype=np.int64)
+
+    @property
+    def has_shift(self) -> bool:
+        return self.primitive_indices("shift").size > 0
+
+    def max_reward(self, inference: Inference, kind: str | None = None) -> float:
+        """Highest estimated reward of ``kind`` over the valid outputs: the maximum grasp
+        probability of the bin for ``"grasp"`` (section 5.4.1), 0 without such primitives."""
+        channels = self.primitive_indices(kind)
+        if channels.size == 0:
+            return 0.0
+        values = inference.rewards[:, channels]  # (R, K, H', W')
+        valid = np.broadcast_to(inference.mask[:, None], values.shape)
+        return float(values[valid].max()) if valid.any() else 0.0
 
     def plan(self, camera: OrthographicCamera, bin_geometry: BinGeometry) -> EvaluationPlan:
         """The (cached) evaluation plan for images of ``camera`` looking at ``bin_geometry``."""
@@ -597,11 +645,14 @@ class GraspController:
             image[0] *= HEIGHT_SCALE_M / self.manifest.height_scale_m
         return torch.from_numpy(image)
 
-    def heatmap(self, inference: Inference) -> np.ndarray:
-        """(H', W') mean reward over rotations and primitives on the unrotated output grid."""
+    def heatmap(self, inference: Inference, kind: str | None = None) -> np.ndarray:
+        """(H', W') mean reward over rotations and the primitives of ``kind`` (``None``: all)
+        on the unrotated output grid."""
         plan = inference.plan
         mask = torch.from_numpy(plan.mask[:, None].astype(np.float32))  # (R, 1, n, n)
-        values = torch.from_numpy(inference.rewards).mean(dim=1, keepdim=True) * mask
+        channels = torch.from_numpy(self.primitive_indices(kind))
+        rewards = torch.from_numpy(inference.rewards)[:, channels]
+        values = rewards.mean(dim=1, keepdim=True) * mask
         stacked = torch.cat([values, mask], dim=1)  # (R, 2, n, n)
         rotated_back = torch.nn.functional.grid_sample(
             stacked, plan.heatmap_grid, mode="bilinear", padding_mode="zeros", align_corners=True
@@ -618,18 +669,26 @@ class GraspController:
         rng: np.random.Generator,
         depth: np.ndarray,
         camera: OrthographicCamera,
+        kind: str = "grasp",
+        invert: bool = False,
     ) -> Decision:
-        """Choose one valid action by ``strategy`` (section 3.7) and complete its pose.
+        """Choose one valid action of ``kind`` by ``strategy`` (section 3.7), complete its pose.
 
-        depth and camera are the images given to :meth:`infer` (any pixel size): z is read
-        from them by :func:`pipeline.grasp_height.action_height` for the chosen width.
+        depth and camera are the images given to :meth:`infer` (any pixel size): a grasp's z
+        is read from them by :func:`pipeline.grasp_height.action_height` for the chosen width.
+        ``invert`` selects on 1 - reward instead (the shift exploration that lowers the grasp
+        probability, section 5.4.1); the decision still reports the estimated reward.
         """
         start = time.perf_counter()
         strategy = parse_strategy(strategy)
-        rewards = inference.rewards
+        channels = self.primitive_indices(kind)
+        if channels.size == 0:
+            raise ControllerError(f"the model has no {kind} primitive")
+        rewards = inference.rewards[:, channels]  # (R, K, H', W')
         valid = np.broadcast_to(inference.mask[:, None], rewards.shape)
-        index = strategy.choose(rewards, valid, rng)
-        r, p, i, j = (int(v) for v in np.unravel_index(index, rewards.shape))
+        index = strategy.choose(1.0 - rewards if invert else rewards, valid, rng)
+        r, k, i, j = (int(v) for v in np.unravel_index(index, rewards.shape))
+        p = int(channels[k])
         timings = dict(inference.timings_ms)
         timings["select"] = _ms(start)
 
@@ -637,23 +696,28 @@ class GraspController:
         primitive = self.manifest.primitives[p]
         x, y = float(inference.x[r, i, j]), float(inference.y[r, i, j])
         angle = float(inference.angles[r])
-        z = action_height(depth, camera, x, y, angle, primitive.gripper_width_m)
+        if primitive.kind == "grasp":
+            width = float(primitive.gripper_width_m)
+            z = action_height(depth, camera, x, y, angle, width)
+        else:
+            width, z = 0.0, SHIFT_HEIGHT_M
         u, v = camera.xy_to_pixel(x, y)
         timings["height"] = _ms(step)
 
         step = time.perf_counter()
-        heatmap = self.heatmap(inference)
+        heatmap = self.heatmap(inference, kind)
         timings["heatmap"] = _ms(step)
         timings["total"] = inference.timings_ms["total"] + _ms(start)
         return Decision(
             primitive_index=p,
             primitive=primitive.name,
-            gripper_width_m=float(primitive.gripper_width_m),
+            kind=primitive.kind,
+            gripper_width_m=width,
             rotation_index=r,
             output_index=(i, j),
             pose=Pose(x, y, z, angle),
             pixel=(float(u), float(v)),
-            estimated_reward=float(rewards[r, p, i, j]),
+            estimated_reward=float(rewards[r, k, i, j]),
             heatmap=heatmap,
             timings_ms=timings,
         )

@@ -40,7 +40,19 @@ GRIPPER_STROKE_M = 0.087
 GRASP_WIDTHS_M = (0.025, 0.05, 0.07, 0.086)
 """Pre-shaped gripper widths d_m of the four grasp primitives (section 5.1.1)."""
 SHIFT_DISTANCE_M = 0.03
-"""Distance of a shift primitive along +x or +y of the gripper frame (section 5.4)."""
+"""Distance of a shift primitive along its direction in the gripper frame (section 5.4)."""
+SHIFT_DIRECTIONS = ("+x", "+y", "-x", "-y")
+"""Directions of the shift primitives in the gripper frame (section 5.4). The thesis shifts
+along +x and +y over a full turn of rotations (its author's code: 26 over +-3 rad); the closed
+gripper is symmetric under pi, so +x at alpha + pi is -x at alpha, and the four directions at
+the 20 grasp rotations over +-1.484 rad cover every push direction with the grasp network's
+rotations. Rotating a window by pi maps direction k to ``(k + 2) % 4``."""
+SHIFT_WINDOW_M = 0.13
+"""Side of the window about a shift pose in which the maximum grasp probability is taken
+(eq. 5.10: about 50 % larger than the gripper; the thesis author's code: 0.13 m)."""
+SHIFT_HEIGHT_M = 0.008
+"""Fingertip height above the bin floor that a shift descends to; a guarded approach stops
+earlier on an object in the way (section 5.4)."""
 GRASP_DEPTH_OFFSET_M = 0.025
 """The grasp TCP goes this far below the surface read in the depth image (section 5.1.1)."""
 
@@ -56,6 +68,19 @@ SHIFT_BIN_INNER_M = (0.28, 0.18, 0.09)
 def grasp_primitive_name(index: int) -> str:
     """Name of grasp primitive ``index`` (one per pre-shaped width, section 5.1.1)."""
     return f"grasp_{index}"
+
+
+def shift_primitive_name(index: int) -> str:
+    """Name of shift primitive ``index``, e.g. ``"shift_+x"`` (:data:`SHIFT_DIRECTIONS`)."""
+    return f"shift_{SHIFT_DIRECTIONS[index]}"
+
+
+def shift_offset_local(direction: str, distance_m: float = SHIFT_DISTANCE_M) -> tuple[float, float]:
+    """(dx, dy) in the gripper frame of a shift in ``direction`` (one of SHIFT_DIRECTIONS)."""
+    if direction not in SHIFT_DIRECTIONS:
+        raise ValueError(f"shift direction must be one of {SHIFT_DIRECTIONS}, got {direction!r}")
+    sign = 1.0 if direction[0] == "+" else -1.0
+    return (sign * distance_m, 0.0) if direction[1] == "x" else (0.0, sign * distance_m)
 
 
 def rotation_angles(num_rotations: int = NUM_ROTATIONS) -> np.ndarray:

@@ -67,7 +67,44 @@ class GraspFCN(nn.Module):
         return self.head(self.dropout(self.features(image)))
 
 
-NETWORKS: dict[str, type[nn.Module]] = {"grasp": GraspFCN}
+class GraspShiftFCN(nn.Module):
+    """Section 5.4.1: the grasp FCN and the shift FCN on one input, outputs concatenated.
+
+    (B, C, H, W) -> (B, P_g + P_s, H', W') logits: the grasp primitives first (sigmoid: grasp
+    probability psi), then the shift primitives (sigmoid: estimated shift reward rho of eq.
+    5.10), so one inference yields every grasp and shift reward at every rotation and
+    position. The two branches have the architecture of :class:`GraspFCN` and are trained
+    apart (grasp: BCE, shift: MSE), as the thesis trains grasping and shifting separately.
+    """
+
+    def __init__(
+        self, in_channels: int = 4, num_grasp_primitives: int = 4, num_shift_primitives: int = 4
+    ) -> None:
+        super().__init__()
+        self.in_channels = in_channels
+        self.num_primitives = num_grasp_primitives + num_shift_primitives
+        self.grasp = GraspFCN(in_channels, num_grasp_primitives)
+        self.shift = GraspFCN(in_channels, num_shift_primitives)
+
+    @property
+    def branches(self) -> tuple[GraspFCN, GraspFCN]:
+        return (self.grasp, self.shift)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """image: (B, C, H, W) float32, H, W >= 32. Returns (B, P_g + P_s, H', W') logits."""
+        return torch.cat([self.grasp(image), self.shift(image)], dim=1)
+
+
+def num_outputs(network_args: dict) -> int:
+    """Output channels of a network from its constructor arguments (either class above)."""
+    if "num_primitives" in network_args:
+        return int(network_args["num_primitives"])
+    return int(network_args.get("num_grasp_primitives", 4)) + int(
+        network_args.get("num_shift_primitives", 4)
+    )
+
+
+NETWORKS: dict[str, type[nn.Module]] = {"grasp": GraspFCN, "grasp_shift": GraspShiftFCN}
 """Network name (params, manifest ``network``) -> class."""
 
 

@@ -17,7 +17,12 @@ app = typer.Typer(add_completion=False, help=__doc__)
 
 @app.command()
 def main(
-    attempts: int = typer.Option(..., "--attempts", "-n", help="Grasp attempts in total."),
+    attempts: int = typer.Option(..., "--attempts", "-n", help="Attempts (actions) in total."),
+    task: str = typer.Option(
+        "grasp",
+        "--task",
+        help="grasp: bin picking between two bins (5.1.3); shift: the shifting loop (5.4.1).",
+    ),
     out: Path = typer.Option(..., "--out", "-o", help="Output directory for the MCAP shards."),
     objects: int = typer.Option(20, "--objects", "-m", help="Objects in the cell."),
     object_set: str = typer.Option(
@@ -29,7 +34,7 @@ def main(
         500, "--shard-attempts", help="Attempts per shard (one MCAP file each)."
     ),
     policy: str = typer.Option(
-        "random", "--policy", help=f"One of: {', '.join(sorted(POLICIES))}."
+        "random", "--policy", help=f"One of: {', '.join(sorted(POLICIES['grasp']))}."
     ),
     model: Path | None = typer.Option(
         None, "--model", help="Model folder for --policy model (data/models/grasp)."
@@ -49,7 +54,7 @@ def main(
     force: bool = typer.Option(False, "--force", help="Replace a non-empty output directory."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
-    """Collect self-supervised grasp attempts in the simulated cell and log them as MCAP."""
+    """Collect self-supervised grasp (or shift) attempts in the simulated cell as MCAP logs."""
     values = {}
     if config is not None:
         if not config.is_file():
@@ -69,6 +74,7 @@ def main(
             round_index,
             model_dir=model,
             strategy=strategy,
+            task=task,
         )
         summary = collect(job, force=force, progress=not quiet)
     except (ValueError, FileExistsError) as error:

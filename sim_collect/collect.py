@@ -23,8 +23,11 @@ from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_objects
 from sim_collect.objects import OBJECT_SETS
 from sim_collect.policies import POLICIES, make_policy
+from sim_collect.shift_loop import run_shift_shard
 
 SUMMARY_FILE = "collect_summary.json"
+RUNNERS = {"grasp": run_shard, "shift": run_shift_shard}
+"""Task -> the loop that runs one of its shards (``(config, shard, progress) -> summary``)."""
 
 
 def shard_path(out_dir: Path, index: int) -> Path:
@@ -47,6 +50,8 @@ class CollectJob:
     """Model folder of the ``"model"`` policy."""
     strategy: str | None = None
     """Selection strategy of the ``"model"`` policy, e.g. ``"prob:2"`` (section 3.7)."""
+    task: str = "grasp"
+    """``"grasp"`` (bin picking, section 5.1.3) or ``"shift"`` (section 5.4.1)."""
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)
@@ -61,14 +66,18 @@ class CollectJob:
                 self.round,
                 model_dir=self.model_dir,
                 strategy=self.strategy,
+                task=self.task,
             )
             for i, n in enumerate(sizes)
         ]
 
 
 def _validate_policy(job: CollectJob) -> None:
-    if job.policy not in POLICIES:
-        raise ValueError(f"unknown policy {job.policy!r}; known: {', '.join(sorted(POLICIES))}")
+    if job.task not in RUNNERS:
+        raise ValueError(f"unknown task {job.task!r}; known: {', '.join(sorted(RUNNERS))}")
+    if job.policy not in POLICIES[job.task]:
+        known = ", ".join(sorted(POLICIES[job.task]))
+        raise ValueError(f"unknown policy {job.policy!r}; known: {known}")
     if job.policy != "model":
         if job.model_dir is not None or job.strategy is not None:
             raise ValueError(
@@ -81,7 +90,7 @@ def _validate_policy(job: CollectJob) -> None:
         raise ValueError(f"no model folder at {job.model_dir}")
     options = job.shards()[0].policy_options()
     try:
-        policy = make_policy(job.policy, job.config.grasp_widths_m, **options)
+        policy = make_policy(job.policy, job.config.grasp_widths_m, job.task, **options)
     except (pickle.UnpicklingError, RuntimeError) as error:
         raise ValueError(f"cannot load the model at {job.model_dir}: {error}") from error
     if policy.controller.needs_color and not job.config.render_color:
@@ -122,7 +131,7 @@ def validate(job: CollectJob, force: bool) -> None:
 
 
 def _run_with_queue(config: CellConfig, shard: ShardSpec, queue) -> ShardSummary:
-    return run_shard(config, shard, progress=queue.put)
+    return RUNNERS[shard.task](config, shard, progress=queue.put)
 
 
 @dataclass
@@ -131,6 +140,7 @@ class CollectSummary:
 
     attempts: int
     successes: int
+    shifts: int
     grasp_rate: float
     sim_time_s: float
     picks_per_hour: float
@@ -148,6 +158,7 @@ class CollectSummary:
         return [
             f"attempts           {self.attempts}",
             f"successes          {self.successes}",
+            f"shifts             {self.shifts}",
             f"grasp rate         {self.grasp_rate:.1%}",
             f"simulated time     {self.sim_time_s:.0f} s",
             f"picks per hour     {self.picks_per_hour:.0f} (simulated time)",
@@ -166,6 +177,7 @@ def summarise(shards: list[ShardSummary], wall_time_s: float, workers: int) -> C
     return CollectSummary(
         attempts=attempts,
         successes=successes,
+        shifts=sum(s.shifts for s in shards),
         grasp_rate=successes / attempts if attempts else 0.0,
         sim_time_s=sim,
         picks_per_hour=successes / sim * 3600 if sim else 0.0,
@@ -189,11 +201,11 @@ def collect(job: CollectJob, *, force: bool = False, progress: bool = True) -> C
     job.out_dir.mkdir(parents=True, exist_ok=True)
     shards = job.shards()
     start = time.perf_counter()
-    bar = tqdm(total=job.attempts, desc="grasp attempts", unit="att", disable=not progress)
+    bar = tqdm(total=job.attempts, desc=f"{job.task} attempts", unit="att", disable=not progress)
     results: list[ShardSummary] = []
     if job.workers == 1:
         for shard in shards:
-            results.append(run_shard(job.config, shard, progress=bar.update))
+            results.append(RUNNERS[job.task](job.config, shard, progress=bar.update))
     else:
         ctx = mp.get_context("spawn")
         with (

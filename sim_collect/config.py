@@ -7,6 +7,7 @@ forces newtons.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 from pipeline.config import check_fields
@@ -71,12 +72,16 @@ class CellConfig:
     """Longest simulated time to let dropped objects come to rest."""
     switch_after_failures: int = 12
     """Switch bins after this many consecutive failed grasps (section 5.1.3)."""
+    shifts_per_episode: int = 10
+    """Shifts before the shifting loop arranges its objects anew (section 5.4.1)."""
     grasp_widths_m: tuple[float, ...] = GRASP_WIDTHS_M
     """Pre-shaped gripper widths of the grasp primitives."""
 
     def __post_init__(self) -> None:
         if self.num_objects < 0:
             raise ValueError(f"num_objects must be >= 0, got {self.num_objects}")
+        if self.shifts_per_episode < 1:
+            raise ValueError(f"shifts_per_episode must be >= 1, got {self.shifts_per_episode}")
         if not 0 < self.dynamics_factor <= 1:
             raise ValueError(f"dynamics_factor must be in (0, 1], got {self.dynamics_factor}")
         if self.camera_height_m <= self.bin_inner_m[2]:
@@ -90,6 +95,22 @@ class CellConfig:
     @property
     def bin(self) -> BinGeometry:
         return BinGeometry(*self.bin_inner_m)
+
+    @property
+    def camera_size_px(self) -> tuple[int, int]:
+        """(width, height) of the images: the bin plus ``camera_margin_m`` on every side,
+        rounded up to an even number of pixels so that the network's twice larger pixels
+        tile the image exactly."""
+
+        def even_pixels(extent_m: float) -> int:
+            n = math.ceil(extent_m / self.pixel_size_m - 1e-6)
+            return n + n % 2
+
+        margin = 2 * self.camera_margin_m
+        return (
+            even_pixels(self.bin_inner_m[0] + margin),
+            even_pixels(self.bin_inner_m[1] + margin),
+        )
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -56,6 +56,9 @@ class ShardSpec:
     """Model folder of the ``"model"`` policy."""
     strategy: str | None = None
     """Selection strategy spec of the ``"model"`` policy (:mod:`pipeline.selection`)."""
+    task: str = "grasp"
+    """``"grasp"``: the bin-picking loop of this module; ``"shift"``: the shifting loop of
+    :mod:`sim_collect.shift_loop` (section 5.4.1)."""
 
     def policy_options(self) -> dict:
         """The keyword arguments of :func:`make_policy` beyond the policy name and widths."""
@@ -71,6 +74,7 @@ class ShardSummary:
     path: str
     attempts: int = 0
     successes: int = 0
+    shifts: int = 0
     flagged_unstable: int = 0
     objects_reset: int = 0
     episodes: int = 0
@@ -101,10 +105,13 @@ def _versions() -> dict[str, str]:
 class ShardRecorder:
     """Writes the cell's observations, actions and results of one shard to a :class:`LogWriter`."""
 
-    def __init__(self, log: msg.LogWriter, cell: Cell, objects: list[ObjectSpec]) -> None:
+    def __init__(
+        self, log: msg.LogWriter, cell: Cell, objects: list[ObjectSpec], task: str = TASK
+    ) -> None:
         self.log = log
         self.cell = cell
         self.objects = objects
+        self.task = task
 
     def write_static(self) -> None:
         for scene in SCENES:
@@ -211,7 +218,7 @@ class ShardRecorder:
             self.cell.time_ns,
             {
                 "episode_index": episode,
-                "task": TASK,
+                "task": self.task,
                 "scene": scene,
                 "event": event,
                 "goal_image_time_ns": None,
@@ -222,6 +229,67 @@ class ShardRecorder:
 
 def _other(scene: str) -> str:
     return SCENES[1] if scene == SCENES[0] else SCENES[0]
+
+
+def shard_metadata(config: CellConfig, shard: ShardSpec) -> dict:
+    """MCAP metadata of a shard: the cell config, the run (seed, round, policy) and versions."""
+    return {
+        "cell_config": {"json": json.dumps(config.to_dict(), sort_keys=True)},
+        "run": {
+            "seed": str(shard.seed),
+            "shard_index": str(shard.index),
+            "round": str(shard.round),
+            "attempts": str(shard.attempts),
+            "task": shard.task,
+            "policy": shard.policy,
+            **{k: str(v) for k, v in shard.policy_options().items()},
+            "object_set": config.object_set,
+            "code_revision": code_revision(),
+        },
+        "versions": _versions(),
+    }
+
+
+def record_outcome(
+    rec: ShardRecorder,
+    summary: ShardSummary,
+    action_id: int,
+    scene: str,
+    result: PrimitiveResult,
+    health: tuple[int, float],
+    rng: np.random.Generator,
+    put_back: Callable[[list[int]], None],
+    active: range | list[int],
+) -> tuple[Observation, bool]:
+    """Check the attempt's physics, put lost objects back, observe and log the result.
+
+    ``health`` is (instability count, simulated time) before the action. MuJoCo resets
+    unstable data silently: a changed counter or a clock that went back flags the attempt
+    (its reward is voided, every object dropped anew, no after-image logged). Objects of
+    ``active`` that left the workspace are flagged and handed to ``put_back``. Returns the
+    next observation and whether the attempt was flagged unstable.
+    """
+    cell = rec.cell
+    summary.max_penetration_m = max(summary.max_penetration_m, cell.max_penetration_m())
+    if result.held_slip_m is not None:
+        summary.max_held_slip_m = max(summary.max_held_slip_m, result.held_slip_m)
+    warnings_before, time_before = health
+    if cell.instability_count() != warnings_before or cell.time_s < time_before:
+        result.flags.append(msg.FLAG_UNSTABLE)
+        result.reward, result.grasp_success = 0.0, False
+        summary.flagged_unstable += 1
+        cell.recover(time_before + result.duration_s, scene, rng)
+        rec.result(action_id, result, None)
+        return rec.observe(scene), True
+    scenes = cell.scene_of_objects()
+    lost = [i for i in active if scenes[i] is None]
+    if lost:
+        result.flags.append(msg.FLAG_OBJECTS_RESET)
+        summary.objects_reset += len(lost)
+        put_back(lost)
+    observation = rec.observe(scene)
+    rec.result(action_id, result, observation.time_ns)
+    return observation, False
 
 
 def run_shard(
@@ -235,20 +303,7 @@ def run_shard(
     policy = make_policy(shard.policy, config.grasp_widths_m, **shard.policy_options())
     cell = Cell(config, objects)
     summary = ShardSummary(index=shard.index, path=str(shard.path))
-    metadata = {
-        "cell_config": {"json": json.dumps(config.to_dict(), sort_keys=True)},
-        "run": {
-            "seed": str(shard.seed),
-            "shard_index": str(shard.index),
-            "round": str(shard.round),
-            "attempts": str(shard.attempts),
-            "policy": shard.policy,
-            **{k: str(v) for k, v in shard.policy_options().items()},
-            "object_set": config.object_set,
-            "code_revision": code_revision(),
-        },
-        "versions": _versions(),
-    }
+    metadata = shard_metadata(config, shard)
     attachments = [("scene.xml", "application/xml", cell.spec.to_xml().encode())]
     scene = SCENES[0]
     all_objects = range(len(objects))
@@ -276,28 +331,19 @@ def run_shard(
                 observation = rec.observe(scene)
             action = policy.select(observation, rng)
             rec.action(action_id, episode, scene, action, observation.time_ns)
-            warnings_before, time_before = cell.instability_count(), cell.time_s
+            health = cell.instability_count(), cell.time_s
             result = grasp(cell, scene, action.pose, action.gripper_width_m, _other(scene))
-            summary.max_penetration_m = max(summary.max_penetration_m, cell.max_penetration_m())
-            if result.held_slip_m is not None:
-                summary.max_held_slip_m = max(summary.max_held_slip_m, result.held_slip_m)
-            # MuJoCo resets unstable data silently: a changed counter or a clock that went
-            # back means this attempt's physics cannot be trusted.
-            if cell.instability_count() != warnings_before or cell.time_s < time_before:
-                result.flags.append(msg.FLAG_UNSTABLE)
-                result.reward, result.grasp_success = 0.0, False
-                summary.flagged_unstable += 1
-                cell.recover(time_before + result.duration_s, scene, rng)
-                rec.result(action_id, result, None)
-                observation = rec.observe(scene)
-            else:
-                lost = [i for i, s in enumerate(cell.scene_of_objects()) if s is None]
-                if lost:
-                    result.flags.append(msg.FLAG_OBJECTS_RESET)
-                    summary.objects_reset += len(lost)
-                    cell.drop_objects(lost, scene, rng)
-                observation = rec.observe(scene)
-                rec.result(action_id, result, observation.time_ns)
+            observation, _ = record_outcome(
+                rec,
+                summary,
+                action_id,
+                scene,
+                result,
+                health,
+                rng,
+                lambda lost: cell.drop_objects(lost, scene, rng),  # noqa: B023 (called at once)
+                all_objects,
+            )
             summary.attempts += 1
             summary.successes += int(result.grasp_success)
             failures = 0 if result.grasp_success else failures + 1

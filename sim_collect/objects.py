@@ -5,6 +5,9 @@ Every object set is a function ``(rng) -> ObjectSpec`` in :data:`OBJECT_SETS`; s
 metres, masses follow from a randomised density, and friction and colour are randomised too.
 
 * ``primitives``: the training set: cubes, cylinders, spheres and cuboids of 2-6 cm.
+* ``blocks``: wooden cubes and cylinders, the training set of the shifting experiments
+  (section 5.4.3, Fig. 5.30): cubes of 3-5.5 cm edge, cylinders of 1.5-2.75 cm radius and
+  3-6 cm height.
 * ``screws``: long thin compound shapes (a shaft with a head).
 * ``unknown_shapes``: held out: L and T shapes, flat plates, rings and tall bottles.
 * ``unknown_hulls``: held out: random convex hulls.
@@ -135,6 +138,24 @@ def sample_primitive(rng: np.random.Generator) -> ObjectSpec:
     return _finish("primitives", shape, parts, rng)
 
 
+BLOCK_CUBE_EDGE_M = (0.03, 0.055)
+BLOCK_CYLINDER_RADIUS_M = (0.015, 0.0275)
+BLOCK_CYLINDER_HEIGHT_M = (0.03, 0.06)
+
+
+def sample_block(rng: np.random.Generator) -> ObjectSpec:
+    """A wooden block of the shifting experiments (section 5.4.3): a cube or a cylinder.
+
+    Cubes have an edge of 3-5.5 cm; cylinders a radius of 1.5-2.75 cm and a height of 3-6 cm.
+    """
+    if rng.integers(2) == 0:
+        h = _size(rng, *BLOCK_CUBE_EDGE_M) / 2
+        return _finish("blocks", "cube", [GeomPart("box", (h, h, h))], rng)
+    radius = float(rng.uniform(*BLOCK_CYLINDER_RADIUS_M))
+    half_height = _size(rng, *BLOCK_CYLINDER_HEIGHT_M) / 2
+    return _finish("blocks", "cylinder", [GeomPart("cylinder", (radius, half_height))], rng)
+
+
 def sample_screw(rng: np.random.Generator) -> ObjectSpec:
     """A long thin shaft (4-9 cm, 3-6 mm radius) with a wider flat head."""
     shaft_r = float(rng.uniform(0.003, 0.006))
@@ -213,6 +234,7 @@ def sample_convex_hull(rng: np.random.Generator) -> ObjectSpec:
 
 OBJECT_SETS: dict[str, Callable[[np.random.Generator], ObjectSpec]] = {
     "primitives": sample_primitive,
+    "blocks": sample_block,
     "screws": sample_screw,
     "unknown_shapes": sample_unknown_shape,
     "unknown_hulls": sample_convex_hull,

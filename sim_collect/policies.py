@@ -1,9 +1,14 @@
-"""Policies choose the next action from an observation; a plain dict registry by name.
+"""Policies choose the next action from an observation; a registry per task by name.
 
-The random policy samples uniformly over rotations x pixels inside the bin mask x primitives
-(the exploration of round 0, section 5.1.3). The model policy runs a model folder through
+Grasping (section 5.1.3): the random policy samples uniformly over rotations x pixels inside
+the bin mask x primitives (round 0); the model policy runs a model folder through
 ``pipeline``'s deployable controller with a selection strategy of section 3.7, so the cell
-collects with exactly the code that is deployed (later rounds, section 5.1.3).
+collects with exactly the code that is deployed (later rounds).
+
+Shifting (section 5.4.1): the random shift policy samples rotations x directions x pixels
+near objects (round 0, before any shift model exists); the model shift policy runs a combined
+grasp/shift model with the exploration of section 5.4.1 (raise the bin's best grasp
+probability while it is below 0.2 until it reaches 0.8, then lower it again).
 """
 
 from __future__ import annotations
@@ -12,20 +17,25 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from pipeline.controller import DEFAULT_BACKEND, GraspController
 from pipeline.geometry import (
     BIN_MARGIN_M,
     NUM_ROTATIONS,
+    SHIFT_DIRECTIONS,
+    SHIFT_HEIGHT_M,
     BinGeometry,
     OrthographicCamera,
     Pose,
     grasp_primitive_name,
     rotation_index_to_angle,
+    shift_primitive_name,
 )
 from pipeline.grasp_height import action_height
 from pipeline.selection import parse_strategy
+from pipeline.shifting import EXPLORE_HIGH, EXPLORE_LOW, ShiftExploration
 
 
 @dataclass(frozen=True)
@@ -125,7 +135,9 @@ class ModelPolicy:
             model_dir, backend=backend, num_threads=MODEL_POLICY_THREADS, mask_margin_m=BIN_MARGIN_M
         )
         self.strategy = parse_strategy(strategy)
-        model_widths = tuple(p.gripper_width_m for p in self.controller.manifest.primitives)
+        model_widths = tuple(
+            p.gripper_width_m for p in self.controller.manifest.primitives if p.kind == "grasp"
+        )
         if len(model_widths) != len(widths_m) or not np.allclose(model_widths, widths_m):
             raise ValueError(
                 f"the model at {model_dir} grasps with widths {model_widths} m but the cell is "
@@ -153,16 +165,122 @@ class ModelPolicy:
         )
 
 
-POLICIES: dict[str, Callable[..., RandomPolicy | ModelPolicy]] = {
-    "random": RandomPolicy,
-    "model": ModelPolicy,
+NEAR_OBJECT_M = 0.04
+"""Random shifts start at most this far from a pixel that rises above the floor."""
+OBJECT_HEIGHT_M = 0.01
+"""A pixel this high above the bin floor shows an object."""
+
+
+class RandomShiftPolicy:
+    """Uniform over rotations x shift directions x bin-mask pixels near an object (5.4.1).
+
+    Before a shift model exists nothing says where a shift matters; pixels within
+    ``NEAR_OBJECT_M`` of something above the floor (read from the depth image, not from the
+    simulator) keep most random shifts from pushing thin air. An empty bin falls back to the
+    whole mask.
+    """
+
+    name = "random"
+
+    def __init__(self, widths_m: tuple[float, ...], num_rotations: int = NUM_ROTATIONS) -> None:
+        self.num_rotations = num_rotations
+
+    def select(self, observation: Observation, rng: np.random.Generator) -> Action:
+        camera = observation.camera
+        mask = observation.bin.pixel_mask(camera, BIN_MARGIN_M)
+        heights = np.nan_to_num(camera.depth_to_z(observation.depth), nan=0.0)
+        objects = ((heights > OBJECT_HEIGHT_M) & mask).astype(np.uint8)
+        radius = round(NEAR_OBJECT_M / camera.pixel_size_m)
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+        near = mask & (cv2.dilate(objects, kernel) > 0)
+        rows, cols = np.nonzero(near if near.any() else mask)
+        if len(rows) == 0:
+            raise ValueError("the bin mask is empty: is the camera looking at the bin?")
+        k = int(rng.integers(len(rows)))
+        rotation = int(rng.integers(self.num_rotations))
+        direction = int(rng.integers(len(SHIFT_DIRECTIONS)))
+        u, v = float(cols[k]), float(rows[k])
+        x, y = camera.pixel_to_xy(u, v)
+        angle = rotation_index_to_angle(rotation, self.num_rotations)
+        return Action(
+            primitive=shift_primitive_name(direction),
+            primitive_index=direction,
+            pose=Pose(float(x), float(y), SHIFT_HEIGHT_M, angle),
+            pixel=(u, v),
+            rotation_index=rotation,
+            gripper_width_m=0.0,
+            policy=self.name,
+        )
+
+
+class ModelShiftPolicy:
+    """A combined grasp/shift model with the exploration of section 5.4.1.
+
+    Each observation updates :class:`pipeline.shifting.ShiftExploration` with the bin's best
+    grasp probability; the shift is selected by ``strategy`` on rho ("increase") or on 1 - rho
+    ("decrease"). Logged with policy ``model:<mode>:<strategy>`` and the estimated rho.
+    """
+
+    name = "model"
+
+    def __init__(
+        self,
+        widths_m: tuple[float, ...],
+        model_dir: Path,
+        strategy: str = DEFAULT_MODEL_STRATEGY,
+        backend: str = DEFAULT_BACKEND,
+        low: float = EXPLORE_LOW,
+        high: float = EXPLORE_HIGH,
+    ) -> None:
+        self.controller = GraspController.from_folder(
+            model_dir, backend=backend, num_threads=MODEL_POLICY_THREADS, mask_margin_m=BIN_MARGIN_M
+        )
+        if not self.controller.has_shift:
+            raise ValueError(f"the model at {model_dir} has no shift outputs (train_shift)")
+        self.strategy = parse_strategy(strategy)
+        self.exploration = ShiftExploration(low, high)
+
+    def select(self, observation: Observation, rng: np.random.Generator) -> Action:
+        inference = self.controller.infer(
+            observation.depth, observation.color, observation.camera, observation.bin
+        )
+        mode = self.exploration.update(self.controller.max_reward(inference, "grasp"))
+        decision = self.controller.select(
+            inference,
+            self.strategy,
+            rng,
+            observation.depth,
+            observation.camera,
+            kind="shift",
+            invert=self.exploration.invert,
+        )
+        shift_index = decision.primitive_index - len(self.controller.primitive_indices("grasp"))
+        return Action(
+            primitive=decision.primitive,
+            primitive_index=shift_index,
+            pose=decision.pose,
+            pixel=decision.pixel,
+            rotation_index=decision.rotation_index,
+            gripper_width_m=0.0,
+            policy=f"{self.name}:{mode}:{self.strategy.spec}",
+            estimated_reward=decision.estimated_reward,
+            model_id=self.controller.manifest.model_id,
+        )
+
+
+POLICIES: dict[str, dict[str, Callable]] = {
+    "grasp": {"random": RandomPolicy, "model": ModelPolicy},
+    "shift": {"random": RandomShiftPolicy, "model": ModelShiftPolicy},
 }
-"""Policy name (``--policy``) -> constructor taking the grasp widths and its own options."""
+"""Task -> policy name (``--policy``) -> constructor taking the grasp widths and its options."""
 
 
-def make_policy(name: str, widths_m: tuple[float, ...], **options):
-    """The policy ``name`` for the cell's grasp widths; ``options`` are its own keyword
-    arguments (``model_dir`` and ``strategy`` for ``"model"``)."""
-    if name not in POLICIES:
-        raise ValueError(f"unknown policy {name!r}; known: {', '.join(sorted(POLICIES))}")
-    return POLICIES[name](widths_m, **options)
+def make_policy(name: str, widths_m: tuple[float, ...], task: str = "grasp", **options):
+    """The policy ``name`` of ``task`` for the cell's grasp widths; ``options`` are its own
+    keyword arguments (``model_dir`` and ``strategy`` for ``"model"``)."""
+    if task not in POLICIES:
+        raise ValueError(f"unknown task {task!r}; known: {', '.join(sorted(POLICIES))}")
+    if name not in POLICIES[task]:
+        known = ", ".join(sorted(POLICIES[task]))
+        raise ValueError(f"unknown {task} policy {name!r}; known: {known}")
+    return POLICIES[task][name](widths_m, **options)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.geometry import SHIFT_DISTANCE_M, Pose
+from pipeline.geometry import SHIFT_DIRECTIONS, Pose, shift_offset_local
 from sim_collect.cell import Cell
 
 
@@ -100,18 +100,28 @@ def grasp(cell: Cell, scene: str, pose: Pose, width_m: float, drop_scene: str) -
 
 
 def shift(cell: Cell, scene: str, pose: Pose, direction: str) -> PrimitiveResult:
-    """Close the fingers, approach ``pose`` guarded, move 30 mm along +x or +y of the gripper.
+    """Close the fingers, approach ``pose`` guarded, then push 30 mm along ``direction``.
+
+    The thesis (section 5.4) has two shift primitives, 30 mm along +x or +y of the gripper
+    frame, over a full turn of gripper rotations. The closed gripper is symmetric under pi
+    (+x at alpha + pi is -x at alpha), so here they are folded into the four directions of
+    :data:`~pipeline.geometry.SHIFT_DIRECTIONS` (``"+x"``, ``"+y"``, ``"-x"``, ``"-y"``,
+    offsets by :func:`~pipeline.geometry.shift_offset_local`) at the grasp rotations. The
+    approach along -z stops on a collision; the sideways motion runs at the height reached
+    and stops on a wrist force above ``cell.config.shift_force_stop_n``; then the gripper
+    lifts out of the bin.
 
     The shift reward (eq. 5.10) needs the grasp model and is derived offline; here the reward
-    is 0 and the images before and after carry the outcome.
+    is 0 and the images before and after carry the outcome. Raises ValueError for an unknown
+    direction.
     """
-    if direction not in ("x", "y"):
-        raise ValueError(f"shift direction must be 'x' or 'y', got {direction!r}")
+    if direction not in SHIFT_DIRECTIONS:
+        raise ValueError(f"shift direction must be one of {SHIFT_DIRECTIONS}, got {direction!r}")
+    dx, dy = shift_offset_local(direction)
     durations: dict[str, float] = {"preshape": cell.actuate_fingers(0.0)}
     collision = _approach(cell, scene, pose, durations)
-    offset = {"x": (SHIFT_DISTANCE_M, 0.0), "y": (0.0, SHIFT_DISTANCE_M)}[direction]
     start = cell.trajectory.position
-    local = pose.translated_local(dx=offset[0], dy=offset[1])
+    local = pose.translated_local(dx=dx, dy=dy)
     target = cell.world_target(scene, local)
     target[2] = start[2]
     outcome = cell.move(target, guard_force_n=cell.config.shift_force_stop_n)

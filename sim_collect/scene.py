@@ -45,6 +45,12 @@ TABLE_HALF_SIZE_M = (0.45, 0.6, 0.02)
 FINGER_SOLREF = (0.004, 1.0)
 FINGER_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 """Stiff pad contacts: a 30 N grip must not sink millimetres into the object."""
+PAD_FRICTION = 1.2
+"""Sliding friction of the finger pads; the pads' contact priority makes it the friction of
+every pad contact."""
+BIN_FRICTION = 0.5
+"""Sliding friction of the bin's floor and walls; with priority over the objects it is the
+friction of every object-bin contact (a wooden block on a plastic bin: about 0.3-0.5)."""
 SLEEP_TOLERANCE = 0.01
 PARKING_Z_M = -1.0
 """Objects not in use are parked this far below the table, out of the workspace."""
@@ -81,6 +87,8 @@ def _add_bin(spec: mujoco.MjSpec, scene: str, layout: SceneLayout) -> None:
         size=[length / 2 + wall, width / 2 + wall, wall / 2],
         pos=[0, 0, wall / 2],
         rgba=rgba,
+        friction=[BIN_FRICTION, 0.005, 0.0001],
+        priority=1,
     )
     half_h = depth / 2
     zc = wall + half_h
@@ -97,9 +105,11 @@ def _add_bin(spec: mujoco.MjSpec, scene: str, layout: SceneLayout) -> None:
             size=size,
             pos=pos,
             rgba=rgba,
+            friction=[BIN_FRICTION, 0.005, 0.0001],
+            priority=1,
         )
     body.add_site(name=f"{scene}_frame", pos=[0, 0, wall], size=[0.005, 0, 0])
-    view_h = width + 2 * cfg.camera_margin_m
+    view_h = cfg.camera_size_px[1] * cfg.pixel_size_m
     body.add_camera(
         name=f"camera_{scene}",
         pos=[0, 0, wall + cfg.camera_height_m],
@@ -176,9 +186,9 @@ def _add_gripper(spec: mujoco.MjSpec, layout: SceneLayout) -> None:
             pos=[sign * FINGER_HALF_THICKNESS_M, 0, FINGER_LENGTH_M / 2],
             rgba=[0.2, 0.2, 0.2, 1],
             group=GRIPPER_GROUP,
-            friction=[1.2, 0.01, 0.0002],
+            friction=[PAD_FRICTION, 0.01, 0.0002],
             condim=4,
-            priority=1,
+            priority=2,
             solref=list(FINGER_SOLREF),
             solimp=list(FINGER_SOLIMP),
             density=0,

@@ -3,7 +3,8 @@
 Reads one section of the params file (``--section``, e.g. ``collect_r1`` for round 1 of the
 self-supervised loop) and writes a metrics file with the collection summary. Rounds after
 the first name the previous round's exported model (``model``) and a selection strategy
-(``strategy``, section 3.7).
+(``strategy``, section 3.7). ``task: shift`` runs the shifting loop of section 5.4.1 instead
+of bin picking.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ KEYS = {
     "model",
     "strategy",
     "round",
+    "task",
     "cell",
 }
 
@@ -59,6 +61,7 @@ def main(argv: list[str] | None = None) -> None:
         round=int(section.get("round", 0)),
         model_dir=Path(section["model"]) if section.get("model") else None,
         strategy=section.get("strategy"),
+        task=str(section.get("task", "grasp")),
     )
     try:
         summary = collect(job, force=True)

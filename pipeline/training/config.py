@@ -1,8 +1,9 @@
-"""The config of the grasp training stage (params section ``train_grasp``)."""
+"""The configs of the training stages (params sections ``train_grasp``, ``train_shift``)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import ClassVar
 
 from pipeline.config import check_fields
 from pipeline.geometry import DEFAULT_BIN_INNER_M
@@ -15,6 +16,8 @@ _SCALARS = {"int": int, "float": float, "str": str}
 @dataclass(frozen=True)
 class TrainGraspConfig:
     """How the planar grasp network of section 5.1.2 is trained (section 5.1.3)."""
+
+    SECTION: ClassVar[str] = "train_grasp"
 
     epochs: int = 50
     """Maximum number of epochs; early stopping usually ends training before."""
@@ -54,25 +57,32 @@ class TrainGraspConfig:
         positive = ("epochs", "batch_size", "learning_rate", "patience")
         for name in positive:
             if not getattr(self, name) > 0:
-                raise ValueError(f"train_grasp {name} must be positive, got {getattr(self, name)}")
+                raise ValueError(
+                    f"{self.SECTION} {name} must be positive, got {getattr(self, name)}"
+                )
         if self.batch_size < 2:
-            raise ValueError("train_grasp batch_size must be at least 2 (batch norm)")
+            raise ValueError(f"{self.SECTION} batch_size must be at least 2 (batch norm)")
         if self.weight_decay < 0 or self.height_noise_m < 0 or self.jitter_px < 0:
-            raise ValueError("train_grasp weight_decay, height_noise_m, jitter_px must be >= 0")
+            raise ValueError(f"{self.SECTION} weight_decay, height_noise_m, jitter_px must be >= 0")
         if not 0.0 < self.validation_fraction < 1.0:
             raise ValueError(
-                f"train_grasp validation_fraction must be in (0, 1), got {self.validation_fraction}"
+                f"{self.SECTION} validation_fraction must be in (0, 1), "
+                f"got {self.validation_fraction}"
             )
         if self.balance not in BALANCE_MODES:
-            raise ValueError(f"train_grasp balance must be one of {BALANCE_MODES}: {self.balance}")
+            raise ValueError(
+                f"{self.SECTION} balance must be one of {BALANCE_MODES}: {self.balance}"
+            )
         if self.channels not in CHANNEL_MODES:
             raise ValueError(
-                f"train_grasp channels must be one of {CHANNEL_MODES}: {self.channels}"
+                f"{self.SECTION} channels must be one of {CHANNEL_MODES}: {self.channels}"
             )
         if self.num_threads < 0:
-            raise ValueError(f"train_grasp num_threads must be >= 0, got {self.num_threads}")
+            raise ValueError(f"{self.SECTION} num_threads must be >= 0, got {self.num_threads}")
         if len(self.bin_size_m) != 3 or min(self.bin_size_m) <= 0:
-            raise ValueError(f"train_grasp bin_size_m must be 3 positive sizes: {self.bin_size_m}")
+            raise ValueError(
+                f"{self.SECTION} bin_size_m must be 3 positive sizes: {self.bin_size_m}"
+            )
 
     @property
     def margin_px(self) -> int:
@@ -82,16 +92,30 @@ class TrainGraspConfig:
     @classmethod
     def from_dict(cls, d: dict) -> TrainGraspConfig:
         """The config of a params section; unknown keys raise ``ValueError``."""
-        check_fields(cls, d, "train_grasp")
+        check_fields(cls, d, cls.SECTION)
         d = dict(d)
         for f in fields(cls):
             if f.name not in d:
                 continue
             if f.type == "bool" and not isinstance(d[f.name], bool):
-                raise ValueError(f"train_grasp {f.name} must be true or false, got {d[f.name]!r}")
+                raise ValueError(f"{cls.SECTION} {f.name} must be true or false, got {d[f.name]!r}")
             if f.type in _SCALARS:
                 # PyYAML reads 1e-3 (no dot) as a string.
                 d[f.name] = _SCALARS[f.type](d[f.name])
         if "bin_size_m" in d:
             d["bin_size_m"] = tuple(float(v) for v in d["bin_size_m"])
         return cls(**d)
+
+
+@dataclass(frozen=True)
+class TrainShiftConfig(TrainGraspConfig):
+    """How the shift network of section 5.4.1 is trained: the same fields, regression (MSE)
+    on the rewards of eq. 5.10, so nothing is oversampled."""
+
+    SECTION: ClassVar[str] = "train_shift"
+    balance: str = "none"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.balance != "none":
+            raise ValueError("train_shift balance must be 'none': shift rewards are regressed")

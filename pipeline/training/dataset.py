@@ -1,6 +1,7 @@
-"""Training data of the grasp network: windows at the action poses, split, balance, augment.
+"""Training data of the networks: windows at the action poses, split, balance, augment.
 
-Every labelled action becomes the window :math:`\\hat s` cropped at its pose (x, y, alpha), the
+Every labelled action (a grasp or a shift) becomes the window :math:`\\hat s` cropped at its
+pose (x, y, alpha), the
 very window the fully convolutional inference sees at that pose (section 5.1.2,
 :func:`pipeline.windows.crop_windows`). Each before-image is decoded once and the windows kept
 in memory; a window is cropped ``margin_px`` larger on each side, room for the translation
@@ -43,15 +44,15 @@ WIDTH_TOLERANCE_M = 1e-4
 
 
 @dataclass(frozen=True)
-class GraspWindows:
-    """Labelled grasp windows in memory, one per label row."""
+class ActionWindows:
+    """Labelled action windows in memory, one per label row."""
 
     windows: torch.Tensor
     """(N, C, S, S) float32 network input, S = 32 + 2 * margin_px, centred at the pose."""
     primitive_index: torch.Tensor
     """(N,) int64: the executed primitive, the network output the label belongs to."""
     reward: torch.Tensor
-    """(N,) float32: 0 or 1 (eq. 5.1)."""
+    """(N,) float32: the label, 0 or 1 for a grasp (eq. 5.1), in [0, 1] for a shift (eq. 5.10)."""
     episode_index: np.ndarray
     """(N,) int64."""
     margin_px: int
@@ -62,10 +63,10 @@ class GraspWindows:
     def __len__(self) -> int:
         return len(self.reward)
 
-    def subset(self, mask: np.ndarray) -> GraspWindows:
+    def subset(self, mask: np.ndarray) -> ActionWindows:
         """The windows where ``mask`` ((N,) bool) is true."""
         rows = torch.from_numpy(np.flatnonzero(mask))
-        return GraspWindows(
+        return ActionWindows(
             windows=self.windows[rows],
             primitive_index=self.primitive_index[rows],
             reward=self.reward[rows],
@@ -114,11 +115,16 @@ def _joined_tuples(tuples_path: Path, labels: pa.Table) -> pa.Table:
     return tuples.take(positions)
 
 
-def _check_tuples(rows: pa.Table, widths_m: tuple[float, ...], primitive: np.ndarray) -> float:
-    """The common pixel size of the rows; raises on mixed pixel sizes or unexpected widths."""
+def _pixel_size(rows: pa.Table) -> float:
+    """The common pixel size of the rows; raises on mixed pixel sizes."""
     pixel_sizes = np.unique(rows.column("pixel_size_m").to_numpy())
     if len(pixel_sizes) != 1:
         raise ValueError(f"tuples mix pixel sizes {pixel_sizes.tolist()}: one model needs one")
+    return float(pixel_sizes[0])
+
+
+def _check_widths(rows: pa.Table, widths_m: tuple[float, ...], primitive: np.ndarray) -> None:
+    """Raises if a grasp used another width than its primitive's."""
     width = rows.column("gripper_width_m").to_numpy()
     wrong = np.abs(width - np.asarray(widths_m)[primitive]) > WIDTH_TOLERANCE_M
     if wrong.any():
@@ -127,7 +133,6 @@ def _check_tuples(rows: pa.Table, widths_m: tuple[float, ...], primitive: np.nda
             f"{int(wrong.sum())} grasps used a gripper width other than their primitive's "
             f"(e.g. primitive {primitive[i]} at {width[i]} m, expected {widths_m[primitive[i]]} m)"
         )
-    return float(pixel_sizes[0])
 
 
 def load_grasp_windows(
@@ -136,7 +141,7 @@ def load_grasp_windows(
     channels: str,
     margin_px: int,
     widths_m: tuple[float, ...],
-) -> GraspWindows:
+) -> ActionWindows:
     """Join ``labels`` (grasp label schema) with the tuples on ``index`` and crop the windows.
 
     ``widths_m`` are the gripper widths of the network's primitives; every labelled grasp must
@@ -146,7 +151,30 @@ def load_grasp_windows(
     _check_labels(labels, widths_m)
     rows = _joined_tuples(tuples_path, labels)
     primitive = labels.column("primitive_index").to_numpy().astype(np.int64)
-    pixel_size_m = _check_tuples(rows, widths_m, primitive)
+    _check_widths(rows, widths_m, primitive)
+    return _crop_labelled(rows, labels, channels, margin_px)
+
+
+def load_action_windows(
+    tuples_path: Path, labels: pa.Table, channels: str, margin_px: int
+) -> ActionWindows:
+    """Join any label table (``index``, ``episode_index``, ``primitive_index``, ``reward``)
+    with the tuples on ``index`` and crop the window at every labelled pose.
+
+    Raises ``ValueError`` on no labels, indices missing from the tuples, or colour missing
+    where ``channels`` is ``"rgbd"``.
+    """
+    if labels.num_rows == 0:
+        raise ValueError("no labels: nothing to train on")
+    return _crop_labelled(_joined_tuples(tuples_path, labels), labels, channels, margin_px)
+
+
+def _crop_labelled(
+    rows: pa.Table, labels: pa.Table, channels: str, margin_px: int
+) -> ActionWindows:
+    """The windows of the tuple ``rows`` (one per label, same order) with their labels."""
+    primitive = labels.column("primitive_index").to_numpy().astype(np.int64)
+    pixel_size_m = _pixel_size(rows)
     use_color = channels == "rgbd"
     colors = rows.column("color_before")
     if use_color and colors.null_count:
@@ -178,7 +206,7 @@ def load_grasp_windows(
         color = decode_color_png(color_png) if use_color else None
         image = network_input(decode_depth_png(depth_png), color, camera)  # (C, H, W)
         windows[i] = crop_windows(torch.from_numpy(image)[None], camera, poses[i : i + 1], size)[0]
-    return GraspWindows(
+    return ActionWindows(
         windows=windows,
         primitive_index=torch.from_numpy(primitive),
         reward=torch.from_numpy(labels.column("reward").to_numpy().astype(np.float32)),
@@ -223,12 +251,13 @@ def oversampled_order(reward: np.ndarray, rng: np.random.Generator) -> np.ndarra
 
 def augment(
     windows: torch.Tensor, margin_px: int, rng: np.random.Generator, height_noise_m: float
-) -> torch.Tensor:
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(B, C, S, S) windows with margin -> (B, C, 32, 32) randomly jittered and rotated by pi.
 
     Each window is shifted by up to ``margin_px`` pixels along both axes, rotated by pi with
     probability 1/2 (the parallel gripper's symmetry), and the height channel gets Gaussian
-    noise of ``height_noise_m`` metres.
+    noise of ``height_noise_m`` metres. Returns the windows and the (B,) bool of the rotated
+    ones (a rotated shift window shows the opposite direction, ``SHIFT_DIRECTIONS``).
     """
     b = len(windows)
     offsets = torch.from_numpy(rng.integers(0, 2 * margin_px + 1, size=(b, 2)))
@@ -237,9 +266,9 @@ def augment(
     cols = (offsets[:, 1, None] + steps)[:, None, :]  # (B, 1, 32)
     batch = torch.arange(b)[:, None, None]
     out = windows.permute(0, 2, 3, 1)[batch, rows, cols].permute(0, 3, 1, 2)  # (B, C, 32, 32)
-    flip = torch.from_numpy(rng.random(b) < 0.5)[:, None, None, None]
-    out = torch.where(flip, out.flip(-2, -1), out)
+    flipped = torch.from_numpy(rng.random(b) < 0.5)
+    out = torch.where(flipped[:, None, None, None], out.flip(-2, -1), out)
     if height_noise_m > 0:
         noise = rng.normal(0.0, height_noise_m / HEIGHT_SCALE_M, size=(b, WINDOW_PX, WINDOW_PX))
         out[:, 0] += torch.from_numpy(noise.astype(np.float32))
-    return out.contiguous()
+    return out.contiguous(), flipped

@@ -1,16 +1,18 @@
-"""The training loop of the grasp network: masked BCE (eq. 5.2), Adam, early stopping.
+"""The training loop of the FCNs: a masked loss, Adam, early stopping (sections 3.6, 5.1.2).
 
 The network has one output per primitive, but each window was tried with one primitive only:
 the loss takes the executed primitive's output and no other (the Kronecker delta of eq. 5.2),
 so the other outputs get no gradient from that window. The constant factor 1/|M| of eq. 5.2
-only scales the step size and is left out. Early stopping (section 3.6.5) watches the
-validation BCE and restores the best weights.
+only scales the step size and is left out. A :class:`Task` names the loss (grasp: BCE of eq.
+5.2; shift: MSE of section 5.4.1), the validation metrics and the one early stopping (section
+3.6.5) watches; the best weights are restored.
 """
 
 from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +22,7 @@ from torch import nn
 from tqdm import tqdm
 
 from pipeline.training.config import TrainGraspConfig
-from pipeline.training.dataset import GraspWindows, augment, oversampled_order
+from pipeline.training.dataset import ActionWindows, augment, oversampled_order
 from pipeline.training.metrics import grasp_metrics
 
 EVAL_BATCH = 1024
@@ -34,8 +36,27 @@ def masked_bce(
     return F.binary_cross_entropy_with_logits(executed, reward)
 
 
+@dataclass(frozen=True)
+class Task:
+    """What a network learns: its masked loss, validation metrics and stopping criterion."""
+
+    name: str
+    """Shown on the progress bar, e.g. ``"train_grasp"``."""
+    loss: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor]
+    """(B, P) logits, (B,) executed primitive, (B,) label -> scalar loss."""
+    metrics: Callable[[np.ndarray, np.ndarray], dict[str, float]]
+    """(N,) executed logits, (N,) labels -> validation metrics."""
+    monitor: str
+    """The metric early stopping minimises; also the name of the training loss in the history."""
+    flip_primitive: tuple[int, ...] | None = None
+    """Primitive index of each output after rotating a window by pi (``None``: unchanged)."""
+
+
+GRASP_TASK = Task("train_grasp", masked_bce, grasp_metrics, "bce")
+
+
 @torch.no_grad()
-def executed_logits(model: nn.Module, data: GraspWindows) -> np.ndarray:
+def executed_logits(model: nn.Module, data: ActionWindows) -> np.ndarray:
     """(N,) logits of the executed primitive on the centred windows, model in eval mode."""
     model.eval()
     windows = data.centre()
@@ -81,11 +102,12 @@ class FitResult:
 def _train_epoch(
     model: nn.Module,
     optimizer: torch.optim.Optimizer,
-    data: GraspWindows,
+    data: ActionWindows,
     config: TrainGraspConfig,
     rng: np.random.Generator,
+    task: Task,
 ) -> tuple[float, float, int]:
-    """One pass; returns the mean training BCE, the mean reward seen and the windows seen."""
+    """One pass; returns the mean training loss, the mean reward seen and the windows seen."""
     if config.balance == "oversample":
         order = oversampled_order(data.reward.numpy(), rng)
     else:
@@ -96,11 +118,15 @@ def _train_epoch(
         rows = torch.from_numpy(order[start : start + config.batch_size])
         if len(rows) < 2:  # batch norm needs two windows
             continue
+        primitive = data.primitive_index[rows]
         if config.augment:
-            x = augment(data.windows[rows], data.margin_px, rng, config.height_noise_m)
+            x, flipped = augment(data.windows[rows], data.margin_px, rng, config.height_noise_m)
+            if task.flip_primitive is not None:
+                mapped = torch.tensor(task.flip_primitive)[primitive]
+                primitive = torch.where(flipped, mapped, primitive)
         else:
             x = data.centre()[rows]
-        loss = masked_bce(model(x).flatten(1), data.primitive_index[rows], data.reward[rows])
+        loss = task.loss(model(x).flatten(1), primitive, data.reward[rows])
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -112,29 +138,31 @@ def _train_epoch(
 
 def fit(
     model: nn.Module,
-    train: GraspWindows,
-    val: GraspWindows,
+    train: ActionWindows,
+    val: ActionWindows,
     config: TrainGraspConfig,
     rng: np.random.Generator,
+    task: Task = GRASP_TASK,
 ) -> FitResult:
     """Train ``model`` in place until ``config.epochs`` or early stopping; keeps the best one."""
     optimizer = _optimizer(model, config)
     history: list[dict[str, float]] = []
-    best_bce, best_epoch, best_state = float("inf"), 0, None
+    best_loss, best_epoch, best_state = float("inf"), 0, None
     train_seconds, windows_seen = 0.0, 0
-    progress = tqdm(range(1, config.epochs + 1), desc="train_grasp", unit="epoch")
+    train_key, val_key = f"train_{task.monitor}", f"val_{task.monitor}"
+    progress = tqdm(range(1, config.epochs + 1), desc=task.name, unit="epoch")
     for epoch in progress:
         start = time.perf_counter()
-        train_bce, train_rate, seen = _train_epoch(model, optimizer, train, config, rng)
+        train_loss, train_rate, seen = _train_epoch(model, optimizer, train, config, rng, task)
         train_seconds += time.perf_counter() - start
         windows_seen += seen
-        val_metrics = grasp_metrics(executed_logits(model, val), val.reward.numpy())
-        record = {"epoch": epoch, "train_bce": train_bce, "train_positive_rate": train_rate}
+        val_metrics = task.metrics(executed_logits(model, val), val.reward.numpy())
+        record = {"epoch": epoch, train_key: train_loss, "train_positive_rate": train_rate}
         record |= {f"val_{k}": v for k, v in val_metrics.items()}
         history.append(record)
-        progress.set_postfix(train_bce=f"{train_bce:.3f}", val_bce=f"{record['val_bce']:.3f}")
-        if record["val_bce"] < best_bce:
-            best_bce, best_epoch = record["val_bce"], epoch
+        progress.set_postfix({train_key: f"{train_loss:.3f}", val_key: f"{record[val_key]:.3f}"})
+        if record[val_key] < best_loss:
+            best_loss, best_epoch = record[val_key], epoch
             best_state = copy.deepcopy(model.state_dict())
         elif epoch - best_epoch >= config.patience:
             break

@@ -159,13 +159,15 @@ def test_window_rotated_by_pi_is_the_window_at_alpha_plus_pi() -> None:
 
 def test_augment_jitters_within_the_margin_and_rotates_by_pi() -> None:
     windows = torch.arange(3 * 2 * 36 * 36, dtype=torch.float32).reshape(3, 2, 36, 36)
-    out = augment(windows, margin_px=2, rng=np.random.default_rng(0), height_noise_m=0.0)
-    assert out.shape == (3, 2, 32, 32)
-    for window, result in zip(windows, out, strict=True):
+    out, flipped = augment(windows, margin_px=2, rng=np.random.default_rng(0), height_noise_m=0.0)
+    assert out.shape == (3, 2, 32, 32) and flipped.shape == (3,)
+    for window, result, flip in zip(windows, out, flipped, strict=True):
         crops = [window[:, i : i + 32, j : j + 32] for i in range(5) for j in range(5)]
-        assert any(torch.equal(result, c) or torch.equal(result, c.flip(-2, -1)) for c in crops)
-    noisy = augment(windows, 0, np.random.default_rng(0), height_noise_m=0.01)
-    assert not torch.equal(noisy[:, 0], augment(windows, 0, np.random.default_rng(0), 0.0)[:, 0])
+        candidates = [c.flip(-2, -1) if flip else c for c in crops]
+        assert any(torch.equal(result, c) for c in candidates)
+    noisy, _ = augment(windows, 0, np.random.default_rng(0), height_noise_m=0.01)
+    clean, _ = augment(windows, 0, np.random.default_rng(0), 0.0)
+    assert not torch.equal(noisy[:, 0], clean[:, 0])
 
 
 def test_metrics_on_a_known_ranking() -> None:

@@ -29,7 +29,7 @@ def test_make_policy_builds_both_policies_compatibly(model):
     folder, manifest = model
     assert isinstance(make_policy("random", TINY.grasp_widths_m), RandomPolicy)
     policy = make_policy("model", TINY.grasp_widths_m, model_dir=folder, strategy="top:5")
-    assert isinstance(policy, ModelPolicy) and POLICIES["model"] is ModelPolicy
+    assert isinstance(policy, ModelPolicy) and POLICIES["grasp"]["model"] is ModelPolicy
     assert policy.policy_name == "model:top:5"
     assert policy.controller.manifest.model_id == manifest.model_id
     with pytest.raises(ValueError, match="grasps with widths"):

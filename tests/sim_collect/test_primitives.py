@@ -1,8 +1,9 @@
 """The grasp, shift and approach primitives on a single box in the real MuJoCo cell."""
 
 import numpy as np
+import pytest
 
-from pipeline.geometry import Pose
+from pipeline.geometry import SHIFT_DIRECTIONS, SHIFT_HEIGHT_M, Pose, rot_z, shift_offset_local
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.primitives import grasp, shift
@@ -66,10 +67,58 @@ def test_shift_moves_the_box_about_30mm_along_gripper_x():
     place_object(cell, 0, "bin_a", xy=(-0.04, 0.0))
     before = cell.object_positions()[0].copy()
     # Fingers closed, set down left of the box, pushed 30 mm along +x of the gripper.
-    result = shift(cell, "bin_a", Pose(-0.04 - BOX_HALF_M - 0.012, 0.0, 0.01, 0.0), "x")
+    result = shift(cell, "bin_a", Pose(-0.04 - BOX_HALF_M - 0.012, 0.0, 0.01, 0.0), "+x")
     cell.settle()
     moved = cell.object_positions()[0] - before
     assert not result.grasp_success
     assert 0.01 < moved[0] < 0.035
     assert abs(moved[1]) < 0.008
     cell.close()
+
+
+SHIFT_ROTATION_RAD = 0.5
+SHIFT_GAP_M = 0.005
+SHIFT_CUBE_HALF_M = 0.025
+"""A 5 cm cube of 62 g: pushed by either face of the closed fingers it slides on the bin floor
+(a bin friction above ~0.8 against the pads' 1.2 wedges it and trips the 14 N stop)."""
+CLOSED_FINGERS_HALF_M = 0.01
+"""Half side of the closed fingers' square footprint in the gripper frame."""
+
+
+@pytest.mark.parametrize("direction", SHIFT_DIRECTIONS)
+def test_shift_pushes_the_box_along_its_direction_in_the_rotated_gripper_frame(direction):
+    a = SHIFT_ROTATION_RAD
+    dx, dy = shift_offset_local(direction)
+    push = (rot_z(a) @ [dx, dy, 0.0])[:2]
+    unit = push / np.linalg.norm(push)
+    cell = Cell(CellConfig(num_objects=1), [box_spec(SHIFT_CUBE_HALF_M)])
+    # The box is turned with the gripper, so the push meets one face square on.
+    place_object(cell, 0, "bin_a", yaw=a)
+    before = cell.object_positions()[0].copy()
+    # The closed fingers go down SHIFT_GAP_M beside the face the shift pushes.
+    start = -unit * (SHIFT_CUBE_HALF_M + CLOSED_FINGERS_HALF_M + SHIFT_GAP_M)
+    pose = Pose(start[0], start[1], SHIFT_HEIGHT_M, a)
+
+    opposite = SHIFT_DIRECTIONS[(SHIFT_DIRECTIONS.index(direction) + 2) % 4]
+    away = shift(cell, "bin_a", pose, opposite)
+    cell.settle()
+    assert not away.collision
+    assert np.linalg.norm(cell.object_positions()[0] - before) < 0.001
+
+    result = shift(cell, "bin_a", pose, direction)
+    cell.settle()
+    moved = (cell.object_positions()[0] - before)[:2]
+    along = float(moved @ unit)
+    angle = np.degrees(np.arccos(np.clip(along / np.linalg.norm(moved), -1.0, 1.0)))
+    assert not result.grasp_success
+    assert set(result.durations_s) >= {"preshape", "approach", "descend", "shift", "lift"}
+    assert 0.01 < along < 0.035
+    assert angle < 25.0
+    assert cell.scene_of_objects() == ["bin_a"]
+    cell.close()
+
+
+def test_shift_rejects_an_unknown_direction(box_cell):
+    for direction in ("x", "y", "+z", "x+"):
+        with pytest.raises(ValueError, match="shift direction"):
+            shift(box_cell, "bin_a", Pose(0.05, 0.0, SHIFT_HEIGHT_M), direction)

@@ -1,0 +1,101 @@
+"""What every training stage shares: the episode split, CPU threads and the output folder.
+
+The output folder of a training stage holds the model folder of :mod:`pipeline.artifacts`
+(``weights.pt``, ``manifest.json``; the export stage adds ``model.onnx``), ``metrics.json``
+(the kept epoch's metrics and the training throughput), ``curves.csv`` and ``curves.png``
+(per-epoch metrics). It is assembled next to its destination and renamed into place.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pipeline.artifacts import ModelManifest, save_artifact
+from pipeline.training.config import TrainGraspConfig
+from pipeline.training.dataset import ActionWindows, validation_mask
+from pipeline.training.loop import FitResult
+from pipeline.training.plots import plot_curves, write_curves_csv
+
+METRICS_FILE = "metrics.json"
+CURVES_CSV = "curves.csv"
+CURVES_PNG = "curves.png"
+
+
+@contextlib.contextmanager
+def torch_threads(num_threads: int) -> Iterator[None]:
+    """PyTorch uses ``num_threads`` CPU threads inside the block (0: leave as is)."""
+    previous = torch.get_num_threads()
+    if num_threads:
+        torch.set_num_threads(num_threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+def split_by_episode(
+    data: ActionWindows, config: TrainGraspConfig
+) -> tuple[ActionWindows, ActionWindows, dict[str, int]]:
+    """Training and validation windows (whole episodes on one side) and their counts.
+
+    Raises ``ValueError`` when either side would be empty.
+    """
+    is_val = validation_mask(data.episode_index, config.validation_fraction, config.seed)
+    if is_val.all() or not is_val.any():
+        side = "validation" if not is_val.any() else "training"
+        raise ValueError(
+            f"the episode split leaves no {side} data ({len(np.unique(data.episode_index))} "
+            f"episodes, validation_fraction {config.validation_fraction}): collect more "
+            "episodes or change the fraction or the seed"
+        )
+    train, val = data.subset(~is_val), data.subset(is_val)
+    split = {
+        "num_train": len(train),
+        "num_val": len(val),
+        "train_episodes": len(np.unique(train.episode_index)),
+        "val_episodes": len(np.unique(val.episode_index)),
+    }
+    return train, val, split
+
+
+def final_metrics(result: FitResult, split: dict[str, int]) -> dict:
+    """The kept epoch's metrics with the epoch counts and the split sizes."""
+    best = {k: v for k, v in result.best.items() if k != "epoch"}
+    return {"best_epoch": result.best_epoch, "epochs_run": len(result.history), **best, **split}
+
+
+def write_training_folder(
+    out_dir: Path,
+    model: torch.nn.Module,
+    manifest: ModelManifest,
+    result: FitResult,
+    plot_options: dict | None = None,
+) -> dict:
+    """Write the model folder with its metrics and curves; returns the summary written.
+
+    ``plot_options`` are keyword arguments of :func:`pipeline.training.plots.plot_curves`.
+    """
+    out_dir = Path(out_dir)
+    staging = out_dir.with_name(f".{out_dir.name}.staging")
+    manifest = save_artifact(staging, model, manifest)
+    summary = {
+        **manifest.metrics,
+        "model_id": manifest.model_id,
+        "train_seconds": result.train_seconds,
+        "train_windows_per_s": result.windows_per_s,
+    }
+    (staging / METRICS_FILE).write_text(json.dumps(summary, indent=2, sort_keys=True))
+    write_curves_csv(result.history, staging / CURVES_CSV)
+    plot_curves(result.history, staging / CURVES_PNG, result.best_epoch, **(plot_options or {}))
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    os.replace(staging, out_dir)
+    return summary
