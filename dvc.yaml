@@ -2,10 +2,17 @@
 # round 0 collects at random; round N collects with the model exported in round N-1, then
 # converts, labels and retrains on everything collected so far. The last round's model is
 # exported to data/models/grasp and evaluated in closed loop.
+# Shifting (section 5.4) happens in the small bin. First one more grasp round there, with the
+# objects arranged against walls and in corners, and a grasp model retrained on all grasps
+# (data/models/grasp_shift: the thesis trains its grasp model in the shifting setup). Then two
+# shift rounds: random shifts, then shifts chosen by the combined model with the exploration
+# of section 5.4.1. Every shift is labelled with that grasp model (eq. 5.10), so retraining
+# it relabels the shifts; the shift network is combined with it into data/models/shift and
+# evaluated with Fig. 5.29.
 stages:
   collect_r0:
     cmd: python -m stages.collect --params params.yaml --section collect_r0 --out data/raw/r0 --metrics data/metrics/collect_r0.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/collect.py]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py]
     params: [collect_r0]
     outs: [data/raw/r0]
     metrics:
@@ -34,7 +41,7 @@ stages:
 
   collect_r1:
     cmd: python -m stages.collect --params params.yaml --section collect_r1 --out data/raw/r1 --metrics data/metrics/collect_r1.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp_r0]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp_r0]
     params: [collect_r1]
     outs: [data/raw/r1]
     metrics:
@@ -63,7 +70,7 @@ stages:
 
   collect_r2:
     cmd: python -m stages.collect --params params.yaml --section collect_r2 --out data/raw/r2 --metrics data/metrics/collect_r2.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp_r1]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp_r1]
     params: [collect_r2]
     outs: [data/raw/r2]
     metrics:
@@ -92,7 +99,7 @@ stages:
 
   collect_r3:
     cmd: python -m stages.collect --params params.yaml --section collect_r3 --out data/raw/r3 --metrics data/metrics/collect_r3.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp_r2]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp_r2]
     params: [collect_r3]
     outs: [data/raw/r3]
     metrics:
@@ -136,3 +143,101 @@ stages:
       - data/reports/grasp/dataset_size.png
     metrics:
       - data/reports/grasp/metrics.json: {cache: false}
+
+  collect_grasp_shift:
+    cmd: python -m stages.collect --params params.yaml --section collect_grasp_shift --out data/raw/grasp_shift --metrics data/metrics/collect_grasp_shift.json
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp]
+    params: [collect_grasp_shift]
+    outs: [data/raw/grasp_shift]
+    metrics:
+      - data/metrics/collect_grasp_shift.json: {cache: false}
+  convert_grasp_shift:
+    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift --out data/tuples/grasp_shift.parquet --report data/metrics/convert_grasp_shift.json -q
+    deps: [data/raw/r0, data/raw/r1, data/raw/r2, data/raw/r3, data/raw/grasp_shift, pipeline/convert.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/convert.py]
+    params: [convert]
+    outs: [data/tuples/grasp_shift.parquet]
+    metrics:
+      - data/metrics/convert_grasp_shift.json: {cache: false}
+  label_grasp_shift:
+    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/grasp_shift.parquet --out data/labels/grasp_shift.parquet
+    deps: [data/tuples/grasp_shift.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    params: [label_grasp]
+    outs: [data/labels/grasp_shift.parquet]
+  train_grasp_shift:
+    cmd: python -m stages.train_grasp --params params.yaml --section train_grasp_shift --tuples data/tuples/grasp_shift.parquet --labels data/labels/grasp_shift.parquet --out data/train/grasp_shift
+    deps: [data/tuples/grasp_shift.parquet, data/labels/grasp_shift.parquet, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
+    params: [train_grasp_shift]
+    outs: [data/train/grasp_shift]
+  export_grasp_shift:
+    cmd: python -m stages.export --model data/train/grasp_shift --out data/models/grasp_shift
+    deps: [data/train/grasp_shift, pipeline/export.py, pipeline/artifacts.py, pipeline/networks.py, stages/export.py]
+    outs: [data/models/grasp_shift]
+
+  collect_shift_r0:
+    cmd: python -m stages.collect --params params.yaml --section collect_shift_r0 --out data/raw/shift_r0 --metrics data/metrics/collect_shift_r0.json
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py]
+    params: [collect_shift_r0]
+    outs: [data/raw/shift_r0]
+    metrics:
+      - data/metrics/collect_shift_r0.json: {cache: false}
+  convert_shift_r0:
+    cmd: python -m stages.convert --params params.yaml --raw data/raw/shift_r0 --out data/tuples/shift_r0.parquet --report data/metrics/convert_shift_r0.json -q
+    deps: [data/raw/shift_r0, pipeline/convert.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/convert.py]
+    params: [convert]
+    outs: [data/tuples/shift_r0.parquet]
+    metrics:
+      - data/metrics/convert_shift_r0.json: {cache: false}
+  label_shift_r0:
+    cmd: python -m stages.label_shift --params params.yaml --tuples data/tuples/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r0.parquet
+    deps: [data/tuples/shift_r0.parquet, data/models/grasp_shift, pipeline/labels, pipeline/controller.py, pipeline/selection.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/grasp_height.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, stages/params.py, stages/label_shift.py]
+    params: [label_shift]
+    outs: [data/labels/shift_r0.parquet]
+  train_shift_r0:
+    cmd: python -m stages.train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r0.parquet --labels data/labels/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r0
+    deps: [data/tuples/shift_r0.parquet, data/labels/shift_r0.parquet, data/models/grasp_shift, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, pipeline/controller.py, stages/params.py, stages/train_shift.py]
+    params: [train_shift]
+    outs: [data/train/shift_r0]
+  export_shift_r0:
+    cmd: python -m stages.export --model data/train/shift_r0 --out data/models/shift_r0
+    deps: [data/train/shift_r0, pipeline/export.py, pipeline/artifacts.py, pipeline/networks.py, stages/export.py]
+    outs: [data/models/shift_r0]
+
+  collect_shift_r1:
+    cmd: python -m stages.collect --params params.yaml --section collect_shift_r1 --out data/raw/shift_r1 --metrics data/metrics/collect_shift_r1.json
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/shift_r0]
+    params: [collect_shift_r1]
+    outs: [data/raw/shift_r1]
+    metrics:
+      - data/metrics/collect_shift_r1.json: {cache: false}
+  convert_shift_r1:
+    cmd: python -m stages.convert --params params.yaml --raw data/raw/shift_r0 data/raw/shift_r1 --out data/tuples/shift_r1.parquet --report data/metrics/convert_shift_r1.json -q
+    deps: [data/raw/shift_r0, data/raw/shift_r1, pipeline/convert.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/convert.py]
+    params: [convert]
+    outs: [data/tuples/shift_r1.parquet]
+    metrics:
+      - data/metrics/convert_shift_r1.json: {cache: false}
+  label_shift_r1:
+    cmd: python -m stages.label_shift --params params.yaml --tuples data/tuples/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r1.parquet
+    deps: [data/tuples/shift_r1.parquet, data/models/grasp_shift, pipeline/labels, pipeline/controller.py, pipeline/selection.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/grasp_height.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, stages/params.py, stages/label_shift.py]
+    params: [label_shift]
+    outs: [data/labels/shift_r1.parquet]
+  train_shift_r1:
+    cmd: python -m stages.train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r1.parquet --labels data/labels/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r1
+    deps: [data/tuples/shift_r1.parquet, data/labels/shift_r1.parquet, data/models/grasp_shift, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, pipeline/controller.py, stages/params.py, stages/train_shift.py]
+    params: [train_shift]
+    outs: [data/train/shift_r1]
+  export_shift:
+    cmd: python -m stages.export --model data/train/shift_r1 --out data/models/shift
+    deps: [data/train/shift_r1, pipeline/export.py, pipeline/artifacts.py, pipeline/networks.py, stages/export.py]
+    outs: [data/models/shift]
+
+  evaluate_shift:
+    cmd: python -m stages.evaluate_shift --params params.yaml --model data/models/shift --out data/reports/shift --labels data/labels/shift_r1.parquet
+    deps: [data/models/shift, data/labels/shift_r1.parquet, sim_collect, pipeline, stages/evaluate_shift.py]
+    params: [evaluate_shift]
+    outs:
+      - data/reports/shift/report.md
+      - data/reports/shift/heatmaps.png
+      - data/reports/shift/threshold_sweep.png
+    metrics:
+      - data/reports/shift/metrics.json: {cache: false}

@@ -66,7 +66,7 @@ from pipeline.geometry import (
     Pose,
     rotation_angles,
 )
-from pipeline.grasp_height import action_height
+from pipeline.grasp_height import action_height, jaws_inside_bin
 from pipeline.networks import STRIDE, num_outputs, output_size
 from pipeline.selection import Strategy, parse_strategy
 from pipeline.windows import (
@@ -250,6 +250,10 @@ class EvaluationPlan:
     y: np.ndarray
     mask: np.ndarray
     """(R, H', W') bool: window centre inside the bin, ``MASK_MARGIN_M`` from the walls."""
+    valid: np.ndarray
+    """(R, P, H', W') bool: ``mask`` and, for a grasp primitive, both open jaws inside the
+    bin's walls (:func:`pipeline.grasp_height.jaws_inside_bin`); the actions that may be
+    selected."""
     groups: tuple[RotationGroup, ...]
     heatmap_grid: torch.Tensor
     """(R, H', W', 2) where each cell of the unrotated output grid lies in rotation r's grid."""
@@ -316,15 +320,17 @@ def evaluation_plan(
     camera: OrthographicCamera,
     bin_geometry: BinGeometry,
     angles: np.ndarray,
+    widths_m: tuple[float | None, ...],
     resample_factor: int = 1,
     margin_m: float = MASK_MARGIN_M,
     group_size: int = GROUP_SIZE,
 ) -> EvaluationPlan:
     """The output grid, the bin mask and the canvas crops to evaluate for one camera and bin.
 
-    ``camera`` is at the network's pixel size. Rotations are grouped in order of |alpha| (a
-    centred bin's rectangles are symmetric in alpha); a group's rectangle is the largest of its
-    members, each placed over its own bounding box of the mask.
+    ``camera`` is at the network's pixel size; ``widths_m`` has one entry per network output,
+    the opening of a grasp primitive or None (a shift: closed fingers). Rotations are grouped
+    in order of |alpha| (a centred bin's rectangles are symmetric in alpha); a group's
+    rectangle is the largest of its members, each placed over its own bounding box of the mask.
     """
     side = canvas_size_px(bin_geometry, camera.pixel_size_m)
     n = output_size(side)
@@ -345,6 +351,11 @@ def evaluation_plan(
         _group(order[k : k + group_size], boxes, full_grid, n)
         for k in range(0, len(order), group_size)
     ]
+    a = angles[:, None, None]
+    valid = np.stack(
+        [mask if w is None else mask & jaws_inside_bin(x, y, a, w, bin_geometry) for w in widths_m],
+        axis=1,
+    )
     return EvaluationPlan(
         camera=camera,
         resample_factor=resample_factor,
@@ -353,6 +364,7 @@ def evaluation_plan(
         x=x,
         y=y,
         mask=mask,
+        valid=valid,
         groups=tuple(groups),
         heatmap_grid=_heatmap_grid(camera, angles, side),
     )
@@ -382,8 +394,13 @@ class Inference:
 
     @property
     def mask(self) -> np.ndarray:
-        """(R, H', W') bool: the outputs that may be selected."""
+        """(R, H', W') bool: the outputs whose window centre is inside the bin."""
         return self.plan.mask
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(R, P, H', W') bool: the actions that may be selected (mask and jaw clearance)."""
+        return self.plan.valid
 
     @property
     def angles(self) -> np.ndarray:
@@ -547,7 +564,7 @@ class GraspController:
         if channels.size == 0:
             return 0.0
         values = inference.rewards[:, channels]  # (R, K, H', W')
-        valid = np.broadcast_to(inference.mask[:, None], values.shape)
+        valid = inference.valid[:, channels]
         return float(values[valid].max()) if valid.any() else 0.0
 
     def plan(self, camera: OrthographicCamera, bin_geometry: BinGeometry) -> EvaluationPlan:
@@ -577,8 +594,9 @@ class GraspController:
             network_camera = camera.resized(self.manifest.pixel_size_m) if k > 1 else camera
             if len(self._plans) >= PLAN_CACHE_SIZE:
                 self._plans.pop(next(iter(self._plans)))
+            widths = tuple(p.gripper_width_m for p in self.manifest.primitives)
             self._plans[key] = evaluation_plan(
-                network_camera, bin_geometry, self.angles, k, self.mask_margin_m
+                network_camera, bin_geometry, self.angles, widths, k, self.mask_margin_m
             )
         return self._plans[key]
 
@@ -645,19 +663,29 @@ class GraspController:
             image[0] *= HEIGHT_SCALE_M / self.manifest.height_scale_m
         return torch.from_numpy(image)
 
-    def heatmap(self, inference: Inference, kind: str | None = None) -> np.ndarray:
-        """(H', W') mean reward over rotations and the primitives of ``kind`` (``None``: all)
-        on the unrotated output grid."""
+    def heatmap(
+        self, inference: Inference, kind: str | None = None, reduce: str = "mean"
+    ) -> np.ndarray:
+        """(H', W') reward on the unrotated output grid over rotations and the primitives of
+        ``kind`` (``None``: all): their mean (Fig. 5.2) or, with ``reduce="max"``, their
+        maximum (Fig. 5.28). Only valid outputs count; 0 where there is none."""
+        if reduce not in ("mean", "max"):
+            raise ValueError(f"reduce must be 'mean' or 'max', got {reduce!r}")
         plan = inference.plan
         mask = torch.from_numpy(plan.mask[:, None].astype(np.float32))  # (R, 1, n, n)
         channels = torch.from_numpy(self.primitive_indices(kind))
         rewards = torch.from_numpy(inference.rewards)[:, channels]
-        values = rewards.mean(dim=1, keepdim=True) * mask
-        stacked = torch.cat([values, mask], dim=1)  # (R, 2, n, n)
+        pooled = rewards.mean(dim=1, keepdim=True) if reduce == "mean" else rewards.amax(1, True)
+        stacked = torch.cat([pooled * mask, mask], dim=1)  # (R, 2, n, n)
         rotated_back = torch.nn.functional.grid_sample(
             stacked, plan.heatmap_grid, mode="bilinear", padding_mode="zeros", align_corners=True
-        ).sum(dim=0)  # (2, n, n)
-        total, weight = rotated_back[0].numpy(), rotated_back[1].numpy()
+        )  # (R, 2, n, n)
+        if reduce == "max":
+            # Each rotation's mean over its valid outputs at the cell, then the maximum.
+            covered = rotated_back[:, 1] > 1e-6
+            value = rotated_back[:, 0] / rotated_back[:, 1].clamp(min=1e-6)
+            return torch.where(covered, value, 0.0).amax(dim=0).numpy()
+        total, weight = rotated_back.sum(dim=0).numpy()
         heat = np.zeros_like(total)
         np.divide(total, weight, out=heat, where=weight > 1e-6)
         return heat
@@ -685,7 +713,7 @@ class GraspController:
         if channels.size == 0:
             raise ControllerError(f"the model has no {kind} primitive")
         rewards = inference.rewards[:, channels]  # (R, K, H', W')
-        valid = np.broadcast_to(inference.mask[:, None], rewards.shape)
+        valid = inference.valid[:, channels]
         index = strategy.choose(1.0 - rewards if invert else rewards, valid, rng)
         r, k, i, j = (int(v) for v in np.unravel_index(index, rewards.shape))
         p = int(channels[k])

@@ -1,4 +1,4 @@
-"""The height z of a planar action, read from the depth image (thesis section 5.1.1).
+"""The height z of a planar action from the depth image (thesis 5.1.1), and where jaws fit.
 
 "We calculate the height z directly from the depth image using classical computer vision":
 the TCP goes ``GRASP_DEPTH_OFFSET_M`` below the lowest surface in a small patch at the grasp
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.geometry import GRASP_DEPTH_OFFSET_M, OrthographicCamera
+from pipeline.geometry import GRASP_DEPTH_OFFSET_M, BinGeometry, OrthographicCamera
 
 CENTRE_PATCH_M = 0.003
 """Side of the square patch read at the grasp point."""
@@ -73,3 +73,25 @@ def action_height(
         if jaw.size:
             z = max(z, float(np.max(jaw)))
     return max(z, FLOOR_CLEARANCE_M)
+
+
+def jaws_inside_bin(
+    x: np.ndarray, y: np.ndarray, angle: np.ndarray, width_m: float, bin_geometry: BinGeometry
+) -> np.ndarray:
+    """Whether both finger pads of a grasp opened to ``width_m`` lie inside the bin's walls.
+
+    x, y: bin-frame metres and angle: radians, broadcastable arrays. A pad spans from the
+    opening's half width ``JAW_PATCH_M[0]`` outwards along the closing direction and
+    ``JAW_PATCH_M[1]`` across it; all corners of both pads must be inside the inner walls.
+    A grasp whose pad is over a wall is lifted to the wall's top by :func:`action_height`
+    and cannot succeed.
+    """
+    cos, sin = np.cos(angle), np.sin(angle)
+    inside = np.ones(np.broadcast(x, y, angle).shape, bool)
+    for along in (width_m / 2, width_m / 2 + JAW_PATCH_M[0]):
+        for across in (-JAW_PATCH_M[1] / 2, JAW_PATCH_M[1] / 2):
+            for sign in (-1.0, 1.0):
+                px = x + sign * along * cos - across * sin
+                py = y + sign * along * sin + across * cos
+                inside &= bin_geometry.contains_xy(px, py)
+    return inside

@@ -72,6 +72,11 @@ class CellConfig:
     """Longest simulated time to let dropped objects come to rest."""
     switch_after_failures: int = 12
     """Switch bins after this many consecutive failed grasps (section 5.1.3)."""
+    arrange_objects: bool = False
+    """Start every grasping episode by arranging the bin's objects against walls, in corners
+    and packed together (:meth:`Cell.arrange_objects`) instead of where they fell: the hard
+    positions of the shifting experiments (section 5.4.3), so that the grasp model also
+    learns where it cannot grasp."""
     shifts_per_episode: int = 10
     """Shifts before the shifting loop arranges its objects anew (section 5.4.1)."""
     grasp_widths_m: tuple[float, ...] = GRASP_WIDTHS_M

@@ -30,6 +30,12 @@ ATTEMPTS_PER_OBJECT, EXTRA_ATTEMPTS = 3, 20
 """A trial stops after 3 n + 20 attempts; such trials count as incomplete in the report."""
 
 
+STARTS = ("drop", "non_graspable")
+"""How a trial fills the bin: objects dropped at random, or arranged against walls and in
+corners until the model sees no grasp above its threshold (the thesis' "non-graspable
+positions", section 5.4.3)."""
+
+
 @dataclass(frozen=True)
 class Scenario:
     """Grasp ``n`` out of ``m`` objects of ``object_set`` without replacement."""
@@ -37,22 +43,30 @@ class Scenario:
     object_set: str
     n: int
     m: int
+    start: str = "drop"
 
     @property
     def key(self) -> str:
-        return f"{self.object_set}/{self.n}_of_{self.m}"
+        suffix = "" if self.start == "drop" else f"/{self.start}"
+        return f"{self.object_set}/{self.n}_of_{self.m}{suffix}"
 
     @classmethod
     def parse(cls, key: str) -> Scenario:
-        """``"primitives/5_of_20"`` -> Scenario("primitives", 5, 20)."""
+        """``"primitives/5_of_20"`` -> Scenario("primitives", 5, 20); a third part names the
+        start, e.g. ``"blocks/1_of_1/non_graspable"``."""
+        parts = key.split("/")
         try:
-            object_set, counts = key.split("/")
+            object_set, counts, *start = parts
             n, m = (int(v) for v in counts.split("_of_"))
         except ValueError as error:
-            raise ValueError(f"bad scenario {key!r}; expected '<object set>/<n>_of_<m>'") from error
+            raise ValueError(
+                f"bad scenario {key!r}; expected '<object set>/<n>_of_<m>[/<start>]'"
+            ) from error
+        if len(start) > 1 or (start and start[0] not in STARTS[1:]):
+            raise ValueError(f"scenario {key!r}: the start must be one of {STARTS[1:]}")
         if not 0 < n <= m:
             raise ValueError(f"scenario {key!r}: need 0 < n <= m")
-        return cls(object_set, n, m)
+        return cls(object_set, n, m, start[0] if start else "drop")
 
 
 @dataclass
@@ -152,6 +166,15 @@ def run_trial(
     cell.close()
 
 
+def trial_rng(seed: int, scenario: Scenario, trial: int) -> np.random.Generator:
+    """The generator of one trial, seeded by ``[seed, set, n, m, trial]`` (and a non-drop
+    start), so every trial of every scenario is reproducible on its own."""
+    key = [seed, sum(map(ord, scenario.object_set)), scenario.n, scenario.m, trial]
+    if scenario.start != "drop":
+        key.append(sum(map(ord, scenario.start)))
+    return np.random.default_rng(key)
+
+
 def evaluate_scenario(
     controller: GraspController,
     config: CellConfig,
@@ -160,11 +183,15 @@ def evaluate_scenario(
     seed: int,
     snapshot: Callable[[HeatmapSample], None] | None = None,
 ) -> ScenarioResult:
-    """All trials of a scenario; trial t is seeded by ``[seed, n, m, t]`` and the set's name."""
+    """All trials of a scenario, each seeded by :func:`trial_rng`."""
+    if scenario.start != "drop":
+        raise ValueError(
+            f"scenario {scenario.key}: the grasp evaluation drops its objects; a "
+            f"{scenario.start!r} start needs the combined controller (evaluate_shift)"
+        )
     result = ScenarioResult(scenario)
-    set_code = sum(map(ord, scenario.object_set))
     for t in range(trials):
-        rng = np.random.default_rng([seed, set_code, scenario.n, scenario.m, t])
+        rng = trial_rng(seed, scenario, t)
         max_attempts = ATTEMPTS_PER_OBJECT * scenario.n + EXTRA_ATTEMPTS
         run_trial(controller, config, scenario, rng, result, max_attempts, snapshot)
     return result

@@ -1,9 +1,11 @@
 """The self-supervised loop of one shard (thesis sections 4.1 and 5.1.3), recorded to MCAP.
 
 The cell grasps out of one bin into the other. It switches bins when the current one has no
-objects left or after ``switch_after_failures`` consecutive failures, puts objects that left
-the workspace back into the current bin, and flags an attempt during which MuJoCo reported an
-instability (then it drops every object anew) so that no bad data is used. Each stretch of
+objects left or after ``switch_after_failures`` consecutive failures (with
+``arrange_objects`` it then arranges the new bin's objects in hard positions, section 5.4.3),
+puts objects that left the workspace back into the current bin, and flags an attempt during
+which MuJoCo reported an instability (then it drops every object anew) so that no bad data
+is used. Each stretch of
 attempts in one bin is an *episode*.
 
 Every message's time is simulated time, so the same config and seed give the same log.
@@ -292,6 +294,16 @@ def record_outcome(
     return observation, False
 
 
+def _fill(cell: Cell, scene: str, rng: np.random.Generator) -> None:
+    """Start an episode in ``scene``: drop every object into it if it is empty; with
+    ``arrange_objects``, arrange the objects it holds (or all of them) in hard positions."""
+    present = cell.objects_in(scene)
+    if cell.config.arrange_objects:
+        cell.arrange_objects(present or range(len(cell.objects)), scene, rng)
+    elif not present:
+        cell.drop_objects(range(len(cell.objects)), scene, rng)
+
+
 def run_shard(
     config: CellConfig,
     shard: ShardSpec,
@@ -307,7 +319,7 @@ def run_shard(
     attachments = [("scene.xml", "application/xml", cell.spec.to_xml().encode())]
     scene = SCENES[0]
     all_objects = range(len(objects))
-    cell.drop_objects(all_objects, scene, rng)
+    _fill(cell, scene, rng)
     with msg.LogWriter(
         shard.path, metadata=metadata, attachments=attachments, chunk_size=shard.chunk_bytes
     ) as log:
@@ -325,8 +337,7 @@ def run_shard(
             if reason is not None:
                 rec.episode(episode, scene, "end", reason)
                 scene, episode, failures = _other(scene), episode + 1, 0
-                if not cell.objects_in(scene):
-                    cell.drop_objects(all_objects, scene, rng)
+                _fill(cell, scene, rng)
                 rec.episode(episode, scene, "start", None)
                 observation = rec.observe(scene)
             action = policy.select(observation, rng)

@@ -31,6 +31,7 @@ from pipeline.geometry import (
     Pose,
     grasp_primitive_name,
     rotation_index_to_angle,
+    shift_offset_local,
     shift_primitive_name,
 )
 from pipeline.grasp_height import action_height
@@ -167,17 +168,48 @@ class ModelPolicy:
 
 NEAR_OBJECT_M = 0.04
 """Random shifts start at most this far from a pixel that rises above the floor."""
+TOWARD_OBJECT_PROBABILITY = 0.75
+"""A random shift pushes towards the nearest object pixel this often (else any direction)."""
+FINGER_CLEARANCE_M = 0.012
+"""... and at least this far from it, so that the closed fingers reach the floor beside the
+object and push it rather than land on top of it (half the closed fingers' footprint + 2 mm)."""
 OBJECT_HEIGHT_M = 0.01
 """A pixel this high above the bin floor shows an object."""
 
 
-class RandomShiftPolicy:
-    """Uniform over rotations x shift directions x bin-mask pixels near an object (5.4.1).
+def _towards_nearest(
+    objects: np.ndarray, camera: OrthographicCamera, pixel: tuple[float, float], angle: float
+) -> int:
+    """Index of the shift direction at ``angle`` pointing closest to the nearest object pixel."""
+    rows, cols = np.nonzero(objects)
+    k = int(np.argmin((cols - pixel[0]) ** 2 + (rows - pixel[1]) ** 2))
+    ox, oy = camera.pixel_to_xy(float(cols[k]), float(rows[k]))
+    x, y = camera.pixel_to_xy(*pixel)
+    toward = np.array([ox - x, oy - y])
+    c, s = np.cos(angle), np.sin(angle)
+    pushes = [
+        (c * dx - s * dy, s * dx + c * dy) for dx, dy in map(shift_offset_local, SHIFT_DIRECTIONS)
+    ]
+    return int(np.argmax([np.dot(push, toward) for push in pushes]))
 
-    Before a shift model exists nothing says where a shift matters; pixels within
-    ``NEAR_OBJECT_M`` of something above the floor (read from the depth image, not from the
-    simulator) keep most random shifts from pushing thin air. An empty bin falls back to the
-    whole mask.
+
+def _dilated(image: np.ndarray, radius_px: float) -> np.ndarray:
+    """(H, W) bool: pixels within ``radius_px`` of a non-zero pixel of the uint8 ``image``."""
+    r = round(radius_px)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return cv2.dilate(image, kernel) > 0
+
+
+class RandomShiftPolicy:
+    """Random shifts from free floor next to an object, mostly towards it (5.4.1).
+
+    Before a shift model exists nothing says where a shift matters. Start pixels on free floor
+    between ``FINGER_CLEARANCE_M`` and ``NEAR_OBJECT_M`` from something above the floor (read
+    from the depth image, not from the simulator) keep most random shifts from pushing thin
+    air or sliding over an object's top. The rotation is uniform; with probability
+    ``TOWARD_OBJECT_PROBABILITY`` the direction is the one of the four that points closest to
+    the nearest object pixel, else uniform. Without free floor near an object the policy
+    falls back to any pixel near an object, then to the whole mask.
     """
 
     name = "random"
@@ -190,18 +222,20 @@ class RandomShiftPolicy:
         mask = observation.bin.pixel_mask(camera, BIN_MARGIN_M)
         heights = np.nan_to_num(camera.depth_to_z(observation.depth), nan=0.0)
         objects = ((heights > OBJECT_HEIGHT_M) & mask).astype(np.uint8)
-        radius = round(NEAR_OBJECT_M / camera.pixel_size_m)
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-        near = mask & (cv2.dilate(objects, kernel) > 0)
-        rows, cols = np.nonzero(near if near.any() else mask)
+        near = mask & _dilated(objects, NEAR_OBJECT_M / camera.pixel_size_m)
+        beside = near & ~_dilated(objects, FINGER_CLEARANCE_M / camera.pixel_size_m)
+        candidates = next((c for c in (beside, near) if c.any()), mask)
+        rows, cols = np.nonzero(candidates)
         if len(rows) == 0:
             raise ValueError("the bin mask is empty: is the camera looking at the bin?")
         k = int(rng.integers(len(rows)))
         rotation = int(rng.integers(self.num_rotations))
-        direction = int(rng.integers(len(SHIFT_DIRECTIONS)))
         u, v = float(cols[k]), float(rows[k])
         x, y = camera.pixel_to_xy(u, v)
         angle = rotation_index_to_angle(rotation, self.num_rotations)
+        direction = int(rng.integers(len(SHIFT_DIRECTIONS)))
+        if objects.any() and rng.random() < TOWARD_OBJECT_PROBABILITY:
+            direction = _towards_nearest(objects, camera, (u, v), angle)
         return Action(
             primitive=shift_primitive_name(direction),
             primitive_index=direction,
@@ -254,10 +288,10 @@ class ModelShiftPolicy:
             kind="shift",
             invert=self.exploration.invert,
         )
-        shift_index = decision.primitive_index - len(self.controller.primitive_indices("grasp"))
+        direction = self.controller.manifest.primitives[decision.primitive_index].shift_direction
         return Action(
             primitive=decision.primitive,
-            primitive_index=shift_index,
+            primitive_index=SHIFT_DIRECTIONS.index(direction),
             pose=decision.pose,
             pixel=decision.pixel,
             rotation_index=decision.rotation_index,

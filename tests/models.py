@@ -1,4 +1,4 @@
-"""Model folders for tests: an untrained planar grasp network with a complete manifest."""
+"""Model folders for tests: untrained networks with complete manifests (grasp, grasp+shift)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,15 @@ from torch import nn
 
 from pipeline.artifacts import WEIGHTS_FILE, ModelManifest, PrimitiveInfo, save_artifact
 from pipeline.export import export_onnx
-from pipeline.geometry import GRASP_WIDTHS_M, NETWORK_PIXEL_SIZE_M
+from pipeline.geometry import (
+    GRASP_WIDTHS_M,
+    NETWORK_PIXEL_SIZE_M,
+    SHIFT_BIN_INNER_M,
+    SHIFT_DIRECTIONS,
+)
 from pipeline.networks import GraspFCN
+from pipeline.training.config import TrainShiftConfig
+from pipeline.training.shift import combine, combined_manifest
 from pipeline.windows import CHANNELS_RGBD
 
 
@@ -35,10 +42,12 @@ def grasp_manifest(in_channels: int = 4) -> ModelManifest:
     )
 
 
-def untrained_network(in_channels: int = 4, seed: int = 0) -> GraspFCN:
+def untrained_network(
+    in_channels: int = 4, seed: int = 0, num_primitives: int = len(GRASP_WIDTHS_M)
+) -> GraspFCN:
     """A fresh GraspFCN in eval mode whose batch norms have non-trivial running statistics."""
     torch.manual_seed(seed)
-    model = GraspFCN(in_channels=in_channels, num_primitives=len(GRASP_WIDTHS_M))
+    model = GraspFCN(in_channels=in_channels, num_primitives=num_primitives)
     with torch.no_grad():
         for module in model.modules():
             if isinstance(module, nn.BatchNorm2d):
@@ -56,6 +65,24 @@ def write_model_folder(
     model = untrained_network(in_channels, seed)
     return save_artifact(
         folder, model, grasp_manifest(in_channels), onnx_writer=export_onnx if onnx else None
+    )
+
+
+def write_combined_model_folder(
+    folder: Path, in_channels: int = 4, seed: int = 0, onnx: bool = False
+) -> ModelManifest:
+    """An untrained grasp+shift folder as ``train_shift`` writes it (``onnx``: as exported)."""
+    grasp = untrained_network(in_channels, seed)
+    shift = untrained_network(in_channels, seed + 1, num_primitives=len(SHIFT_DIRECTIONS))
+    manifest = combined_manifest(
+        grasp_manifest(in_channels),
+        TrainShiftConfig(bin_size_m=SHIFT_BIN_INNER_M),
+        NETWORK_PIXEL_SIZE_M,
+        "test",
+        {},
+    )
+    return save_artifact(
+        folder, combine(grasp, shift), manifest, onnx_writer=export_onnx if onnx else None
     )
 
 

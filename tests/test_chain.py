@@ -1,16 +1,34 @@
 """The whole chain at a tiny size, stage by stage as ``dvc.yaml`` runs it.
 
-collect (random) -> convert -> label_grasp -> train_grasp -> export -> collect (with the
-model) -> evaluate_grasp. Real cell, real logs, real training; only the sizes are tiny.
+Grasping: collect (random) -> convert -> label_grasp -> train_grasp -> export -> collect
+(with the model) -> evaluate_grasp. Shifting (section 5.4), with the exported grasp model:
+collect (task shift, random) -> convert -> label_shift -> train_shift -> export -> collect
+(task shift, with the combined model) -> evaluate_shift. Real cell, real logs, real
+training; only the sizes are tiny.
 """
 
 import json
 
+import polars as pl
 import pytest
 import yaml
 
 from pipeline.artifacts import ONNX_FILE, load_manifest
-from stages import collect, convert, evaluate_grasp, export, label_grasp, train_grasp
+from pipeline.geometry import SHIFT_BIN_INNER_M, SHIFT_DIRECTIONS
+from pipeline.labels.shift import EXCLUDED_FLAGS, read_shift_labels
+from pipeline.messages import ACTION_TOPIC, read_log
+from pipeline.schema import read_tuples
+from stages import (
+    collect,
+    convert,
+    evaluate_grasp,
+    evaluate_shift,
+    export,
+    label_grasp,
+    label_shift,
+    train_grasp,
+    train_shift,
+)
 
 CELL = {
     "object_set": "primitives",
@@ -18,6 +36,14 @@ CELL = {
     "bin_inner_m": [0.15, 0.10, 0.09],
     "max_fill_fraction": 0.65,
 }
+SHIFT_BIN = list(SHIFT_BIN_INNER_M)
+SHIFT_CELL = {
+    "object_set": "blocks",
+    "num_objects": 3,
+    "bin_inner_m": SHIFT_BIN,
+    "shifts_per_episode": 4,
+}
+SHIFT_SCENARIOS = ["blocks/1_of_1", "blocks/1_of_1/non_graspable"]
 
 
 @pytest.mark.slow
@@ -44,6 +70,7 @@ def test_the_chain_at_a_tiny_size(tmp_path):
             "bin_size_m": CELL["bin_inner_m"],
         },
         "evaluate_grasp": {"trials": 1, "scenarios": ["primitives/1_of_3"], "cell": CELL},
+        **shift_params(d),
     }
     p = d / "params.yaml"
     p.write_text(yaml.safe_dump(params))
@@ -60,7 +87,19 @@ def test_the_chain_at_a_tiny_size(tmp_path):
         ]
     )
     assert json.loads((d / "m/c0.json").read_text())["successes"] >= 2
-    convert.main([*run, "--raw", str(d / "raw/r0"), "--out", str(d / "t.parquet"), "-q"])
+    # --report: the stage's default would write into this checkout's data/metrics.
+    convert.main(
+        [
+            *run,
+            "--raw",
+            str(d / "raw/r0"),
+            "--out",
+            str(d / "t.parquet"),
+            "--report",
+            str(d / "m/v0.json"),
+            "-q",
+        ]
+    )
     label_grasp.main([*run, "--tuples", str(d / "t.parquet"), "--out", str(d / "g.parquet")])
     train_grasp.main(
         [
@@ -111,3 +150,164 @@ def test_the_chain_at_a_tiny_size(tmp_path):
     assert {"heatmaps.png", "resolution.png", "dataset_size.png"} <= set(metrics["figures"])
     assert 0.0 <= metrics["rounds"][0]["final_val_positive_rate"] <= 1.0
     assert "final_val_positive_rate" not in metrics["rounds"][1]  # round 1 has no model here
+
+    shifting_chain(d, run, d / "models/grasp_r0")
+
+
+def shift_params(d) -> dict:
+    """The params sections of the shifting chain (section 5.4) at a tiny size."""
+    return {
+        "collect_shift_r0": {
+            "task": "shift",
+            "round": 0,
+            "attempts": 24,
+            "seed": 10,
+            "workers": 1,
+            "shard_attempts": 12,
+            "policy": "random",
+            "cell": SHIFT_CELL,
+        },
+        "collect_shift_r1": {
+            "task": "shift",
+            "round": 1,
+            "attempts": 6,
+            "seed": 11,
+            "policy": "model",
+            "model": str(d / "models/shift_r0"),
+            "strategy": "prob:2",
+            "cell": SHIFT_CELL,
+        },
+        # ONNX on one thread: the bf16 backend's first traces cost more than 48 inferences.
+        "label_shift": {"bin_inner_m": SHIFT_BIN, "backend": "onnx", "num_threads": 1},
+        "train_shift": {
+            "epochs": 2,
+            "patience": 2,
+            "batch_size": 8,
+            "seed": 0,
+            "num_threads": 2,
+            # Episodes 1, 2 and 4 of the six hash below 0.3 at seed 0: both sides get some.
+            "validation_fraction": 0.3,
+            "bin_size_m": SHIFT_BIN,
+        },
+        "evaluate_shift": {
+            "trials": 1,
+            "scenarios": SHIFT_SCENARIOS,
+            "sweep_scenario": "blocks/1_of_1",
+            "sweep_thresholds": [0.5, 0.9],
+            "sweep_trials": 1,
+            "grasp_threshold": "sweep",
+            "cell": {"bin_inner_m": SHIFT_BIN},
+        },
+    }
+
+
+def shifting_chain(d, run: list[str], grasp_model) -> None:
+    """Section 5.4's stages after the grasp model is exported, as ``dvc.yaml`` runs them."""
+    collect.main(
+        [
+            *run,
+            "--section",
+            "collect_shift_r0",
+            "--out",
+            str(d / "raw/shift_r0"),
+            "--metrics",
+            str(d / "m/cs0.json"),
+        ]
+    )
+    collected = json.loads((d / "m/cs0.json").read_text())
+    assert collected["shifts"] == collected["attempts"] == 24
+    assert collected["successes"] == 0
+    tuples = d / "shift_t.parquet"
+    convert.main(
+        [
+            *run,
+            "--raw",
+            str(d / "raw/shift_r0"),
+            "--out",
+            str(tuples),
+            "--report",
+            str(d / "m/vs0.json"),
+            "-q",
+        ]
+    )
+    labels = d / "shift_l.parquet"
+    label_shift.main(
+        [*run, "--tuples", str(tuples), "--grasp-model", str(grasp_model), "--out", str(labels)]
+    )
+    rows = pl.from_arrow(read_tuples(tuples, columns=["index", "primitive", "flags"]))
+    shifts = rows.filter(pl.col("primitive").str.starts_with("shift"))
+    assert shifts.height == 24
+    excluded = pl.lit(False)
+    for flag in EXCLUDED_FLAGS:
+        excluded = excluded | pl.col("flags").list.contains(flag)
+    labelled = pl.from_arrow(read_shift_labels(labels))
+    assert labelled["index"].to_list() == shifts.filter(~excluded)["index"].sort().to_list()
+    assert labelled["reward"].is_between(0.0, 1.0).all()
+    assert labelled["primitive_index"].is_between(0, len(SHIFT_DIRECTIONS) - 1).all()
+    assert labelled["episode_index"].n_unique() >= 2
+
+    train_shift.main(
+        [
+            *run,
+            "--tuples",
+            str(tuples),
+            "--labels",
+            str(labels),
+            "--grasp-model",
+            str(grasp_model),
+            "--out",
+            str(d / "train/shift_r0"),
+        ]
+    )
+    export.main(["--model", str(d / "train/shift_r0"), "--out", str(d / "models/shift_r0")])
+    model = d / "models/shift_r0"
+    assert (model / ONNX_FILE).is_file()
+    manifest = load_manifest(model)
+    assert [p.kind for p in manifest.primitives] == ["grasp"] * 4 + ["shift"] * 4
+    assert manifest.network == "grasp_shift"
+    assert tuple(manifest.bin_size_m) == SHIFT_BIN_INNER_M
+    assert manifest.metrics["grasp_model_id"] == load_manifest(grasp_model).model_id
+
+    collect.main(
+        [
+            *run,
+            "--section",
+            "collect_shift_r1",
+            "--out",
+            str(d / "raw/shift_r1"),
+            "--metrics",
+            str(d / "m/cs1.json"),
+        ]
+    )
+    assert json.loads((d / "m/cs1.json").read_text())["shifts"] == 6
+    actions = [
+        m.data for m in read_log(d / "raw/shift_r1/shard-0000.mcap", topics=[ACTION_TOPIC]).messages
+    ]
+    assert len(actions) == 6
+    assert all(a["model_id"] == manifest.model_id for a in actions)
+    assert all(a["policy"].startswith("model:") for a in actions)
+
+    report = d / "rep_shift"
+    evaluate_shift.main(
+        [*run, "--model", str(model), "--out", str(report), "--labels", str(labels)]
+    )
+    assert {"report.md", "heatmaps.png", "threshold_sweep.png", "metrics.json"} <= {
+        p.name for p in report.iterdir()
+    }
+    assert (report / "report.md").read_text().startswith("# Grasping and shifting")
+    metrics = json.loads((report / "metrics.json").read_text())
+    assert list(metrics["scenarios"]) == SHIFT_SCENARIOS
+    for scenario in metrics["scenarios"].values():
+        assert scenario["trials"] == 1
+        assert scenario["shifts_per_grasp"] >= 0.0
+        assert 0.0 <= scenario["bin_emptied_rate"] <= 1.0  # 1 of 1 empties the bin
+    assert metrics["scenarios"]["blocks/1_of_1"]["start_graspable_rate"] is None
+    assert metrics["scenarios"]["blocks/1_of_1/non_graspable"]["start_graspable_rate"] in (0, 1)
+    sweep = metrics["threshold_sweep"]
+    assert [p["grasp_threshold"] for p in sweep["points"]] == [0.5, 0.9]
+    assert sweep["best_grasp_threshold"] in (0.5, 0.9)
+    assert metrics["thresholds"]["grasp"] == sweep["best_grasp_threshold"]
+    assert metrics["thresholds"]["grasp_chosen_by"] == "sweep"
+    assert {"heatmaps.png", "threshold_sweep.png"} <= set(metrics["figures"])
+    assert metrics["model_id"] == manifest.model_id
+    assert metrics["dataset"]["shifts"] == labelled.height

@@ -4,7 +4,8 @@ r_s = 1/2 (ceil(psi') - ceil(psi) + 1), where ceil(psi) and ceil(psi') are the g
 highest grasp probability in a square window of side ``window_m`` (0.13 m, about 50 % larger
 than the gripper) centred on the shift pose and turned by its angle, in the images before
 and after the shift. A grasp counts as inside the window when its pose (x, y) is, over every
-rotation and grasp primitive; only grasps inside the bin mask count. r_s is 0.5 when the
+rotation and grasp primitive; only the grasps the controller may select count (inside the
+bin mask, both open jaws inside the walls). r_s is 0.5 when the
 shift changed nothing, above 0.5 when it made a grasp more likely.
 
 Only shift primitives are labelled; attempts flagged ``unstable`` (physics reset) or
@@ -119,19 +120,22 @@ def window_max(
     angle: float,
     side_m: float,
 ) -> float:
-    """Highest reward of the valid outputs whose pose lies in a turned square window.
+    """Highest reward of the valid actions whose pose lies in a turned square window.
 
     rewards: (R, K, H', W') grasp probabilities; x, y: (R, H', W') bin-frame metres of each
-    output; mask: (R, H', W') valid outputs; the window of side ``side_m`` is centred on
-    ``centre`` and turned by ``angle`` (radians). 0 when no valid output lies inside.
+    output; mask: (R, H', W') or (R, K, H', W') valid actions; the window of side ``side_m``
+    is centred on ``centre`` and turned by ``angle`` (radians). 0 when no valid action lies
+    inside.
     """
     dx, dy = x - centre[0], y - centre[1]
     cos, sin = np.cos(angle), np.sin(angle)
     half = side_m / 2
-    inside = mask & (np.abs(cos * dx + sin * dy) <= half) & (np.abs(-sin * dx + cos * dy) <= half)
-    if not inside.any():
+    inside = (np.abs(cos * dx + sin * dy) <= half) & (np.abs(-sin * dx + cos * dy) <= half)
+    valid = np.broadcast_to(mask if mask.ndim == 4 else mask[:, None], rewards.shape)
+    valid = valid & inside[:, None]
+    if not valid.any():
         return 0.0
-    return float(rewards.max(axis=1)[inside].max())
+    return float(rewards[valid].max())
 
 
 def shift_reward(grasp_before: float, grasp_after: float) -> float:
@@ -174,6 +178,7 @@ def shift_labels(
     """Tuple rows (at least :data:`TUPLE_COLUMNS`) -> a :data:`SHIFT_LABEL_SCHEMA` table."""
     rows = _labelled_rows(tuples)
     bin_geometry = BinGeometry(*config.bin_inner_m)
+    grasps = controller.primitive_indices("grasp")
     records = []
     for row in tqdm(rows.iter_rows(named=True), total=rows.height, desc="label_shift"):
         camera = camera_of(row)
@@ -184,10 +189,10 @@ def shift_labels(
                 controller, row[f"depth_{when}"], row[f"color_{when}"], camera, bin_geometry
             )
             window = window_max(
-                inference.rewards,
+                inference.rewards[:, grasps],
                 inference.x,
                 inference.y,
-                inference.mask,
+                inference.valid[:, grasps],
                 centre,
                 angle,
                 config.window_m,

@@ -61,7 +61,8 @@ class ShiftHeatmapSample:
     camera: OrthographicCamera
     heat: np.ndarray
     """(n, n) maximum shift reward (over rotations and shift primitives) per output cell of
-    the unrotated output grid, in [0, 1]; NaN where there is none."""
+    the unrotated output grid, in [0, 1]; 0 or NaN where there is
+    none (drawn transparent, like every value below 0.5)."""
     x: np.ndarray
     """(n, n) bin-frame metres of each cell."""
     y: np.ndarray
@@ -218,6 +219,12 @@ def _extra_values(section: dict, shown: set[str]) -> str:
     return "; ".join(extra)
 
 
+def _chosen(thresholds: dict) -> str:
+    if thresholds.get("grasp_chosen_by") == "sweep":
+        return "; the best of the sweep below, by picks per hour"
+    return ""
+
+
 def render_markdown(metrics: dict) -> str:
     """The report as Markdown; the optional sections (sweep, dataset, training, timing,
     per-shape rows) are left out when absent."""
@@ -230,7 +237,7 @@ def render_markdown(metrics: dict) -> str:
         "# Grasping and shifting: closed-loop evaluation",
         "",
         f"{models}, backend `{metrics.get('backend', '–')}`, thresholds "
-        f"ψ_g = {_num(thresholds.get('grasp'))} (grasp or shift) and "
+        f"ψ_g = {_num(thresholds.get('grasp'))} (grasp or shift{_chosen(thresholds)}) and "
         f"ρ_s = {_num(thresholds.get('shift'))} (shift or declare the bin empty). "
         "The combined controller grasps when the maximum grasp probability exceeds ψ_g, else "
         "shifts when the maximum shift reward exceeds ρ_s, else declares the bin empty "

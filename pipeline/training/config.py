@@ -8,7 +8,9 @@ from typing import ClassVar
 from pipeline.config import check_fields
 from pipeline.geometry import DEFAULT_BIN_INNER_M
 
-BALANCE_MODES = ("oversample", "none")
+BALANCE_MODES = ("oversample", "none", "changed")
+CHANGED_REWARD = 0.02
+"""A shift whose reward is further than this from 0.5 changed the grasp probability."""
 CHANNEL_MODES = ("rgbd", "depth")
 _SCALARS = {"int": int, "float": float, "str": str}
 
@@ -37,7 +39,10 @@ class TrainGraspConfig:
     """Stop after this many epochs without a lower validation BCE; the best weights are kept."""
     balance: str = "oversample"
     """``"oversample"``: repeat the rarer outcome so the mean reward seen in training is 0.5
-    (section 5.1.3: "an average reward of around 0.5 ... is preferred"); ``"none"``."""
+    (section 5.1.3: "an average reward of around 0.5 ... is preferred"); ``"none"``;
+    ``"changed"`` (regression): repeat the rarer of the labels that changed the grasp
+    probability (further than ``CHANGED_REWARD`` from 0.5) and those that did not, so that
+    each is half of every epoch."""
     augment: bool = True
     """Random translation jitter and rotation by pi of the training windows (a parallel gripper
     is symmetric under pi, so the window rotated by 180 degrees shows the same grasp)."""
@@ -109,13 +114,16 @@ class TrainGraspConfig:
 
 @dataclass(frozen=True)
 class TrainShiftConfig(TrainGraspConfig):
-    """How the shift network of section 5.4.1 is trained: the same fields, regression (MSE)
-    on the rewards of eq. 5.10, so nothing is oversampled."""
+    """How the shift network of section 5.4.1 is trained: the same fields, a regression (MSE)
+    on the rewards of eq. 5.10. Most shifts change nothing (r_s = 0.5), so by default the
+    shifts that changed the grasp probability are repeated to half of every epoch."""
 
     SECTION: ClassVar[str] = "train_shift"
-    balance: str = "none"
+    balance: str = "changed"
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.balance != "none":
-            raise ValueError("train_shift balance must be 'none': shift rewards are regressed")
+        if self.balance == "oversample":
+            raise ValueError(
+                "train_shift balance must be 'changed' or 'none': shift rewards are regressed"
+            )

@@ -21,7 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
-from pipeline.training.config import TrainGraspConfig
+from pipeline.training.config import CHANGED_REWARD, TrainGraspConfig
 from pipeline.training.dataset import ActionWindows, augment, oversampled_order
 from pipeline.training.metrics import grasp_metrics
 
@@ -68,6 +68,12 @@ def executed_logits(model: nn.Module, data: ActionWindows) -> np.ndarray:
     return logits.numpy()
 
 
+def changed_count(data: ActionWindows) -> int:
+    """Labels further than ``CHANGED_REWARD`` from 0.5 (shifts that changed something);
+    with none or only such labels, ``balance="changed"`` leaves the epoch unbalanced."""
+    return int(np.sum(np.abs(data.reward.numpy() - 0.5) > CHANGED_REWARD))
+
+
 def _optimizer(model: nn.Module, config: TrainGraspConfig) -> torch.optim.Optimizer:
     kernels = [p for p in model.parameters() if p.ndim > 1]
     others = [p for p in model.parameters() if p.ndim <= 1]
@@ -110,6 +116,9 @@ def _train_epoch(
     """One pass; returns the mean training loss, the mean reward seen and the windows seen."""
     if config.balance == "oversample":
         order = oversampled_order(data.reward.numpy(), rng)
+    elif config.balance == "changed" and 0 < changed_count(data) < len(data):
+        changed = np.abs(data.reward.numpy() - 0.5) > CHANGED_REWARD
+        order = oversampled_order(changed.astype(np.float32), rng)
     else:
         order = rng.permutation(len(data))
     model.train()

@@ -21,7 +21,7 @@ from pipeline.controller import (
 )
 from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import BinGeometry, OrthographicCamera
-from pipeline.grasp_height import action_height
+from pipeline.grasp_height import action_height, jaws_inside_bin
 from pipeline.windows import crop_windows, network_input, output_poses, rotated_canvases
 from tests.models import poison_weights, write_model_folder
 
@@ -141,7 +141,7 @@ def test_every_selected_pose_lies_inside_the_bin(controller, images, inference):
 def test_top1_picks_the_argmax_and_completes_the_pose(controller, images, inference):
     depth, _ = images
     decision = controller.select(inference, "top:1", np.random.default_rng(0), depth, CELL_CAMERA)
-    valid = np.broadcast_to(inference.mask[:, None], inference.rewards.shape)
+    valid = inference.valid
     assert decision.estimated_reward == inference.rewards[valid].max()
     r, (i, j) = decision.rotation_index, decision.output_index
     assert (decision.pose.x, decision.pose.y) == (inference.x[r, i, j], inference.y[r, i, j])
@@ -173,7 +173,7 @@ def test_heatmap_rotates_every_rotation_back_onto_the_bin_frame(controller, infe
 
 def test_onnx_and_bf16_backends_agree_with_torch(folders, images, inference):
     depth, color = images
-    valid = np.broadcast_to(inference.mask[:, None], inference.rewards.shape)
+    valid = inference.valid
     tolerances = {"onnx": 1e-5, "torch-bf16": 2e-2}
     for backend, tolerance in tolerances.items():
         other = GraspController.from_folder(folders["rgbd"], backend=backend)
@@ -264,3 +264,27 @@ def test_loading_needs_the_backend_file_and_never_unpickles(folders, tmp_path):
     onnx_only = GraspController.from_folder(folder, backend="onnx")
     assert (folder / ONNX_FILE).is_file() and onnx_only.backend_name == "onnx"
     assert not marker.exists()
+
+
+def test_grasps_whose_open_jaws_reach_over_a_wall_are_never_valid(controller, inference):
+    widths = [p.gripper_width_m for p in controller.manifest.primitives]
+    a = inference.angles[:, None, None]
+    for k, width in enumerate(widths):
+        expected = inference.mask & jaws_inside_bin(inference.x, inference.y, a, width, BIN)
+        np.testing.assert_array_equal(inference.valid[:, k], expected)
+    # the widest opening loses more poses than the narrowest, and some centres stay valid
+    lost = [int((inference.mask & ~inference.valid[:, k]).sum()) for k in range(len(widths))]
+    assert 0 < lost[0] < lost[-1] and inference.valid[:, -1].any()
+
+
+def test_jaws_inside_bin_checks_both_pads_along_the_closing_direction():
+    bin_geometry = BinGeometry(0.20, 0.10, 0.09)
+    # 0.086 opening along x at the centre: pads reach 0.043 + 0.010 = 0.053 m < 0.10 m
+    assert jaws_inside_bin(np.array(0.0), np.array(0.0), np.array(0.0), 0.086, bin_geometry)
+    # ... 0.05 m from the +x wall the outer pad edge (0.053 m) is beyond it
+    assert not jaws_inside_bin(np.array(0.05), np.array(0.0), np.array(0.0), 0.086, bin_geometry)
+    # turned by 90 degrees the pads lie along y: 0.053 > 0.05 half width
+    assert not jaws_inside_bin(
+        np.array(0.0), np.array(0.0), np.array(np.pi / 2), 0.086, bin_geometry
+    )
+    assert jaws_inside_bin(np.array(0.0), np.array(0.0), np.array(np.pi / 2), 0.05, bin_geometry)

@@ -1,0 +1,292 @@
+"""Closed-loop evaluation of grasping with shifting (thesis section 5.4.3, Tables 5.9-5.10).
+
+A scenario "n out of m" puts m objects into the bin and runs the combined controller of
+Fig. 5.29 (:class:`pipeline.shifting.CombinedController`) until n objects have been taken,
+the controller declares the bin empty, or ``4 n + 20`` actions have been spent. Grasps use
+Top(1) after a success or a shift and Top(10) after a failed grasp (as the grasp evaluation);
+shifts use Top(1). A ``non_graspable`` start arranges the objects against walls and in
+corners until the model sees no grasp above psi_g (the thesis' "non-graspable positions":
+at least one shift is needed before grasping); how often no such arrangement was found in
+``NON_GRASPABLE_TRIES`` tries is reported as ``start_graspable_rate``.
+
+Picks per hour use the simulated (Ruckig) motion time of every grasp and shift plus the
+controller's measured calculation time. Shifts per grasp are shifts over grasp attempts.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pipeline.geometry import rot_z, shift_offset_local
+from pipeline.reports.shift import ShiftHeatmapSample, best_grasp_threshold
+from pipeline.shifting import EMPTY, GRASP, CombinedController, CombinedDecision
+from pipeline.windows import output_poses
+from sim_collect.cell import Cell
+from sim_collect.config import CellConfig
+from sim_collect.evaluate import (
+    EVAL_SCENE,
+    FILING_SCENE,
+    STRATEGY_AFTER_FAILURE,
+    STRATEGY_AFTER_SUCCESS,
+    Scenario,
+    trial_rng,
+)
+from sim_collect.objects import sample_objects
+from sim_collect.primitives import grasp, shift
+
+SHIFT_STRATEGY = "top:1"
+ACTIONS_PER_OBJECT, EXTRA_ACTIONS = 4, 20
+"""A trial stops after 4 n + 20 actions (grasps and shifts)."""
+NON_GRASPABLE_TRIES = 10
+NON_GRASPABLE_WEIGHTS = {"corner": 0.5, "wall": 0.5}
+"""Arrangements of a ``non_graspable`` start (:meth:`Cell.arrange_objects`)."""
+HEATMAP_ARROWS = 10
+
+
+@dataclass
+class ShapeCounts:
+    """Grasps and shifts of the trials of one object shape (single-object scenarios)."""
+
+    attempts: int = 0
+    successes: int = 0
+    shifts: int = 0
+
+    def metrics(self) -> dict:
+        return {
+            "grasp_rate": self.successes / self.attempts if self.attempts else 0.0,
+            "shifts_per_grasp": self.shifts / self.attempts if self.attempts else 0.0,
+            "attempts": self.attempts,
+            "successes": self.successes,
+        }
+
+
+@dataclass
+class ShiftScenarioResult:
+    """Counts and times of all trials of one scenario with the combined controller."""
+
+    scenario: Scenario
+    trials: int = 0
+    attempts: int = 0
+    """Grasp attempts."""
+    successes: int = 0
+    shifts: int = 0
+    motion_s: float = 0.0
+    controller_ms: list[float] = field(default_factory=list)
+    incomplete_trials: int = 0
+    bins_emptied: int = 0
+    declared_empty_early: int = 0
+    """Trials the controller ended as "empty" with objects still in the bin."""
+    graspable_starts: int = 0
+    """``non_graspable`` trials whose start still showed a grasp above psi_g."""
+    per_shape: dict[str, ShapeCounts] = field(default_factory=dict)
+
+    @property
+    def grasp_rate(self) -> float:
+        return self.successes / self.attempts if self.attempts else 0.0
+
+    @property
+    def picks_per_hour(self) -> float:
+        seconds = self.motion_s + sum(self.controller_ms) / 1e3
+        return 3600 * self.successes / seconds if seconds else 0.0
+
+    def metrics(self) -> dict:
+        p, n = self.grasp_rate, self.attempts
+        emptying = self.scenario.n == self.scenario.m
+        actions = self.attempts + self.shifts
+        return {
+            "grasp_rate": p,
+            "grasp_rate_se": math.sqrt(p * (1 - p) / n) if n else 0.0,
+            "attempts": n,
+            "successes": self.successes,
+            "shifts": self.shifts,
+            "shifts_per_grasp": self.shifts / n if n else 0.0,
+            "trials": self.trials,
+            "incomplete_trials": self.incomplete_trials,
+            "bins_emptied": self.bins_emptied,
+            "bin_emptied_rate": (
+                self.bins_emptied / self.trials if emptying and self.trials else None
+            ),
+            "declared_empty_early": self.declared_empty_early,
+            "picks_per_hour": self.picks_per_hour,
+            "motion_s_per_action": self.motion_s / actions if actions else 0.0,
+            "start_graspable_rate": (
+                self.graspable_starts / self.trials
+                if self.scenario.start == "non_graspable" and self.trials
+                else None
+            ),
+            "per_shape": {k: v.metrics() for k, v in sorted(self.per_shape.items())},
+        }
+
+
+def heatmap_sample(
+    controller: CombinedController,
+    step: CombinedDecision,
+    title: str,
+    depth: np.ndarray,
+    color: np.ndarray | None,
+    camera,
+) -> ShiftHeatmapSample:
+    """Fig. 5.28 for one image: the best shift reward per output cell and the ten best shifts."""
+    inner = controller.controller
+    inference = step.inference
+    heat = inner.heatmap(inference, "shift", reduce="max")
+    plan = inference.plan
+    x0, y0 = output_poses(plan.camera, np.zeros(1), plan.side_px)
+    channels = inner.primitive_indices("shift")
+    rewards = np.where(inference.valid[:, channels], inference.rewards[:, channels], -np.inf)
+    best = np.argsort(rewards, axis=None)[::-1][:HEATMAP_ARROWS]
+    arrows = []
+    for flat in best[np.isfinite(rewards.ravel()[best])]:
+        r, k, i, j = np.unravel_index(flat, rewards.shape)
+        primitive = inner.manifest.primitives[channels[k]]
+        dx, dy = (
+            rot_z(float(inference.angles[r])) @ [*shift_offset_local(primitive.shift_direction), 0]
+        )[:2]
+        arrows.append(
+            (
+                float(inference.x[r, i, j]),
+                float(inference.y[r, i, j]),
+                float(dx),
+                float(dy),
+                float(rewards[r, k, i, j]),
+            )
+        )
+    return ShiftHeatmapSample(title, depth, camera, heat, x0[0], y0[0], tuple(arrows), color)
+
+
+def _start(
+    controller: CombinedController,
+    cell: Cell,
+    config: CellConfig,
+    scenario: Scenario,
+    rng: np.random.Generator,
+) -> bool:
+    """Fill the bin; returns True when a ``non_graspable`` start still shows a grasp."""
+    objects = range(len(cell.objects))
+    if scenario.start == "drop":
+        cell.drop_objects(objects, EVAL_SCENE, rng)
+        return False
+    for _ in range(NON_GRASPABLE_TRIES):
+        cell.arrange_objects(objects, EVAL_SCENE, rng, NON_GRASPABLE_WEIGHTS)
+        depth, color = cell.render(EVAL_SCENE, color=config.render_color)
+        inference = controller.controller.infer(depth, color, cell.camera, config.bin)
+        if controller.controller.max_reward(inference, GRASP) <= controller.grasp_threshold:
+            return False
+    return True
+
+
+def run_shift_trial(
+    controller: CombinedController,
+    config: CellConfig,
+    scenario: Scenario,
+    rng: np.random.Generator,
+    result: ShiftScenarioResult,
+    snapshot: Callable[[ShiftHeatmapSample], None] | None = None,
+) -> None:
+    """One trial: m objects into the bin, Fig. 5.29 until n are out, "empty" or the limit."""
+    cell_config = replace(config, object_set=scenario.object_set, num_objects=scenario.m)
+    objects = sample_objects(scenario.object_set, scenario.m, rng)
+    cell = Cell(cell_config, objects)
+    result.graspable_starts += int(_start(controller, cell, cell_config, scenario, rng))
+    shape = objects[0].shape if scenario.m == 1 else None
+    taken = grasps = shifts = actions = 0
+    declared_empty, last_failed = False, False
+    max_actions = ACTIONS_PER_OBJECT * scenario.n + EXTRA_ACTIONS
+    while taken < scenario.n and actions < max_actions:
+        depth, color = cell.render(EVAL_SCENE, color=cell_config.render_color)
+        start = time.perf_counter()
+        step = controller.step(
+            depth,
+            color,
+            cell.camera,
+            cell_config.bin,
+            rng,
+            STRATEGY_AFTER_FAILURE if last_failed else STRATEGY_AFTER_SUCCESS,
+            SHIFT_STRATEGY,
+        )
+        result.controller_ms.append((time.perf_counter() - start) * 1e3)
+        if snapshot is not None and actions == 0:
+            snapshot(heatmap_sample(controller, step, scenario.key, depth, color, cell.camera))
+        if step.action == EMPTY:
+            declared_empty = True
+            break
+        decision = step.decision
+        if step.action == GRASP:
+            outcome = grasp(cell, EVAL_SCENE, decision.pose, decision.gripper_width_m, FILING_SCENE)
+            grasps += 1
+            taken += int(outcome.grasp_success)
+            last_failed = not outcome.grasp_success
+            if outcome.grasp_success:
+                cell.settle()
+        else:
+            direction = controller.manifest.primitives[decision.primitive_index].shift_direction
+            outcome = shift(cell, EVAL_SCENE, decision.pose, direction)
+            shifts += 1
+            last_failed = False
+        result.motion_s += outcome.duration_s
+        actions += 1
+    left = len(cell.objects_in(EVAL_SCENE))
+    result.trials += 1
+    result.attempts += grasps
+    result.successes += taken
+    result.shifts += shifts
+    result.incomplete_trials += int(taken < scenario.n)
+    result.bins_emptied += int(left == 0)
+    result.declared_empty_early += int(declared_empty and left > 0)
+    if shape is not None:
+        counts = result.per_shape.setdefault(shape, ShapeCounts())
+        counts.attempts += grasps
+        counts.successes += taken
+        counts.shifts += shifts
+    cell.close()
+
+
+def evaluate_shift_scenario(
+    controller: CombinedController,
+    config: CellConfig,
+    scenario: Scenario,
+    trials: int,
+    seed: int,
+    snapshot: Callable[[ShiftHeatmapSample], None] | None = None,
+) -> ShiftScenarioResult:
+    """All trials of a scenario, each seeded by :func:`sim_collect.evaluate.trial_rng`."""
+    result = ShiftScenarioResult(scenario)
+    for t in range(trials):
+        run_shift_trial(
+            controller, config, scenario, trial_rng(seed, scenario, t), result, snapshot
+        )
+    return result
+
+
+def threshold_sweep(
+    controller: CombinedController,
+    config: CellConfig,
+    scenario: Scenario,
+    thresholds: tuple[float, ...],
+    trials: int,
+    seed: int,
+) -> dict:
+    """Fig. 5.31: picks per hour and grasp rate of ``scenario`` for each psi_g."""
+    points = []
+    for threshold in thresholds:
+        swept = CombinedController(controller.controller, threshold, controller.shift_threshold)
+        metrics = evaluate_shift_scenario(swept, config, scenario, trials, seed).metrics()
+        points.append(
+            {
+                "grasp_threshold": float(threshold),
+                **{
+                    k: metrics[k]
+                    for k in ("picks_per_hour", "grasp_rate", "shifts_per_grasp", "attempts")
+                },
+            }
+        )
+    return {
+        "scenario": scenario.key,
+        "points": points,
+        "best_grasp_threshold": best_grasp_threshold(points),
+    }
