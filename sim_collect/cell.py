@@ -198,12 +198,14 @@ class Cell:
         *,
         guard_force_n: float | None = None,
         max_time_s: float = 10.0,
+        retract_m: float | None = None,
     ) -> MotionOutcome:
         """Run a Ruckig motion to ``target`` (x, y, z, yaw); a guarded one stops on force.
 
         A guarded motion (``guard_force_n`` set) runs at the guarded speed; on a wrist force
         above ``guard_force_n`` the trajectory brakes at once (velocity interface) and the
-        gripper retracts ``retract_m`` along +z from where the stop triggered (section 5.1.1).
+        gripper goes back to ``retract_m`` (default: the config's) above where the stop
+        triggered along +z (section 5.1.1; 0 keeps the contact).
         """
         start = self.time_s
         guarded = guard_force_n is not None
@@ -222,17 +224,18 @@ class Cell:
             if self.trajectory.done:
                 break
         if force_stop:
-            self._brake_and_retract(self.gripper_position()[2], max_time_s)
+            back = self.config.retract_m if retract_m is None else retract_m
+            self._brake_and_retract(self.gripper_position()[2], back, max_time_s)
         return MotionOutcome(self.time_s - start, force_stop, peak)
 
-    def _brake_and_retract(self, contact_z: float, max_time_s: float) -> None:
-        """Brake, then back off to ``retract_m`` above where the force stop triggered."""
+    def _brake_and_retract(self, contact_z: float, retract_m: float, max_time_s: float) -> None:
+        """Brake, then go back to ``retract_m`` above where the force stop triggered."""
         self.trajectory.brake(self.guarded_limits)
         start = self.time_s
         while not self.trajectory.done and self.time_s - start < max_time_s:
             self.step()
         retract = self.trajectory.position.copy()
-        retract[2] = contact_z + self.config.retract_m
+        retract[2] = contact_z + retract_m
         self.trajectory.move_to(retract, self.guarded_limits)
         while not self.trajectory.done and self.time_s - start < max_time_s:
             self.step()

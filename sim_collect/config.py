@@ -56,8 +56,12 @@ class CellConfig:
     """The guarded approach starts this far above the action pose."""
     force_stop_n: float = 7.0
     """Wrist force that stops a guarded approach (thesis section 5.1.1: 7 N)."""
-    shift_force_stop_n: float = 14.0
-    """Wrist force that stops the sideways motion of a shift (thesis author's code: 14 N)."""
+    shift_force_stop_n: float = 30.0
+    """Wrist force that stops the sideways motion of a shift (thesis author's code: 14 N; the
+    simulated contacts are stiffer: dragging a block out of a corner peaks at 10-22 N)."""
+    shift_retract_m: float = 0.0
+    """Where a shift whose descent was stopped by an object stays: 0 keeps the contact, so the
+    sideways motion drags the object (the retract of a grasp would slide over it)."""
     retract_m: float = 0.001
     """Distance the gripper retracts after a force stop."""
     finger_speed_mps: float = 0.1

@@ -169,7 +169,10 @@ class ModelPolicy:
 NEAR_OBJECT_M = 0.04
 """Random shifts start at most this far from a pixel that rises above the floor."""
 TOWARD_OBJECT_PROBABILITY = 0.75
-"""A random shift pushes towards the nearest object pixel this often (else any direction)."""
+"""A random shift from the floor pushes towards the nearest object pixel this often (else any
+direction)."""
+ON_OBJECT_PROBABILITY = 0.5
+"""A random shift starts on top of an object this often (it lands there and drags it)."""
 FINGER_CLEARANCE_M = 0.012
 """... and at least this far from it, so that the closed fingers reach the floor beside the
 object and push it rather than land on top of it (half the closed fingers' footprint + 2 mm)."""
@@ -203,13 +206,14 @@ def _dilated(image: np.ndarray, radius_px: float) -> np.ndarray:
 class RandomShiftPolicy:
     """Random shifts from free floor next to an object, mostly towards it (5.4.1).
 
-    Before a shift model exists nothing says where a shift matters. Start pixels on free floor
-    between ``FINGER_CLEARANCE_M`` and ``NEAR_OBJECT_M`` from something above the floor (read
-    from the depth image, not from the simulator) keep most random shifts from pushing thin
-    air or sliding over an object's top. The rotation is uniform; with probability
-    ``TOWARD_OBJECT_PROBABILITY`` the direction is the one of the four that points closest to
-    the nearest object pixel, else uniform. Without free floor near an object the policy
-    falls back to any pixel near an object, then to the whole mask.
+    Before a shift model exists nothing says where a shift matters. With probability
+    ``ON_OBJECT_PROBABILITY`` a shift starts on an object (a pixel above the floor, read from
+    the depth image, not from the simulator) in a uniform direction: it lands there and drags
+    the object, the only way out of a corner. Otherwise it starts on free floor between
+    ``FINGER_CLEARANCE_M`` and ``NEAR_OBJECT_M`` from an object and pushes, with probability
+    ``TOWARD_OBJECT_PROBABILITY`` in the direction of the four that points closest to the
+    nearest object pixel. The rotation is uniform. Without objects the policy falls back to
+    the whole mask.
     """
 
     name = "random"
@@ -224,7 +228,9 @@ class RandomShiftPolicy:
         objects = ((heights > OBJECT_HEIGHT_M) & mask).astype(np.uint8)
         near = mask & _dilated(objects, NEAR_OBJECT_M / camera.pixel_size_m)
         beside = near & ~_dilated(objects, FINGER_CLEARANCE_M / camera.pixel_size_m)
-        candidates = next((c for c in (beside, near) if c.any()), mask)
+        on_object = bool(objects.any()) and rng.random() < ON_OBJECT_PROBABILITY
+        first = objects.astype(bool) if on_object else beside
+        candidates = next((c for c in (first, near) if c.any()), mask)
         rows, cols = np.nonzero(candidates)
         if len(rows) == 0:
             raise ValueError("the bin mask is empty: is the camera looking at the bin?")
@@ -234,7 +240,7 @@ class RandomShiftPolicy:
         x, y = camera.pixel_to_xy(u, v)
         angle = rotation_index_to_angle(rotation, self.num_rotations)
         direction = int(rng.integers(len(SHIFT_DIRECTIONS)))
-        if objects.any() and rng.random() < TOWARD_OBJECT_PROBABILITY:
+        if not on_object and objects.any() and rng.random() < TOWARD_OBJECT_PROBABILITY:
             direction = _towards_nearest(objects, camera, (u, v), angle)
         return Action(
             primitive=shift_primitive_name(direction),

@@ -37,8 +37,17 @@ class PrimitiveResult:
         return float(sum(self.durations_s.values()))
 
 
-def _approach(cell: Cell, scene: str, pose: Pose, durations: dict[str, float]) -> bool:
-    """Move above the pose, then approach it along -z, guarded. Returns True on a force stop."""
+def _approach(
+    cell: Cell,
+    scene: str,
+    pose: Pose,
+    durations: dict[str, float],
+    retract_m: float | None = None,
+) -> bool:
+    """Move above the pose, then approach it along -z, guarded. Returns True on a force stop.
+
+    ``retract_m``: where to stay above the contact after a force stop (default: the config's).
+    """
     above = pose.translated_local(dz=cell.config.approach_distance_m)
     home = cell.layout.home_pose(scene)
     position = cell.trajectory.position
@@ -49,7 +58,9 @@ def _approach(cell: Cell, scene: str, pose: Pose, durations: dict[str, float]) -
             cell.move(lifted).duration_s + cell.move([*home[:3], position[3]]).duration_s
         )
     durations["approach"] = cell.move(cell.world_target(scene, above)).duration_s
-    outcome = cell.move(cell.world_target(scene, pose), guard_force_n=cell.config.force_stop_n)
+    outcome = cell.move(
+        cell.world_target(scene, pose), guard_force_n=cell.config.force_stop_n, retract_m=retract_m
+    )
     durations["descend"] = outcome.duration_s
     return outcome.force_stop
 
@@ -107,9 +118,10 @@ def shift(cell: Cell, scene: str, pose: Pose, direction: str) -> PrimitiveResult
     (+x at alpha + pi is -x at alpha), so here they are folded into the four directions of
     :data:`~pipeline.geometry.SHIFT_DIRECTIONS` (``"+x"``, ``"+y"``, ``"-x"``, ``"-y"``,
     offsets by :func:`~pipeline.geometry.shift_offset_local`) at the grasp rotations. The
-    approach along -z stops on a collision; the sideways motion runs at the height reached
-    and stops on a wrist force above ``cell.config.shift_force_stop_n``; then the gripper
-    lifts out of the bin.
+    approach along -z stops on a collision and keeps the contact
+    (``cell.config.shift_retract_m``), so a shift that lands on an object drags it; the
+    sideways motion runs at the height reached and stops on a wrist force above
+    ``cell.config.shift_force_stop_n``; then the gripper lifts out of the bin.
 
     The shift reward (eq. 5.10) needs the grasp model and is derived offline; here the reward
     is 0 and the images before and after carry the outcome. Raises ValueError for an unknown
@@ -119,7 +131,7 @@ def shift(cell: Cell, scene: str, pose: Pose, direction: str) -> PrimitiveResult
         raise ValueError(f"shift direction must be one of {SHIFT_DIRECTIONS}, got {direction!r}")
     dx, dy = shift_offset_local(direction)
     durations: dict[str, float] = {"preshape": cell.actuate_fingers(0.0)}
-    collision = _approach(cell, scene, pose, durations)
+    collision = _approach(cell, scene, pose, durations, cell.config.shift_retract_m)
     start = cell.trajectory.position
     local = pose.translated_local(dx=dx, dy=dy)
     target = cell.world_target(scene, local)

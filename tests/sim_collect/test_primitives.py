@@ -122,3 +122,25 @@ def test_shift_rejects_an_unknown_direction(box_cell):
     for direction in ("x", "y", "+z", "x+"):
         with pytest.raises(ValueError, match="shift direction"):
             shift(box_cell, "bin_a", Pose(0.05, 0.0, SHIFT_HEIGHT_M), direction)
+
+
+def test_a_shift_landing_on_a_block_in_a_corner_drags_it_out():
+    """The closed fingers land on the block's top and keep the contact (shift_retract_m = 0),
+    so the sideways motion drags the block 2-3.5 cm away from both walls."""
+    config = CellConfig(object_set="blocks", num_objects=1, bin_inner_m=(0.28, 0.18, 0.09))
+    rng = np.random.default_rng(1)
+    cell = Cell(config, [box_spec(0.02)])
+    assert cell.arrange_objects([0], "bin_a", rng, {"corner": 1}) == ["corner"]
+    origin = cell.layout.bin_origin("bin_a")
+    before = cell.object_positions()[0] - origin
+    away = -np.sign(before[:2]) / np.sqrt(2)  # towards the bin's centre
+    a = float(np.arctan2(away[1], away[0]))
+    land = before[:2] - away * 0.01  # on the top, 1 cm towards the corner
+    # +x at a in [-pi/2, pi/2], or -x at a - pi: the same push
+    direction, a = ("+x", a) if abs(a) <= np.pi / 2 else ("-x", a - np.sign(a) * np.pi)
+    result = shift(cell, "bin_a", Pose(land[0], land[1], SHIFT_HEIGHT_M, a), direction)
+    cell.settle()
+    moved = float((cell.object_positions()[0] - origin - before)[:2] @ away)
+    assert result.collision  # it landed on the block
+    assert 0.02 < moved < 0.035
+    cell.close()
