@@ -1,5 +1,5 @@
 # Embedded default parameters: `make repro` (dvc repro) runs on these, sized to finish in
-# under 30 minutes on 2 CPU cores. Each top-level section is one stage's config; unknown keys
+# about 36 minutes on 2 CPU cores (grasping ~24, shifting ~12). Each top-level section is one stage's config; unknown keys
 # fail loudly. profiles/thesis.yaml holds the thesis-scale variant (Fig. 5.5: ~25 000 attempts).
 
 cell: &cell                  # sim_collect.config.CellConfig fields shared by the rounds

@@ -54,7 +54,7 @@ convert:
 label_grasp:
   collision_as_failure: false   # true: a force-stopped approach counts as a failure (5.3.3)
 
-train_grasp:
+train_grasp: &train_grasp
   epochs: 40
   patience: 8
   learning_rate: 1.0e-3
@@ -78,3 +78,83 @@ evaluate_grasp:
     - unknown_shapes/5_of_10
     - unknown_hulls/1_of_1
     - unknown_hulls/5_of_10
+
+# Pre-grasping manipulation (section 5.4): the small bin (18 x 28 cm), cubes and cylinders
+# arranged against walls, in corners and packed together. A grasp round there first (10 000
+# attempts; the grasp model of the shifting cell is retrained on all 35 000 grasps), then
+# 2500 shifts with 1-10 objects per episode, as many as the thesis recorded: random shifts
+# near objects first, then the combined model's shifts with the exploration of 5.4.1.
+shift_cell: &shift_cell
+  object_set: blocks
+  num_objects: 10
+  bin_inner_m: [0.28, 0.18, 0.09]
+  shifts_per_episode: 10
+collect_grasp_shift:          # grasping in the small bin, objects in hard positions
+  round: 4
+  attempts: 10000
+  seed: 12
+  workers: 2
+  shard_attempts: 500
+  policy: model
+  model: data/models/grasp
+  strategy: egreedy:0.3:prob:2:top:25
+  cell:
+    <<: *shift_cell
+    arrange_objects: true
+train_grasp_shift:            # the grasp model of the shifting cell, on all grasps so far
+  <<: *train_grasp
+  bin_size_m: [0.28, 0.18, 0.09]
+collect_shift_r0:
+  task: shift
+  round: 0
+  attempts: 1250
+  seed: 10
+  workers: 2
+  shard_attempts: 250
+  policy: random
+  cell: *shift_cell
+collect_shift_r1:
+  task: shift
+  round: 1
+  attempts: 1250
+  seed: 11
+  workers: 2
+  shard_attempts: 250
+  policy: model
+  model: data/models/shift_r0
+  strategy: egreedy:0.2:prob:4:top:10
+  cell: *shift_cell
+
+label_shift:
+  window_m: 0.13              # eq. 5.10: about 50 % larger than the gripper
+  bin_inner_m: [0.28, 0.18, 0.09]
+  backend: torch-bf16
+
+train_shift:
+  epochs: 40
+  patience: 8
+  learning_rate: 1.0e-3
+  seed: 0
+  channels: rgbd
+  num_threads: 2
+  bin_size_m: [0.28, 0.18, 0.09]
+
+evaluate_shift:
+  seed: 0
+  trials: 20
+  backend: torch-bf16
+  grasp_threshold: sweep      # psi_g of Fig. 5.29: the sweep's best (thesis: 0.75)
+  shift_threshold: 0.6        # rho_s
+  scenarios:
+    - blocks/1_of_1
+    - blocks/1_of_1/non_graspable
+    - blocks/10_of_10
+    - blocks/10_of_20
+    - blocks/20_of_20
+    - unknown_shapes/1_of_1/non_graspable
+    - unknown_hulls/1_of_1/non_graspable
+  sweep_scenario: blocks/10_of_10
+  sweep_thresholds: [0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8]
+  sweep_trials: 5
+  cell:
+    bin_inner_m: [0.28, 0.18, 0.09]
