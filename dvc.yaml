@@ -9,10 +9,14 @@
 # of section 5.4.1. Every shift is labelled with that grasp model (eq. 5.10), so retraining
 # it relabels the shifts; the shift network is combined with it into data/models/shift and
 # evaluated with Fig. 5.29.
+# Semantic grasping (section 5.5) builds on the final grasp model: a collection round in which
+# every grasped object is imaged on the object table (no retraining in between, as in the
+# thesis), contrastive labels (eq. 5.12), the object network and the semantic grasp network
+# (data/models/semantic, with data/models/semantic/object), evaluated with Table 5.11.
 stages:
   collect_r0:
     cmd: python -m stages.collect --params params.yaml --section collect_r0 --out data/raw/r0 --metrics data/metrics/collect_r0.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py]
     params: [collect_r0]
     outs: [data/raw/r0]
     metrics:
@@ -41,7 +45,7 @@ stages:
 
   collect_r1:
     cmd: python -m stages.collect --params params.yaml --section collect_r1 --out data/raw/r1 --metrics data/metrics/collect_r1.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp_r0]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_r0]
     params: [collect_r1]
     outs: [data/raw/r1]
     metrics:
@@ -70,7 +74,7 @@ stages:
 
   collect_r2:
     cmd: python -m stages.collect --params params.yaml --section collect_r2 --out data/raw/r2 --metrics data/metrics/collect_r2.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp_r1]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_r1]
     params: [collect_r2]
     outs: [data/raw/r2]
     metrics:
@@ -99,7 +103,7 @@ stages:
 
   collect_r3:
     cmd: python -m stages.collect --params params.yaml --section collect_r3 --out data/raw/r3 --metrics data/metrics/collect_r3.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp_r2]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_r2]
     params: [collect_r3]
     outs: [data/raw/r3]
     metrics:
@@ -146,7 +150,7 @@ stages:
 
   collect_grasp_shift:
     cmd: python -m stages.collect --params params.yaml --section collect_grasp_shift --out data/raw/grasp_shift --metrics data/metrics/collect_grasp_shift.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/grasp]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp]
     params: [collect_grasp_shift]
     outs: [data/raw/grasp_shift]
     metrics:
@@ -175,7 +179,7 @@ stages:
 
   collect_shift_r0:
     cmd: python -m stages.collect --params params.yaml --section collect_shift_r0 --out data/raw/shift_r0 --metrics data/metrics/collect_shift_r0.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py]
     params: [collect_shift_r0]
     outs: [data/raw/shift_r0]
     metrics:
@@ -204,7 +208,7 @@ stages:
 
   collect_shift_r1:
     cmd: python -m stages.collect --params params.yaml --section collect_shift_r1 --out data/raw/shift_r1 --metrics data/metrics/collect_shift_r1.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, stages/collect.py, data/models/shift_r0]
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/shift_r0]
     params: [collect_shift_r1]
     outs: [data/raw/shift_r1]
     metrics:
@@ -241,3 +245,45 @@ stages:
       - data/reports/shift/threshold_sweep.png
     metrics:
       - data/reports/shift/metrics.json: {cache: false}
+
+  collect_semantic:
+    cmd: python -m stages.collect --params params.yaml --section collect_semantic --out data/raw/semantic --metrics data/metrics/collect_semantic.json
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp]
+    params: [collect_semantic]
+    outs: [data/raw/semantic]
+    metrics:
+      - data/metrics/collect_semantic.json: {cache: false}
+  convert_semantic:
+    cmd: python -m stages.convert --params params.yaml --raw data/raw/semantic --out data/tuples/semantic.parquet --report data/metrics/convert_semantic.json -q
+    deps: [data/raw/semantic, pipeline/convert.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/convert.py]
+    params: [convert]
+    outs: [data/tuples/semantic.parquet]
+    metrics:
+      - data/metrics/convert_semantic.json: {cache: false}
+  label_grasp_semantic:
+    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/grasp_semantic.parquet
+    deps: [data/tuples/semantic.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    params: [label_grasp]
+    outs: [data/labels/grasp_semantic.parquet]
+  label_contrastive:
+    cmd: python -m stages.label_contrastive --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/contrastive.parquet
+    deps: [data/tuples/semantic.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_contrastive.py]
+    params: [label_contrastive]
+    outs: [data/labels/contrastive.parquet]
+  train_semantic:
+    cmd: python -m stages.train_semantic --params params.yaml --tuples data/tuples/semantic.parquet --grasp-labels data/labels/grasp_semantic.parquet --contrastive-labels data/labels/contrastive.parquet --grasp-model data/models/grasp --out data/train/semantic
+    deps: [data/tuples/semantic.parquet, data/labels/grasp_semantic.parquet, data/labels/contrastive.parquet, data/models/grasp, pipeline/training, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_semantic.py]
+    params: [train_semantic]
+    outs: [data/train/semantic]
+  export_semantic:
+    cmd: python -m stages.export --model data/train/semantic --out data/models/semantic
+    deps: [data/train/semantic, pipeline/export.py, pipeline/artifacts.py, pipeline/networks.py, pipeline/object_image.py, stages/export.py]
+    outs: [data/models/semantic]
+  evaluate_semantic:
+    cmd: python -m stages.evaluate_semantic --params params.yaml --model data/models/semantic --grasp-model data/models/grasp --out data/reports/semantic
+    deps: [data/models/semantic, data/models/grasp, sim_collect, pipeline, stages/evaluate_semantic.py]
+    params: [evaluate_semantic]
+    outs:
+      - data/reports/semantic/report.md
+    metrics:
+      - data/reports/semantic/metrics.json: {cache: false}

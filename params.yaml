@@ -157,3 +157,48 @@ evaluate_shift:
   sweep_trials: 2
   cell:
     bin_inner_m: [0.28, 0.18, 0.09]
+
+# Semantic grasping (section 5.5): grasping with the final grasp model (Top(5), as the thesis
+# collected) from a bin of the trained classes; every grasped object is set down on the
+# object table and imaged. About 440 successful grasps (thesis: 400) with object images.
+collect_semantic:
+  task: semantic
+  round: 5
+  attempts: 2500
+  seed: 20
+  workers: 2
+  shard_attempts: 250
+  policy: model
+  model: data/models/grasp
+  strategy: top:5
+  cell:
+    object_set: semantic
+    num_objects: 12
+
+label_contrastive:
+  negatives_per_positive: 3   # eq. 5.12: window and object image of different grasps
+  seed: 0
+
+train_semantic:
+  epochs: 40
+  patience: 8
+  learning_rate: 1.0e-3
+  weight_decay: 0.0           # the grasp training's 0.01 keeps the object head from learning
+  pretrain_epochs: 30
+  seed: 0
+  num_threads: 2
+
+evaluate_semantic:
+  seed: 0
+  trials: 20
+  backend: torch-bf16
+  object_weight: 0.5          # omega_o of Fig. 5.35 (eq. 5.11 with omega = 1 - omega_o)
+  scenarios:                  # Table 5.11
+    - semantic/1_of_6
+    - semantic/1_of_15
+    - semantic/15_of_15
+    - colored_cubes/1_of_6
+    - semantic_unknown/1_of_6
+  sweep_scenario: semantic/1_of_3   # Fig. 5.35
+  sweep_weights: [0.0, 0.25, 0.5, 0.75, 1.0]
+  sweep_trials: 10

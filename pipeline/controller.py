@@ -31,10 +31,16 @@ Backends (:data:`BACKENDS`), all fed the same float32 canvases:
   keeps ~3 significant digits: rewards differ from fp32 by up to ~1e-2 when the logits spread
   like a trained network's, so Top(1) may pick another of near-equal candidates
   (``benchmarks/controller_latency.py`` prints the difference for a given model).
+
+A semantic grasping model (section 5.5) takes the object embedding as a second input: every
+backend passes inputs after the canvases through to the network, and
+:class:`pipeline.semantic.SemanticController` supplies the embedding through
+:meth:`GraspController._network`. :class:`GraspController` itself refuses such a model.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 import warnings
@@ -67,7 +73,8 @@ from pipeline.geometry import (
     rotation_angles,
 )
 from pipeline.grasp_height import action_height, jaws_inside_bin
-from pipeline.networks import STRIDE, num_outputs, output_size
+from pipeline.networks import STRIDE, SemanticGraspFCN, num_outputs, output_size
+from pipeline.object_image import SEMANTIC_NETWORK
 from pipeline.selection import Strategy, parse_strategy
 from pipeline.windows import (
     CHANNELS_RGBD,
@@ -79,6 +86,7 @@ from pipeline.windows import (
     sampling_grid,
 )
 
+"""Manifest ``network`` of the semantic grasping model (section 5.5), which needs an embedding."""
 MASK_MARGIN_M = BIN_MARGIN_M
 """Outputs whose window centre is closer than this to the bin's inner walls are invalid."""
 MIN_VALID_DEPTH_FRACTION = 0.5
@@ -113,10 +121,16 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
 
     BN(conv(x)) = conv'(x) with w' = w * g / sqrt(v + eps), b' = (b - m) * g / sqrt(v + eps) + beta.
     Dropout is the identity at inference and is dropped. A network of branches
-    (:class:`~pipeline.networks.GraspShiftFCN`) is folded branch by branch.
+    (:class:`~pipeline.networks.GraspShiftFCN`) is folded branch by branch; in a
+    :class:`~pipeline.networks.SemanticGraspFCN` the grasp trunk is folded and the 1 x 1 object
+    head (no batch norm) kept, so the result still takes (image, embedding).
     """
     if hasattr(model, "branches"):
         return ConcatOutputs([fold_batch_norm(b) for b in model.branches]).eval()
+    if isinstance(model, SemanticGraspFCN):
+        folded = copy.deepcopy(model)
+        folded.grasp.features = fold_batch_norm(model.grasp)[:-1]  # without the grasp head
+        return folded.eval().requires_grad_(False)
     layers: list[nn.Module] = []
     modules = list(model.features)
     k = 0
@@ -147,9 +161,9 @@ class TorchBackend:
     def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
         self.model, _ = load_torch_model(folder)
 
-    def __call__(self, canvases: torch.Tensor) -> torch.Tensor:
+    def __call__(self, canvases: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         with torch.inference_mode():
-            return self.model(canvases)
+            return self.model(canvases, *inputs)
 
 
 class TorchBf16Backend:
@@ -163,17 +177,20 @@ class TorchBf16Backend:
         # Once, not per call: the fuser context manager logs a deprecation line on every use.
         torch.jit.enable_onednn_fusion(True)
 
-    def __call__(self, canvases: torch.Tensor) -> torch.Tensor:
+    def __call__(self, canvases: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         batch = canvases.to(torch.bfloat16).contiguous(memory_format=torch.channels_last)
-        shape = tuple(batch.shape)
+        args = (batch, *(x.to(torch.bfloat16) for x in inputs))
+        shape = tuple(tuple(a.shape) for a in args)
         with torch.no_grad():
             if shape not in self._traced:
                 with warnings.catch_warnings():
                     # TorchScript is deprecated in torch 2.13, yet it is the way to the oneDNN
                     # Graph fuser without a compile step (torch.compile: ~25 s per shape here).
                     warnings.simplefilter("ignore", DeprecationWarning)
-                    self._traced[shape] = torch.jit.freeze(torch.jit.trace(self.module, batch))
-            return self._traced[shape](batch).float()
+                    # Input checks read shapes; the trace is per shape, so they hold for it.
+                    warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                    self._traced[shape] = torch.jit.freeze(torch.jit.trace(self.module, args))
+            return self._traced[shape](*args).float()
 
 
 class OnnxBackend:
@@ -190,21 +207,29 @@ class OnnxBackend:
         options.intra_op_num_threads = num_threads or 0
         options.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-        (model_input,) = self.session.get_inputs()
-        self.input_name = model_input.name
+        inputs = self.session.get_inputs()
+        expected = 2 if manifest.network == SEMANTIC_NETWORK else 1
+        if len(inputs) != expected:
+            raise ArtifactError(
+                f"{path} takes {len(inputs)} inputs, a {manifest.network!r} network {expected}"
+            )
+        self.input_names = [i.name for i in inputs]
+        model_input = inputs[0]
         if model_input.shape[1] != len(manifest.input_channels):
             raise ArtifactError(
                 f"{path} takes {model_input.shape[1]} channels but the manifest names "
                 f"{len(manifest.input_channels)}"
             )
 
-    def __call__(self, canvases: torch.Tensor) -> torch.Tensor:
-        (logits,) = self.session.run(None, {self.input_name: canvases.numpy()})
+    def __call__(self, canvases: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
+        arrays = [x.numpy() for x in (canvases, *inputs)]
+        (logits,) = self.session.run(None, dict(zip(self.input_names, arrays, strict=True)))
         return torch.from_numpy(logits)
 
 
-Backend = Callable[[torch.Tensor], torch.Tensor]
-"""(B, C, H, W) float32 canvases -> (B, P, H', W') float32 logits."""
+Backend = Callable[..., torch.Tensor]
+"""(B, C, H, W) float32 canvases (then any further network inputs, e.g. a (B, E) embedding)
+-> (B, P, H', W') float32 logits."""
 
 BACKENDS: dict[str, Callable[[Path, ModelManifest, int | None], Backend]] = {
     "onnx": OnnxBackend,
@@ -441,7 +466,19 @@ def _ms(start: float) -> float:
 # --- the controller -----------------------------------------------------------------------
 
 
-def _check_manifest(manifest: ModelManifest) -> None:
+def _check_manifest(manifest: ModelManifest, semantic: bool = False) -> None:
+    """Raise unless the controller can run the model; ``semantic``: a semantic grasping model
+    (grasp and object primitives, section 5.5) is expected instead of a grasp (+shift) one."""
+    if manifest.network == SEMANTIC_NETWORK and not semantic:
+        raise ArtifactError(
+            f"a {SEMANTIC_NETWORK!r} network needs an object image: use "
+            "pipeline.semantic.SemanticController"
+        )
+    if semantic and manifest.network != SEMANTIC_NETWORK:
+        raise ArtifactError(
+            f"semantic grasping needs a {SEMANTIC_NETWORK!r} network, the model is a "
+            f"{manifest.network!r} one"
+        )
     channels = tuple(manifest.input_channels)
     if channels not in (CHANNELS_RGBD, CHANNELS_RGBD[:1]):
         raise ArtifactError(f"unsupported input channels {channels}; expected {CHANNELS_RGBD}")
@@ -461,7 +498,8 @@ def _check_manifest(manifest: ModelManifest) -> None:
     for primitive in manifest.primitives:
         grasp = primitive.kind == "grasp" and primitive.gripper_width_m is not None
         shift = primitive.kind == "shift" and primitive.shift_direction in SHIFT_DIRECTIONS
-        if not (grasp or shift):
+        target = semantic and primitive.kind == "object" and primitive.gripper_width_m is not None
+        if not (grasp or shift or target):
             raise ArtifactError(f"the controller cannot run primitive {primitive}")
     if not any(p.kind == "grasp" for p in manifest.primitives):
         raise ArtifactError("the model has no grasp primitive")
@@ -509,6 +547,9 @@ class GraspController:
     shift primitives, and :meth:`select` picks among the primitives of one ``kind``.
     """
 
+    semantic = False
+    """Whether the controller runs a semantic grasping model (a subclass feeds the embedding)."""
+
     def __init__(
         self,
         manifest: ModelManifest,
@@ -516,7 +557,7 @@ class GraspController:
         backend_name: str,
         mask_margin_m: float = MASK_MARGIN_M,
     ) -> None:
-        _check_manifest(manifest)
+        _check_manifest(manifest, self.semantic)
         self.manifest = manifest
         self.backend = backend
         self.backend_name = backend_name
@@ -626,7 +667,7 @@ class GraspController:
         timings["rotate"] = _ms(step)
 
         step = time.perf_counter()
-        logits = [self.backend(c) for c in canvases]  # each (G, P, h, w)
+        logits = [self._network(c) for c in canvases]  # each (G, P, h, w)
         timings["network"] = _ms(step)
 
         step = time.perf_counter()
@@ -642,6 +683,10 @@ class GraspController:
         timings["postprocess"] = _ms(step)
         timings["total"] = _ms(start)
         return Inference(rewards, plan, timings)
+
+    def _network(self, canvases: torch.Tensor) -> torch.Tensor:
+        """(G, C, h', w') canvases -> (G, P, h, w) logits; a conditioned controller adds inputs."""
+        return self.backend(canvases)
 
     def network_image(
         self,

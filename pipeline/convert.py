@@ -7,6 +7,12 @@ camera's pixel size to the network's (:data:`pipeline.geometry.NETWORK_PIXEL_SIZ
 averaged, and stored as PNG through :mod:`pipeline.schema`. Results flagged ``unstable``
 (physics the simulator could not trust) and actions whose result or before-images are missing
 (a truncated log) are counted and skipped.
+
+A result's ``object_image_time_ns`` names the object image of semantic grasping (thesis
+section 5.5.1) on ``/camera/object/*``; its depth and colour are stored at their native
+resolution in ``object_depth`` / ``object_color`` with ``object_pixel_size_m``. A result that
+names an object image the log lacks keeps its row, with the object columns null, and is
+counted.
 """
 
 from __future__ import annotations
@@ -39,7 +45,14 @@ from pipeline.messages import (
     projection_topic,
     read_log,
 )
-from pipeline.schema import TUPLE_SCHEMA, encode_color_png, encode_depth_png, write_tuples
+from pipeline.object_image import OBJECT_SCENE
+from pipeline.schema import (
+    OBJECT_COLUMNS,
+    TUPLE_SCHEMA,
+    encode_color_png,
+    encode_depth_png,
+    write_tuples,
+)
 
 LOG_PATTERNS = ("*.mcap", "*.mcap.partial")
 """File names searched for in input directories: complete and unfinished logs."""
@@ -81,6 +94,8 @@ class ConvertReport:
     skipped_unstable: int
     skipped_incomplete: int
     """Actions without a result, or without the images they reference."""
+    missing_object_images: int
+    """Rows whose result names an object image the log lacks (object columns left null)."""
     mb_read: float
     seconds: float
     mb_per_s: float
@@ -94,6 +109,7 @@ class ConvertReport:
             f"rows                {self.rows}",
             f"skipped unstable    {self.skipped_unstable}",
             f"skipped incomplete  {self.skipped_incomplete}",
+            f"no object image     {self.missing_object_images} (referenced, not in the log)",
             f"read                {self.mb_read:.1f} MB in {self.seconds:.2f} s",
             f"speed               {self.mb_per_s:.1f} MB/s, {self.actions_per_s:.0f} actions/s",
         ]
@@ -105,6 +121,7 @@ class _Counts:
     actions: int = 0
     skipped_unstable: int = 0
     skipped_incomplete: int = 0
+    missing_object_images: int = 0
     truncated_names: list[str] = field(default_factory=list)
 
 
@@ -204,10 +221,12 @@ class _Scene:
     """The camera and images of one scene of one log, resampled and encoded on first use.
 
     An action's after-images are usually the next action's before-images: each image is
-    resampled and PNG-encoded once.
+    resampled and PNG-encoded once. ``pixel_size_m`` None keeps the camera's own pixel size.
     """
 
-    def __init__(self, path: Path, scene: str, log: LogReadResult, pixel_size_m: float) -> None:
+    def __init__(
+        self, path: Path, scene: str, log: LogReadResult, pixel_size_m: float | None
+    ) -> None:
         self.path, self.scene, self.pixel_size_m = path, scene, pixel_size_m
         self.depth_topic, self.color_topic = depth_topic(scene), color_topic(scene)
         self._images: dict[tuple[str, int], np.ndarray] = {}
@@ -236,10 +255,17 @@ class _Scene:
     def has_depth(self, t_ns: int) -> bool:
         return (self.depth_topic, t_ns) in self._images
 
+    def has_color(self, t_ns: int) -> bool:
+        return (self.color_topic, t_ns) in self._images
+
     def pngs(self, t_ns: int) -> tuple[OrthographicCamera, tuple[bytes, bytes | None]]:
-        """``(resampled camera, (depth PNG, colour PNG or None))`` of the images at ``t_ns``."""
-        camera = self.camera(t_ns).resized(self.pixel_size_m)
+        """``(stored camera, (depth PNG, colour PNG or None))`` of the images at ``t_ns``."""
+        camera = self._stored(self.camera(t_ns))
         return camera, (self._png_of(self.depth_topic, t_ns), self._png_of(self.color_topic, t_ns))
+
+    def _stored(self, source: OrthographicCamera) -> OrthographicCamera:
+        """The camera of the stored images: ``source`` resampled to ``pixel_size_m``."""
+        return source if self.pixel_size_m is None else source.resized(self.pixel_size_m)
 
     def _png_of(self, topic: str, t_ns: int) -> bytes | None:
         key = (topic, t_ns)
@@ -255,11 +281,11 @@ class _Scene:
                 f"{self.path}: {topic} at {t_ns} ns is {image.shape[1]}x{image.shape[0]} px, "
                 f"its projection says {source.width_px}x{source.height_px}"
             )
-        target = source.resized(self.pixel_size_m)
+        target = self._stored(source)
         size = (target.width_px, target.height_px)
         if topic == self.depth_topic:
-            return encode_depth_png(resample_depth(image, size))
-        return encode_color_png(resample_color(image, size))
+            return encode_depth_png(image if target == source else resample_depth(image, size))
+        return encode_color_png(image if target == source else resample_color(image, size))
 
 
 _ACTION_COLUMNS = (
@@ -295,8 +321,11 @@ class _Columns:
     def __len__(self) -> int:
         return len(self.data["index"])
 
-    def add(self, source: str, run: tuple, action: LogMessage, result: dict, images: tuple) -> None:
-        """One row: ``run`` ``(seed, round, object_set)``, ``images`` from :func:`_row_images`."""
+    def add(
+        self, source: str, run: tuple, action: LogMessage, result: dict, images: tuple, obj: dict
+    ) -> None:
+        """One row: ``run`` ``(seed, round, object_set)``, ``images`` from :func:`_row_images`,
+        ``obj`` the :data:`~pipeline.schema.OBJECT_COLUMNS` from :func:`_object_image`."""
         a = action.data
         episode = self._episodes.setdefault((source, a["episode_index"]), len(self._episodes))
         frame = self._frames.get(episode, 0)
@@ -324,6 +353,7 @@ class _Columns:
         row |= {name: a[name] for name in _ACTION_COLUMNS}
         row |= {f"pose_{key}": a["pose"][key] for key in _POSE_KEYS}
         row |= {name: result[name] for name in _RESULT_COLUMNS}
+        row |= obj
         for name, value in row.items():
             self.data[name].append(value)
 
@@ -344,6 +374,7 @@ def _convert_log(
     results = {m.data["action_id"]: m.data for m in log.messages if m.topic == RESULT_TOPIC}
     names = sorted({m.data["scene"] for m in actions})
     scenes = {name: _Scene(path, name, log, pixel_size_m) for name in names}
+    objects = _Scene(path, OBJECT_SCENE, log, pixel_size_m=None)
     counts.actions += len(actions)
     for action in actions:
         result = results.get(action.data["action_id"])
@@ -355,7 +386,8 @@ def _convert_log(
         elif result is None or not _has_images(scene, before_t, after_t):
             counts.skipped_incomplete += 1
         else:
-            columns.add(source, run, action, result, _row_images(scene, before_t, after_t))
+            images = _row_images(scene, before_t, after_t)
+            columns.add(source, run, action, result, images, _object_image(objects, result, counts))
 
 
 def _has_images(scene: _Scene, before_t: int, after_t: int | None) -> bool:
@@ -375,6 +407,26 @@ def _row_images(scene: _Scene, before_t: int, after_t: int | None) -> tuple:
             f"({camera} -> {after_camera}); one row holds images of one camera"
         )
     return camera, before, after
+
+
+_NO_OBJECT_IMAGE = dict.fromkeys(OBJECT_COLUMNS)
+
+
+def _object_image(objects: _Scene, result: dict, counts: _Counts) -> dict:
+    """The object columns of a result: its object image's PNGs at their own pixel size, or
+    nulls when it names none or (counted in ``counts``) one the log lacks."""
+    t_ns = result.get("object_image_time_ns")
+    if t_ns is None:
+        return _NO_OBJECT_IMAGE
+    if not (objects.has_depth(t_ns) and objects.has_color(t_ns)):
+        counts.missing_object_images += 1
+        return _NO_OBJECT_IMAGE
+    camera, (depth, color) = objects.pngs(t_ns)
+    return {
+        "object_depth": depth,
+        "object_color": color,
+        "object_pixel_size_m": camera.pixel_size_m,
+    }
 
 
 # --- all logs -----------------------------------------------------------------------------
@@ -410,6 +462,7 @@ def convert_logs(
         "rows": len(columns),
         "skipped_unstable": counts.skipped_unstable,
         "skipped_incomplete": counts.skipped_incomplete,
+        "missing_object_images": counts.missing_object_images,
     }
     write_tuples(
         columns.table(),
@@ -446,6 +499,13 @@ def _warn(counts: _Counts, files: int) -> None:
             f"convert: skipped {skipped} of {counts.actions} actions: "
             f"{counts.skipped_unstable} flagged {FLAG_UNSTABLE!r}, "
             f"{counts.skipped_incomplete} without a result or images",
+            ConvertWarning,
+            stacklevel=3,
+        )
+    if counts.missing_object_images:
+        warnings.warn(
+            f"convert: {counts.missing_object_images} results name an object image "
+            f"(/camera/{OBJECT_SCENE}/*) that is not in their log: object columns left null",
             ConvertWarning,
             stacklevel=3,
         )

@@ -5,13 +5,22 @@ window and every inference canvas (eq. 5.3). Before anything is written, ONNX Ru
 checked against PyTorch on random inputs of two image sizes: the largest absolute difference
 of the sigmoid outputs must stay within ``tolerance``; it is stored in the manifest's
 metrics (``onnx_parity_max_abs_diff``).
+
+A semantic grasping folder (network ``"semantic_grasp"``, section 5.5.2) exports into two: the
+manipulation network, inputs ``"image"`` (B, C, H, W) and ``"embedding"`` (B, E) (or (1, E),
+broadcast), output ``"logits"`` (B, 2P, H', W'); and in ``object/`` the object network, input
+``"object_image"`` (B, 3, 64, 64), output ``"embedding"`` (B, E), whose parity is the largest
+absolute difference of the embeddings. Both are verified before either is written, and the
+pair is renamed into place together.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 import warnings
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -19,8 +28,16 @@ import numpy as np
 import onnxruntime as ort
 import torch
 
-from pipeline.artifacts import ONNX_FILE, ModelManifest, load_torch_model, save_artifact
+from pipeline.artifacts import (
+    ONNX_FILE,
+    ModelManifest,
+    load_manifest,
+    load_torch_model,
+    save_artifact,
+)
 from pipeline.geometry import WINDOW_PX
+from pipeline.networks import ObjectNet, SemanticGraspFCN
+from pipeline.object_image import OBJECT_FOLDER, OBJECT_IMAGE_PX, SEMANTIC_NETWORK
 
 PARITY_TOLERANCE = 1e-5
 """Largest accepted |sigmoid(onnx) - sigmoid(torch)|."""
@@ -28,10 +45,55 @@ PARITY_SHAPES = ((2, 40, 56), (1, 126, 126))
 """(batch, height, width) of the random parity inputs: a small crop and a default canvas."""
 INPUT_NAME = "image"
 OUTPUT_NAME = "logits"
+EMBEDDING_NAME = "embedding"
+"""Input of the semantic manipulation network and output of the object network."""
+OBJECT_INPUT_NAME = "object_image"
+OBJECT_PARITY_BATCHES = (3, 1)
+"""Batch sizes of the random object images of the object network's parity check."""
 
 
 class ExportError(RuntimeError):
     """The exported ONNX graph does not reproduce the PyTorch network."""
+
+
+def _export(
+    model: torch.nn.Module,
+    examples: tuple[torch.Tensor, ...],
+    path: Path,
+    input_names: list[str],
+    output_name: str,
+    dynamic_shapes: tuple[dict, ...],
+) -> None:
+    """``torch.onnx.export`` of ``model`` (eval mode) on ``examples``, weights in the file."""
+    was_training = model.training
+    model.eval()
+    try:
+        with warnings.catch_warnings():
+            # torch 2.13's exporter trips over its own pytree deprecation; nothing to act on.
+            warnings.filterwarnings("ignore", r"`isinstance\(treespec, LeafSpec\)`", FutureWarning)
+            # Inputs that share a batch dimension on purpose (image and embedding).
+            warnings.filterwarnings("ignore", r"# The axis name: .* will not be used", UserWarning)
+            torch.onnx.export(
+                model,
+                examples,
+                str(path),
+                input_names=input_names,
+                output_names=[output_name],
+                dynamic_shapes=dynamic_shapes,
+                dynamo=True,
+                external_data=False,
+                verbose=False,
+            )
+    finally:
+        model.train(was_training)
+
+
+def _image_dims(batch: torch.export.Dim) -> dict:
+    return {
+        0: batch,
+        2: torch.export.Dim("height", min=WINDOW_PX),
+        3: torch.export.Dim("width", min=WINDOW_PX),
+    }
 
 
 def export_onnx(model: torch.nn.Module, path: Path, in_channels: int | None = None) -> None:
@@ -41,32 +103,34 @@ def export_onnx(model: torch.nn.Module, path: Path, in_channels: int | None = No
     The weights are stored inside the one file.
     """
     in_channels = in_channels if in_channels is not None else model.in_channels
-    was_training = model.training
-    model.eval()
     # Batch 2 and an input above the minimum, so that no dimension is specialised to 1 or 32.
     example = torch.zeros(2, in_channels, 2 * WINDOW_PX, 2 * WINDOW_PX)
-    dims = {
-        0: torch.export.Dim("batch"),
-        2: torch.export.Dim("height", min=WINDOW_PX),
-        3: torch.export.Dim("width", min=WINDOW_PX),
-    }
-    try:
-        with warnings.catch_warnings():
-            # torch 2.13's exporter trips over its own pytree deprecation; nothing to act on.
-            warnings.filterwarnings("ignore", r"`isinstance\(treespec, LeafSpec\)`", FutureWarning)
-            torch.onnx.export(
-                model,
-                (example,),
-                str(path),
-                input_names=[INPUT_NAME],
-                output_names=[OUTPUT_NAME],
-                dynamic_shapes={INPUT_NAME: dims},
-                dynamo=True,
-                external_data=False,
-                verbose=False,
-            )
-    finally:
-        model.train(was_training)
+    dims = _image_dims(torch.export.Dim("batch"))
+    _export(model, (example,), path, [INPUT_NAME], OUTPUT_NAME, (dims,))
+
+
+def export_semantic_onnx(model: SemanticGraspFCN, path: Path) -> None:
+    """Write the manipulation network of semantic grasping as ONNX (section 5.5.2).
+
+    ``"image"`` (B, C, H, W) and ``"embedding"`` (B, E) float32 -> ``"logits"`` (B, 2P, H', W'),
+    B, H and W dynamic (H, W >= 32). The embedding shares the image's B; one of batch 1 is
+    broadcast to every image (the graph expands it to the output size).
+    """
+    batch = torch.export.Dim("batch")
+    examples = (
+        torch.zeros(2, model.in_channels, 2 * WINDOW_PX, 2 * WINDOW_PX),
+        torch.zeros(2, model.embedding_dim),
+    )
+    dims = (_image_dims(batch), {0: batch})
+    _export(model, examples, path, [INPUT_NAME, EMBEDDING_NAME], OUTPUT_NAME, dims)
+
+
+def export_object_onnx(model: ObjectNet, path: Path) -> None:
+    """Write the object network as ONNX: ``"object_image"`` (B, 3, 64, 64) float32 RGB in
+    [0, 1] -> ``"embedding"`` (B, E), B dynamic."""
+    example = torch.zeros(2, model.in_channels, OBJECT_IMAGE_PX, OBJECT_IMAGE_PX)
+    dims = ({0: torch.export.Dim("batch")},)
+    _export(model, (example,), path, [OBJECT_INPUT_NAME], EMBEDDING_NAME, dims)
 
 
 def onnx_parity(
@@ -91,33 +155,170 @@ def onnx_parity(
     return worst
 
 
+def semantic_parity(
+    model: SemanticGraspFCN,
+    onnx_path: Path,
+    shapes: tuple[tuple[int, int, int], ...] = PARITY_SHAPES,
+    seed: int = 0,
+) -> float:
+    """Largest |sigmoid(ONNX) - sigmoid(PyTorch)| of the manipulation network over random
+    images of the given shapes, each with B random embeddings and with one broadcast."""
+    session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    generator = torch.Generator().manual_seed(seed)
+    worst = 0.0
+    for batch, height, width in shapes:
+        image = torch.rand(batch, model.in_channels, height, width, generator=generator)
+        for embedding_batch in sorted({batch, 1}):
+            embedding = torch.randn(embedding_batch, model.embedding_dim, generator=generator)
+            with torch.no_grad():
+                expected = torch.sigmoid(model(image, embedding)).numpy()
+            feeds = {INPUT_NAME: image.numpy(), EMBEDDING_NAME: embedding.numpy()}
+            (logits,) = session.run([OUTPUT_NAME], feeds)
+            if logits.shape != expected.shape:
+                raise ExportError(f"ONNX output {logits.shape} != PyTorch output {expected.shape}")
+            worst = max(worst, float(np.max(np.abs(1 / (1 + np.exp(-logits)) - expected))))
+    return worst
+
+
+def object_parity(model: ObjectNet, onnx_path: Path, seed: int = 0) -> float:
+    """Largest |ONNX - PyTorch| of the object network's embeddings over random images."""
+    session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    generator = torch.Generator().manual_seed(seed)
+    worst = 0.0
+    for batch in OBJECT_PARITY_BATCHES:
+        image = torch.rand(batch, 3, OBJECT_IMAGE_PX, OBJECT_IMAGE_PX, generator=generator)
+        with torch.no_grad():
+            expected = model(image).numpy()
+        (embedding,) = session.run([EMBEDDING_NAME], {OBJECT_INPUT_NAME: image.numpy()})
+        if embedding.shape != expected.shape:
+            raise ExportError(f"ONNX output {embedding.shape} != PyTorch output {expected.shape}")
+        worst = max(worst, float(np.max(np.abs(embedding - expected))))
+    return worst
+
+
+def _verified_onnx(
+    write: Callable[[Path], None],
+    parity: Callable[[Path], float],
+    path: Path,
+    tolerance: float,
+    what: str,
+) -> float:
+    """Write ONNX to ``path`` and return its parity; :class:`ExportError` above ``tolerance``."""
+    write(path)
+    worst = parity(path)
+    if not worst <= tolerance:
+        raise ExportError(
+            f"{what}: ONNX Runtime differs from PyTorch by {worst:.3g} (tolerance {tolerance:g})"
+        )
+    return worst
+
+
+def _copy_of(onnx_path: Path) -> Callable[[torch.nn.Module, Path], None]:
+    """An ``onnx_writer`` of :func:`save_artifact` that copies the verified file."""
+
+    def copy_verified(_model: torch.nn.Module, path: Path) -> None:
+        shutil.copyfile(onnx_path, path)
+
+    return copy_verified
+
+
 def export_model(
     train_folder: Path, out_folder: Path, tolerance: float = PARITY_TOLERANCE
 ) -> ModelManifest:
     """Load the trained folder, verify its ONNX export and write the deployable folder.
 
+    A semantic grasping folder is exported with its object network (:func:`export_semantic`).
     Raises :class:`ExportError` (and writes nothing) if ONNX Runtime differs from PyTorch by
     more than ``tolerance``. Returns the written manifest.
     """
+    if load_manifest(train_folder).network == SEMANTIC_NETWORK:
+        return export_semantic(train_folder, out_folder, tolerance)
     model, manifest = load_torch_model(train_folder)
     in_channels = len(manifest.input_channels)
     with tempfile.TemporaryDirectory() as tmp:
         onnx_path = Path(tmp) / ONNX_FILE
-        export_onnx(model, onnx_path, in_channels)
-        parity = onnx_parity(model, onnx_path, in_channels)
-        if not parity <= tolerance:
-            raise ExportError(
-                f"ONNX Runtime differs from PyTorch by {parity:.3g} (tolerance {tolerance:g})"
-            )
+        parity = _verified_onnx(
+            lambda path: export_onnx(model, path, in_channels),
+            lambda path: onnx_parity(model, path, in_channels),
+            onnx_path,
+            tolerance,
+            manifest.network,
+        )
         metrics = {
             **manifest.metrics,
             "onnx_parity_max_abs_diff": parity,
             "onnx_parity_input_shapes": [[b, in_channels, h, w] for b, h, w in PARITY_SHAPES],
         }
-
-        def copy_verified(_model: torch.nn.Module, path: Path) -> None:
-            shutil.copyfile(onnx_path, path)
-
         return save_artifact(
-            out_folder, model, replace(manifest, metrics=metrics), onnx_writer=copy_verified
+            out_folder, model, replace(manifest, metrics=metrics), onnx_writer=_copy_of(onnx_path)
         )
+
+
+def export_semantic(
+    train_folder: Path, out_folder: Path, tolerance: float = PARITY_TOLERANCE
+) -> ModelManifest:
+    """Export a semantic grasping folder and its ``object/`` folder, both verified.
+
+    Writes ``out_folder`` (manipulation network) and ``out_folder / "object"`` (object
+    network), each with weights, ``model.onnx`` and its manifest with the measured parity;
+    assembled beside ``out_folder`` and renamed into place. Returns the manipulation manifest.
+    """
+    model, manifest = load_torch_model(train_folder)
+    object_net, object_manifest = load_torch_model(Path(train_folder) / OBJECT_FOLDER)
+    if manifest.network != SEMANTIC_NETWORK or not isinstance(model, SemanticGraspFCN):
+        raise ExportError(f"{train_folder} is not a semantic grasping model ({manifest.network!r})")
+    if not isinstance(object_net, ObjectNet):
+        raise ExportError(f"{train_folder}/{OBJECT_FOLDER} is not an object network")
+    if object_net.embedding_dim != model.embedding_dim:
+        raise ExportError(
+            f"the object network gives {object_net.embedding_dim}-d embeddings, the "
+            f"manipulation network takes {model.embedding_dim}"
+        )
+    out_folder = Path(out_folder)
+    with tempfile.TemporaryDirectory() as tmp:
+        onnx_path, object_onnx = Path(tmp) / ONNX_FILE, Path(tmp) / f"object_{ONNX_FILE}"
+        parity = _verified_onnx(
+            lambda path: export_semantic_onnx(model, path),
+            lambda path: semantic_parity(model, path),
+            onnx_path,
+            tolerance,
+            manifest.network,
+        )
+        parity_object = _verified_onnx(
+            lambda path: export_object_onnx(object_net, path),
+            lambda path: object_parity(object_net, path),
+            object_onnx,
+            tolerance,
+            object_manifest.network,
+        )
+        c, e = model.in_channels, model.embedding_dim
+        metrics = {
+            **manifest.metrics,
+            "onnx_parity_max_abs_diff": parity,
+            "onnx_parity_input_shapes": [
+                {INPUT_NAME: [b, c, h, w], EMBEDDING_NAME: [eb, e]}
+                for b, h, w in PARITY_SHAPES
+                for eb in sorted({b, 1})
+            ],
+        }
+        object_metrics = {
+            **object_manifest.metrics,
+            "onnx_parity_max_abs_diff": parity_object,
+            "onnx_parity_input_shapes": [
+                [b, 3, OBJECT_IMAGE_PX, OBJECT_IMAGE_PX] for b in OBJECT_PARITY_BATCHES
+            ],
+        }
+        staging = out_folder.with_name(f".{out_folder.name}.export")
+        written = save_artifact(
+            staging, model, replace(manifest, metrics=metrics), onnx_writer=_copy_of(onnx_path)
+        )
+        save_artifact(
+            staging / OBJECT_FOLDER,
+            object_net,
+            replace(object_manifest, metrics=object_metrics),
+            onnx_writer=_copy_of(object_onnx),
+        )
+    if out_folder.exists():
+        shutil.rmtree(out_folder)
+    os.replace(staging, out_folder)
+    return written

@@ -46,8 +46,9 @@ from pipeline.geometry import OrthographicCamera
 
 FORMAT_NAME = "primitive-manipulation-log"
 """MCAP header profile and ``name`` of the "format" metadata record."""
-FORMAT_VERSION = "1.0"
-"""Format version; readers accept every file of the same major version."""
+FORMAT_VERSION = "1.1"
+"""Format version; readers accept every file of the same major version. 1.1 added the optional
+``object_image_time_ns`` of :data:`RESULT_SCHEMA`."""
 FORMAT_METADATA = "format"
 """Name of the metadata record that holds ``{"name": FORMAT_NAME, "version": ...}``."""
 
@@ -138,6 +139,11 @@ def _described(schema: dict, description: str) -> dict:
     return {**schema, "description": description}
 
 
+def _with_optional(schema: dict, properties: dict) -> dict:
+    """An object ``schema`` with more ``properties`` that may be absent (minor additions)."""
+    return {**schema, "properties": {**schema["properties"], **properties}}
+
+
 ACTION_SCHEMA = _titled(
     "cell.Action",
     "An action the cell is about to execute, chosen on the before-images.",
@@ -160,23 +166,33 @@ ACTION_SCHEMA = _titled(
         "image_time_ns": _described(_INT, "Log time of the before-images of the scene."),
     },
 )
-RESULT_SCHEMA = _titled(
-    "cell.Result",
-    "The outcome of the action with the same action_id.",
-    {
-        "action_id": _INT,
-        "reward": _NUMBER,
-        "grasp_success": _BOOLEAN,
-        "collision": _described(_BOOLEAN, "A force stop during the approach."),
-        "final_gripper_width_m": _described(_NUMBER, "Jaw opening after closing, metres."),
-        "durations_s": {
-            "type": "object",
-            "description": "Seconds of cell time per phase of the action.",
-            "additionalProperties": _NUMBER,
+RESULT_SCHEMA = _with_optional(
+    _titled(
+        "cell.Result",
+        "The outcome of the action with the same action_id.",
+        {
+            "action_id": _INT,
+            "reward": _NUMBER,
+            "grasp_success": _BOOLEAN,
+            "collision": _described(_BOOLEAN, "A force stop during the approach."),
+            "final_gripper_width_m": _described(_NUMBER, "Jaw opening after closing, metres."),
+            "durations_s": {
+                "type": "object",
+                "description": "Seconds of cell time per phase of the action.",
+                "additionalProperties": _NUMBER,
+            },
+            "duration_s": _described(_NUMBER, "Total seconds of cell time of the action."),
+            "image_time_ns": _described(_OPTIONAL_INT, "Log time of the after-images, or null."),
+            "flags": _described(_STRINGS, "Anomalies, e.g. simulation warnings; empty if none."),
         },
-        "duration_s": _described(_NUMBER, "Total seconds of cell time of the action."),
-        "image_time_ns": _described(_OPTIONAL_INT, "Log time of the after-images, or null."),
-        "flags": _described(_STRINGS, "Anomalies, e.g. simulation warnings; empty if none."),
+    ),
+    {
+        "object_image_time_ns": _described(
+            _OPTIONAL_INT,
+            "Optional (since 1.1): log time of this grasp's object image on "
+            "/camera/object/{depth,color} (semantic grasping, thesis 5.5.1); absent or null "
+            "when none was taken.",
+        ),
     },
 )
 EPISODE_SCHEMA = _titled(
@@ -208,6 +224,9 @@ _OBJECT_STATE = _object(
         "name": _STRING,
         "object_set": _STRING,
         "shape": _STRING,
+        "object_class": _described(
+            _STRING, "Its class in a semantic object set (section 5.5), else empty."
+        ),
         "scene": _described(_OPTIONAL_STRING, "The bin it lies in, null outside the bins."),
         "position": {
             "type": "array",

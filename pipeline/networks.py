@@ -7,6 +7,10 @@ on 32 x 32 windows with one output per primitive, evaluated fully convolutionall
 feature map by 2 each while the kernels grow from 32 to 128; leaky ReLU and batch norm in
 every hidden layer; dropout 0.3 before the output layer; a sigmoid output (applied by the
 caller on the logits, so training can use the numerically stable BCE-with-logits).
+
+Semantic grasping (section 5.5.2, Fig. 5.32) adds :class:`ObjectNet`, which maps an object
+image to an embedding, and :class:`SemanticGraspFCN`, the grasp FCN with that embedding
+concatenated at its third last layer.
 """
 
 from __future__ import annotations
@@ -95,8 +99,118 @@ class GraspShiftFCN(nn.Module):
         return torch.cat([self.grasp(image), self.shift(image)], dim=1)
 
 
+OBJECT_STAGES = ((16, 1), (24, 2), (24, 1), (32, 2), (32, 1), (64, 2), (64, 1))
+"""(output channels, stride) of the inverted residual blocks of :class:`ObjectNet`."""
+OBJECT_EXPANSION = 4
+OBJECT_FEATURES = 128
+EMBEDDING_DIM = 32
+OBJECT_HEAD_HIDDEN = 64
+
+
+class _InvertedResidual(nn.Module):
+    """MobileNetV2's block: 1x1 expand, 3x3 depthwise, 1x1 linear projection (+ skip)."""
+
+    def __init__(self, c_in: int, c_out: int, stride: int, expansion: int) -> None:
+        super().__init__()
+        hidden = c_in * expansion
+        self.skip = stride == 1 and c_in == c_out
+        self.body = nn.Sequential(
+            nn.Conv2d(c_in, hidden, 1, bias=False),
+            nn.BatchNorm2d(hidden),
+            nn.ReLU6(),
+            nn.Conv2d(hidden, hidden, 3, stride, 1, groups=hidden, bias=False),
+            nn.BatchNorm2d(hidden),
+            nn.ReLU6(),
+            nn.Conv2d(hidden, c_out, 1, bias=False),
+            nn.BatchNorm2d(c_out),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.body(x) if self.skip else self.body(x)
+
+
+class ObjectNet(nn.Module):
+    """The object NN of Fig. 5.32: (B, 3, 64, 64) RGB in [0, 1] -> (B, E) embedding.
+
+    A small MobileNetV2-style network (inverted residual blocks, section 5.5.2), trained from
+    scratch: the thesis fine-tunes an ImageNet MobileNetV2, but nothing can be downloaded
+    here. A 3 x 3 stride-2 stem (64 -> 32 px), seven blocks down to 4 x 4, a 1 x 1 layer to
+    128 features, global average pooling and a linear layer to the embedding.
+    """
+
+    def __init__(self, in_channels: int = 3, embedding_dim: int = EMBEDDING_DIM) -> None:
+        super().__init__()
+        self.in_channels = in_channels
+        self.embedding_dim = embedding_dim
+        layers: list[nn.Module] = [
+            nn.Conv2d(in_channels, OBJECT_STAGES[0][0], 3, 2, 1, bias=False),
+            nn.BatchNorm2d(OBJECT_STAGES[0][0]),
+            nn.ReLU6(),
+        ]
+        c_in = OBJECT_STAGES[0][0]
+        for c_out, stride in OBJECT_STAGES:
+            layers.append(_InvertedResidual(c_in, c_out, stride, OBJECT_EXPANSION))
+            c_in = c_out
+        layers += [
+            nn.Conv2d(c_in, OBJECT_FEATURES, 1, bias=False),
+            nn.BatchNorm2d(OBJECT_FEATURES),
+            nn.ReLU6(),
+            nn.AdaptiveAvgPool2d(1),
+            nn.Flatten(),
+        ]
+        self.features = nn.Sequential(*layers)
+        self.embed = nn.Linear(OBJECT_FEATURES, embedding_dim)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """image: (B, C, H, W) float32 (64 x 64 in this project). Returns (B, E)."""
+        if image.ndim != 4 or image.shape[1] != self.in_channels:
+            raise ValueError(f"expected (B, {self.in_channels}, H, W), got {tuple(image.shape)}")
+        return self.embed(self.features(image))
+
+
+class SemanticGraspFCN(nn.Module):
+    """Fig. 5.32: the manipulation NN of semantic grasping, conditioned on an object embedding.
+
+    (B, C, H, W) image and (B, E) (or (1, E)) embedding -> (B, 2P, H', W') logits: P grasp
+    logits (sigmoid: r_g, eq. 5.1) from :class:`GraspFCN` unchanged, then P object logits
+    (sigmoid: r_o, eq. 5.12). The embedding is concatenated to the first layer with a width
+    and height of 1 in training (the third last layer), expanded to the output size at
+    inference, and followed by two 1 x 1 convolutions, so the object output at every position
+    equals the windowed computation.
+    """
+
+    def __init__(
+        self, in_channels: int = 4, num_primitives: int = 4, embedding_dim: int = EMBEDDING_DIM
+    ) -> None:
+        super().__init__()
+        self.in_channels = in_channels
+        self.embedding_dim = embedding_dim
+        self.num_primitives = 2 * num_primitives
+        self.grasp = GraspFCN(in_channels, num_primitives)
+        self.object_head = nn.Sequential(
+            nn.Conv2d(HIDDEN_CHANNELS[-1] + embedding_dim, OBJECT_HEAD_HIDDEN, 1),
+            nn.LeakyReLU(LEAKY_SLOPE),
+            nn.Conv2d(OBJECT_HEAD_HIDDEN, num_primitives, 1),
+        )
+
+    def forward(self, image: torch.Tensor, embedding: torch.Tensor) -> torch.Tensor:
+        """image (B, C, H, W), embedding (B or 1, E) -> (B, 2P, H', W') logits."""
+        if image.ndim != 4 or image.shape[1] != self.in_channels:
+            raise ValueError(f"expected (B, {self.in_channels}, H, W), got {tuple(image.shape)}")
+        if embedding.ndim != 2 or embedding.shape[1] != self.embedding_dim:
+            raise ValueError(
+                f"expected (B, {self.embedding_dim}) embeddings, got {tuple(embedding.shape)}"
+            )
+        features = self.grasp.dropout(self.grasp.features(image))  # (B, 128, H', W')
+        grasp = self.grasp.head(features)
+        z = embedding[:, :, None, None].expand(features.shape[0], -1, *features.shape[2:])
+        return torch.cat([grasp, self.object_head(torch.cat([features, z], dim=1))], dim=1)
+
+
 def num_outputs(network_args: dict) -> int:
-    """Output channels of a network from its constructor arguments (either class above)."""
+    """Output channels of a network from its constructor arguments (any class above)."""
+    if "embedding_dim" in network_args and "num_primitives" in network_args:
+        return 2 * int(network_args["num_primitives"])
     if "num_primitives" in network_args:
         return int(network_args["num_primitives"])
     return int(network_args.get("num_grasp_primitives", 4)) + int(
@@ -104,7 +218,12 @@ def num_outputs(network_args: dict) -> int:
     )
 
 
-NETWORKS: dict[str, type[nn.Module]] = {"grasp": GraspFCN, "grasp_shift": GraspShiftFCN}
+NETWORKS: dict[str, type[nn.Module]] = {
+    "grasp": GraspFCN,
+    "grasp_shift": GraspShiftFCN,
+    "object_embedding": ObjectNet,
+    "semantic_grasp": SemanticGraspFCN,
+}
 """Network name (params, manifest ``network``) -> class."""
 
 

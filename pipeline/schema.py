@@ -7,12 +7,18 @@ lossless PNG bytes at the network's pixel size (:data:`pipeline.geometry.NETWORK
 * depth: 16-bit PNG, ``value * DEPTH_PNG_SCALE_M`` metres along the view axis, 0 = no depth;
 * colour: 8-bit RGB PNG (null where the cell logged no colour).
 
+A successful grasp may also carry its object image (semantic grasping, thesis section 5.5.1,
+:mod:`pipeline.object_image`): ``object_depth`` and ``object_color`` in the same PNG formats,
+at the object camera's own resolution ``object_pixel_size_m`` (not resampled: the object
+network takes the image whole, not a window of it), all three null without an object image.
+
 The schema version and the units are stored in the Parquet key/value metadata. Every read
-and write goes through :func:`read_tuples` / :func:`write_tuples`, which validate columns.
+and write goes through :func:`read_tuples` / :func:`write_tuples`, which validate columns;
+files of an older minor version read with the columns added since then as nulls.
 
 Inspect with polars in one line::
 
-    polars.read_parquet("data/tuples/tuples.parquet").drop("^.*_(before|after)$").describe()
+    polars.read_parquet("data/tuples/tuples.parquet").select(~polars.selectors.binary()).describe()
 """
 
 from __future__ import annotations
@@ -24,11 +30,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from pipeline.geometry import OrthographicCamera
 
-SCHEMA_VERSION = "1.0"
+SCHEMA_VERSION = "1.1"
+"""Tuple schema version; readers accept files of the same major version."""
 DEPTH_PNG_SCALE_M = 1e-4
 """One unit of a 16-bit depth PNG is 0.1 mm; the range is 0.1 mm to 6.5535 m."""
 METADATA_KEY = b"primitive_manipulation"
@@ -72,6 +80,9 @@ TUPLE_SCHEMA = pa.schema(
         pa.field("color_before", pa.binary()),
         pa.field("depth_after", pa.binary()),
         pa.field("color_after", pa.binary()),
+        pa.field("object_depth", pa.binary()),
+        pa.field("object_color", pa.binary()),
+        pa.field("object_pixel_size_m", pa.float64()),
     ]
 )
 """Column names, types and nullability of ``data/tuples/*.parquet``."""
@@ -91,9 +102,18 @@ UNITS = {
     "camera_height_m": "m above the bin floor (orthographic camera)",
     "depth_before": f"16-bit PNG, depth = value * {DEPTH_PNG_SCALE_M} m, 0 = missing",
     "color_before": "8-bit RGB PNG",
+    "object_depth": f"16-bit PNG, depth = value * {DEPTH_PNG_SCALE_M} m, 0 = missing",
+    "object_color": "8-bit RGB PNG",
+    "object_pixel_size_m": "m per pixel of the object images (their native resolution)",
 }
 
-IMAGE_COLUMNS = ("depth_before", "color_before", "depth_after", "color_after")
+OBJECT_COLUMNS = ("object_depth", "object_color", "object_pixel_size_m")
+"""The object image of a successful grasp (thesis 5.5.1); all null without one."""
+IMAGE_COLUMNS = ("depth_before", "color_before", "depth_after", "color_after", *OBJECT_COLUMNS[:2])
+"""The PNG columns."""
+ADDED_COLUMNS = {"1.1": OBJECT_COLUMNS}
+"""Nullable columns each minor version appended to :data:`TUPLE_SCHEMA`: null when reading a
+file of an older minor version."""
 
 
 class TupleSchemaError(ValueError):
@@ -101,7 +121,8 @@ class TupleSchemaError(ValueError):
 
 
 def validate_table(table: pa.Table) -> pa.Table:
-    """``table`` cast to :data:`TUPLE_SCHEMA` (column order too); raises on bad columns."""
+    """``table`` cast to :data:`TUPLE_SCHEMA` (column order too); raises on bad columns and on
+    object columns (:data:`OBJECT_COLUMNS`) that are not null together."""
     missing = [f.name for f in TUPLE_SCHEMA if f.name not in table.column_names]
     if missing:
         raise TupleSchemaError(f"tuple table lacks columns: {', '.join(missing)}")
@@ -116,6 +137,9 @@ def validate_table(table: pa.Table) -> pa.Table:
     for f in TUPLE_SCHEMA:
         if not f.nullable and table.column(f.name).null_count:
             raise TupleSchemaError(f"column {f.name!r} has nulls but is not nullable")
+    missing = [pc.is_null(table.column(name)) for name in OBJECT_COLUMNS]
+    if not all(m.equals(missing[0]) for m in missing[1:]):
+        raise TupleSchemaError(f"columns {', '.join(OBJECT_COLUMNS)} must be null together")
     return table
 
 
@@ -155,16 +179,45 @@ def read_tuples(path: Path, columns: list[str] | None = None) -> pa.Table:
     files = sorted(path.glob("*.parquet")) if path.is_dir() else [path]
     if not files:
         raise FileNotFoundError(f"no .parquet files in {path}")
-    for f in files:
-        version = read_metadata(f).get("schema_version", "")
-        if version.split(".")[0] != SCHEMA_VERSION.split(".")[0]:
-            raise TupleSchemaError(f"{f} has schema version {version}, expected {SCHEMA_VERSION}")
     unknown = [c for c in columns or [] if c not in TUPLE_SCHEMA.names]
     if unknown:
         raise TupleSchemaError(f"unknown tuple columns requested: {', '.join(unknown)}")
-    tables = [pq.read_table(f, columns=columns) for f in files]
+    tables = [_read_file(f, columns) for f in files]
     table = pa.concat_tables(tables)
     return table if columns is not None else validate_table(table)
+
+
+def _version(text: str) -> tuple[int, int]:
+    """``(major, minor)`` of a schema version such as ``"1.1"``; ValueError if it is none."""
+    major, _, minor = text.partition(".")
+    return int(major), int(minor or 0)
+
+
+def _read_file(path: Path, columns: list[str] | None) -> pa.Table:
+    """``columns`` (None: all) of one tuple file, with the columns added after its minor
+    version (:data:`ADDED_COLUMNS`) as nulls. TupleSchemaError for another major version."""
+    text = str(read_metadata(path).get("schema_version", ""))
+    try:
+        version = _version(text)
+    except ValueError:
+        version = (-1, 0)
+    if version[0] != _version(SCHEMA_VERSION)[0]:
+        raise TupleSchemaError(f"{path} has schema version {text}, expected {SCHEMA_VERSION}")
+    wanted = TUPLE_SCHEMA.names if columns is None else columns
+    added = [
+        name
+        for minor, names in ADDED_COLUMNS.items()
+        if _version(minor) > version
+        for name in names
+        if name in wanted
+    ]
+    table = pq.read_table(
+        path, columns=None if columns is None else [c for c in columns if c not in added]
+    )
+    for name in added:
+        field = TUPLE_SCHEMA.field(name)
+        table = table.append_column(field, pa.nulls(table.num_rows, field.type))
+    return table if columns is None else table.select(columns)
 
 
 def encode_depth_png(depth: np.ndarray) -> bytes:

@@ -158,3 +158,47 @@ evaluate_shift:
   sweep_trials: 5
   cell:
     bin_inner_m: [0.28, 0.18, 0.09]
+
+# Semantic grasping (section 5.5.3): 400 successful grasps with object images, Table 5.11's
+# 52-66 attempts per scenario.
+collect_semantic:
+  task: semantic
+  round: 5
+  attempts: 2500
+  seed: 20
+  workers: 2
+  shard_attempts: 250
+  policy: model
+  model: data/models/grasp
+  strategy: top:5
+  cell:
+    object_set: semantic
+    num_objects: 12
+
+label_contrastive:
+  negatives_per_positive: 3
+  seed: 0
+
+train_semantic:
+  epochs: 40
+  patience: 8
+  learning_rate: 1.0e-3
+  weight_decay: 0.0
+  pretrain_epochs: 30
+  seed: 0
+  num_threads: 2
+
+evaluate_semantic:
+  seed: 0
+  trials: 52
+  backend: torch-bf16
+  object_weight: 0.5
+  scenarios:
+    - semantic/1_of_6
+    - semantic/1_of_15
+    - semantic/15_of_15
+    - colored_cubes/1_of_6
+    - semantic_unknown/1_of_6
+  sweep_scenario: semantic/1_of_3
+  sweep_weights: [0.0, 0.25, 0.5, 0.75, 1.0]
+  sweep_trials: 20

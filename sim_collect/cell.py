@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from pipeline.geometry import OrthographicCamera, Pose, rot_z
+from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M, OBJECT_SCENE
 from sim_collect.config import CellConfig
 from sim_collect.motion import KinematicLimits, OnlineTrajectory
 from sim_collect.objects import ObjectSpec
@@ -23,6 +24,7 @@ from sim_collect.scene import (
     GRIPPER_GROUP,
     GRIPPER_JOINTS,
     HAND_BODY,
+    OBJECT_CAMERA_HEIGHT_M,
     PARKING_Z_M,
     SCENES,
     WRIST_FORCE_SENSOR,
@@ -41,6 +43,8 @@ INSTABILITY_WARNINGS = (
     mujoco.mjtWarning.mjWARN_INERTIA,
 )
 TRANSLATION_DOFS = (0, 1, 2)
+ABOVE_BIN_M = 0.5
+"""How far above a bin's walls an object still counts as in the bin (it falls into it)."""
 REST_SPEED_MPS = 0.01
 DROP_LAYER_S = 0.25
 """Objects slower than this (linear) count as settled."""
@@ -120,13 +124,23 @@ class Cell:
         self._finger_command_m = self.finger_target_m
         self._apply_controls()
         mujoco.mj_forward(self.model, self.data)
-        self._renderer: mujoco.Renderer | None = None
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._scene_option = mujoco.MjvOption()
+        self._scene_option.geomgroup[GRIPPER_GROUP] = 0
+        # Sites are markers, not surfaces: a camera must not see them.
+        self._scene_option.sitegroup[:] = 0
         width_px, height_px = config.camera_size_px
         self.camera = OrthographicCamera(
             width_px=width_px,
             height_px=height_px,
             pixel_size_m=config.pixel_size_m,
             height_m=config.camera_height_m,
+        )
+        self.object_camera = OrthographicCamera(
+            width_px=OBJECT_IMAGE_PX,
+            height_px=OBJECT_IMAGE_PX,
+            pixel_size_m=OBJECT_PIXEL_SIZE_M,
+            height_m=OBJECT_CAMERA_HEIGHT_M,
         )
         self.park_objects(range(len(objects)))
 
@@ -279,7 +293,11 @@ class Cell:
         return self.data.xquat[self._object_bodies].copy()
 
     def scene_of_objects(self) -> list[str | None]:
-        """For each object, the bin whose inner box holds its centre, or None."""
+        """For each object, the bin whose inner box holds its centre, or None.
+
+        An object above a bin's inner box (up to ``ABOVE_BIN_M``) counts as in it: one just
+        dropped there is still falling when the action ends.
+        """
         positions = self.object_positions()
         result: list[str | None] = []
         length, width, depth = self.config.bin_inner_m
@@ -288,7 +306,7 @@ class Cell:
             for scene in SCENES:
                 local = p - self.layout.bin_origin(scene)
                 inside = abs(local[0]) <= length / 2 and abs(local[1]) <= width / 2
-                if inside and -0.01 <= local[2] <= depth + 0.05:
+                if inside and -0.01 <= local[2] <= depth + ABOVE_BIN_M:
                     found = scene
             result.append(found)
         return result
@@ -556,34 +574,53 @@ class Cell:
 
     # --- cameras -----------------------------------------------------------------------
 
-    def render(self, scene: str, color: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
-        """Top-down images of a bin: depth (H, W) float32 metres and colour (H, W, 3) uint8.
+    def camera_of(self, scene: str) -> OrthographicCamera:
+        """The orthographic camera of a bin or of the object table (``OBJECT_SCENE``)."""
+        return self.object_camera if scene == OBJECT_SCENE else self.camera
 
-        Neither the gripper nor any site marker is rendered (the arm is out of the camera's
-        view when it takes an image); the depth is the orthographic distance along the
-        viewing axis.
+    def render(self, scene: str, color: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """Top-down images of a scene: depth (H, W) float32 metres and colour (H, W, 3) uint8.
+
+        The size is that of :meth:`camera_of` the scene. Neither the gripper nor any site
+        marker is rendered (the arm is out of the camera's view when it takes an image); the
+        depth is the orthographic distance along the viewing axis.
         """
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(
-                self.model, height=self.camera.height_px, width=self.camera.width_px
-            )
-            self._scene_option = mujoco.MjvOption()
-            self._scene_option.geomgroup[GRIPPER_GROUP] = 0
-            # Sites are markers, not surfaces: a camera must not see them.
-            self._scene_option.sitegroup[:] = 0
-        renderer = self._renderer
-        camera = f"camera_{scene}"
-        renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)
+        camera = self.camera_of(scene)
+        size = (camera.height_px, camera.width_px)
+        if size not in self._renderers:
+            self._renderers[size] = mujoco.Renderer(self.model, height=size[0], width=size[1])
+        renderer = self._renderers[size]
+        renderer.update_scene(self.data, camera=f"camera_{scene}", scene_option=self._scene_option)
         renderer.enable_depth_rendering()
         depth = renderer.render().astype(np.float32)
         renderer.disable_depth_rendering()
         rgb = renderer.render().copy() if color else None
         return depth, rgb
 
+    def set_down_on_table(self, index: int, rng: np.random.Generator) -> None:
+        """Put object ``index`` upright at the object table's spot, turned by a random yaw, and
+        let it settle: how a target object is shown to the object camera (section 5.5.3)."""
+        lo, _ = self.object_extents(index, np.eye(3))
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        origin = self.layout.bin_origin(OBJECT_SCENE)
+        adr = self._object_qpos[index]
+        self.data.qpos[adr : adr + 7] = [
+            origin[0],
+            origin[1],
+            origin[2] - lo[2] + ARRANGE_LIFT_M,
+            np.cos(yaw / 2),
+            0.0,
+            0.0,
+            np.sin(yaw / 2),
+        ]
+        self.data.qvel[self._object_dof[index] : self._object_dof[index] + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self.settle()
+
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
 
 
 def _arrangement_probabilities(weights: dict[str, float] | None) -> np.ndarray:

@@ -21,7 +21,8 @@ def main(
     task: str = typer.Option(
         "grasp",
         "--task",
-        help="grasp: bin picking between two bins (5.1.3); shift: the shifting loop (5.4.1).",
+        help="grasp: bin picking between two bins (5.1.3); shift: the shifting loop (5.4.1); "
+        "semantic: bin picking that images every grasped object on the object table (5.5.3).",
     ),
     out: Path = typer.Option(..., "--out", "-o", help="Output directory for the MCAP shards."),
     objects: int = typer.Option(20, "--objects", "-m", help="Objects in the cell."),

@@ -23,10 +23,11 @@ from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_objects
 from sim_collect.objects import OBJECT_SETS
 from sim_collect.policies import POLICIES, make_policy
+from sim_collect.semantic_loop import run_semantic_shard
 from sim_collect.shift_loop import run_shift_shard
 
 SUMMARY_FILE = "collect_summary.json"
-RUNNERS = {"grasp": run_shard, "shift": run_shift_shard}
+RUNNERS = {"grasp": run_shard, "shift": run_shift_shard, "semantic": run_semantic_shard}
 """Task -> the loop that runs one of its shards (``(config, shard, progress) -> summary``)."""
 
 
@@ -51,7 +52,8 @@ class CollectJob:
     strategy: str | None = None
     """Selection strategy of the ``"model"`` policy, e.g. ``"prob:2"`` (section 3.7)."""
     task: str = "grasp"
-    """``"grasp"`` (bin picking, section 5.1.3) or ``"shift"`` (section 5.4.1)."""
+    """``"grasp"`` (bin picking, section 5.1.3), ``"shift"`` (section 5.4.1) or
+    ``"semantic"`` (bin picking with object images, section 5.5.3)."""
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)

@@ -60,7 +60,8 @@ class ShardSpec:
     """Selection strategy spec of the ``"model"`` policy (:mod:`pipeline.selection`)."""
     task: str = "grasp"
     """``"grasp"``: the bin-picking loop of this module; ``"shift"``: the shifting loop of
-    :mod:`sim_collect.shift_loop` (section 5.4.1)."""
+    :mod:`sim_collect.shift_loop` (section 5.4.1); ``"semantic"``: bin picking with object
+    images (:mod:`sim_collect.semantic_loop`, section 5.5.3)."""
 
     def policy_options(self) -> dict:
         """The keyword arguments of :func:`make_policy` beyond the policy name and widths."""
@@ -108,24 +109,33 @@ class ShardRecorder:
     """Writes the cell's observations, actions and results of one shard to a :class:`LogWriter`."""
 
     def __init__(
-        self, log: msg.LogWriter, cell: Cell, objects: list[ObjectSpec], task: str = TASK
+        self,
+        log: msg.LogWriter,
+        cell: Cell,
+        objects: list[ObjectSpec],
+        task: str = TASK,
+        scenes: tuple[str, ...] = SCENES,
     ) -> None:
         self.log = log
         self.cell = cell
         self.objects = objects
         self.task = task
+        self.scenes = scenes
+        """The scenes whose cameras the log has (the bins; semantic grasping adds
+        ``OBJECT_SCENE``)."""
 
     def write_static(self) -> None:
-        for scene in SCENES:
-            self.log.write_calibration(scene, 0, self.cell.camera, f"camera_{scene}")
+        for scene in self.scenes:
+            camera = self.cell.camera_of(scene)
+            self.log.write_calibration(scene, 0, camera, f"camera_{scene}")
 
     def _transforms(self) -> list:
         cell = self.cell
         tfs = []
-        for scene in SCENES:
+        for scene in self.scenes:
             origin = cell.layout.bin_origin(scene)
             tfs.append(("world", scene, tuple(origin), (1.0, 0.0, 0.0, 0.0)))
-            camera_pos = (origin[0], origin[1], origin[2] + cell.config.camera_height_m)
+            camera_pos = (origin[0], origin[1], origin[2] + cell.camera_of(scene).height_m)
             tfs.append(("world", f"camera_{scene}", camera_pos, CAMERA_OPTICAL_QUAT))
         x, y, z, yaw = cell.gripper_position()
         tfs.append(("world", "gripper", (x, y, z), (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))))
@@ -141,6 +151,7 @@ class ShardRecorder:
                 "name": object_body_name(i),
                 "object_set": obj.object_set,
                 "shape": obj.shape,
+                "object_class": obj.object_class,
                 "scene": scenes[i],
                 "position": [float(v) for v in positions[i]],
                 "quaternion": [float(v) for v in quats[i]],
@@ -150,7 +161,7 @@ class ShardRecorder:
         return {"event": event, "action_id": action_id, "held_object_ids": held, "objects": objects}
 
     def observe(self, scene: str) -> Observation:
-        """Render both images of a bin, log them with transforms and ground truth."""
+        """Render both images of a scene, log them with transforms and ground truth."""
         cell = self.cell
         t = cell.time_ns
         depth, color = cell.render(scene, color=cell.config.render_color)
@@ -159,7 +170,7 @@ class ShardRecorder:
             self.log.write_color(scene, t, color, f"camera_{scene}")
         self.log.write_transforms(t, self._transforms())
         self.log.write_json(msg.GROUND_TRUTH_TOPIC, t, self._ground_truth("observation", None, []))
-        return Observation(scene, depth, color, cell.camera, cell.config.bin, t)
+        return Observation(scene, depth, color, cell.camera_of(scene), cell.config.bin, t)
 
     def action(self, action_id: int, episode: int, scene: str, a: Action, image_t: int) -> None:
         self.log.write_json(
@@ -207,6 +218,7 @@ class ShardRecorder:
                 "durations_s": r.durations_s,
                 "duration_s": r.duration_s,
                 "image_time_ns": after_t,
+                "object_image_time_ns": r.object_image_time_ns,
                 "flags": r.flags,
             },
         )
@@ -304,12 +316,28 @@ def _fill(cell: Cell, scene: str, rng: np.random.Generator) -> None:
         cell.drop_objects(range(len(cell.objects)), scene, rng)
 
 
+Execute = Callable[[ShardRecorder, str, Action], PrimitiveResult]
+"""Runs one grasp attempt of the loop: (recorder, scene, chosen action) -> result."""
+
+
+def grasp_into_other_bin(rec: ShardRecorder, scene: str, action: Action) -> PrimitiveResult:
+    """The bin-picking attempt of section 5.1.3: grasp, and drop into the other bin."""
+    return grasp(rec.cell, scene, action.pose, action.gripper_width_m, _other(scene))
+
+
 def run_shard(
     config: CellConfig,
     shard: ShardSpec,
     progress: Callable[[int], None] | None = None,
+    execute: Execute = grasp_into_other_bin,
+    task: str = TASK,
+    scenes: tuple[str, ...] = SCENES,
 ) -> ShardSummary:
-    """Run ``shard.attempts`` grasp attempts and write them to ``shard.path`` (atomically)."""
+    """Run ``shard.attempts`` grasp attempts and write them to ``shard.path`` (atomically).
+
+    ``execute`` carries out each attempt (default: grasp into the other bin); ``task`` is the
+    log's task and ``scenes`` the cameras it records.
+    """
     wall_start = time.perf_counter()
     objects, rng = shard_objects(config, shard)
     policy = make_policy(shard.policy, config.grasp_widths_m, **shard.policy_options())
@@ -323,7 +351,7 @@ def run_shard(
     with msg.LogWriter(
         shard.path, metadata=metadata, attachments=attachments, chunk_size=shard.chunk_bytes
     ) as log:
-        rec = ShardRecorder(log, cell, objects)
+        rec = ShardRecorder(log, cell, objects, task=task, scenes=scenes)
         rec.write_static()
         episode, failures = 0, 0
         rec.episode(episode, scene, "start", None)
@@ -343,7 +371,7 @@ def run_shard(
             action = policy.select(observation, rng)
             rec.action(action_id, episode, scene, action, observation.time_ns)
             health = cell.instability_count(), cell.time_s
-            result = grasp(cell, scene, action.pose, action.gripper_width_m, _other(scene))
+            result = execute(rec, scene, action)
             observation, _ = record_outcome(
                 rec,
                 summary,

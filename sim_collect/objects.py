@@ -11,13 +11,21 @@ metres, masses follow from a randomised density, and friction and colour are ran
 * ``screws``: long thin compound shapes (a shaft with a head).
 * ``unknown_shapes``: held out: L and T shapes, flat plates, rings and tall bottles.
 * ``unknown_hulls``: held out: random convex hulls.
+
+Semantic grasping (section 5.5.3, Fig. 5.34) needs object *classes*: every object of the sets
+below carries an ``object_class`` and all instances of a class share shape and colour (sizes
+vary by up to 10 %):
+
+* ``semantic``: the trained classes, which differ in shape and colour (Fig. 5.34a).
+* ``colored_cubes``: cubes of one size that differ only in colour (Fig. 5.34b).
+* ``semantic_unknown``: held-out classes of other shapes and colours (Fig. 5.34c).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -67,6 +75,8 @@ class ObjectSpec:
     rgba: tuple[float, float, float, float]
     bounding_radius_m: float
     """Radius of a sphere about the body origin that contains every part."""
+    object_class: str = ""
+    """Class of the object in the semantic sets (e.g. ``"red_cube"``), else empty."""
 
     @property
     def volume_m3(self) -> float:
@@ -232,12 +242,99 @@ def sample_convex_hull(rng: np.random.Generator) -> ObjectSpec:
     return _finish("unknown_hulls", "convex_hull", parts, rng)
 
 
+@dataclass(frozen=True)
+class ObjectClass:
+    """A class of the semantic sets: parts of a nominal size and one colour (RGB in [0, 1])."""
+
+    parts: tuple[GeomPart, ...]
+    rgb: tuple[float, float, float]
+
+
+def _box(x: float, y: float, z: float) -> GeomPart:
+    """A box of full edge lengths x, y, z (metres)."""
+    return GeomPart("box", (x / 2, y / 2, z / 2))
+
+
+def _cylinder(radius: float, height: float) -> GeomPart:
+    return GeomPart("cylinder", (radius, height / 2))
+
+
+SIZE_VARIATION = 0.1
+"""Instances of a class are scaled by a factor in [1 - v, 1 + v]."""
+
+SEMANTIC_CLASSES: dict[str, dict[str, ObjectClass]] = {
+    "semantic": {
+        "red_cube": ObjectClass((_box(0.04, 0.04, 0.04),), (0.85, 0.15, 0.15)),
+        "green_cylinder": ObjectClass((_cylinder(0.015, 0.045),), (0.15, 0.6, 0.2)),
+        "blue_sphere": ObjectClass((GeomPart("sphere", (0.02,)),), (0.15, 0.3, 0.85)),
+        "yellow_cuboid": ObjectClass((_box(0.06, 0.03, 0.025),), (0.95, 0.8, 0.1)),
+        "orange_disk": ObjectClass((_cylinder(0.025, 0.015),), (0.9, 0.45, 0.1)),
+        "purple_bar": ObjectClass((_box(0.07, 0.02, 0.02),), (0.6, 0.2, 0.7)),
+        "white_cube": ObjectClass((_box(0.025, 0.025, 0.025),), (0.95, 0.95, 0.95)),
+        "teal_tall_cylinder": ObjectClass((_cylinder(0.012, 0.06),), (0.1, 0.7, 0.75)),
+    },
+    "colored_cubes": {
+        f"{name}_cube": ObjectClass((_box(0.035, 0.035, 0.035),), rgb)
+        for name, rgb in (
+            ("red", (0.85, 0.15, 0.15)),
+            ("green", (0.15, 0.6, 0.2)),
+            ("blue", (0.15, 0.3, 0.85)),
+            ("yellow", (0.95, 0.8, 0.1)),
+            ("orange", (0.9, 0.45, 0.1)),
+            ("purple", (0.6, 0.2, 0.7)),
+        )
+    },
+    "semantic_unknown": {
+        "pink_l_shape": ObjectClass(
+            (_box(0.06, 0.02, 0.02), GeomPart("box", (0.01, 0.02, 0.01), pos=(0.02, 0.03, 0.0))),
+            (0.95, 0.5, 0.7),
+        ),
+        "grey_plate": ObjectClass((_box(0.06, 0.05, 0.012),), (0.55, 0.55, 0.55)),
+        "brown_tall_cuboid": ObjectClass((_box(0.03, 0.03, 0.06),), (0.5, 0.3, 0.15)),
+        "lime_sphere": ObjectClass((GeomPart("sphere", (0.025,)),), (0.6, 0.9, 0.2)),
+        "navy_disk": ObjectClass((_cylinder(0.03, 0.02),), (0.1, 0.15, 0.45)),
+        "black_bar": ObjectClass((_box(0.08, 0.025, 0.015),), (0.2, 0.2, 0.2)),
+    },
+}
+"""Object set -> class name -> class."""
+
+
+def _scaled(part: GeomPart, scale: float) -> GeomPart:
+    return GeomPart(
+        part.kind, tuple(v * scale for v in part.size), tuple(v * scale for v in part.pos)
+    )
+
+
+def sample_of_class(object_set: str, name: str, rng: np.random.Generator) -> ObjectSpec:
+    """An instance of class ``name`` of a semantic set: its shape scaled by up to 10 %, its
+    colour jittered by up to 0.03 per channel."""
+    if object_set not in SEMANTIC_CLASSES or name not in SEMANTIC_CLASSES[object_set]:
+        raise ValueError(f"no class {name!r} in the semantic object set {object_set!r}")
+    cls = SEMANTIC_CLASSES[object_set][name]
+    scale = float(rng.uniform(1 - SIZE_VARIATION, 1 + SIZE_VARIATION))
+    parts = [_scaled(p, scale) for p in cls.parts]
+    spec = _finish(object_set, name, parts, rng)
+    rgb = np.clip(np.asarray(cls.rgb) + rng.uniform(-0.03, 0.03, 3), 0.0, 1.0)
+    return replace(spec, rgba=(*map(float, rgb), 1.0), object_class=name)
+
+
+def _semantic_sampler(object_set: str) -> Callable[[np.random.Generator], ObjectSpec]:
+    names = sorted(SEMANTIC_CLASSES[object_set])
+
+    def sample(rng: np.random.Generator) -> ObjectSpec:
+        return sample_of_class(object_set, names[rng.integers(len(names))], rng)
+
+    sample.__doc__ = f"An object of a random class of the {object_set!r} set."
+    return sample
+
+
 OBJECT_SETS: dict[str, Callable[[np.random.Generator], ObjectSpec]] = {
     "primitives": sample_primitive,
     "blocks": sample_block,
     "screws": sample_screw,
     "unknown_shapes": sample_unknown_shape,
     "unknown_hulls": sample_convex_hull,
+    **{name: _semantic_sampler(name) for name in SEMANTIC_CLASSES},
 }
 """Object set name (as used in params and on the command line) -> sampler."""
 

@@ -311,6 +311,7 @@ class ModelShiftPolicy:
 POLICIES: dict[str, dict[str, Callable]] = {
     "grasp": {"random": RandomPolicy, "model": ModelPolicy},
     "shift": {"random": RandomShiftPolicy, "model": ModelShiftPolicy},
+    "semantic": {"random": RandomPolicy, "model": ModelPolicy},
 }
 """Task -> policy name (``--policy``) -> constructor taking the grasp widths and its options."""
 

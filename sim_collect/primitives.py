@@ -31,6 +31,8 @@ class PrimitiveResult:
     flags: list[str] = field(default_factory=list)
     held_slip_m: float | None = None
     """Sim-only: how far the held object moved relative to the hand during the transfer."""
+    object_image_time_ns: int | None = None
+    """Semantic grasping: log time of the object image taken of the grasped object."""
 
     @property
     def duration_s(self) -> float:
@@ -71,11 +73,14 @@ def _lift_out(cell: Cell, scene: str, durations: dict[str, float], key: str = "l
     durations[key] = cell.move([position[0], position[1], home[2], position[3]]).duration_s
 
 
-def grasp(cell: Cell, scene: str, pose: Pose, width_m: float, drop_scene: str) -> PrimitiveResult:
+def grasp(
+    cell: Cell, scene: str, pose: Pose, width_m: float, drop_scene: str, release: bool = True
+) -> PrimitiveResult:
     """Grasp at ``pose`` with pre-shaped ``width_m``; on success drop into ``drop_scene``.
 
     Reward (eq. 5.1) is 1 if an object is detected by the finger width after closing, lifted,
-    moved above the other bin and still held there; then it is dropped into that bin.
+    moved above ``drop_scene`` and still held there; then it is dropped there, or with
+    ``release=False`` kept in the hand (to be set down by :func:`place`).
     """
     durations: dict[str, float] = {}
     durations["preshape"] = cell.actuate_fingers(width_m)
@@ -98,7 +103,8 @@ def grasp(cell: Cell, scene: str, pose: Pose, width_m: float, drop_scene: str) -
         if success and held == lifted:
             after = cell.object_positions()[held] - cell.gripper_position()[:3]
             slip = float(np.max(np.linalg.norm(after - before, axis=1)))
-        durations["release"] = cell.actuate_fingers(max(cell.config.grasp_widths_m))
+        if release or not success:
+            durations["release"] = cell.actuate_fingers(max(cell.config.grasp_widths_m))
     return PrimitiveResult(
         reward=1.0 if success else 0.0,
         grasp_success=success,

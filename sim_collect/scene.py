@@ -10,6 +10,11 @@ The gripper is a Franka-like parallel-jaw hand carried by Cartesian joints
 with z up along the fingers and x the closing direction. Gripper geoms live in geom group
 :data:`GRIPPER_GROUP`, which the cameras do not render: the images are taken with the arm out
 of view, as with the thesis' camera poses.
+
+Semantic grasping (section 5.5.3) adds a third scene beside the bins, the object table
+``OBJECT_SCENE``: a spot on the table at x = :data:`OBJECT_TABLE_X_M` with a top-down
+orthographic camera of its own (:data:`OBJECT_CAMERA_HEIGHT_M` above the table, a 10 cm
+field of view) that takes the object image of a grasped object set down there.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M, OBJECT_SCENE
 from sim_collect.config import CellConfig
 from sim_collect.objects import ObjectSpec
 
@@ -52,6 +58,10 @@ BIN_FRICTION = 0.5
 """Sliding friction of the bin's floor and walls; with priority over the objects it is the
 friction of every object-bin contact (a wooden block on a plastic bin: about 0.3-0.5)."""
 SLEEP_TOLERANCE = 0.01
+OBJECT_TABLE_X_M = 0.30
+"""World x of the object table's spot (the bins stand at x = 0)."""
+OBJECT_CAMERA_HEIGHT_M = 0.30
+"""Height of the object camera above the table."""
 PARKING_Z_M = -1.0
 """Objects not in use are parked this far below the table, out of the workspace."""
 
@@ -63,7 +73,10 @@ class SceneLayout:
     config: CellConfig
 
     def bin_origin(self, scene: str) -> np.ndarray:
-        """World position (3,) of a bin frame: the centre of its inner floor."""
+        """World position (3,) of a bin frame: the centre of its inner floor; for
+        ``OBJECT_SCENE`` the object table's spot on the table top."""
+        if scene == OBJECT_SCENE:
+            return np.array([OBJECT_TABLE_X_M, 0.0, 0.0])
         sign = -1.0 if scene == SCENES[0] else 1.0
         return np.array([0.0, sign * self.config.bin_spacing_m / 2, self.config.bin_wall_m])
 
@@ -115,6 +128,18 @@ def _add_bin(spec: mujoco.MjSpec, scene: str, layout: SceneLayout) -> None:
         pos=[0, 0, wall + cfg.camera_height_m],
         proj=mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC,
         fovy=view_h,
+    )
+
+
+def _add_object_table(spec: mujoco.MjSpec, layout: SceneLayout) -> None:
+    """The object table's frame (a site on the table top) and its top-down camera."""
+    body = spec.worldbody.add_body(name=OBJECT_SCENE, pos=list(layout.bin_origin(OBJECT_SCENE)))
+    body.add_site(name=f"{OBJECT_SCENE}_frame", pos=[0, 0, 0], size=[0.005, 0, 0])
+    body.add_camera(
+        name=f"camera_{OBJECT_SCENE}",
+        pos=[0, 0, OBJECT_CAMERA_HEIGHT_M],
+        proj=mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC,
+        fovy=OBJECT_IMAGE_PX * OBJECT_PIXEL_SIZE_M,
     )
 
 
@@ -244,7 +269,8 @@ def _add_object(spec: mujoco.MjSpec, index: int, obj: ObjectSpec) -> None:
 
 
 def build_scene(config: CellConfig, objects: list[ObjectSpec]) -> mujoco.MjSpec:
-    """The cell's spec: table, two bins with cameras, the gripper and ``objects`` (parked)."""
+    """The cell's spec: table, two bins and the object table with cameras, the gripper and
+    ``objects`` (parked)."""
     layout = SceneLayout(config)
     spec = mujoco.MjSpec()
     spec.modelname = "bin_picking_cell"
@@ -271,6 +297,7 @@ def build_scene(config: CellConfig, objects: list[ObjectSpec]) -> mujoco.MjSpec:
     )
     for scene in SCENES:
         _add_bin(spec, scene, layout)
+    _add_object_table(spec, layout)
     _add_gripper(spec, layout)
     for index, obj in enumerate(objects):
         _add_object(spec, index, obj)

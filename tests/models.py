@@ -1,7 +1,10 @@
-"""Model folders for tests: untrained networks with complete manifests (grasp, grasp+shift)."""
+"""Model folders for tests: untrained networks with complete manifests (grasp, grasp+shift,
+semantic grasping with its object network)."""
 
 from __future__ import annotations
 
+import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -15,7 +18,8 @@ from pipeline.geometry import (
     SHIFT_BIN_INNER_M,
     SHIFT_DIRECTIONS,
 )
-from pipeline.networks import GraspFCN
+from pipeline.networks import EMBEDDING_DIM, GraspFCN, ObjectNet, SemanticGraspFCN
+from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M
 from pipeline.training.config import TrainShiftConfig
 from pipeline.training.shift import combine, combined_manifest
 from pipeline.windows import CHANNELS_RGBD
@@ -42,12 +46,8 @@ def grasp_manifest(in_channels: int = 4) -> ModelManifest:
     )
 
 
-def untrained_network(
-    in_channels: int = 4, seed: int = 0, num_primitives: int = len(GRASP_WIDTHS_M)
-) -> GraspFCN:
-    """A fresh GraspFCN in eval mode whose batch norms have non-trivial running statistics."""
-    torch.manual_seed(seed)
-    model = GraspFCN(in_channels=in_channels, num_primitives=num_primitives)
+def _with_batch_norm_statistics(model: nn.Module) -> nn.Module:
+    """``model`` in eval mode, its batch norms given non-trivial running statistics."""
     with torch.no_grad():
         for module in model.modules():
             if isinstance(module, nn.BatchNorm2d):
@@ -56,6 +56,29 @@ def untrained_network(
                 module.weight.uniform_(0.5, 2.0)
                 module.bias.uniform_(-0.2, 0.2)
     return model.eval()
+
+
+def _with_calibrated_batch_norm(model: nn.Module, channels_px: tuple[int, int]) -> nn.Module:
+    """``model`` in eval mode, its batch norms holding the statistics of random images, so
+    that a deep untrained network (:class:`ObjectNet`) still tells its inputs apart."""
+    for module in model.modules():
+        if isinstance(module, nn.BatchNorm2d):
+            module.momentum = None  # a cumulative average over the calibration batch
+    channels, px = channels_px
+    model.train()
+    with torch.no_grad():
+        model(torch.rand(16, channels, px, px))
+    return model.eval()
+
+
+def untrained_network(
+    in_channels: int = 4, seed: int = 0, num_primitives: int = len(GRASP_WIDTHS_M)
+) -> GraspFCN:
+    """A fresh GraspFCN in eval mode whose batch norms have non-trivial running statistics."""
+    torch.manual_seed(seed)
+    return _with_batch_norm_statistics(
+        GraspFCN(in_channels=in_channels, num_primitives=num_primitives)
+    )
 
 
 def write_model_folder(
@@ -84,6 +107,110 @@ def write_combined_model_folder(
     return save_artifact(
         folder, combine(grasp, shift), manifest, onnx_writer=export_onnx if onnx else None
     )
+
+
+def semantic_manifest(embedding_dim: int = EMBEDDING_DIM) -> ModelManifest:
+    """The semantic grasping network's manifest (section 5.5.2): the grasp primitives, then one
+    object primitive of the same width per grasp primitive."""
+    base = grasp_manifest()
+    objects = tuple(
+        PrimitiveInfo(f"object_{p.name}", "object", p.gripper_width_m) for p in base.primitives
+    )
+    return replace(
+        base,
+        network="semantic_grasp",
+        network_args={**base.network_args, "embedding_dim": embedding_dim},
+        primitives=base.primitives + objects,
+    )
+
+
+def object_manifest(embedding_dim: int = EMBEDDING_DIM) -> ModelManifest:
+    """The object network's manifest: 64 x 64 RGB object images -> embeddings."""
+    return replace(
+        grasp_manifest(),
+        network="object_embedding",
+        network_args={"in_channels": 3, "embedding_dim": embedding_dim},
+        input_channels=("red", "green", "blue"),
+        pixel_size_m=OBJECT_PIXEL_SIZE_M,
+        window_px=OBJECT_IMAGE_PX,
+        stride=1,
+        num_rotations=1,
+        rotation_limit_rad=0.0,
+        primitives=(),
+    )
+
+
+def _export_onnx(
+    model: nn.Module, path: Path, inputs: dict[str, tuple[torch.Tensor, dict]], output: str
+) -> None:
+    """torch.onnx.export (dynamo) of ``model(*examples)``; ``inputs``: ONNX input name ->
+    (example, dynamic dimensions), in the order of the forward arguments."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", r"`isinstance\(treespec, LeafSpec\)`", FutureWarning)
+        # inputs that share the batch dimension: the exporter names it once, and says so
+        warnings.filterwarnings("ignore", "# The axis name: batch will not be used", UserWarning)
+        torch.onnx.export(
+            model,
+            tuple(example for example, _ in inputs.values()),
+            str(path),
+            input_names=list(inputs),
+            output_names=[output],
+            dynamic_shapes=tuple(dims for _, dims in inputs.values()),
+            dynamo=True,
+            external_data=False,
+            verbose=False,
+        )
+
+
+def _export_semantic_onnx(model: SemanticGraspFCN, path: Path) -> None:
+    """ "image" (B, C, H, W) and "embedding" (B, E) -> "logits" (B, 2P, H', W')."""
+    batch = torch.export.Dim("batch")
+    image_dims = {
+        0: batch,
+        2: torch.export.Dim("height", min=32),
+        3: torch.export.Dim("width", min=32),
+    }
+    inputs = {
+        "image": (torch.zeros(2, model.in_channels, 64, 64), image_dims),
+        "embedding": (torch.zeros(2, model.embedding_dim), {0: batch}),
+    }
+    _export_onnx(model, path, inputs, "logits")
+
+
+def _export_object_onnx(model: ObjectNet, path: Path) -> None:
+    """ "object_image" (B, 3, 64, 64) -> "embedding" (B, E)."""
+    example = torch.zeros(2, 3, OBJECT_IMAGE_PX, OBJECT_IMAGE_PX)
+    _export_onnx(
+        model, path, {"object_image": (example, {0: torch.export.Dim("batch")})}, "embedding"
+    )
+
+
+def write_semantic_model_folder(
+    folder: Path, seed: int = 0, onnx: bool = False, embedding_dim: int = EMBEDDING_DIM
+) -> tuple[ModelManifest, ModelManifest]:
+    """An untrained semantic grasping folder with its object network in ``folder/object``.
+
+    Returns the (semantic, object) manifests as written; ``onnx``: with ``model.onnx`` files.
+    """
+    torch.manual_seed(seed)
+    semantic = _with_batch_norm_statistics(SemanticGraspFCN(4, len(GRASP_WIDTHS_M), embedding_dim))
+    embedder = _with_calibrated_batch_norm(ObjectNet(3, embedding_dim), (3, OBJECT_IMAGE_PX))
+    with torch.no_grad():
+        embedder.embed.weight.mul_(20.0)  # embeddings of different images differ by O(1)
+    folder = Path(folder)
+    written = save_artifact(
+        folder,
+        semantic,
+        semantic_manifest(embedding_dim),
+        onnx_writer=_export_semantic_onnx if onnx else None,
+    )
+    written_object = save_artifact(
+        folder / "object",
+        embedder,
+        object_manifest(embedding_dim),
+        onnx_writer=_export_object_onnx if onnx else None,
+    )
+    return written, written_object
 
 
 class _TouchOnLoad:

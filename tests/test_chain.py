@@ -3,8 +3,9 @@
 Grasping: collect (random) -> convert -> label_grasp -> train_grasp -> export -> collect
 (with the model) -> evaluate_grasp. Shifting (section 5.4), with the exported grasp model:
 collect (task shift, random) -> convert -> label_shift -> train_shift -> export -> collect
-(task shift, with the combined model) -> evaluate_shift. Real cell, real logs, real
-training; only the sizes are tiny.
+(task shift, with the combined model) -> evaluate_shift. Semantic grasping (section 5.5):
+collect (task semantic) -> convert -> label_grasp -> label_contrastive -> train_semantic ->
+export -> evaluate_semantic. Real cell, real logs, real training; only the sizes are tiny.
 """
 
 import json
@@ -22,13 +23,17 @@ from stages import (
     collect,
     convert,
     evaluate_grasp,
+    evaluate_semantic,
     evaluate_shift,
     export,
+    label_contrastive,
     label_grasp,
     label_shift,
     train_grasp,
+    train_semantic,
     train_shift,
 )
+from tests.models import write_model_folder
 
 CELL = {
     "object_set": "primitives",
@@ -311,3 +316,115 @@ def shifting_chain(d, run: list[str], grasp_model) -> None:
     assert {"heatmaps.png", "threshold_sweep.png"} <= set(metrics["figures"])
     assert metrics["model_id"] == manifest.model_id
     assert metrics["dataset"]["shifts"] == labelled.height
+
+
+SEMANTIC_CELL = {
+    "object_set": "colored_cubes",
+    "num_objects": 10,
+    "bin_inner_m": [0.15, 0.10, 0.09],
+    "max_fill_fraction": 0.65,
+}
+
+
+@pytest.mark.slow
+def test_the_semantic_chain_at_a_tiny_size(tmp_path):
+    """Random grasps (2 % succeed) give a handful of object images; the grasp model the
+    semantic network starts from is an untrained one of the real format."""
+    d = tmp_path
+    grasp_model = d / "models/grasp"
+    write_model_folder(grasp_model)
+    params = {
+        "collect_semantic": {
+            "task": "semantic",
+            "attempts": 300,
+            "seed": 21,
+            "workers": 1,
+            "policy": "random",
+            "cell": SEMANTIC_CELL,
+        },
+        "convert": {"pixel_size_m": 0.003125},
+        "label_grasp": {"collision_as_failure": False},
+        "label_contrastive": {"negatives_per_positive": 2, "seed": 0},
+        "train_semantic": {
+            "epochs": 2,
+            "patience": 2,
+            "pretrain_epochs": 2,
+            "batch_size": 8,
+            "seed": 0,
+            "num_threads": 2,
+            "validation_fraction": 0.5,
+        },
+        "evaluate_semantic": {
+            "trials": 1,
+            "backend": "torch",
+            "scenarios": ["colored_cubes/1_of_2"],
+            "sweep_scenario": "colored_cubes/1_of_2",
+            "sweep_weights": [0.0, 1.0],
+            "sweep_trials": 1,
+        },
+    }
+    p = d / "params.yaml"
+    p.write_text(yaml.safe_dump(params))
+    run = ["--params", str(p)]
+    collect.main(
+        [
+            *run,
+            "--section",
+            "collect_semantic",
+            "--out",
+            str(d / "raw"),
+            "--metrics",
+            str(d / "c.json"),
+        ]
+    )
+    successes = json.loads((d / "c.json").read_text())["successes"]
+    tuples, grasps, pairs = d / "t.parquet", d / "g.parquet", d / "p.parquet"
+    convert.main(
+        [*run, "--raw", str(d / "raw"), "--out", str(tuples), "--report", str(d / "v.json"), "-q"]
+    )
+    rows = pl.from_arrow(read_tuples(tuples, columns=["grasp_success", "object_pixel_size_m"]))
+    with_image = rows.filter(pl.col("object_pixel_size_m").is_not_null())
+    assert with_image.height == successes >= 4
+    assert with_image["grasp_success"].all()
+    label_grasp.main([*run, "--tuples", str(tuples), "--out", str(grasps)])
+    label_contrastive.main([*run, "--tuples", str(tuples), "--out", str(pairs)])
+    labelled = pl.read_parquet(pairs)
+    assert labelled.height == 3 * successes
+    train_semantic.main(
+        [
+            *run,
+            "--tuples",
+            str(tuples),
+            "--grasp-labels",
+            str(grasps),
+            "--contrastive-labels",
+            str(pairs),
+            "--grasp-model",
+            str(grasp_model),
+            "--out",
+            str(d / "train/semantic"),
+        ]
+    )
+    model = d / "models/semantic"
+    export.main(["--model", str(d / "train/semantic"), "--out", str(model)])
+    manifest = load_manifest(model)
+    assert manifest.network == "semantic_grasp"
+    assert [p.kind for p in manifest.primitives] == ["grasp"] * 4 + ["object"] * 4
+    assert (model / ONNX_FILE).is_file() and (model / "object" / ONNX_FILE).is_file()
+    assert manifest.training["grasp_model_id"] == load_manifest(grasp_model).model_id
+
+    report = d / "rep"
+    evaluate_semantic.main(
+        [*run, "--model", str(model), "--grasp-model", str(grasp_model), "--out", str(report)]
+    )
+    metrics = json.loads((report / "metrics.json").read_text())
+    assert list(metrics["scenarios"]) == ["colored_cubes/1_of_2"]
+    scenario = metrics["scenarios"]["colored_cubes/1_of_2"]
+    assert scenario["attempts"] >= 1
+    assert scenario["random_selection_attempt_rate"] == 0.5
+    (sweep,) = metrics["sweep"].values()
+    assert [p["object_weight"] for p in sweep["points"]] == [0.0, 1.0]
+    assert {"heatmaps.png", "object_weight.png"} <= set(metrics["figures"])
+    assert set(metrics["timings"]) >= {"planar grasping", "semantic grasping, new target"}
+    assert (report / "report.md").read_text().startswith("# Semantic grasping")
+    assert metrics["model_id"] == manifest.model_id

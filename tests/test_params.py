@@ -5,8 +5,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pipeline.training.config import TrainGraspConfig, TrainShiftConfig
+from pipeline.labels.contrastive import ContrastiveLabelConfig
+from pipeline.training.config import TrainGraspConfig, TrainSemanticConfig, TrainShiftConfig
 from sim_collect.config import CellConfig
+from stages.evaluate_semantic import EvaluateSemanticConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS_FILES = [ROOT / "params.yaml", *sorted((ROOT / "profiles").glob("*.yaml"))]
@@ -28,3 +30,9 @@ def test_every_stage_section_is_there_and_parses(path: Path) -> None:
             TrainShiftConfig.from_dict(section)
         elif name.startswith("train_grasp"):
             TrainGraspConfig.from_dict(section)
+        elif name == "train_semantic":
+            TrainSemanticConfig.from_dict(section)
+        elif name == "label_contrastive":
+            ContrastiveLabelConfig.from_dict(section)
+        elif name == "evaluate_semantic":
+            EvaluateSemanticConfig.from_dict(section)

@@ -146,9 +146,9 @@ def shift_reward(grasp_before: float, grasp_after: float) -> float:
 def _grasp_inference(
     controller: GraspController, depth_png: bytes, color_png: bytes | None, camera, bin_geometry
 ) -> Inference:
-    color = decode_color_png(color_png) if controller.needs_color else None
     if controller.needs_color and color_png is None:
         raise ValueError("the grasp model takes colour but a shift tuple has no colour image")
+    color = decode_color_png(color_png) if controller.needs_color else None
     return controller.infer(decode_depth_png(depth_png), color, camera, bin_geometry)
 
 

@@ -1,4 +1,5 @@
-"""The configs of the training stages (params sections ``train_grasp``, ``train_shift``)."""
+"""The configs of the training stages (params sections ``train_grasp``, ``train_shift``,
+``train_semantic``)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from typing import ClassVar
 
 from pipeline.config import check_fields
 from pipeline.geometry import DEFAULT_BIN_INNER_M
+from pipeline.networks import EMBEDDING_DIM
 
 BALANCE_MODES = ("oversample", "none", "changed")
 CHANGED_REWARD = 0.02
@@ -126,4 +128,57 @@ class TrainShiftConfig(TrainGraspConfig):
         if self.balance == "oversample":
             raise ValueError(
                 "train_shift balance must be 'changed' or 'none': shift rewards are regressed"
+            )
+
+
+@dataclass(frozen=True)
+class TrainSemanticConfig(TrainGraspConfig):
+    """How semantic grasping (section 5.5.2) is trained: the object network is pre-trained on
+    the contrastive loss of eq. 5.13, then the manipulation network (the exported grasp
+    network plus the object head) on the grasp rewards and the object rewards of eq. 5.12.
+
+    The inherited fields apply to the manipulation training (``batch_size`` grasp windows and
+    ``batch_size`` contrastive pairs per step; ``balance="oversample"`` brings both to a mean
+    label of 0.5; ``augment`` jitters and turns both kinds of window by pi); ``seed``,
+    ``validation_fraction``, ``patience``, ``num_threads`` and ``batch_size`` (object images
+    per step) apply to the pre-training too."""
+
+    SECTION: ClassVar[str] = "train_semantic"
+
+    learning_rate: float = 1e-3
+    """Adam step size of the manipulation training (measured on 2000 semantic attempts: at
+    2e-4 the object outputs learned nothing in 13 epochs)."""
+    weight_decay: float = 0.0
+    """L2 on the kernels. The grasp training's 0.01 keeps the object head from learning at
+    all: with 352 object images the object BCE stayed at its prior (0.565 against 0.562 for
+    always 0.25), against 0.49-0.51 at 0 or 0.001."""
+    pretrain_epochs: int = 30
+    """Maximum number of epochs of the object network's contrastive pre-training."""
+    object_weight: float = 1.0
+    """Weight of the object reward's BCE against the grasp reward's BCE in the loss."""
+    pretrain_learning_rate: float = 1e-3
+    """Adam step size of the pre-training (the object network starts from scratch)."""
+    margin: float = 1.0
+    """The distance m of eq. 5.13 beyond which different objects add no loss; validation
+    counts a pair as right when its embedding distance is on its side of m / 2."""
+    embedding_dim: int = EMBEDDING_DIM
+    """Length E of the object embedding."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive = (
+            "object_weight",
+            "pretrain_epochs",
+            "pretrain_learning_rate",
+            "margin",
+            "embedding_dim",
+        )
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(
+                    f"{self.SECTION} {name} must be positive, got {getattr(self, name)}"
+                )
+        if self.balance == "changed":
+            raise ValueError(
+                "train_semantic balance must be 'oversample' or 'none': both rewards are binary"
             )

@@ -206,6 +206,17 @@ def test_a_mislabelled_direction_is_rejected(grasp_model) -> None:
         shift_labels(tuple_table([row]), controller, CONFIG)
 
 
+def test_a_colour_model_on_tuples_without_colour_says_so(grasp_model) -> None:
+    folder, _ = grasp_model
+    scene = _images((0.0, 0.0))
+    row = _shift_row(0, scene, scene, (0.0, 0.0, 0.0), 1)
+    row["color_before"] = row["color_after"] = None
+    controller = GraspController.from_folder(folder, backend="torch")
+    assert controller.needs_color
+    with pytest.raises(ValueError, match="has no colour image"):
+        shift_labels(tuple_table([row]), controller, CONFIG)
+
+
 def test_label_shift_writes_a_label_file_with_its_grasp_model(grasp_model, tmp_path) -> None:
     folder, _ = grasp_model
     corner, centre = _images((-0.055, 0.035)), _images((-0.025, 0.005))

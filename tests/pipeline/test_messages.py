@@ -76,6 +76,7 @@ def _payloads() -> dict[str, dict]:
                     "name": "cube_2",
                     "object_set": "primitives",
                     "shape": "box",
+                    "object_class": "",
                     "scene": SCENE,
                     "position": [0.1, 0.2, 0.03],
                     "quaternion": [1.0, 0.0, 0.0, 0.0],
@@ -225,7 +226,7 @@ def test_file_is_mcap_with_foxglove_schemas_zstd_and_crcs(tmp_path: Path) -> Non
     assert data_end.data_section_crc != 0
 
 
-def test_json_schemas_are_titled_with_every_field_required() -> None:
+def test_json_schemas_are_titled_with_every_field_but_the_object_image_required() -> None:
     titles = {topic: schema["title"] for topic, schema in m.JSON_SCHEMAS.items()}
     assert titles == {
         m.ACTION_TOPIC: "cell.Action",
@@ -236,7 +237,9 @@ def test_json_schemas_are_titled_with_every_field_required() -> None:
     }
     assert "SIMULATION-ONLY" in m.GROUND_TRUTH_SCHEMA["description"]
     for schema in [*m.JSON_SCHEMAS.values(), m.PROJECTION_SCHEMA]:
-        assert schema["required"] == list(schema["properties"])
+        # Logs written before semantic grasping have no object image time in their results.
+        optional = {"object_image_time_ns"} if schema is m.RESULT_SCHEMA else set()
+        assert schema["required"] == [p for p in schema["properties"] if p not in optional]
 
 
 def test_docs_list_every_schema_field() -> None:

@@ -1,0 +1,548 @@
+"""The semantic grasping report (thesis section 5.5.3): Tables 5.11-5.12, Figs. 5.33, 5.35.
+
+Pure functions over measured results; the closed-loop trials of
+:class:`pipeline.semantic.SemanticController` run in the simulated cell elsewhere. A scenario
+"n out of m" fills the bin with m objects and asks for n targets one after another, each an
+object still in the bin, grasping without replacement. Rates (section 5.5.3):
+
+* grasp rate = successful grasps / attempts,
+* selection attempt rate = grasps of the target class / attempts,
+* selection grasp rate = grasps of the target class / successful grasps,
+* the random baseline of the selection rate, :func:`random_selection_rate`.
+
+``metrics.json`` is shaped ``{"scenarios": {"<set>/<n>_of_<m>": {"object_set", "n", "m",
+"object_weight", "attempts", "grasps", "correct", "grasp_rate", "selection_attempt_rate",
+"selection_grasp_rate", "random_selection_attempt_rate", "picks_per_hour"}}, "sweep":
+{"<set>/<n>_of_<m>": {"points": [<scenario entries>], "best_object_weight"}}, "timings":
+{"<row>": {"count", "<phase>": {"mean", "std"}}}, "figures": [...]}`` plus the caller's
+``meta`` (model ids, backend, ...) at the top level; rates without a denominator are null.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.atomic import write_json_atomic, write_text_atomic
+from pipeline.geometry import OrthographicCamera
+from pipeline.object_image import OBJECT_IMAGE_PX
+from pipeline.reports.common import plt, save_figure
+from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, TABLE_5_12_PHASES
+
+THESIS_TABLE_5_11 = {
+    "colored_cubes/1_of_6": (0.38, 0.40, 0.97, 52),
+    "semantic/1_of_6": (0.88, 0.90, 0.98, 52),
+    "semantic/1_of_15": (0.75, 0.76, 0.97, 52),
+    "semantic/15_of_15": (0.76, 0.83, 0.91, 66),
+    "semantic_unknown/1_of_6": (0.49, 0.63, 0.77, 53),
+}
+"""Table 5.11 (real robot): selection attempt rate, selection grasp rate, grasp rate,
+attempts, keyed by our scenario of the same objects (coloured cubes, trained, unknown);
+targets to compare with, never our results."""
+
+THESIS_BEST_OBJECT_WEIGHT = 0.5
+"""Fig. 5.35 (1 out of 3, trained and unknown objects): the best selection attempt rate."""
+
+TIMING_PHASES = ("rendering", *TABLE_5_12_PHASES)
+"""Rows of Table 5.12 in order; rendering is the camera's, the rest the controller's."""
+PHASE_LABELS = {
+    "rendering": "Rendering",
+    "embedding": "Object embedding",
+    "preprocess": "Pre-processing",
+    "network": "NN inference",
+    "selection": "Selection",
+    "total": "Total",
+}
+THESIS_TABLE_5_12 = {
+    "planar grasping": {
+        "rendering": (23.9, 0.4),
+        "preprocess": (7.6, 1.0),
+        "network": (13.5, 0.9),
+        "selection": (2.3, 0.1),
+        "total": (47.3, 2.3),
+    },
+    "semantic grasping": {
+        "rendering": (43.5, 0.6),
+        "preprocess": (9.7, 1.3),
+        "network": (133.0, 8.0),
+        "selection": (14.2, 1.8),
+        "total": (200.0, 11.0),
+    },
+}
+"""Table 5.12 (real robot, ms, mean ± std); the thesis counts the object image in rendering and
+pre-processing and the object NN in the NN inference. Targets, never our results."""
+THESIS_CACHED_TOTAL_MS = 80.0
+"""Section 5.5.3: semantic grasping with a saved embedding takes around 80 ms."""
+
+
+_SECTIONS = ("scenarios", "sweep", "timings", "figures")
+"""Top-level keys of metrics.json that the report writes; everything else is the caller's."""
+
+
+def random_selection_rate(n: int, m: int) -> float:
+    """Selection attempt rate of random grasps that always succeed, n out of m (section 5.5.3).
+
+    The k-th target (k = 0 .. n-1) is one of the m - k objects left:
+    (1/m + 1/(m-1) + ... + 1/(m-n+1)) / n. 1 out of 15: 6.7 %; 15 out of 15: 22.1 %.
+    """
+    if not 0 < n <= m:
+        raise ValueError(f"need 0 < n <= m, got n={n}, m={m}")
+    return sum(1.0 / (m - k) for k in range(n)) / n
+
+
+def _ratio(numerator: int, denominator: int) -> float:
+    return numerator / denominator if denominator else math.nan
+
+
+def _json_number(value: float | None) -> float | None:
+    return None if value is None or math.isnan(value) else float(value)
+
+
+@dataclass(frozen=True)
+class SemanticScenarioResult:
+    """Counts of all trials of one semantic grasping scenario (a row of Table 5.11)."""
+
+    object_set: str
+    """Object set of the bin (``sim_collect.objects``): "semantic" (trained classes),
+    "colored_cubes", "semantic_unknown"."""
+    n: int
+    """Targets to take per trial."""
+    m: int
+    """Objects in the bin at the start."""
+    attempts: int
+    grasps: int
+    """Successful grasps (of any object)."""
+    correct: int
+    """Successful grasps of an object of the target class."""
+    object_weight: float = DEFAULT_OBJECT_WEIGHT
+    """w = omega_o of eq. 5.11 / Fig. 5.35 used for selection."""
+    picks_per_hour: float | None = None
+    """Successful grasps per hour (simulated motion plus controller time), if measured."""
+
+    def __post_init__(self) -> None:
+        if not 0 < self.n <= self.m:
+            raise ValueError(f"{self.name}: need 0 < n <= m")
+        if not 0 <= self.correct <= self.grasps <= self.attempts:
+            raise ValueError(
+                f"{self.name}: need 0 <= correct ({self.correct}) <= grasps ({self.grasps}) "
+                f"<= attempts ({self.attempts})"
+            )
+        if not 0.0 <= self.object_weight <= 1.0:
+            raise ValueError(f"{self.name}: object_weight {self.object_weight} not in [0, 1]")
+
+    @property
+    def name(self) -> str:
+        """``"<object set>/<n>_of_<m>"``, e.g. ``"semantic/1_of_6"``."""
+        return f"{self.object_set}/{self.n}_of_{self.m}"
+
+    @property
+    def grasp_rate(self) -> float:
+        """Successful grasps / attempts (NaN without attempts)."""
+        return _ratio(self.grasps, self.attempts)
+
+    @property
+    def selection_attempt_rate(self) -> float:
+        """Grasps of the target class / attempts (NaN without attempts)."""
+        return _ratio(self.correct, self.attempts)
+
+    @property
+    def selection_grasp_rate(self) -> float:
+        """Grasps of the target class / successful grasps (NaN without a grasp)."""
+        return _ratio(self.correct, self.grasps)
+
+    @property
+    def random_selection_attempt_rate(self) -> float:
+        return random_selection_rate(self.n, self.m)
+
+    def metrics(self) -> dict:
+        """The ``metrics.json`` entry; undefined rates are None."""
+        return {
+            "object_set": self.object_set,
+            "n": self.n,
+            "m": self.m,
+            "object_weight": self.object_weight,
+            "attempts": self.attempts,
+            "grasps": self.grasps,
+            "correct": self.correct,
+            "grasp_rate": _json_number(self.grasp_rate),
+            "selection_attempt_rate": _json_number(self.selection_attempt_rate),
+            "selection_grasp_rate": _json_number(self.selection_grasp_rate),
+            "random_selection_attempt_rate": self.random_selection_attempt_rate,
+            "picks_per_hour": _json_number(self.picks_per_hour),
+        }
+
+
+@dataclass(frozen=True)
+class SemanticSweep:
+    """One scenario at several object weights w (Fig. 5.35)."""
+
+    points: tuple[SemanticScenarioResult, ...]
+    """The same scenario at distinct ``object_weight``s."""
+
+    def __post_init__(self) -> None:
+        if not self.points:
+            raise ValueError("a sweep needs at least one point")
+        if len({p.name for p in self.points}) != 1:
+            raise ValueError(
+                f"a sweep is one scenario, got {sorted({p.name for p in self.points})}"
+            )
+        weights = [p.object_weight for p in self.points]
+        if len(set(weights)) != len(weights):
+            raise ValueError(f"{self.name}: repeated object weights {weights}")
+
+    @property
+    def name(self) -> str:
+        return self.points[0].name
+
+    @property
+    def ordered(self) -> tuple[SemanticScenarioResult, ...]:
+        """The points by increasing object weight."""
+        return tuple(sorted(self.points, key=lambda p: p.object_weight))
+
+    @property
+    def best_object_weight(self) -> float | None:
+        """The weight of the highest selection attempt rate (ties: the lowest weight); None
+        if no point has an attempt."""
+        measured = [p for p in self.ordered if p.attempts]
+        if not measured:
+            return None
+        return max(measured, key=lambda p: p.selection_attempt_rate).object_weight
+
+    def metrics(self) -> dict:
+        return {
+            "points": [p.metrics() for p in self.ordered],
+            "best_object_weight": self.best_object_weight,
+        }
+
+
+@dataclass(frozen=True)
+class TimingRow:
+    """Mean and standard deviation per phase of Table 5.12 over decisions, in ms."""
+
+    name: str
+    """E.g. "planar grasping", "semantic grasping", "semantic grasping, cached embedding"."""
+    mean_ms: Mapping[str, float]
+    """Phase (of :data:`TIMING_PHASES`) -> mean ms."""
+    std_ms: Mapping[str, float]
+    """Phase -> sample standard deviation, ms (0 for one decision)."""
+    count: int
+    """Decisions measured."""
+
+    def __post_init__(self) -> None:
+        unknown = (set(self.mean_ms) | set(self.std_ms)) - set(TIMING_PHASES)
+        if unknown or set(self.mean_ms) != set(self.std_ms):
+            raise ValueError(
+                f"{self.name}: phases must be among {TIMING_PHASES} with a mean and a std each, "
+                f"got {sorted(self.mean_ms)} and {sorted(self.std_ms)}"
+            )
+
+    @classmethod
+    def from_samples(cls, name: str, samples: Sequence[Mapping[str, float]]) -> TimingRow:
+        """Row from per-decision phase timings in ms (each as
+        :func:`pipeline.semantic.table_5_12_timings` gives them, optionally with
+        ``"rendering"``); every sample must have the same phases."""
+        if not samples:
+            raise ValueError(f"{name}: no timing samples")
+        phases = set(samples[0])
+        if any(set(s) != phases for s in samples):
+            raise ValueError(f"{name}: every timing sample must have the same phases")
+        values = {k: np.array([s[k] for s in samples], dtype=float) for k in phases}
+        ddof = 1 if len(samples) > 1 else 0
+        return cls(
+            name,
+            {k: float(v.mean()) for k, v in values.items()},
+            {k: float(v.std(ddof=ddof)) for k, v in values.items()},
+            len(samples),
+        )
+
+    def metrics(self) -> dict:
+        phases = [k for k in TIMING_PHASES if k in self.mean_ms]
+        return {"count": self.count} | {
+            k: {"mean": self.mean_ms[k], "std": self.std_ms[k]} for k in phases
+        }
+
+
+@dataclass(frozen=True)
+class ObjectHeatmap:
+    """A target object image and the object reward it gives over the bin (Fig. 5.33 c, d)."""
+
+    title: str
+    object_color: np.ndarray
+    """(64, 64, 3) uint8 RGB object image."""
+    heat: np.ndarray
+    """(n, n) object reward r_o per cell of the unrotated output grid (e.g.
+    ``controller.heatmap(inference, "object", "max")``), in [0, 1]; NaN where there is none."""
+
+
+@dataclass(frozen=True)
+class SemanticHeatmapSample:
+    """A bin image with its grasp reward and the object rewards of targets (Fig. 5.33)."""
+
+    title: str
+    color: np.ndarray
+    """(H, W, 3) uint8 RGB bin image."""
+    camera: OrthographicCamera
+    grasp_heat: np.ndarray
+    """(n, n) grasp reward r_g per cell of the unrotated output grid, in [0, 1]."""
+    x: np.ndarray
+    """(n, n) bin-frame x of each cell, metres."""
+    y: np.ndarray
+    """(n, n) bin-frame y of each cell, metres."""
+    targets: tuple[ObjectHeatmap, ...]
+
+    def __post_init__(self) -> None:
+        cam = self.camera
+        if np.shape(self.color) != (cam.height_px, cam.width_px, 3):
+            raise ValueError(
+                f"{self.title}: color {np.shape(self.color)} does not match the camera "
+                f"({cam.height_px}, {cam.width_px}, 3)"
+            )
+        heat = np.shape(self.grasp_heat)
+        shapes = [np.shape(self.x), np.shape(self.y), *(np.shape(t.heat) for t in self.targets)]
+        if len(heat) != 2 or any(s != heat for s in shapes):
+            raise ValueError(f"{self.title}: every heat map, x and y must be one 2-D shape")
+        for target in self.targets:
+            if np.shape(target.object_color) != (OBJECT_IMAGE_PX, OBJECT_IMAGE_PX, 3):
+                raise ValueError(
+                    f"{self.title}: object image {np.shape(target.object_color)} is not "
+                    f"({OBJECT_IMAGE_PX}, {OBJECT_IMAGE_PX}, 3)"
+                )
+
+
+def _overlay(ax: plt.Axes, sample: SemanticHeatmapSample, heat: np.ndarray, title: str):
+    """The bin image with ``heat`` (blue 0 to red 1) drawn over it in pixel coordinates."""
+    cam = sample.camera
+    ax.imshow(sample.color, interpolation="nearest")
+    u, v = cam.xy_to_pixel(sample.x, sample.y)
+    masked = np.ma.masked_invalid(np.asarray(heat, dtype=float))
+    mesh = ax.pcolormesh(u, v, masked, cmap="jet", vmin=0, vmax=1, alpha=0.55, shading="nearest")
+    ax.set_xlim(-0.5, cam.width_px - 0.5)
+    ax.set_ylim(cam.height_px - 0.5, -0.5)
+    ax.set_title(title, fontsize=9)
+    ax.set_axis_off()
+    return mesh
+
+
+def semantic_heatmap_figure(samples: Sequence[SemanticHeatmapSample], path: Path) -> None:
+    """Fig. 5.33: per sample the bin image, its grasp reward r_g, then each target's object
+    image next to its object reward r_o over the bin."""
+    if not samples:
+        raise ValueError("no samples to draw")
+    columns = 2 + 2 * max(len(s.targets) for s in samples)
+    fig, axes = plt.subplots(
+        len(samples), columns, figsize=(2.8 * columns, 2.4 * len(samples)), squeeze=False
+    )
+    mesh = None
+    for row, sample in zip(axes, samples, strict=True):
+        row[0].imshow(sample.color, interpolation="nearest")
+        row[0].set_title(sample.title, fontsize=9)
+        row[0].set_axis_off()
+        mesh = _overlay(row[1], sample, sample.grasp_heat, "grasp reward r_g")
+        for k, target in enumerate(sample.targets):
+            row[2 + 2 * k].imshow(target.object_color, interpolation="nearest")
+            row[2 + 2 * k].set_title(target.title, fontsize=9)
+            row[2 + 2 * k].set_axis_off()
+            _overlay(row[3 + 2 * k], sample, target.heat, f"object reward r_o: {target.title}")
+        for ax in row[2 + 2 * len(sample.targets) :]:
+            ax.set_axis_off()
+    fig.colorbar(mesh, ax=axes.ravel().tolist(), label="estimated reward", shrink=0.8)
+    save_figure(fig, path)
+
+
+def object_weight_figure(sweeps: Sequence[SemanticSweep], path: Path) -> None:
+    """Fig. 5.35: grasp rate, selection attempt rate and selection grasp rate (%) against the
+    object weight w, one panel per swept scenario; the random selection rate dashed."""
+    if not sweeps:
+        raise ValueError("no sweeps to draw")
+    fig, axes = plt.subplots(1, len(sweeps), figsize=(5 * len(sweeps), 3.4), squeeze=False)
+    for ax, sweep in zip(axes[0], sweeps, strict=True):
+        points = sweep.ordered
+        weights = [p.object_weight for p in points]
+        for attribute, label, style in (
+            ("grasp_rate", "grasp rate", "o-"),
+            ("selection_attempt_rate", "selection attempt rate", "s-"),
+            ("selection_grasp_rate", "selection grasp rate", "^-"),
+        ):
+            ax.plot(weights, [100 * getattr(p, attribute) for p in points], style, label=label)
+        ax.axhline(
+            100 * points[0].random_selection_attempt_rate,
+            color="grey",
+            linestyle="--",
+            label="random selection",
+        )
+        if sweep.best_object_weight is not None:
+            ax.axvline(sweep.best_object_weight, color="k", linestyle=":", label="best w")
+        ax.set_xlabel("object reward weight w = ω_o")
+        ax.set_ylabel("rate (%)")
+        ax.set_ylim(0, 105)
+        ax.set_title(sweep.name)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    save_figure(fig, path)
+
+
+def _pct(value: float | None) -> str:
+    return "–" if value is None or math.isnan(value) else f"{100 * value:.1f}"
+
+
+def _thesis_5_11(name: str) -> str:
+    if name not in THESIS_TABLE_5_11:
+        return ""
+    attempt, grasp, rate, attempts = THESIS_TABLE_5_11[name]
+    return f"{attempt:.0%} / {grasp:.0%} / {rate:.0%}, {attempts} attempts"
+
+
+def _mean_std(entry: dict | tuple[float, float] | None) -> str:
+    """``{"mean", "std"}`` (ours) or ``(mean, std)`` (the thesis') as "mean ± std"."""
+    if entry is None:
+        return "–"
+    mean, std = (entry["mean"], entry["std"]) if isinstance(entry, dict) else entry
+    return f"{mean:.1f} ± {std:.1f}"
+
+
+def _row(cells: Sequence[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def render_markdown(metrics: dict) -> str:
+    """The report as Markdown from the ``metrics.json`` content; empty sections are left out."""
+    meta = ", ".join(f"{key} `{metrics[key]}`" for key in sorted(metrics) if key not in _SECTIONS)
+    lines = [
+        "# Semantic grasping: closed-loop evaluation",
+        "",
+        *([f"{meta}.", ""] if meta else []),
+        "Evaluated in the simulated cell through the deployable semantic controller "
+        "(section 5.5): for n out of m, n targets are asked for one after another, each an "
+        "object still in the bin, and taken without replacement; selection uses "
+        "r = r_g^(1-w) r_o^w (eq. 5.11 with w = ω_o). The selection attempt rate is correct "
+        "grasps over attempts, the selection grasp rate correct grasps over successful "
+        "grasps; the random baseline is (1/m + ... + 1/(m-n+1)) / n.",
+        "",
+        "## Selection rates (Table 5.11)",
+        "",
+        "The thesis column holds the real robot's results from Table 5.11 (selection attempt "
+        "rate / selection grasp rate / grasp rate, attempts) as targets to compare with; they "
+        "are not results of this run.",
+        "",
+        "| scenario | n out of m | w | selection attempt rate (%) | selection grasp rate (%) "
+        "| grasp rate (%) | attempts | random selection (%) | picks / h "
+        "| thesis (Table 5.11, target) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, s in metrics["scenarios"].items():
+        pph = s.get("picks_per_hour")
+        lines.append(
+            f"| {name} | {s['n']} out of {s['m']} | {s['object_weight']:.2f} "
+            f"| {_pct(s['selection_attempt_rate'])} | {_pct(s['selection_grasp_rate'])} "
+            f"| {_pct(s['grasp_rate'])} | {s['attempts']} "
+            f"| {_pct(s['random_selection_attempt_rate'])} "
+            f"| {'–' if pph is None else f'{pph:.0f}'} | {_thesis_5_11(name)} |"
+        )
+
+    for name, sweep in (metrics.get("sweep") or {}).items():
+        best = sweep.get("best_object_weight")
+        lines += [
+            "",
+            f"## Object reward weight (Fig. 5.35): {name}",
+            "",
+            f"Best w = {'–' if best is None else f'{best:.2f}'} by the selection attempt rate "
+            f"(thesis: maximum at ω_o = {THESIS_BEST_OBJECT_WEIGHT}, 1 out of 3, a target).",
+            "",
+            "| w | grasp rate (%) | selection attempt rate (%) | selection grasp rate (%) "
+            "| attempts | |",
+            "|---|---|---|---|---|---|",
+        ]
+        for p in sweep["points"]:
+            mark = "best" if best is not None and math.isclose(p["object_weight"], best) else ""
+            lines.append(
+                f"| {p['object_weight']:.2f} | {_pct(p['grasp_rate'])} "
+                f"| {_pct(p['selection_attempt_rate'])} | {_pct(p['selection_grasp_rate'])} "
+                f"| {p['attempts']} | {mark} |"
+            )
+
+    timings = metrics.get("timings") or {}
+    if timings:
+        rows = list(timings)
+        thesis = list(THESIS_TABLE_5_12)
+        lines += [
+            "",
+            "## Calculation time (Table 5.12)",
+            "",
+            "Mean ± standard deviation in ms per decision. The thesis columns are the real "
+            "robot's (Table 5.12), targets rather than results of this run; the thesis counts "
+            "the object image in rendering and pre-processing and the object NN in the NN "
+            f"inference, and reports around {THESIS_CACHED_TOTAL_MS:.0f} ms in total with a "
+            "saved embedding.",
+            "",
+            _row(["phase", *rows, *(f"thesis: {t} (target)" for t in thesis)]),
+            _row(["---"] * (1 + len(rows) + len(thesis))),
+        ]
+        for phase in TIMING_PHASES:
+            if not any(phase in timings[r] for r in rows):
+                continue
+            ours = [_mean_std(timings[r].get(phase)) for r in rows]
+            targets = [_mean_std(THESIS_TABLE_5_12[t].get(phase)) for t in thesis]
+            lines.append(_row([PHASE_LABELS[phase], *ours, *targets]))
+        counts = [str(timings[r]["count"]) for r in rows]
+        lines.append(_row(["decisions", *counts, *([""] * len(thesis))]))
+
+    figures = metrics.get("figures") or []
+    if figures:
+        lines += ["", "## Figures", ""]
+    for name, caption in (
+        (
+            "heatmaps.png",
+            "Bin image, grasp reward r_g and the object rewards r_o of two target "
+            "images (Fig. 5.33)",
+        ),
+        ("object_weight.png", "Grasp and selection rates against the object weight (Fig. 5.35)"),
+    ):
+        if name in figures:
+            lines.append(f"![{caption}]({name})\n\n*{caption}.*\n")
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def write_report(
+    out_dir: Path,
+    scenarios: Sequence[SemanticScenarioResult],
+    sweeps: Sequence[SemanticSweep] = (),
+    timings: Sequence[TimingRow] = (),
+    heatmaps: Sequence[SemanticHeatmapSample] = (),
+    meta: Mapping[str, object] | None = None,
+) -> dict:
+    """Write ``metrics.json``, ``report.md`` and the figures (``heatmaps.png`` with samples,
+    ``object_weight.png`` with sweeps) into ``out_dir``, each atomically. ``meta`` (model ids,
+    backend, ...) goes into metrics.json's top level and the report's first line. Returns the
+    metrics."""
+    out_dir = Path(out_dir)
+    meta = dict(meta or {})
+    reserved = set(_SECTIONS) & set(meta)
+    if reserved:
+        raise ValueError(f"meta may not set {sorted(reserved)}")
+    for kind, names in (
+        ("scenario", [s.name for s in scenarios]),
+        ("sweep", [s.name for s in sweeps]),
+        ("timing row", [t.name for t in timings]),
+    ):
+        if len(set(names)) != len(names):
+            raise ValueError(f"repeated {kind} names: {names}")
+    figures = []
+    if heatmaps:
+        semantic_heatmap_figure(heatmaps, out_dir / "heatmaps.png")
+        figures.append("heatmaps.png")
+    if sweeps:
+        object_weight_figure(sweeps, out_dir / "object_weight.png")
+        figures.append("object_weight.png")
+    metrics = meta | {
+        "scenarios": {s.name: s.metrics() for s in scenarios},
+        "sweep": {s.name: s.metrics() for s in sweeps},
+        "timings": {t.name: t.metrics() for t in timings},
+        "figures": figures,
+    }
+    write_json_atomic(out_dir / "metrics.json", metrics)
+    write_text_atomic(out_dir / "report.md", render_markdown(metrics))
+    return metrics

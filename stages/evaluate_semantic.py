@@ -1,0 +1,163 @@
+"""DVC stage ``evaluate_semantic``: closed-loop evaluation of semantic grasping (5.5.3).
+
+Runs the scenarios of Table 5.11 in the simulated cell through the semantic controller
+(eq. 5.11), sweeps the object weight (Fig. 5.35), times planar against semantic grasping with
+and without a cached embedding (Table 5.12), draws the heatmaps of Fig. 5.33, and writes
+``report.md``, PNG figures and ``metrics.json`` to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from pipeline.artifacts import ArtifactError
+from pipeline.config import check_fields
+from pipeline.controller import BACKENDS, GraspController
+from pipeline.reports.semantic import TimingRow, write_report
+from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, SemanticController
+from sim_collect.config import CellConfig
+from sim_collect.evaluate import Scenario
+from sim_collect.evaluate_semantic import (
+    TIMING_VARIANTS,
+    evaluate_semantic_scenario,
+    object_weight_sweep,
+    warm_up,
+)
+from sim_collect.objects import SEMANTIC_CLASSES
+from stages.params import load_section
+
+TRAINING_KEYS = (
+    "val_grasp_accuracy",
+    "val_object_accuracy",
+    "val_retrieval_accuracy",
+    "val_retrieval_chance",
+    "pretrain_val_pair_accuracy",
+    "num_train_pairs",
+    "num_val_pairs",
+)
+
+
+@dataclass(frozen=True)
+class EvaluateSemanticConfig:
+    """The ``evaluate_semantic`` params section."""
+
+    scenarios: tuple[str, ...] = ("semantic/1_of_6",)
+    """Scenario keys ``<semantic object set>/<n>_of_<m>`` (Table 5.11)."""
+    trials: int = 20
+    """Trials of a 1-of-m scenario; an n-of-m scenario runs trials / n of them."""
+    seed: int = 0
+    backend: str = "torch-bf16"
+    object_weight: float = DEFAULT_OBJECT_WEIGHT
+    """omega_o of Fig. 5.35: r = r_g^(1 - omega_o) r_o^omega_o (eq. 5.11)."""
+    sweep_scenario: str = "semantic/1_of_3"
+    sweep_weights: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
+    sweep_trials: int = 10
+    num_threads: int | None = None
+    cell: dict | None = None
+    """CellConfig fields (object set and count come per scenario)."""
+
+    @classmethod
+    def from_dict(cls, values: dict) -> EvaluateSemanticConfig:
+        check_fields(cls, values, "evaluate_semantic")
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        config = cls(**values)
+        if config.backend not in BACKENDS:
+            raise ValueError(f"unknown backend {config.backend!r}; known: {sorted(BACKENDS)}")
+        if config.trials < 1 or config.sweep_trials < 0:
+            raise ValueError("trials must be >= 1 and sweep_trials >= 0")
+        weights = (config.object_weight, *config.sweep_weights)
+        if not all(0.0 <= w <= 1.0 for w in weights):
+            raise ValueError(f"object weights must be in [0, 1], got {weights}")
+        for key in (*config.scenarios, config.sweep_scenario):
+            scenario = Scenario.parse(key)
+            if scenario.object_set not in SEMANTIC_CLASSES:
+                raise ValueError(
+                    f"scenario {key!r}: {scenario.object_set!r} is not a semantic object set "
+                    f"({', '.join(sorted(SEMANTIC_CLASSES))})"
+                )
+        return config
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--params", type=Path, required=True, help="params.yaml to read")
+    parser.add_argument("--model", type=Path, required=True, help="exported semantic model")
+    parser.add_argument(
+        "--grasp-model", type=Path, required=True, help="exported planar grasp model (timing)"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="report folder to write")
+    args = parser.parse_args(argv)
+    try:
+        config = EvaluateSemanticConfig.from_dict(load_section(args.params, "evaluate_semantic"))
+        cell_config = CellConfig.from_dict(config.cell or {})
+        controller = SemanticController.from_folder(args.model, config.backend, config.num_threads)
+        planar = GraspController.from_folder(args.grasp_model, config.backend, config.num_threads)
+    except (ValueError, KeyError, ArtifactError) as error:
+        parser.error(str(error))
+
+    start = time.perf_counter()
+    warm_up(controller, cell_config, planar)
+    heatmaps = []
+    results = {}
+    for key in tqdm(config.scenarios, desc="scenarios"):
+        results[key] = evaluate_semantic_scenario(
+            controller,
+            cell_config,
+            Scenario.parse(key),
+            config.trials,
+            config.seed,
+            config.object_weight,
+            planar,
+            heatmaps.append if not heatmaps else None,
+        )
+    sweeps = []
+    if config.sweep_trials and config.sweep_weights:
+        sweeps.append(
+            object_weight_sweep(
+                controller,
+                cell_config,
+                Scenario.parse(config.sweep_scenario),
+                config.sweep_weights,
+                config.sweep_trials,
+                config.seed,
+            )
+        )
+    samples = {
+        k: [t for r in results.values() for t in r.timings_ms.get(k, [])] for k in TIMING_VARIANTS
+    }
+    timings = [TimingRow.from_samples(TIMING_VARIANTS[k], v) for k, v in samples.items() if v]
+    manifest = controller.manifest
+    metrics = write_report(
+        args.out,
+        [r.result() for r in results.values()],
+        sweeps,
+        timings,
+        heatmaps,
+        meta={
+            "model_id": manifest.model_id,
+            "object_model_id": controller.embedder.manifest.model_id,
+            "grasp_model_id": planar.manifest.model_id,
+            "backend": config.backend,
+            "object_weight": config.object_weight,
+            "training": {k: manifest.metrics[k] for k in TRAINING_KEYS if k in manifest.metrics},
+            "evaluation_wall_s": time.perf_counter() - start,
+        },
+    )
+    for key, m in metrics["scenarios"].items():
+        rates = (m["selection_attempt_rate"], m["selection_grasp_rate"], m["grasp_rate"])
+        attempt, grasped, grasp = (f"{100 * r:.1f} %" if r is not None else "-" for r in rates)
+        print(
+            f"{key:<28} selection {attempt} of attempts, {grasped} of grasps, grasp rate "
+            f"{grasp} ({m['attempts']} attempts)"
+        )
+    for sweep in sweeps:
+        print(f"best object weight (Fig. 5.35): {sweep.best_object_weight}")
+
+
+if __name__ == "__main__":
+    main()
