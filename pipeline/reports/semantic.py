@@ -408,13 +408,32 @@ def _row(cells: Sequence[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
+def _value(value: object) -> str:
+    """A number as a number (floats to 4 digits), anything else as code."""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value) if isinstance(value, int) and not isinstance(value, bool) else f"`{value}`"
+
+
+def _meta_lines(metrics: dict) -> list[str]:
+    """The caller's ``meta``: scalars on one line, a mapping (e.g. training metrics) as a
+    two-column table of its own."""
+    keys = [k for k in sorted(metrics) if k not in _SECTIONS]
+    scalars = [k for k in keys if not isinstance(metrics[k], Mapping)]
+    lines = [", ".join(f"{k} {_value(metrics[k])}" for k in scalars) + ".", ""] if scalars else []
+    for key in (k for k in keys if isinstance(metrics[k], Mapping)):
+        lines += [f"| {key} | |", "|---|---|"]
+        lines += [f"| {name} | {_value(value)} |" for name, value in metrics[key].items()]
+        lines.append("")
+    return lines
+
+
 def render_markdown(metrics: dict) -> str:
     """The report as Markdown from the ``metrics.json`` content; empty sections are left out."""
-    meta = ", ".join(f"{key} `{metrics[key]}`" for key in sorted(metrics) if key not in _SECTIONS)
     lines = [
         "# Semantic grasping: closed-loop evaluation",
         "",
-        *([f"{meta}.", ""] if meta else []),
+        *_meta_lines(metrics),
         "Evaluated in the simulated cell through the deployable semantic controller "
         "(section 5.5): for n out of m, n targets are asked for one after another, each an "
         "object still in the bin, and taken without replacement; selection uses "

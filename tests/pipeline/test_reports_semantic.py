@@ -161,7 +161,12 @@ def test_report_files_are_written_from_hand_made_results(tmp_path):
             [{"rendering": 5.0, "embedding": 0.1, "network": 15.0, "total": 25.0}] * 3,
         ),
     ]
-    meta = {"model_id": "sem123", "object_model_id": "obj456", "backend": "torch-bf16"}
+    meta = {
+        "model_id": "sem123",
+        "object_model_id": "obj456",
+        "backend": "torch-bf16",
+        "training": {"val_retrieval_accuracy": 0.54951, "num_val_pairs": 364},
+    }
     metrics = write_report(
         tmp_path,
         scenarios(),
@@ -204,6 +209,8 @@ def test_report_files_are_written_from_hand_made_results(tmp_path):
 
     report = (tmp_path / "report.md").read_text()
     assert "model_id `sem123`" in report and "backend `torch-bf16`" in report
+    assert "| training | |" in report  # a mapping of the meta gets a table of its own
+    assert "| val_retrieval_accuracy | 0.5495 |" in report and "| num_val_pairs | 364 |" in report
     assert "## Selection rates (Table 5.11)" in report
     assert "| thesis (Table 5.11, target) |" in report
     assert "not results of this run" in report
