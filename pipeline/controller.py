@@ -86,7 +86,6 @@ from pipeline.windows import (
     sampling_grid,
 )
 
-"""Manifest ``network`` of the semantic grasping model (section 5.5), which needs an embedding."""
 MASK_MARGIN_M = BIN_MARGIN_M
 """Outputs whose window centre is closer than this to the bin's inner walls are invalid."""
 MIN_VALID_DEPTH_FRACTION = 0.5

@@ -213,12 +213,10 @@ def run_semantic_trial(
     while taken < scenario.n and attempts < max_attempts and bin_.remaining():
         (depth, color), render_ms = _timed(lambda: cell.render(EVAL_SCENE, color=True))
         strategy = STRATEGY_AFTER_SUCCESS if last_success else STRATEGY_AFTER_FAILURE
-        embedding = controller.set_target(image)
-        inference = controller.infer(depth, color, camera, geometry)
-        combined = controller.combined(inference, counts.object_weight)
-        decision = controller.select(combined, strategy, rng, depth, camera)
-        timings = decision.timings_ms | embedding
-        timings["total"] += embedding["embedding"]
+        decision = controller.step(
+            depth, color, camera, geometry, image, strategy, rng, counts.object_weight
+        )
+        timings = decision.timings_ms
         counts.controller_ms.append(timings["total"])
         if new_target:  # the object image was rendered for this decision
             counts.add_timings("semantic_uncached", timings, render_ms + target_ms)
@@ -229,6 +227,7 @@ def run_semantic_trial(
             planar_decision = planar.select(planar_inference, strategy, rng, depth, camera)
             counts.add_timings("planar", planar_decision.timings_ms, render_ms)
         if snapshot is not None and attempts == 0:
+            inference = controller.infer(depth, color, camera, geometry)  # the target is set
             snapshot(
                 _snapshot(controller, scenario, bin_, inference, color, depth, target, image, rng)
             )

@@ -241,7 +241,8 @@ class ShardRecorder:
         )
 
 
-def _other(scene: str) -> str:
+def other_bin(scene: str) -> str:
+    """The bin that is not ``scene``: where the loop files what it grasps."""
     return SCENES[1] if scene == SCENES[0] else SCENES[0]
 
 
@@ -322,7 +323,7 @@ Execute = Callable[[ShardRecorder, str, Action], PrimitiveResult]
 
 def grasp_into_other_bin(rec: ShardRecorder, scene: str, action: Action) -> PrimitiveResult:
     """The bin-picking attempt of section 5.1.3: grasp, and drop into the other bin."""
-    return grasp(rec.cell, scene, action.pose, action.gripper_width_m, _other(scene))
+    return grasp(rec.cell, scene, action.pose, action.gripper_width_m, other_bin(scene))
 
 
 def run_shard(
@@ -364,7 +365,7 @@ def run_shard(
                 reason = "consecutive_failures"
             if reason is not None:
                 rec.episode(episode, scene, "end", reason)
-                scene, episode, failures = _other(scene), episode + 1, 0
+                scene, episode, failures = other_bin(scene), episode + 1, 0
                 _fill(cell, scene, rng)
                 rec.episode(episode, scene, "start", None)
                 observation = rec.observe(scene)

@@ -31,7 +31,7 @@ from pipeline.geometry import Pose
 from pipeline.grasp_height import action_height
 from pipeline.object_image import OBJECT_SCENE
 from sim_collect.config import CellConfig
-from sim_collect.loop import ShardRecorder, ShardSpec, ShardSummary, run_shard
+from sim_collect.loop import ShardRecorder, ShardSpec, ShardSummary, other_bin, run_shard
 from sim_collect.policies import Action
 from sim_collect.primitives import PrimitiveResult, grasp, place
 from sim_collect.scene import SCENES
@@ -50,7 +50,7 @@ def _add(durations: dict[str, float], prefix: str, other: dict[str, float]) -> N
 def semantic_grasp(rec: ShardRecorder, scene: str, action: Action) -> PrimitiveResult:
     """One attempt of section 5.5.3: grasp; on success set down, image, grasp again, file."""
     cell = rec.cell
-    filing = SCENES[1] if scene == SCENES[0] else SCENES[0]
+    filing = other_bin(scene)
     width = action.gripper_width_m
     result = grasp(cell, scene, action.pose, width, OBJECT_SCENE, release=False)
     if not result.grasp_success:

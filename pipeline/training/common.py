@@ -1,4 +1,5 @@
-"""What every training stage shares: the episode split, CPU threads and the output folder.
+"""What every training stage shares: the episode split, CPU threads, the output folder, and
+loading the exported grasp model that the shift and semantic networks build on.
 
 The output folder of a training stage holds the model folder of :mod:`pipeline.artifacts`
 (``weights.pt``, ``manifest.json``; the export stage adds ``model.onnx``), ``metrics.json``
@@ -18,9 +19,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pipeline.artifacts import ModelManifest, save_artifact
+from pipeline.artifacts import ArtifactError, ModelManifest, load_torch_model, save_artifact
+from pipeline.networks import GraspFCN
 from pipeline.training.config import TrainGraspConfig
-from pipeline.training.dataset import ActionWindows, validation_mask
+from pipeline.training.dataset import INPUT_CHANNELS, ActionWindows, validation_mask
 from pipeline.training.loop import FitResult
 from pipeline.training.plots import plot_curves, write_curves_csv
 
@@ -99,3 +101,21 @@ def write_training_folder(
         shutil.rmtree(out_dir)
     os.replace(staging, out_dir)
     return summary
+
+
+def load_grasp_model(folder: Path, config: TrainGraspConfig) -> tuple[GraspFCN, ModelManifest]:
+    """The exported grasp model a combined network starts from or is put together with.
+
+    Raises :class:`ArtifactError` for another network and ``ValueError`` when its input
+    channels differ from ``config.channels`` (both branches see one input).
+    """
+    model, manifest = load_torch_model(folder)
+    if manifest.network != "grasp" or not isinstance(model, GraspFCN):
+        raise ArtifactError(f"{folder} is not a grasp model (network {manifest.network!r})")
+    if tuple(manifest.input_channels) != INPUT_CHANNELS[config.channels]:
+        raise ValueError(
+            f"the grasp model takes {manifest.input_channels}, {config.SECTION} channels "
+            f"{config.channels!r} give {INPUT_CHANNELS[config.channels]}: both branches share "
+            "one input"
+        )
+    return model, manifest

@@ -47,7 +47,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
-from pipeline.artifacts import ArtifactError, ModelManifest, PrimitiveInfo, load_torch_model
+from pipeline.artifacts import ModelManifest, PrimitiveInfo
 from pipeline.labels.contrastive import read_contrastive_labels
 from pipeline.labels.grasp import read_grasp_labels
 from pipeline.networks import GraspFCN, ObjectNet, SemanticGraspFCN
@@ -62,13 +62,13 @@ from pipeline.provenance import DataHasher, code_revision
 from pipeline.schema import decode_color_png, read_tuples
 from pipeline.training.common import (
     final_metrics,
+    load_grasp_model,
     split_by_episode,
     torch_threads,
     write_training_folder,
 )
 from pipeline.training.config import TrainSemanticConfig
 from pipeline.training.dataset import (
-    INPUT_CHANNELS,
     ActionWindows,
     augment,
     load_action_windows,
@@ -637,22 +637,6 @@ def fit_semantic(
     return _fit(
         model, run_epoch, validate, config.epochs, config.patience, "loss", "train_semantic"
     )
-
-
-def load_grasp_model(folder: Path, config: TrainSemanticConfig) -> tuple[GraspFCN, ModelManifest]:
-    """The exported grasp model whose grasp branch the manipulation network starts from.
-
-    Raises :class:`ArtifactError` for another network and ``ValueError`` for another input.
-    """
-    model, manifest = load_torch_model(folder)
-    if manifest.network != "grasp" or not isinstance(model, GraspFCN):
-        raise ArtifactError(f"{folder} is not a grasp model (network {manifest.network!r})")
-    if tuple(manifest.input_channels) != INPUT_CHANNELS[config.channels]:
-        raise ValueError(
-            f"the grasp model takes {manifest.input_channels}, train_semantic channels "
-            f"{config.channels!r} give {INPUT_CHANNELS[config.channels]}"
-        )
-    return model, manifest
 
 
 def semantic_network(grasp: GraspFCN, embedding_dim: int) -> SemanticGraspFCN:

@@ -20,19 +20,20 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pipeline.artifacts import ArtifactError, ModelManifest, PrimitiveInfo, load_torch_model
+from pipeline.artifacts import ModelManifest, PrimitiveInfo
 from pipeline.geometry import SHIFT_DIRECTIONS, shift_primitive_name
 from pipeline.labels.shift import read_shift_labels
 from pipeline.networks import GraspFCN, GraspShiftFCN
 from pipeline.provenance import code_revision
 from pipeline.training.common import (
     final_metrics,
+    load_grasp_model,
     split_by_episode,
     torch_threads,
     write_training_folder,
 )
 from pipeline.training.config import TrainShiftConfig
-from pipeline.training.dataset import INPUT_CHANNELS, load_action_windows
+from pipeline.training.dataset import load_action_windows
 from pipeline.training.loop import Task, fit
 from pipeline.training.metrics import shift_metrics
 
@@ -116,19 +117,6 @@ def combined_manifest(
     )
 
 
-def _load_grasp_model(folder: Path, config: TrainShiftConfig) -> tuple[GraspFCN, ModelManifest]:
-    model, manifest = load_torch_model(folder)
-    if manifest.network != "grasp" or not isinstance(model, GraspFCN):
-        raise ArtifactError(f"{folder} is not a grasp model (network {manifest.network!r})")
-    if tuple(manifest.input_channels) != INPUT_CHANNELS[config.channels]:
-        raise ValueError(
-            f"the grasp model takes {manifest.input_channels}, train_shift channels "
-            f"{config.channels!r} give {INPUT_CHANNELS[config.channels]}: both branches share "
-            "one input"
-        )
-    return model, manifest
-
-
 def train_shift(
     tuples_path: Path,
     labels_path: Path,
@@ -141,7 +129,7 @@ def train_shift(
     Returns the metrics. Raises ``ValueError`` on no labels, indices missing from the tuples,
     an input that differs from the grasp model's, or an episode split with an empty side.
     """
-    grasp, grasp_manifest = _load_grasp_model(grasp_model, config)
+    grasp, grasp_manifest = load_grasp_model(grasp_model, config)
     labels = read_shift_labels(labels_path)
     _check_labels(labels)
     data = load_action_windows(tuples_path, labels, config.channels, config.margin_px)
