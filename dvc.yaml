@@ -287,3 +287,82 @@ stages:
       - data/reports/semantic/report.md
     metrics:
       - data/reports/semantic/metrics.json: {cache: false}
+
+  # Pick-and-place (chapter 6): a round of grasps by the final grasp model with random places
+  # into the other bin, goals drawn from the goal database; labels (section 6.4) and the three
+  # networks (Fig. 6.4); then a round with the pick-and-place model (Prob(N), section 6.6),
+  # retrained on both rounds into data/models/place and evaluated (Figs. 6.8, 6.10, 6.11).
+  collect_place_r0:
+    cmd: python -m stages.collect --params params.yaml --section collect_place_r0 --out data/raw/place_r0 --metrics data/metrics/collect_place_r0.json
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, pipeline/place.py, stages/collect.py, data/models/grasp]
+    params: [collect_place_r0]
+    outs: [data/raw/place_r0]
+    metrics:
+      - data/metrics/collect_place_r0.json: {cache: false}
+  convert_place_r0:
+    cmd: python -m stages.convert --params params.yaml --raw data/raw/place_r0 --out data/tuples/place_r0.parquet --report data/metrics/convert_place_r0.json -q
+    deps: [data/raw/place_r0, pipeline/convert.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/convert.py]
+    params: [convert]
+    outs: [data/tuples/place_r0.parquet]
+    metrics:
+      - data/metrics/convert_place_r0.json: {cache: false}
+  label_grasp_place_r0:
+    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/place_r0.parquet --out data/labels/grasp_place_r0.parquet
+    deps: [data/tuples/place_r0.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    params: [label_grasp]
+    outs: [data/labels/grasp_place_r0.parquet]
+  label_hindsight_r0:
+    cmd: python -m stages.label_hindsight --params params.yaml --tuples data/tuples/place_r0.parquet --out data/labels/hindsight_r0.parquet
+    deps: [data/tuples/place_r0.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_hindsight.py]
+    params: [label_hindsight]
+    outs: [data/labels/hindsight_r0.parquet]
+  train_place_r0:
+    cmd: python -m stages.train_place --params params.yaml --tuples data/tuples/place_r0.parquet --grasp-labels data/labels/grasp_place_r0.parquet --labels data/labels/hindsight_r0.parquet --out data/train/place_r0
+    deps: [data/tuples/place_r0.parquet, data/labels/grasp_place_r0.parquet, data/labels/hindsight_r0.parquet, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_place.py]
+    params: [train_place]
+    outs: [data/train/place_r0]
+  export_place_r0:
+    cmd: python -m stages.export_place --model data/train/place_r0 --out data/models/place_r0
+    deps: [data/train/place_r0, pipeline/export.py, pipeline/artifacts.py, pipeline/networks.py, stages/export_place.py]
+    outs: [data/models/place_r0]
+  collect_place_r1:
+    cmd: python -m stages.collect --params params.yaml --section collect_place_r1 --out data/raw/place_r1 --metrics data/metrics/collect_place_r1.json
+    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, pipeline/place.py, stages/collect.py, data/models/place_r0]
+    params: [collect_place_r1]
+    outs: [data/raw/place_r1]
+    metrics:
+      - data/metrics/collect_place_r1.json: {cache: false}
+  convert_place_r1:
+    cmd: python -m stages.convert --params params.yaml --raw data/raw/place_r0 data/raw/place_r1 --out data/tuples/place_r1.parquet --report data/metrics/convert_place_r1.json -q
+    deps: [data/raw/place_r0, data/raw/place_r1, pipeline/convert.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/convert.py]
+    params: [convert]
+    outs: [data/tuples/place_r1.parquet]
+    metrics:
+      - data/metrics/convert_place_r1.json: {cache: false}
+  label_grasp_place_r1:
+    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/place_r1.parquet --out data/labels/grasp_place_r1.parquet
+    deps: [data/tuples/place_r1.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    params: [label_grasp]
+    outs: [data/labels/grasp_place_r1.parquet]
+  label_hindsight_r1:
+    cmd: python -m stages.label_hindsight --params params.yaml --tuples data/tuples/place_r1.parquet --out data/labels/hindsight_r1.parquet
+    deps: [data/tuples/place_r1.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_hindsight.py]
+    params: [label_hindsight]
+    outs: [data/labels/hindsight_r1.parquet]
+  train_place_r1:
+    cmd: python -m stages.train_place --params params.yaml --tuples data/tuples/place_r1.parquet --grasp-labels data/labels/grasp_place_r1.parquet --labels data/labels/hindsight_r1.parquet --out data/train/place_r1
+    deps: [data/tuples/place_r1.parquet, data/labels/grasp_place_r1.parquet, data/labels/hindsight_r1.parquet, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_place.py]
+    params: [train_place]
+    outs: [data/train/place_r1]
+  export_place_r1:
+    cmd: python -m stages.export_place --model data/train/place_r1 --out data/models/place
+    deps: [data/train/place_r1, pipeline/export.py, pipeline/artifacts.py, pipeline/networks.py, stages/export_place.py]
+    outs: [data/models/place]
+  evaluate_place:
+    cmd: python -m stages.evaluate_place --params params.yaml --model data/models/place --out data/reports/place
+    deps: [data/models/place, sim_collect, pipeline, stages/evaluate_place.py]
+    params: [evaluate_place]
+    outs:
+      - data/reports/place/report.md
+    metrics:
+      - data/reports/place/metrics.json: {cache: false}

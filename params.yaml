@@ -202,3 +202,66 @@ evaluate_semantic:
   sweep_scenario: semantic/1_of_3   # Fig. 5.35
   sweep_weights: [0.0, 0.25, 0.5, 0.75, 1.0]
   sweep_trials: 10
+
+# Pick-and-place (chapter 6): place_blocks (cubes, cuboids and cylinders of 2.5-5 cm, section
+# 6.7.1) in the grasp bin; the cell places them one by one into the other bin and the bins
+# swap when one is empty. Round 0 grasps with the final grasp model and places at random
+# (section 6.6); round 1 runs the pick-and-place model of round 0 with Prob(200).
+place_cell: &place_cell
+  object_set: place_blocks
+  num_objects: 8
+collect_place_r0:
+  task: place
+  round: 0
+  attempts: 5000
+  seed: 30
+  workers: 2
+  shard_attempts: 500
+  policy: grasp_model
+  model: data/models/grasp
+  strategy: egreedy:0.3:prob:2:top:25
+  cell: *place_cell
+collect_place_r1:
+  task: place
+  round: 1
+  attempts: 2000
+  seed: 31
+  workers: 2
+  shard_attempts: 250
+  policy: model
+  model: data/models/place_r0
+  strategy: prob:200
+  cell: *place_cell
+
+label_hindsight:              # section 6.4
+  further_hindsight_steps: 3
+  augmented_per_place: 2
+  other_per_place: 1
+  jiggle_max_m: 0.01          # augmented hindsight: at least 1 mm or 3 degrees
+  jiggle_max_rad: 0.35
+  seed: 0
+
+train_place:                  # section 6.7.1
+  epochs: 30
+  batch_size: 64
+  learning_rate: 2.0e-4
+  channels: depth
+  confident_learning_epoch: 10
+  confident_threshold: 0.7
+  seed: 0
+  num_threads: 2
+
+evaluate_place:               # Figs. 6.8, 6.10, 6.11
+  seed: 0
+  trials: 10
+  clutter: 5
+  object_sets: [place_blocks, unknown_shapes]
+  selection_trials: 10
+  multi_step_trials: 3
+  multi_step_objects: 3
+  insertion_trials: 3         # Table 6.1: per shape, mode and setting
+  proposals: 200
+  max_grasp_attempts: 3
+  backend: torch
+  cell:
+    object_set: place_blocks

@@ -23,6 +23,14 @@ FORMAT_NAME = "primitive-manipulation-model"
 FORMAT_VERSION = "1.0"
 WEIGHTS_FILE = "weights.pt"
 ONNX_FILE = "model.onnx"
+GRASP_ONNX_FILE = "grasp.onnx"
+"""Pick-and-place (``network`` "pick_and_place") has three ONNX graphs instead of
+``model.onnx``. This one: (B, C, H, W) grasp-scene image -> (B, P + E, H', W'): grasp logits,
+then z_g."""
+PLACE_ONNX_FILE = "place.onnx"
+"""(B, 2C, H, W) place image and goal image -> (B, 1 + E, H', W'): r_p1 logit, then z_p."""
+MERGE_ONNX_FILE = "merge.onnx"
+"""(N, E) embedding differences z_g - z_p -> (N,) r_p logits."""
 MANIFEST_FILE = "manifest.json"
 
 

@@ -13,6 +13,11 @@ section 5.5.1) on ``/camera/object/*``; its depth and colour are stored at their
 resolution in ``object_depth`` / ``object_color`` with ``object_pixel_size_m``. A result that
 names an object image the log lacks keeps its row, with the object columns null, and is
 counted.
+
+Pick-and-place (thesis chapter 6): a place action's ``grasp_action_id`` becomes the
+``grasp_index`` of the grasp's row, and its ``goal_image_time_ns`` names images on the place
+scene's own topics, stored like the before-images in ``goal_depth`` / ``goal_color``; a goal
+the log lacks is counted and left null.
 """
 
 from __future__ import annotations
@@ -96,6 +101,8 @@ class ConvertReport:
     """Actions without a result, or without the images they reference."""
     missing_object_images: int
     """Rows whose result names an object image the log lacks (object columns left null)."""
+    missing_goal_images: int
+    """Place rows whose action names a goal image the log lacks (goal columns left null)."""
     mb_read: float
     seconds: float
     mb_per_s: float
@@ -110,6 +117,7 @@ class ConvertReport:
             f"skipped unstable    {self.skipped_unstable}",
             f"skipped incomplete  {self.skipped_incomplete}",
             f"no object image     {self.missing_object_images} (referenced, not in the log)",
+            f"no goal image       {self.missing_goal_images} (referenced, not in the log)",
             f"read                {self.mb_read:.1f} MB in {self.seconds:.2f} s",
             f"speed               {self.mb_per_s:.1f} MB/s, {self.actions_per_s:.0f} actions/s",
         ]
@@ -122,6 +130,7 @@ class _Counts:
     skipped_unstable: int = 0
     skipped_incomplete: int = 0
     missing_object_images: int = 0
+    missing_goal_images: int = 0
     truncated_names: list[str] = field(default_factory=list)
 
 
@@ -322,10 +331,18 @@ class _Columns:
         return len(self.data["index"])
 
     def add(
-        self, source: str, run: tuple, action: LogMessage, result: dict, images: tuple, obj: dict
+        self,
+        source: str,
+        run: tuple,
+        action: LogMessage,
+        result: dict,
+        images: tuple,
+        obj: dict,
+        place: dict,
     ) -> None:
         """One row: ``run`` ``(seed, round, object_set)``, ``images`` from :func:`_row_images`,
-        ``obj`` the :data:`~pipeline.schema.OBJECT_COLUMNS` from :func:`_object_image`."""
+        ``obj`` the :data:`~pipeline.schema.OBJECT_COLUMNS` from :func:`_object_image`,
+        ``place`` the :data:`~pipeline.schema.PLACE_COLUMNS` from :func:`_place_columns`."""
         a = action.data
         episode = self._episodes.setdefault((source, a["episode_index"]), len(self._episodes))
         frame = self._frames.get(episode, 0)
@@ -353,7 +370,7 @@ class _Columns:
         row |= {name: a[name] for name in _ACTION_COLUMNS}
         row |= {f"pose_{key}": a["pose"][key] for key in _POSE_KEYS}
         row |= {name: result[name] for name in _RESULT_COLUMNS}
-        row |= obj
+        row |= obj | place
         for name, value in row.items():
             self.data[name].append(value)
 
@@ -376,6 +393,7 @@ def _convert_log(
     scenes = {name: _Scene(path, name, log, pixel_size_m) for name in names}
     objects = _Scene(path, OBJECT_SCENE, log, pixel_size_m=None)
     counts.actions += len(actions)
+    rows_of_actions: dict[int, int] = {}
     for action in actions:
         result = results.get(action.data["action_id"])
         scene = scenes[action.data["scene"]]
@@ -387,7 +405,10 @@ def _convert_log(
             counts.skipped_incomplete += 1
         else:
             images = _row_images(scene, before_t, after_t)
-            columns.add(source, run, action, result, images, _object_image(objects, result, counts))
+            place = _place_columns(scene, action.data, rows_of_actions, counts)
+            rows_of_actions[action.data["action_id"]] = len(columns)
+            obj = _object_image(objects, result, counts)
+            columns.add(source, run, action, result, images, obj, place)
 
 
 def _has_images(scene: _Scene, before_t: int, after_t: int | None) -> bool:
@@ -429,6 +450,26 @@ def _object_image(objects: _Scene, result: dict, counts: _Counts) -> dict:
     }
 
 
+def _place_columns(scene: _Scene, action: dict, rows: dict[int, int], counts: _Counts) -> dict:
+    """The :data:`~pipeline.schema.PLACE_COLUMNS` of an action: the row index of the grasp a
+    place sets down (``rows`` maps the log's action ids to rows written so far; null if that
+    grasp was skipped) and the goal image on the place scene's topics; a goal the log lacks
+    is counted in ``counts.missing_goal_images`` and left null."""
+    grasp_id = action.get("grasp_action_id")
+    goal_t = action.get("goal_image_time_ns")
+    goal: tuple[bytes | None, bytes | None] = (None, None)
+    if goal_t is not None:
+        if scene.has_depth(goal_t):
+            _, goal = scene.pngs(goal_t)
+        else:
+            counts.missing_goal_images += 1
+    return {
+        "grasp_index": None if grasp_id is None else rows.get(grasp_id),
+        "goal_depth": goal[0],
+        "goal_color": goal[1],
+    }
+
+
 # --- all logs -----------------------------------------------------------------------------
 
 
@@ -463,6 +504,7 @@ def convert_logs(
         "skipped_unstable": counts.skipped_unstable,
         "skipped_incomplete": counts.skipped_incomplete,
         "missing_object_images": counts.missing_object_images,
+        "missing_goal_images": counts.missing_goal_images,
     }
     write_tuples(
         columns.table(),
@@ -506,6 +548,13 @@ def _warn(counts: _Counts, files: int) -> None:
         warnings.warn(
             f"convert: {counts.missing_object_images} results name an object image "
             f"(/camera/{OBJECT_SCENE}/*) that is not in their log: object columns left null",
+            ConvertWarning,
+            stacklevel=3,
+        )
+    if counts.missing_goal_images:
+        warnings.warn(
+            f"convert: {counts.missing_goal_images} places name a goal image that is not in "
+            "their log: goal columns left null",
             ConvertWarning,
             stacklevel=3,
         )

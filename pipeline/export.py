@@ -12,6 +12,14 @@ broadcast), output ``"logits"`` (B, 2P, H', W'); and in ``object/`` the object n
 ``"object_image"`` (B, 3, 64, 64), output ``"embedding"`` (B, E), whose parity is the largest
 absolute difference of the embeddings. Both are verified before either is written, and the
 pair is renamed into place together.
+
+A pick-and-place folder (network ``"pick_and_place"``, thesis sections 6.5 and 6.7) exports
+into three graphs beside the weights, for the inference of Fig. 6.7: ``grasp.onnx`` (the grasp
+NN, ``"image"`` (B, C, H, W) -> ``"reward_embedding"`` (B, R_g + E, H', W'): the grasp logits,
+then z_g), ``place.onnx`` (the place NN, the place-scene and goal images stacked, (B, 2C, H, W)
+-> (B, 1 + E, H', W'): the r_p1 logit, then z_p) and ``merge.onnx`` (the merge NN,
+``"difference"`` (N, E) = z_g - z_p -> ``"logits"`` (N,) of r_p). Their parity is the largest
+absolute difference of the raw outputs (logits and embeddings), each recorded in the manifest.
 """
 
 from __future__ import annotations
@@ -29,14 +37,18 @@ import onnxruntime as ort
 import torch
 
 from pipeline.artifacts import (
+    GRASP_ONNX_FILE,
+    MERGE_ONNX_FILE,
     ONNX_FILE,
+    PLACE_ONNX_FILE,
+    ArtifactError,
     ModelManifest,
     load_manifest,
     load_torch_model,
     save_artifact,
 )
 from pipeline.geometry import WINDOW_PX
-from pipeline.networks import ObjectNet, SemanticGraspFCN
+from pipeline.networks import ObjectNet, PickPlaceNet, SemanticGraspFCN
 from pipeline.object_image import OBJECT_FOLDER, OBJECT_IMAGE_PX, SEMANTIC_NETWORK
 
 PARITY_TOLERANCE = 1e-5
@@ -50,6 +62,16 @@ EMBEDDING_NAME = "embedding"
 OBJECT_INPUT_NAME = "object_image"
 OBJECT_PARITY_BATCHES = (3, 1)
 """Batch sizes of the random object images of the object network's parity check."""
+PLACE_NETWORK = "pick_and_place"
+REWARD_EMBEDDING_NAME = "reward_embedding"
+"""Output of the grasp and place graphs: the reward logits, then the embedding."""
+DIFFERENCE_NAME = "difference"
+"""Input of the merge graph: z_g - z_p."""
+PLACE_PARITY_TOLERANCE = 1e-4
+"""Largest accepted |ONNX - PyTorch| of the pick-and-place graphs' raw outputs (logits and
+embeddings, not squashed by a sigmoid)."""
+MERGE_PARITY_ROWS = (1, 7, 400)
+"""Row counts N of the random differences of the merge graph's parity check."""
 
 
 class ExportError(RuntimeError):
@@ -131,6 +153,76 @@ def export_object_onnx(model: ObjectNet, path: Path) -> None:
     example = torch.zeros(2, model.in_channels, OBJECT_IMAGE_PX, OBJECT_IMAGE_PX)
     dims = ({0: torch.export.Dim("batch")},)
     _export(model, (example,), path, [OBJECT_INPUT_NAME], EMBEDDING_NAME, dims)
+
+
+def export_merge_onnx(model: torch.nn.Module, path: Path, embedding_dim: int) -> None:
+    """Write the merge NN as ONNX: ``"difference"`` (N, E) float32 -> ``"logits"`` (N,), N
+    dynamic (the controller's N_g x N_p proposal pairs, Fig. 6.7)."""
+    example = torch.zeros(2, embedding_dim)
+    dims = ({0: torch.export.Dim("rows")},)
+    _export(model, (example,), path, [DIFFERENCE_NAME], OUTPUT_NAME, dims)
+
+
+def export_place_onnx(model: PickPlaceNet, folder: Path) -> None:
+    """Write ``grasp.onnx``, ``place.onnx`` and ``merge.onnx`` of ``model`` into ``folder``.
+
+    Grasp and place graphs: ``"image"`` (B, C or 2C, H, W) -> ``"reward_embedding"``
+    (B, R + E, H', W'), B, H, W dynamic (H, W >= 32); merge: see :func:`export_merge_onnx`.
+    """
+    folder = Path(folder)
+    batch_dims = (_image_dims(torch.export.Dim("batch")),)
+    for net, name in ((model.grasp, GRASP_ONNX_FILE), (model.place, PLACE_ONNX_FILE)):
+        example = torch.zeros(2, net.in_channels, 2 * WINDOW_PX, 2 * WINDOW_PX)
+        _export(net, (example,), folder / name, [INPUT_NAME], REWARD_EMBEDDING_NAME, batch_dims)
+    export_merge_onnx(model.merge, folder / MERGE_ONNX_FILE, model.embedding_dim)
+
+
+def place_parity(
+    model: PickPlaceNet,
+    folder: Path,
+    shapes: tuple[tuple[int, int, int], ...] = PARITY_SHAPES,
+    seed: int = 0,
+) -> dict[str, float]:
+    """Largest |ONNX - PyTorch| of the raw outputs of each graph in ``folder`` (keys
+    ``"grasp"``, ``"place"``, ``"merge"``) over random images of ``shapes`` and random
+    differences of :data:`MERGE_PARITY_ROWS` rows."""
+    generator = torch.Generator().manual_seed(seed)
+    model.eval()
+
+    def worst(path: Path, net: torch.nn.Module, inputs: list[torch.Tensor], name: str) -> float:
+        session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        largest = 0.0
+        for x in inputs:
+            with torch.no_grad():
+                expected = net(x).numpy()
+            (out,) = session.run(None, {name: x.numpy()})
+            if out.shape != expected.shape:
+                raise ExportError(f"{path.name}: ONNX {out.shape} != PyTorch {expected.shape}")
+            largest = max(largest, float(np.max(np.abs(out - expected))))
+        return largest
+
+    folder = Path(folder)
+    result = {}
+    for key, net, name in (
+        ("grasp", model.grasp, GRASP_ONNX_FILE),
+        ("place", model.place, PLACE_ONNX_FILE),
+    ):
+        images = [torch.rand(b, net.in_channels, h, w, generator=generator) for b, h, w in shapes]
+        result[key] = worst(folder / name, net, images, INPUT_NAME)
+    differences = [
+        torch.randn(n, model.embedding_dim, generator=generator) * 3 for n in MERGE_PARITY_ROWS
+    ]
+    result["merge"] = worst(folder / MERGE_ONNX_FILE, model.merge, differences, DIFFERENCE_NAME)
+    return result
+
+
+def load_place_model(folder: Path) -> tuple[PickPlaceNet, ModelManifest]:
+    """The pick-and-place networks of a (trained or exported) model folder, eval mode, the
+    weights loaded with ``weights_only=True``; :class:`ArtifactError` for another network."""
+    model, manifest = load_torch_model(folder)
+    if manifest.network != PLACE_NETWORK or not isinstance(model, PickPlaceNet):
+        raise ArtifactError(f"{folder} is not a pick-and-place model ({manifest.network!r})")
+    return model, manifest
 
 
 def onnx_parity(
@@ -223,15 +315,23 @@ def _copy_of(onnx_path: Path) -> Callable[[torch.nn.Module, Path], None]:
 
 
 def export_model(
-    train_folder: Path, out_folder: Path, tolerance: float = PARITY_TOLERANCE
+    train_folder: Path, out_folder: Path, tolerance: float | None = None
 ) -> ModelManifest:
     """Load the trained folder, verify its ONNX export and write the deployable folder.
 
-    A semantic grasping folder is exported with its object network (:func:`export_semantic`).
-    Raises :class:`ExportError` (and writes nothing) if ONNX Runtime differs from PyTorch by
-    more than ``tolerance``. Returns the written manifest.
+    A semantic grasping folder is exported with its object network (:func:`export_semantic`),
+    a pick-and-place folder into its three graphs (:func:`export_place`). Raises
+    :class:`ExportError` (and writes nothing) if ONNX Runtime differs from PyTorch by more
+    than ``tolerance`` (``None``: :data:`PARITY_TOLERANCE`, for pick-and-place
+    :data:`PLACE_PARITY_TOLERANCE`). Returns the written manifest.
     """
-    if load_manifest(train_folder).network == SEMANTIC_NETWORK:
+    network = load_manifest(train_folder).network
+    if network == PLACE_NETWORK:
+        return export_place(
+            train_folder, out_folder, PLACE_PARITY_TOLERANCE if tolerance is None else tolerance
+        )
+    tolerance = PARITY_TOLERANCE if tolerance is None else tolerance
+    if network == SEMANTIC_NETWORK:
         return export_semantic(train_folder, out_folder, tolerance)
     model, manifest = load_torch_model(train_folder)
     in_channels = len(manifest.input_channels)
@@ -318,6 +418,49 @@ def export_semantic(
             replace(object_manifest, metrics=object_metrics),
             onnx_writer=_copy_of(object_onnx),
         )
+    if out_folder.exists():
+        shutil.rmtree(out_folder)
+    os.replace(staging, out_folder)
+    return written
+
+
+def export_place(
+    train_folder: Path, out_folder: Path, tolerance: float = PLACE_PARITY_TOLERANCE
+) -> ModelManifest:
+    """Export a pick-and-place folder: weights, manifest and the three verified ONNX graphs.
+
+    The manifest's metrics get ``onnx_parity`` (per graph), ``onnx_parity_max_abs_diff`` (the
+    largest) and ``onnx_parity_input_shapes``. Raises :class:`ArtifactError` for another
+    network and :class:`ExportError` (writing nothing) if a graph differs from PyTorch by
+    more than ``tolerance``. Assembled beside ``out_folder`` and renamed into place.
+    """
+    model, manifest = load_place_model(train_folder)
+    out_folder = Path(out_folder)
+    files = (GRASP_ONNX_FILE, PLACE_ONNX_FILE, MERGE_ONNX_FILE)
+    with tempfile.TemporaryDirectory() as tmp:
+        export_place_onnx(model, Path(tmp))
+        parity = place_parity(model, Path(tmp))
+        bad = {k: v for k, v in parity.items() if not v <= tolerance}
+        if bad:
+            raise ExportError(
+                f"{PLACE_NETWORK}: ONNX Runtime differs from PyTorch by {bad} "
+                f"(tolerance {tolerance:g})"
+            )
+        c, e = model.image_channels, model.embedding_dim
+        metrics = {
+            **manifest.metrics,
+            "onnx_parity": parity,
+            "onnx_parity_max_abs_diff": max(parity.values()),
+            "onnx_parity_input_shapes": {
+                "grasp": [[b, c, h, w] for b, h, w in PARITY_SHAPES],
+                "place": [[b, 2 * c, h, w] for b, h, w in PARITY_SHAPES],
+                "merge": [[n, e] for n in MERGE_PARITY_ROWS],
+            },
+        }
+        staging = out_folder.with_name(f".{out_folder.name}.export")
+        written = save_artifact(staging, model, replace(manifest, metrics=metrics))
+        for name in files:
+            shutil.copyfile(Path(tmp) / name, staging / name)
     if out_folder.exists():
         shutil.rmtree(out_folder)
     os.replace(staging, out_folder)

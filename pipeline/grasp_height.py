@@ -95,3 +95,39 @@ def jaws_inside_bin(
                 py = y + sign * along * sin + across * cos
                 inside &= bin_geometry.contains_xy(px, py)
     return inside
+
+
+PLACE_RADIUS_M = 0.02
+"""Radius of the disc under a place point whose top the held object is set down on."""
+
+
+def place_height(
+    depth: np.ndarray,
+    camera: OrthographicCamera,
+    x: float,
+    y: float,
+    bin_geometry: BinGeometry,
+    radius_m: float = PLACE_RADIUS_M,
+) -> float:
+    """Place TCP height z (bin frame, metres, thesis 6.2): the top of the scene about (x, y).
+
+    The highest surface (``camera.depth_to_z``) among the pixels whose centre lies within
+    ``radius_m`` of (x, y) and inside the bin's inner walls (a wall next to the place point is
+    not what the object is set down on); NaN depth is ignored; 0 (the floor) without any valid
+    pixel. The held object hangs below the TCP and the cell descends to this height guarded,
+    so it stops when the object touches whatever is higher, and opens there.
+    """
+    if depth.shape != (camera.height_px, camera.width_px):
+        raise ValueError(f"depth shape {depth.shape} does not match the camera {camera}")
+    u0, v0 = camera.xy_to_pixel(x, y)
+    r = int(np.ceil(radius_m / camera.pixel_size_m)) + 1
+    us = np.arange(max(int(np.floor(u0)) - r, 0), min(int(np.ceil(u0)) + r + 1, camera.width_px))
+    vs = np.arange(max(int(np.floor(v0)) - r, 0), min(int(np.ceil(v0)) + r + 1, camera.height_px))
+    if us.size == 0 or vs.size == 0:
+        return 0.0
+    uu, vv = np.meshgrid(us, vs)
+    px, py = camera.pixel_to_xy(uu, vv)
+    inside = (np.hypot(px - x, py - y) <= radius_m) & bin_geometry.contains_xy(px, py)
+    heights = camera.depth_to_z(depth[vv[inside], uu[inside]])
+    heights = heights[np.isfinite(heights)]
+    return max(float(heights.max()), 0.0) if heights.size else 0.0

@@ -46,9 +46,10 @@ from pipeline.geometry import OrthographicCamera
 
 FORMAT_NAME = "primitive-manipulation-log"
 """MCAP header profile and ``name`` of the "format" metadata record."""
-FORMAT_VERSION = "1.1"
+FORMAT_VERSION = "1.2"
 """Format version; readers accept every file of the same major version. 1.1 added the optional
-``object_image_time_ns`` of :data:`RESULT_SCHEMA`."""
+``object_image_time_ns`` of :data:`RESULT_SCHEMA`, 1.2 the optional ``grasp_action_id`` and
+``goal_image_time_ns`` of :data:`ACTION_SCHEMA` (pick-and-place)."""
 FORMAT_METADATA = "format"
 """Name of the metadata record that holds ``{"name": FORMAT_NAME, "version": ...}``."""
 
@@ -144,26 +145,40 @@ def _with_optional(schema: dict, properties: dict) -> dict:
     return {**schema, "properties": {**schema["properties"], **properties}}
 
 
-ACTION_SCHEMA = _titled(
-    "cell.Action",
-    "An action the cell is about to execute, chosen on the before-images.",
+ACTION_SCHEMA = _with_optional(
+    _titled(
+        "cell.Action",
+        "An action the cell is about to execute, chosen on the before-images.",
+        {
+            "action_id": _described(_INT, "Unique in the file."),
+            "episode_index": _INT,
+            "scene": _described(_STRING, "The bin (scene) the action acts in, e.g. bin_a."),
+            "primitive": _described(_STRING, "grasp_0..grasp_3, shift_x, shift_y, place, ..."),
+            "primitive_index": _INT,
+            "pose": _described(_POSE, "The primitive's pose in the scene's bin frame."),
+            "pixel": _object(
+                "Image pixel (column u, row v) of the pose in the before-image.",
+                _numbers("u v", "pixels"),
+            ),
+            "rotation_index": _INT,
+            "gripper_width_m": _described(_NUMBER, "Pre-shaped gripper width, metres."),
+            "policy": _described(_STRING, "How the action was chosen, e.g. random, top5, max."),
+            "estimated_reward": _described({"type": ["number", "null"]}, "Null without a model."),
+            "model_id": _described(_OPTIONAL_STRING, "Id of the model used, null without one."),
+            "image_time_ns": _described(_INT, "Log time of the before-images of the scene."),
+        },
+    ),
     {
-        "action_id": _described(_INT, "Unique in the file."),
-        "episode_index": _INT,
-        "scene": _described(_STRING, "The bin (scene) the action acts in, e.g. bin_a."),
-        "primitive": _described(_STRING, "grasp_0..grasp_3, shift_x, shift_y, place, ..."),
-        "primitive_index": _INT,
-        "pose": _described(_POSE, "The primitive's pose in the scene's bin frame."),
-        "pixel": _object(
-            "Image pixel (column u, row v) of the pose in the before-image.",
-            _numbers("u v", "pixels"),
+        "grasp_action_id": _described(
+            _OPTIONAL_INT,
+            "Optional (since 1.2), pick-and-place: the grasp whose object a place sets down; "
+            "absent or null otherwise.",
         ),
-        "rotation_index": _INT,
-        "gripper_width_m": _described(_NUMBER, "Pre-shaped gripper width, metres."),
-        "policy": _described(_STRING, "How the action was chosen, e.g. random, top5, max."),
-        "estimated_reward": _described({"type": ["number", "null"]}, "Null without a model."),
-        "model_id": _described(_OPTIONAL_STRING, "Id of the model used, null without one."),
-        "image_time_ns": _described(_INT, "Log time of the before-images of the scene."),
+        "goal_image_time_ns": _described(
+            _OPTIONAL_INT,
+            "Optional (since 1.2), pick-and-place: log time of the goal images of the place, "
+            "on the action scene's own camera topics; absent or null without a goal.",
+        ),
     },
 )
 RESULT_SCHEMA = _with_optional(

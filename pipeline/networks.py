@@ -11,6 +11,10 @@ caller on the logits, so training can use the numerically stable BCE-with-logits
 Semantic grasping (section 5.5.2, Fig. 5.32) adds :class:`ObjectNet`, which maps an object
 image to an embedding, and :class:`SemanticGraspFCN`, the grasp FCN with that embedding
 concatenated at its third last layer.
+
+Pick-and-place (chapter 6, Fig. 6.4) has :class:`PickPlaceNet`: a grasp and a place
+:class:`RewardEmbeddingFCN` (reward and action embedding at every position) and the dense
+:class:`MergeNet` on the difference of their embeddings.
 """
 
 from __future__ import annotations
@@ -207,8 +211,121 @@ class SemanticGraspFCN(nn.Module):
         return torch.cat([grasp, self.object_head(torch.cat([features, z], dim=1))], dim=1)
 
 
+PLACE_EMBEDDING_DIM = 48
+"""Size of the action embeddings z_g and z_p of pick-and-place (the author's code: 48)."""
+SHARED_LAYERS = 5
+"""Hidden layers of :data:`HIDDEN_CHANNELS` that the reward and the embedding branch of a
+pick-and-place FCN share (section 6.7.1: "share the first few layers")."""
+MERGE_HIDDEN = (64, 32)
+
+
+class RewardEmbeddingFCN(nn.Module):
+    """The grasp NN and the place NN of pick-and-place (thesis section 6.5, Figs. 6.4, 6.5).
+
+    (B, C, H, W) -> (B, R + E, H', W'): R reward logits (sigmoid: the grasp reward r_g per
+    grasp primitive, or the pre-estimated place reward r_p1), then the E-dimensional action
+    embedding (z_g or z_p), at every window position as in :class:`GraspFCN` (a 32 x 32
+    window gives 1 x 1). The first :data:`SHARED_LAYERS` hidden layers are shared; the reward
+    and the embedding branch each have the remaining layers of :data:`HIDDEN_CHANNELS`.
+    The place NN takes the place-scene window and the result (training) or goal (inference)
+    window stacked as channels, so ``in_channels`` is twice that of one image.
+    """
+
+    def __init__(
+        self, in_channels: int, num_rewards: int, embedding_dim: int = PLACE_EMBEDDING_DIM
+    ) -> None:
+        super().__init__()
+        self.in_channels = in_channels
+        self.num_rewards = num_rewards
+        self.embedding_dim = embedding_dim
+        shared: list[nn.Module] = _block(in_channels, HIDDEN_CHANNELS[0], FIRST_KERNEL, STRIDE)
+        pairs = list(itertools.pairwise(HIDDEN_CHANNELS))
+        for c_in, c_out in pairs[: SHARED_LAYERS - 1]:
+            shared += _block(c_in, c_out, 3, 1)
+        self.shared = nn.Sequential(*shared)
+
+        def branch(c_out_last: int) -> nn.Sequential:
+            layers: list[nn.Module] = []
+            for c_in, c_out in pairs[SHARED_LAYERS - 1 :]:
+                layers += _block(c_in, c_out, 3, 1)
+            return nn.Sequential(*layers, nn.Conv2d(HIDDEN_CHANNELS[-1], c_out_last, 1))
+
+        self.reward = branch(num_rewards)
+        self.embedding = branch(embedding_dim)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """image: (B, C, H, W) float32, H, W >= 32. Returns (B, R + E, H', W')."""
+        if image.ndim != 4 or image.shape[1] != self.in_channels:
+            raise ValueError(f"expected (B, {self.in_channels}, H, W), got {tuple(image.shape)}")
+        features = self.shared(image)
+        return torch.cat([self.reward(features), self.embedding(features)], dim=1)
+
+
+class MergeNet(nn.Module):
+    """The merge NN of Fig. 6.4: the place reward r_p from z_g - z_p (section 6.5).
+
+    A three-layer dense network, (..., E) embedding differences -> (...) logits (sigmoid:
+    r_p, the probability that the place result is real, eq. 6.1).
+    """
+
+    def __init__(self, embedding_dim: int = PLACE_EMBEDDING_DIM) -> None:
+        super().__init__()
+        self.embedding_dim = embedding_dim
+        sizes = (embedding_dim, *MERGE_HIDDEN)
+        layers: list[nn.Module] = []
+        for c_in, c_out in itertools.pairwise(sizes):
+            layers += [nn.Linear(c_in, c_out), nn.LeakyReLU(LEAKY_SLOPE)]
+        self.layers = nn.Sequential(*layers, nn.Linear(sizes[-1], 1))
+
+    def forward(self, difference: torch.Tensor) -> torch.Tensor:
+        """difference: (..., E) = z_g - z_p. Returns (...) logits."""
+        if difference.shape[-1] != self.embedding_dim:
+            raise ValueError(
+                f"expected (..., {self.embedding_dim}) differences, got {tuple(difference.shape)}"
+            )
+        return self.layers(difference).squeeze(-1)
+
+
+class PickPlaceNet(nn.Module):
+    """The three networks of pick-and-place (Fig. 6.4) in one module, saved as one artifact.
+
+    ``grasp``: :class:`RewardEmbeddingFCN` on grasp-scene images (R = the grasp primitives);
+    ``place``: :class:`RewardEmbeddingFCN` on the place-scene image stacked with the result or
+    goal image (R = 1); ``merge``: :class:`MergeNet`. ``forward`` is the training path on
+    windows: grasp windows (B, C, 32, 32) and place pairs (B, 2C, 32, 32) -> (grasp logits
+    (B, R_g), r_p1 logits (B,), r_p logits (B,)).
+    """
+
+    def __init__(
+        self,
+        image_channels: int = 1,
+        num_grasp_primitives: int = 4,
+        embedding_dim: int = PLACE_EMBEDDING_DIM,
+    ) -> None:
+        super().__init__()
+        self.image_channels = image_channels
+        self.num_grasp_primitives = num_grasp_primitives
+        self.embedding_dim = embedding_dim
+        self.grasp = RewardEmbeddingFCN(image_channels, num_grasp_primitives, embedding_dim)
+        self.place = RewardEmbeddingFCN(2 * image_channels, 1, embedding_dim)
+        self.merge = MergeNet(embedding_dim)
+
+    def forward(
+        self, grasp_windows: torch.Tensor, place_windows: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(B, C, 32, 32), (B, 2C, 32, 32) -> grasp logits (B, R_g), r_p1 (B,), r_p (B,)."""
+        g = self.grasp(grasp_windows).flatten(1)  # (B, R_g + E)
+        p = self.place(place_windows).flatten(1)  # (B, 1 + E)
+        r = self.num_grasp_primitives
+        merged = self.merge(g[:, r:] - p[:, 1:])
+        return g[:, :r], p[:, 0], merged
+
+
 def num_outputs(network_args: dict) -> int:
-    """Output channels of a network from its constructor arguments (any class above)."""
+    """Output channels of a network from its constructor arguments (any class above; for
+    :class:`PickPlaceNet` the grasp primitives)."""
+    if "image_channels" in network_args:
+        return int(network_args.get("num_grasp_primitives", 4))
     if "embedding_dim" in network_args and "num_primitives" in network_args:
         return 2 * int(network_args["num_primitives"])
     if "num_primitives" in network_args:
@@ -223,6 +340,7 @@ NETWORKS: dict[str, type[nn.Module]] = {
     "grasp_shift": GraspShiftFCN,
     "object_embedding": ObjectNet,
     "semantic_grasp": SemanticGraspFCN,
+    "pick_and_place": PickPlaceNet,
 }
 """Network name (params, manifest ``network``) -> class."""
 

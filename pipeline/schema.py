@@ -12,6 +12,12 @@ A successful grasp may also carry its object image (semantic grasping, thesis se
 at the object camera's own resolution ``object_pixel_size_m`` (not resampled: the object
 network takes the image whole, not a window of it), all three null without an object image.
 
+Pick-and-place (thesis chapter 6) logs a grasp row and then a ``place`` row in the other bin:
+the place row's ``grasp_index`` is the ``index`` of the grasp that held its object, and its
+goal image (``goal_depth``, ``goal_color``: the place scene as it should look, same camera and
+pixel size as the before-images) is null when the place had no goal. Both are null on every
+other row.
+
 The schema version and the units are stored in the Parquet key/value metadata. Every read
 and write goes through :func:`read_tuples` / :func:`write_tuples`, which validate columns;
 files of an older minor version read with the columns added since then as nulls.
@@ -35,7 +41,7 @@ import pyarrow.parquet as pq
 
 from pipeline.geometry import OrthographicCamera
 
-SCHEMA_VERSION = "1.1"
+SCHEMA_VERSION = "1.2"
 """Tuple schema version; readers accept files of the same major version."""
 DEPTH_PNG_SCALE_M = 1e-4
 """One unit of a 16-bit depth PNG is 0.1 mm; the range is 0.1 mm to 6.5535 m."""
@@ -83,6 +89,9 @@ TUPLE_SCHEMA = pa.schema(
         pa.field("object_depth", pa.binary()),
         pa.field("object_color", pa.binary()),
         pa.field("object_pixel_size_m", pa.float64()),
+        pa.field("grasp_index", pa.int64()),
+        pa.field("goal_depth", pa.binary()),
+        pa.field("goal_color", pa.binary()),
     ]
 )
 """Column names, types and nullability of ``data/tuples/*.parquet``."""
@@ -105,13 +114,26 @@ UNITS = {
     "object_depth": f"16-bit PNG, depth = value * {DEPTH_PNG_SCALE_M} m, 0 = missing",
     "object_color": "8-bit RGB PNG",
     "object_pixel_size_m": "m per pixel of the object images (their native resolution)",
+    "grasp_index": "index of the grasp row whose object this place row set down",
+    "goal_depth": f"16-bit PNG, depth = value * {DEPTH_PNG_SCALE_M} m, 0 = missing",
+    "goal_color": "8-bit RGB PNG",
 }
 
 OBJECT_COLUMNS = ("object_depth", "object_color", "object_pixel_size_m")
 """The object image of a successful grasp (thesis 5.5.1); all null without one."""
-IMAGE_COLUMNS = ("depth_before", "color_before", "depth_after", "color_after", *OBJECT_COLUMNS[:2])
+PLACE_COLUMNS = ("grasp_index", "goal_depth", "goal_color")
+"""Pick-and-place (thesis chapter 6): a place row's grasp and its goal image; null elsewhere."""
+IMAGE_COLUMNS = (
+    "depth_before",
+    "color_before",
+    "depth_after",
+    "color_after",
+    *OBJECT_COLUMNS[:2],
+    "goal_depth",
+    "goal_color",
+)
 """The PNG columns."""
-ADDED_COLUMNS = {"1.1": OBJECT_COLUMNS}
+ADDED_COLUMNS = {"1.1": OBJECT_COLUMNS, "1.2": PLACE_COLUMNS}
 """Nullable columns each minor version appended to :data:`TUPLE_SCHEMA`: null when reading a
 file of an older minor version."""
 

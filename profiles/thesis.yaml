@@ -202,3 +202,64 @@ evaluate_semantic:
   sweep_scenario: semantic/1_of_3
   sweep_weights: [0.0, 0.25, 0.5, 0.75, 1.0]
   sweep_trials: 20
+
+# Pick-and-place (chapter 6): the thesis' general model saw about 25 000 pick-and-place
+# actions (section 6.7.1); here 12 000 attempts with random places and 8000 with the model.
+place_cell: &place_cell
+  object_set: place_blocks
+  num_objects: 8
+collect_place_r0:
+  task: place
+  round: 0
+  attempts: 12000
+  seed: 30
+  workers: 2
+  shard_attempts: 500
+  policy: grasp_model
+  model: data/models/grasp
+  strategy: egreedy:0.3:prob:2:top:25
+  cell: *place_cell
+collect_place_r1:
+  task: place
+  round: 1
+  attempts: 8000
+  seed: 31
+  workers: 2
+  shard_attempts: 500
+  policy: model
+  model: data/models/place_r0
+  strategy: prob:200
+  cell: *place_cell
+
+label_hindsight:
+  further_hindsight_steps: 3
+  augmented_per_place: 2
+  other_per_place: 1
+  jiggle_max_m: 0.01
+  jiggle_max_rad: 0.35
+  seed: 0
+
+train_place:
+  epochs: 150
+  batch_size: 64
+  learning_rate: 2.0e-4
+  channels: depth
+  confident_learning_epoch: 100   # section 6.7.1: "after 100 epochs"
+  confident_threshold: 0.7
+  seed: 0
+  num_threads: 2
+
+evaluate_place:
+  seed: 0
+  trials: 25
+  clutter: 5
+  object_sets: [place_blocks, unknown_shapes]
+  selection_trials: 50
+  multi_step_trials: 10
+  multi_step_objects: 3
+  insertion_trials: 10
+  proposals: 200
+  max_grasp_attempts: 3
+  backend: torch
+  cell:
+    object_set: place_blocks

@@ -600,20 +600,27 @@ class Cell:
     def set_down_on_table(self, index: int, rng: np.random.Generator) -> None:
         """Put object ``index`` upright at the object table's spot, turned by a random yaw, and
         let it settle: how a target object is shown to the object camera (section 5.5.3)."""
-        lo, _ = self.object_extents(index, np.eye(3))
-        yaw = float(rng.uniform(-np.pi, np.pi))
-        origin = self.layout.bin_origin(OBJECT_SCENE)
-        adr = self._object_qpos[index]
-        self.data.qpos[adr : adr + 7] = [
-            origin[0],
-            origin[1],
-            origin[2] - lo[2] + ARRANGE_LIFT_M,
-            np.cos(yaw / 2),
-            0.0,
-            0.0,
-            np.sin(yaw / 2),
-        ]
-        self.data.qvel[self._object_dof[index] : self._object_dof[index] + 6] = 0.0
+        self.set_down([index], OBJECT_SCENE, [(0.0, 0.0, float(rng.uniform(-np.pi, np.pi)))])
+
+    def set_down(self, indices, scene: str, poses_xya) -> None:
+        """Put objects upright at planar poses ``(x, y, yaw)`` of ``scene``'s frame (metres,
+        radians), just above its floor, and let them settle. The demonstrations of
+        pick-and-place (section 6.4) are made this way: the simulator stands in for the
+        person who sets the goal."""
+        origin = self.layout.bin_origin(scene)
+        for index, (x, y, yaw) in zip(indices, poses_xya, strict=True):
+            lo, _ = self.object_extents(index, np.eye(3))
+            adr = self._object_qpos[index]
+            self.data.qpos[adr : adr + 7] = [
+                origin[0] + x,
+                origin[1] + y,
+                origin[2] - lo[2] + ARRANGE_LIFT_M,
+                np.cos(yaw / 2),
+                0.0,
+                0.0,
+                np.sin(yaw / 2),
+            ]
+            self.data.qvel[self._object_dof[index] : self._object_dof[index] + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self.settle()
 

@@ -22,13 +22,24 @@ from pipeline.atomic import write_json_atomic
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_objects
 from sim_collect.objects import OBJECT_SETS
-from sim_collect.policies import POLICIES, make_policy
+from sim_collect.place_loop import run_place_shard
+from sim_collect.place_policies import PLACE_POLICIES
+from sim_collect.policies import POLICIES
 from sim_collect.semantic_loop import run_semantic_shard
 from sim_collect.shift_loop import run_shift_shard
 
 SUMMARY_FILE = "collect_summary.json"
-RUNNERS = {"grasp": run_shard, "shift": run_shift_shard, "semantic": run_semantic_shard}
+RUNNERS = {
+    "grasp": run_shard,
+    "shift": run_shift_shard,
+    "semantic": run_semantic_shard,
+    "place": run_place_shard,
+}
 """Task -> the loop that runs one of its shards (``(config, shard, progress) -> summary``)."""
+TASK_POLICIES = {**POLICIES, "place": PLACE_POLICIES}
+"""Task -> policy name -> constructor (widths, options)."""
+MODEL_POLICIES = ("model", "grasp_model")
+"""Policies that run a model folder (``model_dir``) with a ``strategy``."""
 
 
 def shard_path(out_dir: Path, index: int) -> Path:
@@ -52,8 +63,9 @@ class CollectJob:
     strategy: str | None = None
     """Selection strategy of the ``"model"`` policy, e.g. ``"prob:2"`` (section 3.7)."""
     task: str = "grasp"
-    """``"grasp"`` (bin picking, section 5.1.3), ``"shift"`` (section 5.4.1) or
-    ``"semantic"`` (bin picking with object images, section 5.5.3)."""
+    """``"grasp"`` (bin picking, section 5.1.3), ``"shift"`` (section 5.4.1),
+    ``"semantic"`` (bin picking with object images, section 5.5.3) or ``"place"``
+    (pick-and-place, section 6.6)."""
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)
@@ -77,22 +89,22 @@ class CollectJob:
 def _validate_policy(job: CollectJob) -> None:
     if job.task not in RUNNERS:
         raise ValueError(f"unknown task {job.task!r}; known: {', '.join(sorted(RUNNERS))}")
-    if job.policy not in POLICIES[job.task]:
-        known = ", ".join(sorted(POLICIES[job.task]))
+    if job.policy not in TASK_POLICIES[job.task]:
+        known = ", ".join(sorted(TASK_POLICIES[job.task]))
         raise ValueError(f"unknown policy {job.policy!r}; known: {known}")
-    if job.policy != "model":
+    if job.policy not in MODEL_POLICIES:
         if job.model_dir is not None or job.strategy is not None:
             raise ValueError(
                 f"a model folder and strategy apply to policy 'model', not {job.policy!r}"
             )
         return
     if job.model_dir is None:
-        raise ValueError("policy 'model' needs a model folder (--model)")
+        raise ValueError(f"policy {job.policy!r} needs a model folder (--model)")
     if not Path(job.model_dir).is_dir():
         raise ValueError(f"no model folder at {job.model_dir}")
     options = job.shards()[0].policy_options()
     try:
-        policy = make_policy(job.policy, job.config.grasp_widths_m, job.task, **options)
+        policy = TASK_POLICIES[job.task][job.policy](job.config.grasp_widths_m, **options)
     except (pickle.UnpicklingError, RuntimeError) as error:
         raise ValueError(f"cannot load the model at {job.model_dir}: {error}") from error
     if policy.controller.needs_color and not job.config.render_color:

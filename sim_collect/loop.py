@@ -78,6 +78,7 @@ class ShardSummary:
     attempts: int = 0
     successes: int = 0
     shifts: int = 0
+    places: int = 0
     flagged_unstable: int = 0
     objects_reset: int = 0
     episodes: int = 0
@@ -172,11 +173,22 @@ class ShardRecorder:
         self.log.write_json(msg.GROUND_TRUTH_TOPIC, t, self._ground_truth("observation", None, []))
         return Observation(scene, depth, color, cell.camera_of(scene), cell.config.bin, t)
 
-    def action(self, action_id: int, episode: int, scene: str, a: Action, image_t: int) -> None:
+    def action(
+        self,
+        action_id: int,
+        episode: int,
+        scene: str,
+        a: Action,
+        image_t: int,
+        **place: int | None,
+    ) -> None:
+        """Log an action; ``place`` holds a place's ``grasp_action_id`` and
+        ``goal_image_time_ns`` (pick-and-place, format 1.2)."""
         self.log.write_json(
             msg.ACTION_TOPIC,
             self.cell.time_ns,
-            {
+            place
+            | {
                 "action_id": action_id,
                 "episode_index": episode,
                 "scene": scene,

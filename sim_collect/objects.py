@@ -8,6 +8,8 @@ metres, masses follow from a randomised density, and friction and colour are ran
 * ``blocks``: wooden cubes and cylinders, the training set of the shifting experiments
   (section 5.4.3, Fig. 5.30): cubes of 3-5.5 cm edge, cylinders of 1.5-2.75 cm radius and
   3-6 cm height.
+* ``place_blocks``: the training set of pick-and-place (section 6.7.1): cubes, cuboids and
+  cylinders of 2.5-5 cm.
 * ``screws``: long thin compound shapes (a shaft with a head).
 * ``unknown_shapes``: held out: L and T shapes, flat plates, rings and tall bottles.
 * ``unknown_hulls``: held out: random convex hulls.
@@ -164,6 +166,24 @@ def sample_block(rng: np.random.Generator) -> ObjectSpec:
     radius = float(rng.uniform(*BLOCK_CYLINDER_RADIUS_M))
     half_height = _size(rng, *BLOCK_CYLINDER_HEIGHT_M) / 2
     return _finish("blocks", "cylinder", [GeomPart("cylinder", (radius, half_height))], rng)
+
+
+PLACE_BLOCK_SIZE_M = (0.025, 0.05)
+
+
+def sample_place_block(rng: np.random.Generator) -> ObjectSpec:
+    """A wooden primitive shape of the pick-and-place experiments (section 6.7.1: "side
+    lengths of about 4 cm"): a cube, a cuboid (bar) or an upright cylinder, every dimension
+    2.5-5 cm; no spheres, which roll off where they are set down."""
+    shape = ("cube", "cuboid", "cylinder")[rng.integers(3)]
+    if shape == "cube":
+        h = _size(rng, *PLACE_BLOCK_SIZE_M) / 2
+        parts = [GeomPart("box", (h, h, h))]
+    elif shape == "cuboid":
+        parts = [GeomPart("box", tuple(_size(rng, *PLACE_BLOCK_SIZE_M) / 2 for _ in range(3)))]
+    else:
+        parts = [GeomPart("cylinder", (_size(rng, *PLACE_BLOCK_SIZE_M) / 2, _size(rng) / 2))]
+    return _finish("place_blocks", shape, parts, rng)
 
 
 def sample_screw(rng: np.random.Generator) -> ObjectSpec:
@@ -331,6 +351,7 @@ def _semantic_sampler(object_set: str) -> Callable[[np.random.Generator], Object
 OBJECT_SETS: dict[str, Callable[[np.random.Generator], ObjectSpec]] = {
     "primitives": sample_primitive,
     "blocks": sample_block,
+    "place_blocks": sample_place_block,
     "screws": sample_screw,
     "unknown_shapes": sample_unknown_shape,
     "unknown_hulls": sample_convex_hull,

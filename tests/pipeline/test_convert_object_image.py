@@ -24,6 +24,7 @@ from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M, OBJECT_S
 from pipeline.schema import (
     METADATA_KEY,
     OBJECT_COLUMNS,
+    PLACE_COLUMNS,
     TUPLE_SCHEMA,
     TupleSchemaError,
     decode_color_png,
@@ -208,8 +209,8 @@ def test_results_validate_the_optional_field():
 
 
 def write_version_1_0(table: pa.Table, path: Path) -> None:
-    """``table`` as a tuple file of schema 1.0: no object columns."""
-    old = table.drop_columns(list(OBJECT_COLUMNS))
+    """``table`` as a tuple file of schema 1.0: no object (1.1) or place (1.2) columns."""
+    old = table.drop_columns([*OBJECT_COLUMNS, *PLACE_COLUMNS])
     info = {"schema_version": "1.0", "units": {}}
     pq.write_table(old.replace_schema_metadata({METADATA_KEY: json.dumps(info)}), path)
 
@@ -221,6 +222,7 @@ def test_tuple_files_of_version_1_0_read_with_null_object_columns(tmp_path):
     everything = read_tuples(tmp_path)
     assert everything.schema.remove_metadata() == TUPLE_SCHEMA
     assert everything["object_color"].to_pylist() == [None, None, None]
+    assert everything["grasp_index"].to_pylist() == [None, None, None]
     some = read_tuples(tmp_path / "a.parquet", columns=["object_pixel_size_m", "index"])
     assert some.column_names == ["object_pixel_size_m", "index"]
     assert some.to_pylist() == [

@@ -226,7 +226,7 @@ def test_file_is_mcap_with_foxglove_schemas_zstd_and_crcs(tmp_path: Path) -> Non
     assert data_end.data_section_crc != 0
 
 
-def test_json_schemas_are_titled_with_every_field_but_the_object_image_required() -> None:
+def test_json_schemas_are_titled_with_every_field_but_the_later_additions_required() -> None:
     titles = {topic: schema["title"] for topic, schema in m.JSON_SCHEMAS.items()}
     assert titles == {
         m.ACTION_TOPIC: "cell.Action",
@@ -237,8 +237,11 @@ def test_json_schemas_are_titled_with_every_field_but_the_object_image_required(
     }
     assert "SIMULATION-ONLY" in m.GROUND_TRUTH_SCHEMA["description"]
     for schema in [*m.JSON_SCHEMAS.values(), m.PROJECTION_SCHEMA]:
-        # Logs written before semantic grasping have no object image time in their results.
-        optional = {"object_image_time_ns"} if schema is m.RESULT_SCHEMA else set()
+        # Logs written before semantic grasping (1.1) and pick-and-place (1.2) lack these.
+        optional = {
+            id(m.RESULT_SCHEMA): {"object_image_time_ns"},
+            id(m.ACTION_SCHEMA): {"grasp_action_id", "goal_image_time_ns"},
+        }.get(id(schema), set())
         assert schema["required"] == [p for p in schema["properties"] if p not in optional]
 
 

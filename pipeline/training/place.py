@@ -1,0 +1,705 @@
+"""Training pick-and-place (thesis sections 6.4, 6.5, 6.7.1): the grasp, place and merge NNs.
+
+:func:`train_place` trains one :class:`~pipeline.networks.PickPlaceNet` on two streams, one
+batch of each per optimiser step:
+
+* **Hindsight samples** (the NCE samples of section 6.4, ``data/labels/hindsight.parquet``):
+  the grasp window of the sample's grasp row, and the place window pair (place-scene image,
+  result or goal image) cropped at the place pose composed with the sample's jiggle and
+  stacked on channels. The place NN pre-estimates r_p1 from the pair alone; the merge NN
+  gives r_p from z_g - z_p. Loss: BCE(r_p1) + 2 BCE(r_p) (eq. 6.1 with a uniform p(i), whose
+  log p(i) is a constant taken up by the bias; section 6.7.1 doubles the final place reward's
+  weight).
+* **Grasp windows**: every labelled grasp row (success or not, the grasp labels of eq. 5.1),
+  the masked BCE of eq. 5.2 on the executed primitive's r_g logit. The grasp reward is so
+  learned from every grasp, the place reward only from successful ones (section 6.5).
+
+Both batches go through the grasp NN in one call (one set of batch-norm statistics per step),
+which computes what ``PickPlaceNet.forward`` does for the hindsight half. Adam, no L2, no
+augmentation. Confident learning (section 6.4, 6.7.1): at the end of epoch
+``confident_learning_epoch`` the training "goal" samples that the network already takes for
+real (sigma(r_p) > ``confident_threshold``) are removed from the training set, once.
+
+Every image is decoded once and every window cropped once, up front: a (tuple index, image
+column, window pose) triple shared by several samples is cropped once. The split is by
+episode (hindsight samples by their place row's, grasps by their own). Validation per epoch:
+the grasp metrics, r_p1 and r_p accuracy and BCE, r_p accuracy and BCE per kind. The kept
+epoch is the one with the lowest ``val_place_bce`` = BCE(r_p1) + 2 BCE(r_p) over the
+validation samples other than "goal" ones (confident learning is there because those labels
+stop being right as the network improves, so they are reported apart). The output folder is
+that of :mod:`pipeline.training.common`.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from pipeline.artifacts import ModelManifest
+from pipeline.config import check_fields
+from pipeline.geometry import (
+    DEFAULT_BIN_INNER_M,
+    GRASP_WIDTHS_M,
+    NUM_ROTATIONS,
+    ROTATION_LIMIT_RAD,
+    WINDOW_PX,
+)
+from pipeline.labels.grasp import read_grasp_labels
+from pipeline.networks import PLACE_EMBEDDING_DIM, STRIDE, PickPlaceNet
+from pipeline.provenance import DataHasher, code_revision
+from pipeline.schema import camera_of, decode_color_png, decode_depth_png, read_tuples
+from pipeline.training.common import (
+    final_metrics,
+    split_by_episode,
+    torch_threads,
+    write_training_folder,
+)
+from pipeline.training.config import CHANNEL_MODES
+from pipeline.training.dataset import (
+    CAMERA_COLUMNS,
+    INPUT_CHANNELS,
+    ActionWindows,
+    load_grasp_windows,
+    validation_mask,
+)
+from pipeline.training.grasp import grasp_primitives
+from pipeline.training.loop import EVAL_BATCH, FitResult, masked_bce
+from pipeline.training.metrics import grasp_metrics
+from pipeline.windows import HEIGHT_SCALE_M, crop_windows, network_input
+
+NETWORK = "pick_and_place"
+PLACE_WEIGHT = 2.0
+"""Weight of BCE(r_p) against BCE(r_p1) and the grasp BCE (section 6.7.1: "double")."""
+GOAL_KIND = "goal"
+"""The hindsight kind that confident learning removes and the monitored loss leaves out."""
+
+HINDSIGHT_COLUMNS = {
+    "sample_index": pa.int64(),
+    "kind": pa.string(),
+    "label": pa.float64(),
+    "grasp_index": pa.int64(),
+    "place_index": pa.int64(),
+    "before_index": pa.int64(),
+    "before_column": pa.string(),
+    "after_index": pa.int64(),
+    "after_column": pa.string(),
+    "jiggle_x_m": pa.float64(),
+    "jiggle_y_m": pa.float64(),
+    "jiggle_a_rad": pa.float64(),
+    "episode_index": pa.int64(),
+}
+"""The hindsight label columns training reads (``pipeline.labels.hindsight``), non-null."""
+COLOR_OF = {
+    "depth_before": "color_before",
+    "depth_after": "color_after",
+    "goal_depth": "goal_color",
+}
+"""Depth image column -> its colour column; the keys are the image columns a sample may name."""
+_NUMERIC_LABELS = [n for n, t in HINDSIGHT_COLUMNS.items() if t != pa.string()]
+_TEXT_LABELS = [n for n, t in HINDSIGHT_COLUMNS.items() if t == pa.string()]
+PLACE_CURVES = {
+    "loss_name": "place_bce",
+    "loss_title": "Place loss (eq. 6.1: BCE(r_p1) + 2 BCE(r_p))",
+    "quality": (
+        ("val_rp_accuracy", "r_p accuracy"),
+        ("val_rp1_accuracy", "r_p1 accuracy"),
+        ("val_grasp_accuracy", "grasp accuracy"),
+    ),
+}
+
+
+@dataclass(frozen=True)
+class TrainPlaceConfig:
+    """Params section ``train_place``: how pick-and-place is trained (section 6.7.1)."""
+
+    SECTION: ClassVar[str] = "train_place"
+
+    epochs: int = 30
+    """Epochs; one epoch is one pass over the training hindsight samples."""
+    batch_size: int = 64
+    """Hindsight samples per optimiser step, and as many grasp windows."""
+    learning_rate: float = 2e-4
+    """Adam step size (section 6.7.1)."""
+    channels: str = "depth"
+    """Input of each image: ``"depth"`` (height only; the thesis' general model) or
+    ``"rgbd"`` (height, r, g, b; its screw model)."""
+    confident_learning_epoch: int | None = 10
+    """After this epoch the confident "goal" samples leave the training set (the thesis: after
+    100 of its epochs); ``None``: never."""
+    confident_threshold: float = 0.7
+    """A training goal sample with sigma(r_p) above this is removed (section 6.7.1: 0.7)."""
+    validation_fraction: float = 0.2
+    """Fraction of episodes held out, chosen by a hash of the episode index."""
+    seed: int = 0
+    """Seeds the split, the initial weights and the batch order."""
+    num_threads: int = 2
+    """PyTorch CPU threads during training; 0 keeps PyTorch's default."""
+    bin_size_m: tuple[float, float, float] = DEFAULT_BIN_INNER_M
+    """Inner size of the bins the model is meant for (manifest; the controller's canvas)."""
+    patience: int | None = None
+    """Stop after this many epochs without a lower ``val_place_bce``; ``None``: run all."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "learning_rate"):
+            if not getattr(self, name) > 0:
+                raise ValueError(
+                    f"{self.SECTION} {name} must be positive, got {getattr(self, name)}"
+                )
+        if self.batch_size < 2:
+            raise ValueError(f"{self.SECTION} batch_size must be at least 2 (batch norm)")
+        for name in ("confident_learning_epoch", "patience"):
+            value = getattr(self, name)
+            if value is not None and not value >= 1:
+                raise ValueError(f"{self.SECTION} {name} must be >= 1 or null, got {value}")
+        if not 0.0 <= self.confident_threshold <= 1.0:
+            raise ValueError(
+                f"{self.SECTION} confident_threshold must be in [0, 1], "
+                f"got {self.confident_threshold}"
+            )
+        if not 0.0 < self.validation_fraction < 1.0:
+            raise ValueError(
+                f"{self.SECTION} validation_fraction must be in (0, 1), "
+                f"got {self.validation_fraction}"
+            )
+        if self.channels not in CHANNEL_MODES:
+            raise ValueError(
+                f"{self.SECTION} channels must be one of {CHANNEL_MODES}: {self.channels!r}"
+            )
+        if self.num_threads < 0:
+            raise ValueError(f"{self.SECTION} num_threads must be >= 0, got {self.num_threads}")
+        if len(self.bin_size_m) != 3 or min(self.bin_size_m) <= 0:
+            raise ValueError(
+                f"{self.SECTION} bin_size_m must be 3 positive sizes: {self.bin_size_m}"
+            )
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainPlaceConfig:
+        """The config of a params section; unknown keys raise ``ValueError``."""
+        check_fields(cls, d, cls.SECTION)
+        d = dict(d)
+        casts = {"int": int, "float": float, "str": str, "int | None": int}
+        for f in fields(cls):
+            if f.name in d and f.type in casts and d[f.name] is not None:
+                try:
+                    d[f.name] = casts[f.type](d[f.name])  # PyYAML reads 2e-4 as a string
+                except (TypeError, ValueError) as error:
+                    raise ValueError(f"{cls.SECTION} {f.name}: {error}") from error
+        if "bin_size_m" in d:
+            d["bin_size_m"] = tuple(float(v) for v in d["bin_size_m"])
+        return cls(**d)
+
+
+def read_hindsight_labels(path: Path) -> pa.Table:
+    """The hindsight label file's :data:`HINDSIGHT_COLUMNS`, cast; ``ValueError`` on missing
+    or null columns, no samples, labels other than 0/1 or only one of them, or an image
+    column that is not one of :data:`COLOR_OF`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no hindsight label file at {path}")
+    names = pq.read_schema(path).names
+    missing = [n for n in HINDSIGHT_COLUMNS if n not in names]
+    if missing:
+        raise ValueError(f"{path} is not a hindsight label file: no columns {', '.join(missing)}")
+    table = pq.read_table(path, columns=list(HINDSIGHT_COLUMNS))
+    try:
+        table = table.cast(pa.schema(list(HINDSIGHT_COLUMNS.items())))
+    except (pa.ArrowInvalid, pa.ArrowTypeError, ValueError) as error:
+        raise ValueError(f"{path}: hindsight label columns of the wrong type: {error}") from error
+    nulls = [n for n in HINDSIGHT_COLUMNS if table.column(n).null_count]
+    if nulls:
+        raise ValueError(f"{path}: hindsight label columns with nulls: {', '.join(nulls)}")
+    if table.num_rows == 0:
+        raise ValueError(f"{path} has no hindsight samples: nothing to train the place NN on")
+    label = table.column("label").to_numpy()
+    if not np.isin(label, (0.0, 1.0)).all() or len(np.unique(label)) < 2:
+        raise ValueError(
+            f"{path}: hindsight labels must be 0 and 1, both present, got {np.unique(label)}"
+        )
+    for name in ("before_column", "after_column"):
+        bad = set(pc.unique(table.column(name)).to_pylist()) - set(COLOR_OF)
+        if bad:
+            raise ValueError(f"{path}: {name} {sorted(bad)} is not one of {list(COLOR_OF)}")
+    return table
+
+
+def place_window_poses(place_xya: np.ndarray, jiggle_xya: np.ndarray) -> np.ndarray:
+    """(N, 3) place poses (x, y, a) and (N, 3) jiggles (local x, local y, angle) -> (N, 3).
+
+    The window centre moves by R(a) (jx, jy) and the window turns by ja (section 6.4,
+    augmented hindsight), so both images of a pair are cropped at the jiggled pose.
+    """
+    x, y, a = place_xya.T
+    jx, jy, ja = jiggle_xya.T
+    c, s = np.cos(a), np.sin(a)
+    return np.stack([x + c * jx - s * jy, y + s * jx + c * jy, a + ja], axis=1)
+
+
+@dataclass(frozen=True)
+class PlaceSamples:
+    """Hindsight samples in memory: indices into one tensor of distinct cropped windows."""
+
+    crops: torch.Tensor
+    """(M, C, 32, 32) float32 network input windows, each cropped once."""
+    grasp_row: np.ndarray
+    """(N,) int64 row of ``crops`` of the sample's grasp window."""
+    before_row: np.ndarray
+    """(N,) int64 row of ``crops`` of the place-scene window."""
+    after_row: np.ndarray
+    """(N,) int64 row of ``crops`` of the result (or goal) window."""
+    label: torch.Tensor
+    """(N,) float32 C of eq. 6.1: 1 real (hindsight), 0 noise."""
+    kind: np.ndarray
+    """(N,) str hindsight kind."""
+    episode_index: np.ndarray
+    """(N,) int64 episode of the place row."""
+    pixel_size_m: float
+    data_hash: str
+
+    def __len__(self) -> int:
+        return len(self.label)
+
+    def subset(self, mask: np.ndarray) -> PlaceSamples:
+        """The samples where ``mask`` ((N,) bool) is true (the crops are shared)."""
+        rows = np.flatnonzero(mask)
+        return PlaceSamples(
+            crops=self.crops,
+            grasp_row=self.grasp_row[rows],
+            before_row=self.before_row[rows],
+            after_row=self.after_row[rows],
+            label=self.label[torch.from_numpy(rows)],
+            kind=self.kind[rows],
+            episode_index=self.episode_index[rows],
+            pixel_size_m=self.pixel_size_m,
+            data_hash=self.data_hash,
+        )
+
+    def grasp_windows(self, rows: np.ndarray) -> torch.Tensor:
+        """(B, C, 32, 32) grasp windows of the samples ``rows``."""
+        return self.crops[torch.from_numpy(self.grasp_row[rows])]
+
+    def place_windows(self, rows: np.ndarray) -> torch.Tensor:
+        """(B, 2C, 32, 32): place-scene and result windows of the samples ``rows``, stacked."""
+        before = self.crops[torch.from_numpy(self.before_row[rows])]
+        after = self.crops[torch.from_numpy(self.after_row[rows])]
+        return torch.cat([before, after], dim=1)
+
+
+def _tuple_rows(tuples_path: Path, indices: np.ndarray, channels: str) -> pa.Table:
+    """The tuple rows of ``indices`` (any order) with poses, cameras and image columns."""
+    images = [*COLOR_OF, *COLOR_OF.values()] if channels == "rgbd" else list(COLOR_OF)
+    columns = ["index", "primitive", "pose_x", "pose_y", "pose_a", *CAMERA_COLUMNS, *images]
+    tuples = read_tuples(tuples_path, columns=columns)
+    rows = tuples.filter(pc.is_in(tuples.column("index"), value_set=pa.array(indices)))
+    found = rows.column("index").to_numpy()
+    if len(np.unique(found)) != len(found):
+        raise ValueError(f"{tuples_path} has repeated tuple indices")
+    absent = np.setdiff1d(indices, found)
+    if len(absent):
+        raise ValueError(
+            f"{len(absent)} tuple indices of the hindsight labels are not in {tuples_path} "
+            f"(e.g. {absent[:5].tolist()}): the labels were made from other tuples"
+        )
+    return rows
+
+
+def _check_primitives(rows: pa.Table, position: dict[int, int], labels: pa.Table) -> None:
+    """Raises unless every ``place_index`` is a place row and every ``grasp_index`` a grasp."""
+    primitive = rows.column("primitive").to_pylist()
+    for column, wanted in (("place_index", "place"), ("grasp_index", "grasp")):
+        for index in np.unique(labels.column(column).to_numpy()):
+            name = primitive[position[int(index)]]
+            if not name.startswith(wanted):
+                raise ValueError(
+                    f"hindsight {column} {index} is a {name!r} row, not a {wanted} row"
+                )
+
+
+Window = tuple[int, str, float, float, float]
+"""A window to crop: tuple index, image column, pose (x, y, a) in the bin frame."""
+
+
+def _windows_of(labels: pa.Table, poses: np.ndarray, position: dict[int, int]) -> dict:
+    """Role (``"grasp"``, ``"before"``, ``"after"``) -> the (N,) list of :data:`Window` of
+    each sample; ``poses`` (M, 3) are the tuple rows' at ``position[index]``."""
+
+    def at(column: str) -> np.ndarray:
+        return poses[[position[int(i)] for i in labels.column(column).to_numpy()]]
+
+    jiggle = np.stack(
+        [labels.column(c).to_numpy() for c in ("jiggle_x_m", "jiggle_y_m", "jiggle_a_rad")], 1
+    )
+    place = place_window_poses(at("place_index"), jiggle).tolist()
+    grasp = labels.column("grasp_index").to_pylist()
+    windows = {
+        "grasp": [
+            (i, "depth_before", *p) for i, p in zip(grasp, at("grasp_index").tolist(), strict=True)
+        ]
+    }
+    for role in ("before", "after"):
+        images = zip(
+            labels.column(f"{role}_index").to_pylist(),
+            labels.column(f"{role}_column").to_pylist(),
+            place,
+            strict=True,
+        )
+        windows[role] = [(i, column, *p) for i, column, p in images]
+    return windows
+
+
+def _crop_windows_once(
+    rows: pa.Table,
+    position: dict[int, int],
+    windows: list[Window],
+    channels: str,
+    hasher: DataHasher,
+) -> torch.Tensor:
+    """(len(windows), C, 32, 32): each distinct image decoded once, cropped at all its poses.
+
+    Adds each image's PNG bytes to ``hasher`` (in sorted order); raises ``ValueError`` on a
+    null image or, for ``"rgbd"``, a null colour image.
+    """
+    use_color = channels == "rgbd"
+    by_image: dict[tuple[int, str], list[int]] = {}
+    for k, (index, column, *_) in enumerate(windows):
+        by_image.setdefault((index, column), []).append(k)
+    crops = torch.empty((len(windows), len(INPUT_CHANNELS[channels]), WINDOW_PX, WINDOW_PX))
+    for (index, column), targets in sorted(by_image.items()):
+        row = rows.slice(position[index], 1).to_pylist()[0]
+        if row[column] is None:
+            raise ValueError(f"a hindsight sample names the {column} of tuple {index}: it is null")
+        if use_color and row[COLOR_OF[column]] is None:
+            raise ValueError(
+                f"tuple {index} has no {COLOR_OF[column]}: train with channels 'depth'"
+            )
+        hasher.add_bytes(row[column])
+        hasher.add_bytes(row[COLOR_OF[column]] if use_color else None)
+        camera = camera_of(row)
+        color = decode_color_png(row[COLOR_OF[column]]) if use_color else None
+        image = torch.from_numpy(network_input(decode_depth_png(row[column]), color, camera))
+        poses = np.array([windows[k][2:] for k in targets])
+        crops[targets] = crop_windows(image[None].expand(len(targets), -1, -1, -1), camera, poses)
+    return crops
+
+
+def load_place_samples(tuples_path: Path, labels: pa.Table, channels: str) -> PlaceSamples:
+    """Crop every window the hindsight ``labels`` (:data:`HINDSIGHT_COLUMNS`) need, once.
+
+    Grasp windows at the grasp row's pose in its ``depth_before``; the place pair at the place
+    row's pose composed with the jiggle (:func:`place_window_poses`), each image at that pose.
+    A window shared by several samples (same image, same pose) is cropped once. Raises
+    ``ValueError`` on indices missing from the tuples, a ``place_index`` that is not a place
+    row or a ``grasp_index`` that is not a grasp, a named image that is null, mixed pixel
+    sizes, or colour missing where ``channels`` is ``"rgbd"``.
+    """
+    needed = np.unique(
+        np.concatenate(
+            [
+                labels.column(c).to_numpy()
+                for c in ("grasp_index", "place_index", "before_index", "after_index")
+            ]
+        )
+    )
+    rows = _tuple_rows(tuples_path, needed, channels)
+    position = {int(i): p for p, i in enumerate(rows.column("index").to_pylist())}
+    _check_primitives(rows, position, labels)
+    pixel_sizes = np.unique(rows.column("pixel_size_m").to_numpy())
+    if len(pixel_sizes) != 1:
+        raise ValueError(f"tuples mix pixel sizes {pixel_sizes.tolist()}: one model needs one")
+    poses = np.stack([rows.column(c).to_numpy() for c in ("pose_x", "pose_y", "pose_a")], 1)
+    crop_of: dict[Window, int] = {}
+    sample_rows = {
+        role: np.array([crop_of.setdefault(w, len(crop_of)) for w in windows], np.int64)
+        for role, windows in _windows_of(labels, poses, position).items()
+    }
+    hasher = DataHasher()
+    hasher.add_table(labels.select(_NUMERIC_LABELS))
+    for name in _TEXT_LABELS:
+        hasher.add_bytes("\n".join(labels.column(name).to_pylist()).encode())
+    hasher.add_table(rows.select(["index", "pose_x", "pose_y", "pose_a", *CAMERA_COLUMNS]))
+    crops = _crop_windows_once(rows, position, list(crop_of), channels, hasher)
+    return PlaceSamples(
+        crops=crops,
+        grasp_row=sample_rows["grasp"],
+        before_row=sample_rows["before"],
+        after_row=sample_rows["after"],
+        label=torch.from_numpy(labels.column("label").to_numpy().astype(np.float32)),
+        kind=np.asarray(labels.column("kind").to_pylist(), dtype=str),
+        episode_index=labels.column("episode_index").to_numpy().astype(np.int64),
+        pixel_size_m=float(pixel_sizes[0]),
+        data_hash=hasher.hexdigest(),
+    )
+
+
+def _split_samples(
+    samples: PlaceSamples, config: TrainPlaceConfig
+) -> tuple[PlaceSamples, PlaceSamples, dict[str, int]]:
+    """Training and validation samples by the place row's episode; ``ValueError`` when either
+    side is empty or validation has nothing but goal samples."""
+    is_val = validation_mask(samples.episode_index, config.validation_fraction, config.seed)
+    if is_val.all() or not (is_val & (samples.kind != GOAL_KIND)).any():
+        side = "training" if is_val.all() else "validation"
+        raise ValueError(
+            f"the episode split leaves no {side} hindsight samples "
+            f"({len(np.unique(samples.episode_index))} episodes, validation_fraction "
+            f"{config.validation_fraction}): collect more episodes or change the fraction or seed"
+        )
+    train, val = samples.subset(~is_val), samples.subset(is_val)
+    split = {
+        "num_train_samples": len(train),
+        "num_val_samples": len(val),
+        "train_sample_episodes": len(np.unique(train.episode_index)),
+        "val_sample_episodes": len(np.unique(val.episode_index)),
+    }
+    for kind in sorted(set(samples.kind.tolist())):
+        split[f"num_samples_{kind}"] = int(np.sum(samples.kind == kind))
+    return train, val, split
+
+
+def _batches(size: int, batch_size: int, rng: np.random.Generator) -> Iterator[np.ndarray]:
+    """Endless batches of row indices: one shuffled pass after another."""
+    while True:
+        order = rng.permutation(size)
+        for start in range(0, size, batch_size):
+            yield order[start : start + batch_size]
+
+
+def _bce(logits: np.ndarray, label: np.ndarray) -> float:
+    return float(np.mean(np.logaddexp(0.0, logits) - label * logits))
+
+
+def _accuracy(logits: np.ndarray, label: np.ndarray) -> float:
+    return float(np.mean((logits > 0) == (label >= 0.5)))
+
+
+@torch.no_grad()
+def place_logits(model: PickPlaceNet, samples: PlaceSamples) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) r_p1 and (N,) r_p logits of the samples, model in eval mode."""
+    model.eval()
+    rp1, rp = [], []
+    for start in range(0, len(samples), EVAL_BATCH):
+        rows = np.arange(start, min(start + EVAL_BATCH, len(samples)))
+        _, r1, r = model(samples.grasp_windows(rows), samples.place_windows(rows))
+        rp1.append(r1)
+        rp.append(r)
+    return torch.cat(rp1).numpy(), torch.cat(rp).numpy()
+
+
+@torch.no_grad()
+def grasp_logits(model: PickPlaceNet, data: ActionWindows) -> np.ndarray:
+    """(N,) logits of the executed grasp primitive on the (centred) windows, eval mode."""
+    model.eval()
+    windows = data.centre()
+    r = model.num_grasp_primitives
+    out = [
+        model.grasp(windows[i : i + EVAL_BATCH]).flatten(1)[:, :r]
+        for i in range(0, len(windows), EVAL_BATCH)
+    ]
+    return torch.cat(out).gather(1, data.primitive_index[:, None])[:, 0].numpy()
+
+
+def validation_metrics(
+    model: PickPlaceNet, grasps: ActionWindows, samples: PlaceSamples
+) -> dict[str, float]:
+    """The grasp metrics (``grasp_*``), ``rp1_*``/``rp_*`` BCE and accuracy and the monitored
+    ``place_bce`` over the non-goal samples, ``rp_accuracy_<kind>``/``rp_bce_<kind>``."""
+    metrics = {
+        f"grasp_{k}": v
+        for k, v in grasp_metrics(grasp_logits(model, grasps), grasps.reward.numpy()).items()
+    }
+    rp1, rp = place_logits(model, samples)
+    label = samples.label.numpy()
+    scored = samples.kind != GOAL_KIND
+    metrics |= {
+        "rp1_bce": _bce(rp1[scored], label[scored]),
+        "rp1_accuracy": _accuracy(rp1[scored], label[scored]),
+        "rp_bce": _bce(rp[scored], label[scored]),
+        "rp_accuracy": _accuracy(rp[scored], label[scored]),
+    }
+    metrics["place_bce"] = metrics["rp1_bce"] + PLACE_WEIGHT * metrics["rp_bce"]
+    for kind in sorted(set(samples.kind.tolist())):
+        mask = samples.kind == kind
+        metrics[f"rp_accuracy_{kind}"] = _accuracy(rp[mask], label[mask])
+        metrics[f"rp_bce_{kind}"] = _bce(rp[mask], label[mask])
+    return metrics
+
+
+def confident_goals(model: PickPlaceNet, samples: PlaceSamples, threshold: float) -> np.ndarray:
+    """(N,) bool: the goal samples with sigma(r_p) > ``threshold`` (section 6.4)."""
+    goal = samples.kind == GOAL_KIND
+    confident = np.zeros(len(samples), bool)
+    if goal.any():
+        _, rp = place_logits(model, samples.subset(goal))
+        confident[np.flatnonzero(goal)] = 1.0 / (1.0 + np.exp(-rp.astype(np.float64))) > threshold
+    return confident
+
+
+@dataclass
+class PlaceFit:
+    """The training result and what confident learning removed."""
+
+    result: FitResult
+    confident_removed: int
+    """Training goal samples removed after ``confident_learning_epoch`` (0 if never run)."""
+
+
+def fit_place(
+    model: PickPlaceNet,
+    grasp_data: tuple[ActionWindows, ActionWindows],
+    sample_data: tuple[PlaceSamples, PlaceSamples],
+    config: TrainPlaceConfig,
+) -> PlaceFit:
+    """Train ``model`` in place on (train, val) grasp windows and hindsight samples; keeps the
+    epoch with the lowest ``val_place_bce`` (early stopping with ``config.patience``)."""
+    (grasps, grasps_val), (samples, samples_val) = grasp_data, sample_data
+    rng = np.random.default_rng([config.seed, 6])
+    grasp_batches = _batches(len(grasps), config.batch_size, rng)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    r = model.num_grasp_primitives
+    history: list[dict[str, float]] = []
+    best_loss, best_epoch, best_state = float("inf"), 0, None
+    train_seconds, seen, removed = 0.0, 0, 0
+    progress = tqdm(range(1, config.epochs + 1), desc="train_place", unit="epoch")
+    for epoch in progress:
+        start_time = time.perf_counter()
+        model.train()
+        order = rng.permutation(len(samples))
+        sums = dict.fromkeys(("loss", "grasp_bce", "place_bce", "rp1_bce", "rp_bce"), 0.0)
+        count = 0
+        for start in range(0, len(order), config.batch_size):
+            rows = order[start : start + config.batch_size]
+            if len(rows) < 2:  # batch norm of the place NN needs two windows
+                continue
+            g_rows = torch.from_numpy(next(grasp_batches))
+            g = model.grasp(torch.cat([grasps.centre()[g_rows], samples.grasp_windows(rows)]))
+            g = g.flatten(1)  # (B_g + B, R_g + E)
+            p = model.place(samples.place_windows(rows)).flatten(1)  # (B, 1 + E)
+            label = samples.label[torch.from_numpy(rows)]
+            grasp_bce = masked_bce(
+                g[: len(g_rows), :r], grasps.primitive_index[g_rows], grasps.reward[g_rows]
+            )
+            rp1_bce = F.binary_cross_entropy_with_logits(p[:, 0], label)
+            rp = model.merge(g[len(g_rows) :, r:] - p[:, 1:])
+            rp_bce = F.binary_cross_entropy_with_logits(rp, label)
+            place_bce = rp1_bce + PLACE_WEIGHT * rp_bce
+            loss = grasp_bce + place_bce
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            values = (loss, grasp_bce, place_bce, rp1_bce, rp_bce)
+            for key, value in zip(sums, values, strict=True):
+                sums[key] += value.item() * len(rows)
+            count += len(rows)
+            seen += len(rows) + len(g_rows)
+        train_seconds += time.perf_counter() - start_time
+        record = {"epoch": epoch, **{f"train_{k}": v / max(count, 1) for k, v in sums.items()}}
+        record["train_goal_samples"] = int(np.sum(samples.kind == GOAL_KIND))
+        record |= {
+            f"val_{k}": v for k, v in validation_metrics(model, grasps_val, samples_val).items()
+        }
+        history.append(record)
+        progress.set_postfix(
+            {k: f"{record[k]:.3f}" for k in ("train_place_bce", "val_place_bce", "val_rp_accuracy")}
+        )
+        if record["val_place_bce"] < best_loss:
+            best_loss, best_epoch = record["val_place_bce"], epoch
+            best_state = copy.deepcopy(model.state_dict())
+        elif config.patience is not None and epoch - best_epoch >= config.patience:
+            break
+        if epoch == config.confident_learning_epoch:
+            confident = confident_goals(model, samples, config.confident_threshold)
+            removed = int(confident.sum())
+            samples = samples.subset(~confident)
+    progress.close()
+    model.load_state_dict(best_state)
+    model.eval()
+    return PlaceFit(FitResult(history, best_epoch, train_seconds, seen), removed)
+
+
+def network_args(config: TrainPlaceConfig) -> dict:
+    """Constructor arguments of the :class:`PickPlaceNet` of ``config``."""
+    return {
+        "image_channels": len(INPUT_CHANNELS[config.channels]),
+        "num_grasp_primitives": len(GRASP_WIDTHS_M),
+        "embedding_dim": PLACE_EMBEDDING_DIM,
+    }
+
+
+def place_manifest(
+    config: TrainPlaceConfig, pixel_size_m: float, data_hash: str, metrics: dict
+) -> ModelManifest:
+    """The manifest of a pick-and-place model: ``input_channels`` are those of one image (the
+    place NN takes two images, 2C channels); ``primitives`` the grasp NN's reward outputs."""
+    return ModelManifest(
+        network=NETWORK,
+        network_args=network_args(config),
+        input_channels=INPUT_CHANNELS[config.channels],
+        pixel_size_m=pixel_size_m,
+        height_scale_m=HEIGHT_SCALE_M,
+        window_px=WINDOW_PX,
+        stride=STRIDE,
+        num_rotations=NUM_ROTATIONS,
+        rotation_limit_rad=ROTATION_LIMIT_RAD,
+        primitives=grasp_primitives(),
+        bin_size_m=config.bin_size_m,
+        training_data_hash=data_hash,
+        code_revision=code_revision(),
+        metrics=metrics,
+        training=asdict(config),
+    )
+
+
+def train_place(
+    tuples_path: Path,
+    grasp_labels_path: Path,
+    hindsight_labels_path: Path,
+    out_dir: Path,
+    config: TrainPlaceConfig,
+) -> dict:
+    """Train the pick-and-place networks and write the model folder ``out_dir``; returns its
+    metrics (the kept epoch's, the split sizes, ``confident_removed``).
+
+    Raises ``ValueError`` on bad or one-class labels, indices missing from the tuples, tuples
+    of the wrong kind, null images, mixed pixel sizes, or an episode split with an empty side.
+    """
+    labels = read_hindsight_labels(hindsight_labels_path)
+    grasp_data = load_grasp_windows(
+        tuples_path, read_grasp_labels(grasp_labels_path), config.channels, 0, GRASP_WIDTHS_M
+    )
+    samples = load_place_samples(tuples_path, labels, config.channels)
+    if not np.isclose(grasp_data.pixel_size_m, samples.pixel_size_m):
+        raise ValueError(
+            f"grasp rows at {grasp_data.pixel_size_m} m per pixel, place rows at "
+            f"{samples.pixel_size_m}: one model needs one"
+        )
+    grasp_train, grasp_val, grasp_split = split_by_episode(grasp_data, config)
+    train, val, sample_split = _split_samples(samples, config)
+    with torch.random.fork_rng(devices=[]), torch_threads(config.num_threads):
+        torch.manual_seed(config.seed)
+        model = PickPlaceNet(**network_args(config))
+        fit = fit_place(model, (grasp_train, grasp_val), (train, val), config)
+    split = {
+        "num_train_grasps": grasp_split["num_train"],
+        "num_val_grasps": grasp_split["num_val"],
+        "grasp_train_episodes": grasp_split["train_episodes"],
+        "grasp_val_episodes": grasp_split["val_episodes"],
+    }
+    metrics = final_metrics(
+        fit.result, {**split, **sample_split, "confident_removed": fit.confident_removed}
+    )
+    hasher = DataHasher()
+    for part in (grasp_data.data_hash, samples.data_hash):
+        hasher.add_bytes(part.encode())
+    manifest = place_manifest(config, samples.pixel_size_m, hasher.hexdigest(), metrics)
+    return write_training_folder(Path(out_dir), model, manifest, fit.result, PLACE_CURVES)

@@ -1,0 +1,129 @@
+"""Pick-and-place evaluation (section 6.7): placement error from known poses, demonstrations
+in the real cell and the template-matching baseline."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim_collect.cell import Cell
+from sim_collect.config import CellConfig
+from sim_collect.evaluate_place import (
+    GRASP_SCENE,
+    INSERTION_SHAPES,
+    PLACE_SCENE,
+    POCKET_WALL_M,
+    EvaluatePlaceConfig,
+    PlaceCell,
+    _observe,
+    insertion_objects,
+    is_inserted,
+    rotation_error_deg,
+    template_match_selection,
+    translation_error_mm,
+)
+from sim_collect.objects import GeomPart, ObjectSpec
+from tests.sim_collect.conftest import box_spec
+
+
+def _spec(kind: str, size: tuple[float, ...]) -> ObjectSpec:
+    return ObjectSpec("test", kind, (GeomPart(kind, size),), 500.0, 0.8, (1, 0, 0, 1), 0.05)
+
+
+def _yaw(degrees: float) -> np.ndarray:
+    a = math.radians(degrees)
+    return np.array([math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)])
+
+
+def _roll(degrees: float) -> np.ndarray:
+    a = math.radians(degrees)
+    return np.array([math.cos(a / 2), math.sin(a / 2), 0.0, 0.0])
+
+
+def test_translation_error_is_planar_millimetres():
+    assert translation_error_mm([0.0, 0.0, 0.0], [0.003, 0.004, 0.5]) == pytest.approx(5.0)
+
+
+def test_rotation_error_respects_each_shape_s_symmetry():
+    cube = _spec("box", (0.02, 0.02, 0.02))
+    cuboid = _spec("box", (0.03, 0.02, 0.01))
+    cylinder = _spec("cylinder", (0.02, 0.03))
+    sphere = _spec("sphere", (0.02,))
+    identity = _yaw(0.0)
+    assert rotation_error_deg(identity, _yaw(90.0), cube) == pytest.approx(0.0, abs=1e-6)
+    assert rotation_error_deg(identity, _yaw(100.0), cube) == pytest.approx(10.0, abs=1e-6)
+    assert rotation_error_deg(identity, _yaw(90.0), cuboid) == pytest.approx(90.0, abs=1e-6)
+    assert rotation_error_deg(identity, _yaw(180.0), cuboid) == pytest.approx(0.0, abs=1e-6)
+    assert rotation_error_deg(identity, _yaw(170.0), cuboid) == pytest.approx(10.0, abs=1e-6)
+    assert rotation_error_deg(identity, _yaw(73.0), cylinder) == pytest.approx(0.0, abs=1e-6)
+    assert rotation_error_deg(identity, _roll(20.0), cylinder) == pytest.approx(20.0, abs=1e-6)
+    assert math.isnan(rotation_error_deg(identity, _yaw(40.0), sphere))
+    # A cube lying on another face but turned by 5 degrees is 5 degrees off.
+    tipped = _roll(90.0)
+    w = _yaw(5.0)
+    composed = np.array(
+        [
+            w[0] * tipped[0] - w[3] * tipped[3],
+            w[0] * tipped[1] - w[3] * tipped[2],
+            w[0] * tipped[2] + w[3] * tipped[1],
+            w[0] * tipped[3] + w[3] * tipped[0],
+        ]
+    )
+    assert rotation_error_deg(identity, composed, cube) == pytest.approx(5.0, abs=1e-6)
+
+
+def test_a_demonstration_sets_the_object_down_at_its_pose_and_drops_it_into_the_grasp_bin():
+    config = CellConfig(object_set="place_blocks", num_objects=2)
+    rng = np.random.default_rng(3)
+    objects = [box_spec(), box_spec(0.015)]
+    bench = PlaceCell.demonstrate(config, objects, [0], rng)
+    try:
+        cell = bench.cell
+        assert cell.scene_of_objects() == [GRASP_SCENE, GRASP_SCENE]
+        origin = cell.layout.bin_origin(PLACE_SCENE)
+        goal_xy = bench.goal_positions[0][:2] - origin[:2]
+        heights = bench.goal.camera.depth_to_z(bench.goal.depth)
+        u, v = bench.goal.camera.xy_to_pixel(*goal_xy)
+        assert heights[round(v), round(u)] == pytest.approx(
+            2 * box_spec().parts[0].size[0], abs=3e-3
+        )
+        # The demonstrated pose is where the ground truth keeps it: no error before moving it.
+        cell.set_down([0], PLACE_SCENE, [(*goal_xy, 0.0)])
+        assert bench.errors(0)[0] < 1.0
+        # The template-matching baseline finds the demonstrated cube in the grasp bin.
+        cell.set_down([0, 1], GRASP_SCENE, [(-0.06, 0.0, 0.4), (0.06, 0.0, 0.0)])
+        x, y = template_match_selection(bench.goal, _observe(cell, GRASP_SCENE), tuple(goal_xy))
+        assert math.hypot(x + 0.06, y) < 0.01
+    finally:
+        bench.close()
+
+
+def test_bad_evaluation_params_raise():
+    with pytest.raises(ValueError, match="trials"):
+        EvaluatePlaceConfig(trials=0)
+    with pytest.raises(ValueError):
+        EvaluatePlaceConfig.from_dict({"trails": 3})
+
+
+@pytest.mark.parametrize("shape", sorted(INSERTION_SHAPES))
+def test_an_object_fits_its_pocket_but_not_beside_it(shape):
+    config = CellConfig(object_set="place_blocks", num_objects=2)
+    cell = Cell(config, insertion_objects(shape))
+    try:
+        cell.park_objects([0, 1])
+        cell.set_down([1], PLACE_SCENE, [(0.0, 0.0, 0.3)])
+        cell.set_down([0], PLACE_SCENE, [(0.0, 0.0, 0.3)])
+        rim_z = cell.layout.bin_origin(PLACE_SCENE)[2] + POCKET_WALL_M[1]
+        assert is_inserted(cell, rim_z)
+        pocket = cell.object_positions()[1]
+        # Dropped from above the rim over a wall, 2.7 cm off centre: it rests on the wall.
+        adr = cell._object_qpos[0]
+        cell.data.qpos[adr : adr + 3] = [pocket[0] + 0.027, pocket[1], rim_z + 0.03]
+        cell.data.qpos[adr + 3 : adr + 7] = [np.cos(0.15), 0.0, 0.0, np.sin(0.15)]
+        cell.settle()
+        assert not is_inserted(cell, rim_z), "an object off the pocket must not count"
+        assert np.allclose(cell.object_positions()[1][:2], pocket[:2], atol=2e-3)
+    finally:
+        cell.close()
