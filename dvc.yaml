@@ -16,7 +16,7 @@
 stages:
   collect_r0:
     cmd: python -m stages.collect --params params.yaml --section collect_r0 --out data/raw/r0 --metrics data/metrics/collect_r0.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py]
+    deps: [sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py]
     params: [collect_r0]
     outs: [data/raw/r0]
     metrics:
@@ -30,12 +30,12 @@ stages:
       - data/metrics/convert_r0.json: {cache: false}
   label_grasp_r0:
     cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/r0.parquet --out data/labels/grasp_r0.parquet
-    deps: [data/tuples/r0.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    deps: [data/tuples/r0.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r0.parquet]
   train_grasp_r0:
     cmd: python -m stages.train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r0.parquet --labels data/labels/grasp_r0.parquet --out data/train/grasp_r0
-    deps: [data/tuples/r0.parquet, data/labels/grasp_r0.parquet, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/r0.parquet, data/labels/grasp_r0.parquet, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r0]
   export_r0:
@@ -45,7 +45,7 @@ stages:
 
   collect_r1:
     cmd: python -m stages.collect --params params.yaml --section collect_r1 --out data/raw/r1 --metrics data/metrics/collect_r1.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_r0]
+    deps: [sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_r0]
     params: [collect_r1]
     outs: [data/raw/r1]
     metrics:
@@ -59,12 +59,12 @@ stages:
       - data/metrics/convert_r1.json: {cache: false}
   label_grasp_r1:
     cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/r1.parquet --out data/labels/grasp_r1.parquet
-    deps: [data/tuples/r1.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    deps: [data/tuples/r1.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r1.parquet]
   train_grasp_r1:
     cmd: python -m stages.train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r1.parquet --labels data/labels/grasp_r1.parquet --out data/train/grasp_r1
-    deps: [data/tuples/r1.parquet, data/labels/grasp_r1.parquet, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/r1.parquet, data/labels/grasp_r1.parquet, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r1]
   export_r1:
@@ -74,7 +74,7 @@ stages:
 
   collect_r2:
     cmd: python -m stages.collect --params params.yaml --section collect_r2 --out data/raw/r2 --metrics data/metrics/collect_r2.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_r1]
+    deps: [sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_r1]
     params: [collect_r2]
     outs: [data/raw/r2]
     metrics:
@@ -88,12 +88,12 @@ stages:
       - data/metrics/convert_r2.json: {cache: false}
   label_grasp_r2:
     cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/r2.parquet --out data/labels/grasp_r2.parquet
-    deps: [data/tuples/r2.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    deps: [data/tuples/r2.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r2.parquet]
   train_grasp_r2:
     cmd: python -m stages.train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r2.parquet --labels data/labels/grasp_r2.parquet --out data/train/grasp_r2
-    deps: [data/tuples/r2.parquet, data/labels/grasp_r2.parquet, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/r2.parquet, data/labels/grasp_r2.parquet, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r2]
   export_r2:
@@ -103,7 +103,7 @@ stages:
 
   collect_r3:
     cmd: python -m stages.collect --params params.yaml --section collect_r3 --out data/raw/r3 --metrics data/metrics/collect_r3.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_r2]
+    deps: [sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_r2]
     params: [collect_r3]
     outs: [data/raw/r3]
     metrics:
@@ -117,12 +117,12 @@ stages:
       - data/metrics/convert_r3.json: {cache: false}
   label_grasp_r3:
     cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/r3.parquet --out data/labels/grasp_r3.parquet
-    deps: [data/tuples/r3.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    deps: [data/tuples/r3.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r3.parquet]
   train_grasp_r3:
     cmd: python -m stages.train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet --out data/train/grasp_r3
-    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r3]
   export:
@@ -138,7 +138,7 @@ stages:
       data/metrics/collect_r2.json:data/train/grasp_r2
       data/metrics/collect_r3.json:data/train/grasp_r3
       --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet
-    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, data/models/grasp, sim_collect, pipeline, stages/evaluate_grasp.py, data/train/grasp_r0, data/train/grasp_r1, data/train/grasp_r2, data/train/grasp_r3, data/metrics/collect_r0.json, data/metrics/collect_r1.json, data/metrics/collect_r2.json, data/metrics/collect_r3.json]
+    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, data/models/grasp, sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/reports/semantic.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/shifting.py, pipeline/stats.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/windows.py, stages/evaluate_grasp.py, data/train/grasp_r0, data/train/grasp_r1, data/train/grasp_r2, data/train/grasp_r3, data/metrics/collect_r0.json, data/metrics/collect_r1.json, data/metrics/collect_r2.json, data/metrics/collect_r3.json]
     params: [evaluate_grasp]
     outs:
       - data/reports/grasp/report.md
@@ -150,7 +150,7 @@ stages:
 
   collect_grasp_shift:
     cmd: python -m stages.collect --params params.yaml --section collect_grasp_shift --out data/raw/grasp_shift --metrics data/metrics/collect_grasp_shift.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp]
+    deps: [sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp]
     params: [collect_grasp_shift]
     outs: [data/raw/grasp_shift]
     metrics:
@@ -164,12 +164,12 @@ stages:
       - data/metrics/convert_grasp_shift.json: {cache: false}
   label_grasp_shift:
     cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/grasp_shift.parquet --out data/labels/grasp_shift.parquet
-    deps: [data/tuples/grasp_shift.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    deps: [data/tuples/grasp_shift.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
     params: [label_grasp]
     outs: [data/labels/grasp_shift.parquet]
   train_grasp_shift:
     cmd: python -m stages.train_grasp --params params.yaml --section train_grasp_shift --tuples data/tuples/grasp_shift.parquet --labels data/labels/grasp_shift.parquet --out data/train/grasp_shift
-    deps: [data/tuples/grasp_shift.parquet, data/labels/grasp_shift.parquet, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/grasp_shift.parquet, data/labels/grasp_shift.parquet, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp_shift]
     outs: [data/train/grasp_shift]
   export_grasp_shift:
@@ -179,7 +179,7 @@ stages:
 
   collect_shift_r0:
     cmd: python -m stages.collect --params params.yaml --section collect_shift_r0 --out data/raw/shift_r0 --metrics data/metrics/collect_shift_r0.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py]
+    deps: [sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py]
     params: [collect_shift_r0]
     outs: [data/raw/shift_r0]
     metrics:
@@ -193,12 +193,12 @@ stages:
       - data/metrics/convert_shift_r0.json: {cache: false}
   label_shift_r0:
     cmd: python -m stages.label_shift --params params.yaml --tuples data/tuples/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r0.parquet
-    deps: [data/tuples/shift_r0.parquet, data/models/grasp_shift, pipeline/labels, pipeline/controller.py, pipeline/selection.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/grasp_height.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, stages/params.py, stages/label_shift.py]
+    deps: [data/tuples/shift_r0.parquet, data/models/grasp_shift, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/controller.py, pipeline/selection.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/grasp_height.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, stages/params.py, stages/label_shift.py]
     params: [label_shift]
     outs: [data/labels/shift_r0.parquet]
   train_shift_r0:
     cmd: python -m stages.train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r0.parquet --labels data/labels/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r0
-    deps: [data/tuples/shift_r0.parquet, data/labels/shift_r0.parquet, data/models/grasp_shift, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, pipeline/controller.py, stages/params.py, stages/train_shift.py]
+    deps: [data/tuples/shift_r0.parquet, data/labels/shift_r0.parquet, data/models/grasp_shift, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, pipeline/controller.py, stages/params.py, stages/train_shift.py]
     params: [train_shift]
     outs: [data/train/shift_r0]
   export_shift_r0:
@@ -208,7 +208,7 @@ stages:
 
   collect_shift_r1:
     cmd: python -m stages.collect --params params.yaml --section collect_shift_r1 --out data/raw/shift_r1 --metrics data/metrics/collect_shift_r1.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/shift_r0]
+    deps: [sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/shift_r0]
     params: [collect_shift_r1]
     outs: [data/raw/shift_r1]
     metrics:
@@ -222,12 +222,12 @@ stages:
       - data/metrics/convert_shift_r1.json: {cache: false}
   label_shift_r1:
     cmd: python -m stages.label_shift --params params.yaml --tuples data/tuples/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r1.parquet
-    deps: [data/tuples/shift_r1.parquet, data/models/grasp_shift, pipeline/labels, pipeline/controller.py, pipeline/selection.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/grasp_height.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, stages/params.py, stages/label_shift.py]
+    deps: [data/tuples/shift_r1.parquet, data/models/grasp_shift, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/controller.py, pipeline/selection.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/grasp_height.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, stages/params.py, stages/label_shift.py]
     params: [label_shift]
     outs: [data/labels/shift_r1.parquet]
   train_shift_r1:
     cmd: python -m stages.train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r1.parquet --labels data/labels/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r1
-    deps: [data/tuples/shift_r1.parquet, data/labels/shift_r1.parquet, data/models/grasp_shift, pipeline/training, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, pipeline/controller.py, stages/params.py, stages/train_shift.py]
+    deps: [data/tuples/shift_r1.parquet, data/labels/shift_r1.parquet, data/models/grasp_shift, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, pipeline/controller.py, stages/params.py, stages/train_shift.py]
     params: [train_shift]
     outs: [data/train/shift_r1]
   export_shift:
@@ -237,7 +237,7 @@ stages:
 
   evaluate_shift:
     cmd: python -m stages.evaluate_shift --params params.yaml --model data/models/shift --out data/reports/shift --labels data/labels/shift_r1.parquet
-    deps: [data/models/shift, data/labels/shift_r1.parquet, sim_collect, pipeline, stages/evaluate_shift.py]
+    deps: [data/models/shift, data/labels/shift_r1.parquet, sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/reports/semantic.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/shifting.py, pipeline/stats.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/windows.py, stages/evaluate_shift.py]
     params: [evaluate_shift]
     outs:
       - data/reports/shift/report.md
@@ -248,7 +248,7 @@ stages:
 
   collect_semantic:
     cmd: python -m stages.collect --params params.yaml --section collect_semantic --out data/raw/semantic --metrics data/metrics/collect_semantic.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp]
+    deps: [sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp]
     params: [collect_semantic]
     outs: [data/raw/semantic]
     metrics:
@@ -262,17 +262,17 @@ stages:
       - data/metrics/convert_semantic.json: {cache: false}
   label_grasp_semantic:
     cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/grasp_semantic.parquet
-    deps: [data/tuples/semantic.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    deps: [data/tuples/semantic.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
     params: [label_grasp]
     outs: [data/labels/grasp_semantic.parquet]
   label_contrastive:
     cmd: python -m stages.label_contrastive --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/contrastive.parquet
-    deps: [data/tuples/semantic.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_contrastive.py]
+    deps: [data/tuples/semantic.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_contrastive.py]
     params: [label_contrastive]
     outs: [data/labels/contrastive.parquet]
   train_semantic:
     cmd: python -m stages.train_semantic --params params.yaml --tuples data/tuples/semantic.parquet --grasp-labels data/labels/grasp_semantic.parquet --contrastive-labels data/labels/contrastive.parquet --grasp-model data/models/grasp --out data/train/semantic
-    deps: [data/tuples/semantic.parquet, data/labels/grasp_semantic.parquet, data/labels/contrastive.parquet, data/models/grasp, pipeline/training, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_semantic.py]
+    deps: [data/tuples/semantic.parquet, data/labels/grasp_semantic.parquet, data/labels/contrastive.parquet, data/models/grasp, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_semantic.py]
     params: [train_semantic]
     outs: [data/train/semantic]
   export_semantic:
@@ -281,7 +281,7 @@ stages:
     outs: [data/models/semantic]
   evaluate_semantic:
     cmd: python -m stages.evaluate_semantic --params params.yaml --model data/models/semantic --grasp-model data/models/grasp --out data/reports/semantic
-    deps: [data/models/semantic, data/models/grasp, sim_collect, pipeline, stages/evaluate_semantic.py]
+    deps: [data/models/semantic, data/models/grasp, sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/reports/semantic.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/shifting.py, pipeline/stats.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/windows.py, stages/evaluate_semantic.py]
     params: [evaluate_semantic]
     outs:
       - data/reports/semantic/report.md
@@ -313,7 +313,7 @@ stages:
     outs: [data/labels/grasp_place_r0.parquet]
   label_hindsight_r0:
     cmd: python -m stages.label_hindsight --params params.yaml --tuples data/tuples/place_r0.parquet --out data/labels/hindsight_r0.parquet
-    deps: [data/tuples/place_r0.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_hindsight.py]
+    deps: [data/tuples/place_r0.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_hindsight.py]
     params: [label_hindsight]
     outs: [data/labels/hindsight_r0.parquet]
   train_place_r0:
@@ -346,7 +346,7 @@ stages:
     outs: [data/labels/grasp_place_r1.parquet]
   label_hindsight_r1:
     cmd: python -m stages.label_hindsight --params params.yaml --tuples data/tuples/place_r1.parquet --out data/labels/hindsight_r1.parquet
-    deps: [data/tuples/place_r1.parquet, pipeline/labels, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_hindsight.py]
+    deps: [data/tuples/place_r1.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_hindsight.py]
     params: [label_hindsight]
     outs: [data/labels/hindsight_r1.parquet]
   train_place_r1:

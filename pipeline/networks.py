@@ -226,9 +226,10 @@ class RewardEmbeddingFCN(nn.Module):
     grasp primitive, or the pre-estimated place reward r_p1), then the E-dimensional action
     embedding (z_g or z_p), at every window position as in :class:`GraspFCN` (a 32 x 32
     window gives 1 x 1). The first :data:`SHARED_LAYERS` hidden layers are shared; the reward
-    and the embedding branch each have the remaining layers of :data:`HIDDEN_CHANNELS`.
-    The place NN takes the place-scene window and the result (training) or goal (inference)
-    window stacked as channels, so ``in_channels`` is twice that of one image.
+    and the embedding branch each have the remaining layers of :data:`HIDDEN_CHANNELS`, then
+    dropout and a 1 x 1 output layer as in :class:`GraspFCN`. The place NN takes the
+    place-scene window and the result (training) or goal (inference) window stacked as
+    channels, so ``in_channels`` is twice that of one image.
     """
 
     def __init__(
@@ -248,7 +249,8 @@ class RewardEmbeddingFCN(nn.Module):
             layers: list[nn.Module] = []
             for c_in, c_out in pairs[SHARED_LAYERS - 1 :]:
                 layers += _block(c_in, c_out, 3, 1)
-            return nn.Sequential(*layers, nn.Conv2d(HIDDEN_CHANNELS[-1], c_out_last, 1))
+            head = nn.Conv2d(HIDDEN_CHANNELS[-1], c_out_last, 1)
+            return nn.Sequential(*layers, nn.Dropout(DROPOUT), head)
 
         self.reward = branch(num_rewards)
         self.embedding = branch(embedding_dim)

@@ -26,7 +26,7 @@ places towards the goal image, with the real Ruckig motions and MuJoCo contacts.
 * **Insertion** (Table 6.1): the demonstration sets an object into a pocket fixture (a heavy
   frame with :data:`INSERTION_CLEARANCE_M` of clearance on each side) in the place bin; the
   robot picks it from the grasp bin (isolated or in clutter) and has to place it back in.
-  Success: its lowest point ends below the rim (:func:`is_inserted`). As in the thesis the
+  Success: it ends in the pocket, below the rim (:func:`is_inserted`). As in the thesis the
   robot never learned to insert; the fixture is not in the training data.
 * **Inference time**: the controller's end-to-end time per decision.
 """
@@ -497,11 +497,18 @@ def insertion_objects(shape: str) -> list[ObjectSpec]:
     return [obj, pocket]
 
 
+INSERTED_OFF_CENTRE_M = 0.005
+"""... and its centre this close (in the plane) to the pocket's: inside it, not beside it."""
+
+
 def is_inserted(cell: Cell, rim_z: float) -> bool:
-    """Whether object 0's lowest point is :data:`INSERTED_BELOW_TOP_M` below the rim at world
-    height ``rim_z``: it went into the pocket rather than resting on its walls."""
+    """Whether object 0 sits in its pocket (object 1): its centre within
+    :data:`INSERTED_OFF_CENTRE_M` of the pocket's and its lowest point
+    :data:`INSERTED_BELOW_TOP_M` below the rim at world height ``rim_z`` (not on the walls)."""
+    positions = cell.object_positions()
     lo, _ = cell.object_extents(0, _quat_matrix(cell.object_quaternions()[0]))
-    return bool(cell.object_positions()[0][2] + lo[2] < rim_z - INSERTED_BELOW_TOP_M)
+    centred = np.hypot(*(positions[0][:2] - positions[1][:2])) < INSERTED_OFF_CENTRE_M
+    return bool(centred and positions[0][2] + lo[2] < rim_z - INSERTED_BELOW_TOP_M)
 
 
 @dataclass

@@ -15,19 +15,27 @@ batch of each per optimiser step:
   learned from every grasp, the place reward only from successful ones (section 6.5).
 
 Both batches go through the grasp NN in one call (one set of batch-norm statistics per step),
-which computes what ``PickPlaceNet.forward`` does for the hindsight half. Adam, no L2, no
-augmentation. Confident learning (section 6.4, 6.7.1): at the end of epoch
-``confident_learning_epoch`` the training "goal" samples that the network already takes for
-real (sigma(r_p) > ``confident_threshold``) are removed from the training set, once.
+which computes what ``PickPlaceNet.forward`` does for the hindsight half. Adam, with an
+optional coupled L2 on the kernels (``weight_decay``) and an optional weight of the positive
+term of the place BCEs (``positive_weight``). Augmentation (``augment``): random mirrors of
+the windows along their x and y axes, one draw per hindsight sample applied alike to its
+grasp window and both place windows, and one per grasp-label window (the argument is at
+:attr:`TrainPlaceConfig.augment`). Confident learning (section 6.4, 6.7.1): at the end of
+epoch ``confident_learning_epoch`` the training "goal" samples that the network already
+takes for real (sigma(r_p) > ``confident_threshold``) are removed from the training set,
+once.
 
 Every image is decoded once and every window cropped once, up front: a (tuple index, image
 column, window pose) triple shared by several samples is cropped once. The split is by
 episode (hindsight samples by their place row's, grasps by their own). Validation per epoch:
-the grasp metrics, r_p1 and r_p accuracy and BCE, r_p accuracy and BCE per kind. The kept
-epoch is the one with the lowest ``val_place_bce`` = BCE(r_p1) + 2 BCE(r_p) over the
-validation samples other than "goal" ones (confident learning is there because those labels
-stop being right as the network improves, so they are reported apart). The output folder is
-that of :mod:`pipeline.training.common`.
+the grasp metrics, r_p1 and r_p accuracy and BCE, r_p accuracy and BCE per kind, and the
+rank metrics that matter to the controller's argmax (:data:`RANK_PAIRS`): the fraction of
+(hindsight, noise) pairs of one place or one grasp where the hindsight r_p logit is the
+higher. ``val_place_bce`` = BCE(r_p1) + 2 BCE(r_p) is over the validation samples other than
+"goal" ones (confident learning is there because those labels stop being right as the
+network improves, so they are reported apart). The kept epoch is the one with the best
+``monitor`` (:data:`MONITORS`). The output folder is that of
+:mod:`pipeline.training.common`.
 """
 
 from __future__ import annotations
@@ -57,6 +65,7 @@ from pipeline.geometry import (
     WINDOW_PX,
 )
 from pipeline.labels.grasp import read_grasp_labels
+from pipeline.labels.hindsight import AUGMENTED_HINDSIGHT, GOAL, HINDSIGHT, OTHER_HINDSIGHT
 from pipeline.networks import PLACE_EMBEDDING_DIM, STRIDE, PickPlaceNet
 from pipeline.provenance import DataHasher, code_revision
 from pipeline.schema import camera_of, decode_color_png, decode_depth_png, read_tuples
@@ -82,8 +91,28 @@ from pipeline.windows import HEIGHT_SCALE_M, crop_windows, network_input
 NETWORK = "pick_and_place"
 PLACE_WEIGHT = 2.0
 """Weight of BCE(r_p) against BCE(r_p1) and the grasp BCE (section 6.7.1: "double")."""
-GOAL_KIND = "goal"
+GOAL_KIND = GOAL
 """The hindsight kind that confident learning removes and the monitored loss leaves out."""
+RANK_PAIRS = {
+    "augmented": (AUGMENTED_HINDSIGHT, "place_index"),
+    "other": (OTHER_HINDSIGHT, "grasp_index"),
+    "goal": (GOAL, "place_index"),
+}
+"""Rank metric ``val_rp_rank_<name>`` -> (the noise kind a hindsight sample is compared with,
+the index both share): the jiggled copies of its own pair (the place pose), the other places
+with its own grasp (which grasp goes where), its own goal pair."""
+MONITORS = {
+    "val_rp_rank": True,
+    "val_rp_rank_augmented": True,
+    "val_rp_rank_other": True,
+    "val_place_bce": False,
+}
+"""Metrics that may pick the kept epoch -> whether higher is better. ``val_rp_rank`` is the
+mean of ``val_rp_rank_augmented`` and ``val_rp_rank_other``: the controller takes the argmax
+of r_g r_p over grasp-place pairs, so what it needs is that the executed (real) outcome
+scores above a slightly shifted place and above a place meant for another grasp; a shift of
+all logits, which the BCE punishes and ranking ignores, does not change its choice. The goal
+comparison is left out: goal and result images should converge (section 6.4)."""
 
 HINDSIGHT_COLUMNS = {
     "sample_index": pa.int64(),
@@ -113,6 +142,7 @@ PLACE_CURVES = {
     "loss_name": "place_bce",
     "loss_title": "Place loss (eq. 6.1: BCE(r_p1) + 2 BCE(r_p))",
     "quality": (
+        ("val_rp_rank", "r_p rank (aug., other)"),
         ("val_rp_accuracy", "r_p accuracy"),
         ("val_rp1_accuracy", "r_p1 accuracy"),
         ("val_grasp_accuracy", "grasp accuracy"),
@@ -149,7 +179,27 @@ class TrainPlaceConfig:
     bin_size_m: tuple[float, float, float] = DEFAULT_BIN_INNER_M
     """Inner size of the bins the model is meant for (manifest; the controller's canvas)."""
     patience: int | None = None
-    """Stop after this many epochs without a lower ``val_place_bce``; ``None``: run all."""
+    """Stop after this many epochs without a better ``monitor``; ``None``: run all."""
+    augment: bool = True
+    """Mirror each training sample with probability 1/2 along the window x axis and, apart,
+    along its y axis: the grasp window and both place windows of a sample alike, and each
+    grasp-label window on its own (:func:`mirror_windows`). The parallel gripper is symmetric
+    under both mirrors of its frame, and the mirror image of a world of achiral objects is a
+    world as real: mirroring it maps an executed pick-and-place to one with the same outcome,
+    whose windows are the old ones mirrored by the same reflection in the gripper frame. Both
+    mirrors at once are the rotation by pi, valid for chiral objects too; a single mirror is
+    not (turn ``augment`` off for, e.g., screws, whose threads are chiral)."""
+    weight_decay: float = 0.0
+    """L2 penalty on the convolution and dense kernels, (weight_decay / 2) |w|^2 added to the
+    loss: Adam's coupled weight decay, as ``train_grasp``'s ``weight_decay`` (batch-norm
+    parameters and biases are not penalised)."""
+    positive_weight: float | None = 1.0
+    """Weight of the positive (C = 1) term in BCE(r_p1) and BCE(r_p) (``pos_weight`` of
+    BCE-with-logits); ``None``: negatives / positives of the epoch's training samples. 1.0
+    is eq. 6.1 unweighted (see :data:`MONITORS` for why ranking does not need it)."""
+    monitor: str = "val_rp_rank"
+    """The validation metric that picks the kept epoch (and ``patience``), one of
+    :data:`MONITORS`."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "learning_rate"):
@@ -183,13 +233,26 @@ class TrainPlaceConfig:
             raise ValueError(
                 f"{self.SECTION} bin_size_m must be 3 positive sizes: {self.bin_size_m}"
             )
+        if not isinstance(self.augment, bool):
+            raise ValueError(f"{self.SECTION} augment must be true or false, got {self.augment!r}")
+        if not self.weight_decay >= 0:
+            raise ValueError(f"{self.SECTION} weight_decay must be >= 0, got {self.weight_decay}")
+        if self.positive_weight is not None and not self.positive_weight > 0:
+            raise ValueError(
+                f"{self.SECTION} positive_weight must be positive or null, "
+                f"got {self.positive_weight}"
+            )
+        if self.monitor not in MONITORS:
+            raise ValueError(
+                f"{self.SECTION} monitor must be one of {sorted(MONITORS)}: {self.monitor!r}"
+            )
 
     @classmethod
     def from_dict(cls, d: dict) -> TrainPlaceConfig:
         """The config of a params section; unknown keys raise ``ValueError``."""
         check_fields(cls, d, cls.SECTION)
         d = dict(d)
-        casts = {"int": int, "float": float, "str": str, "int | None": int}
+        casts = {"int": int, "float": float, "str": str, "int | None": int, "float | None": float}
         for f in fields(cls):
             if f.name in d and f.type in casts and d[f.name] is not None:
                 try:
@@ -264,6 +327,10 @@ class PlaceSamples:
     """(N,) str hindsight kind."""
     episode_index: np.ndarray
     """(N,) int64 episode of the place row."""
+    grasp_index: np.ndarray
+    """(N,) int64 tuple index of the sample's grasp row (pairs for :func:`rank_fraction`)."""
+    place_index: np.ndarray
+    """(N,) int64 tuple index of the row whose pose centres the place pair."""
     pixel_size_m: float
     data_hash: str
 
@@ -281,6 +348,8 @@ class PlaceSamples:
             label=self.label[torch.from_numpy(rows)],
             kind=self.kind[rows],
             episode_index=self.episode_index[rows],
+            grasp_index=self.grasp_index[rows],
+            place_index=self.place_index[rows],
             pixel_size_m=self.pixel_size_m,
             data_hash=self.data_hash,
         )
@@ -437,9 +506,51 @@ def load_place_samples(tuples_path: Path, labels: pa.Table, channels: str) -> Pl
         label=torch.from_numpy(labels.column("label").to_numpy().astype(np.float32)),
         kind=np.asarray(labels.column("kind").to_pylist(), dtype=str),
         episode_index=labels.column("episode_index").to_numpy().astype(np.int64),
+        grasp_index=labels.column("grasp_index").to_numpy().astype(np.int64),
+        place_index=labels.column("place_index").to_numpy().astype(np.int64),
         pixel_size_m=float(pixel_sizes[0]),
         data_hash=hasher.hexdigest(),
     )
+
+
+def mirror_windows(windows: torch.Tensor, flip_x: np.ndarray, flip_y: np.ndarray) -> torch.Tensor:
+    """(B, C, H, W) windows, window b mirrored x -> -x (the last axis) where ``flip_x[b]`` and
+    y -> -y (the rows) where ``flip_y[b]``; both (B,) bool. The window centre is the pose, so a
+    mirror is a reflection about the gripper frame's axis."""
+    fx = torch.from_numpy(np.asarray(flip_x, bool))[:, None, None, None]
+    fy = torch.from_numpy(np.asarray(flip_y, bool))[:, None, None, None]
+    windows = torch.where(fx, windows.flip(-1), windows)
+    return torch.where(fy, windows.flip(-2), windows)
+
+
+def random_mirrors(size: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(flip_x, flip_y): two (size,) bool arrays, each true with probability 1/2."""
+    flips = rng.random((2, size)) < 0.5
+    return flips[0], flips[1]
+
+
+def step_windows(
+    grasps: ActionWindows,
+    grasp_rows: torch.Tensor,
+    samples: PlaceSamples,
+    rows: np.ndarray,
+    rng: np.random.Generator | None,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The windows of one optimiser step: the grasp-label windows ``grasp_rows`` (B_g, C, 32,
+    32), the hindsight samples' grasp windows (B, C, 32, 32) and place pairs (B, 2C, 32, 32).
+
+    With an ``rng`` (``augment``) they are mirrored by :func:`random_mirrors`: one draw per
+    grasp-label window, and one per hindsight sample for its grasp window and both place
+    windows alike; ``None`` leaves them as cropped.
+    """
+    grasp_windows = grasps.centre()[grasp_rows]
+    sample_windows, place_windows = samples.grasp_windows(rows), samples.place_windows(rows)
+    if rng is not None:
+        grasp_windows = mirror_windows(grasp_windows, *random_mirrors(len(grasp_windows), rng))
+        flips = random_mirrors(len(rows), rng)
+        sample_windows = mirror_windows(sample_windows, *flips)
+        place_windows = mirror_windows(place_windows, *flips)
+    return grasp_windows, sample_windows, place_windows
 
 
 def _split_samples(
@@ -467,6 +578,26 @@ def _split_samples(
     return train, val, split
 
 
+def _check_monitor(val: PlaceSamples, config: TrainPlaceConfig) -> None:
+    """Raises ``ValueError`` when ``config.monitor`` is a rank metric without pairs among
+    the validation samples ``val`` (it would be NaN every epoch)."""
+    if not config.monitor.startswith("val_rp_rank"):
+        return
+    names = (
+        ("augmented", "other")
+        if config.monitor == "val_rp_rank"
+        else (config.monitor.removeprefix("val_rp_rank_"),)
+    )
+    zeros = np.zeros(len(val))
+    pairs = [RANK_PAIRS[n] for n in names]
+    if all(np.isnan(rank_fraction(zeros, val.kind, getattr(val, k), kind)) for kind, k in pairs):
+        raise ValueError(
+            f"{config.SECTION} monitor {config.monitor!r}: the validation samples have no "
+            f"hindsight sample paired with {' or '.join(kind for kind, _ in pairs)} ones; "
+            "monitor 'val_place_bce' instead"
+        )
+
+
 def _batches(size: int, batch_size: int, rng: np.random.Generator) -> Iterator[np.ndarray]:
     """Endless batches of row indices: one shuffled pass after another."""
     while True:
@@ -481,6 +612,27 @@ def _bce(logits: np.ndarray, label: np.ndarray) -> float:
 
 def _accuracy(logits: np.ndarray, label: np.ndarray) -> float:
     return float(np.mean((logits > 0) == (label >= 0.5)))
+
+
+def rank_fraction(
+    logits: np.ndarray, kind: np.ndarray, key: np.ndarray, negative_kind: str
+) -> float:
+    """Fraction of the (hindsight sample, ``negative_kind`` sample) pairs with equal ``key``
+    where the hindsight logit is the higher; ties count 1/2 (the AUC of these pairs). NaN
+    without such pairs. All arguments (N,)."""
+    positive, negative = kind == HINDSIGHT, kind == negative_kind
+    order = np.argsort(key[negative], kind="stable")
+    neg_key, neg_logit = key[negative][order], logits[negative][order]
+    pos_key, pos_logit = key[positive], logits[positive]
+    low = np.searchsorted(neg_key, pos_key, "left")
+    counts = np.searchsorted(neg_key, pos_key, "right") - low
+    total = int(counts.sum())
+    if total == 0:
+        return float("nan")
+    starts = np.cumsum(counts) - counts
+    rows = np.repeat(low - starts, counts) + np.arange(total)
+    pos, neg = np.repeat(pos_logit, counts), neg_logit[rows]
+    return float(np.mean((pos > neg) + 0.5 * (pos == neg)))
 
 
 @torch.no_grad()
@@ -512,8 +664,10 @@ def grasp_logits(model: PickPlaceNet, data: ActionWindows) -> np.ndarray:
 def validation_metrics(
     model: PickPlaceNet, grasps: ActionWindows, samples: PlaceSamples
 ) -> dict[str, float]:
-    """The grasp metrics (``grasp_*``), ``rp1_*``/``rp_*`` BCE and accuracy and the monitored
-    ``place_bce`` over the non-goal samples, ``rp_accuracy_<kind>``/``rp_bce_<kind>``."""
+    """The grasp metrics (``grasp_*``), ``rp1_*``/``rp_*`` BCE and accuracy and ``place_bce``
+    over the non-goal samples (unweighted, whatever ``positive_weight``),
+    ``rp_accuracy_<kind>``/``rp_bce_<kind>``, the rank metrics ``rp_rank_<name>`` of
+    :data:`RANK_PAIRS` and their ``rp_rank`` (:data:`MONITORS`)."""
     metrics = {
         f"grasp_{k}": v
         for k, v in grasp_metrics(grasp_logits(model, grasps), grasps.reward.numpy()).items()
@@ -532,6 +686,11 @@ def validation_metrics(
         mask = samples.kind == kind
         metrics[f"rp_accuracy_{kind}"] = _accuracy(rp[mask], label[mask])
         metrics[f"rp_bce_{kind}"] = _bce(rp[mask], label[mask])
+    for name, (kind, key) in RANK_PAIRS.items():
+        metrics[f"rp_rank_{name}"] = rank_fraction(rp, samples.kind, getattr(samples, key), kind)
+    ranks = [metrics["rp_rank_augmented"], metrics["rp_rank_other"]]
+    ranks = [r for r in ranks if not np.isnan(r)]
+    metrics["rp_rank"] = float(np.mean(ranks)) if ranks else float("nan")
     return metrics
 
 
@@ -543,6 +702,34 @@ def confident_goals(model: PickPlaceNet, samples: PlaceSamples, threshold: float
         _, rp = place_logits(model, samples.subset(goal))
         confident[np.flatnonzero(goal)] = 1.0 / (1.0 + np.exp(-rp.astype(np.float64))) > threshold
     return confident
+
+
+def _adam(model: PickPlaceNet, config: TrainPlaceConfig) -> torch.optim.Adam:
+    """Adam with the coupled L2 ``weight_decay`` on the kernels (parameters of >= 2 dims)."""
+    kernels = [p for p in model.parameters() if p.ndim > 1]
+    others = [p for p in model.parameters() if p.ndim <= 1]
+    groups = [
+        {"params": kernels, "weight_decay": config.weight_decay},
+        {"params": others, "weight_decay": 0.0},
+    ]
+    return torch.optim.Adam(groups, lr=config.learning_rate)
+
+
+def _positive_weight(samples: PlaceSamples, config: TrainPlaceConfig) -> torch.Tensor | None:
+    """The ``pos_weight`` of the place BCEs: ``config.positive_weight``, or for ``None``
+    negatives / positives of ``samples``; ``None`` (no weighting) where that is 1."""
+    weight = config.positive_weight
+    if weight is None:
+        positives = float(samples.label.sum())
+        weight = (len(samples) - positives) / positives if positives else 1.0
+    return None if weight == 1.0 else torch.tensor(float(weight))
+
+
+def _better(value: float, best: float, higher_is_better: bool) -> bool:
+    """Whether ``value`` beats ``best``: NaN never does, anything else beats a NaN."""
+    if np.isnan(best):
+        return not np.isnan(value)
+    return value > best if higher_is_better else value < best
 
 
 @dataclass
@@ -561,19 +748,22 @@ def fit_place(
     config: TrainPlaceConfig,
 ) -> PlaceFit:
     """Train ``model`` in place on (train, val) grasp windows and hindsight samples; keeps the
-    epoch with the lowest ``val_place_bce`` (early stopping with ``config.patience``)."""
+    epoch with the best ``config.monitor`` (early stopping with ``config.patience``)."""
     (grasps, grasps_val), (samples, samples_val) = grasp_data, sample_data
     rng = np.random.default_rng([config.seed, 6])
+    mirror_rng = np.random.default_rng([config.seed, 7])  # own stream: same batch order either way
     grasp_batches = _batches(len(grasps), config.batch_size, rng)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    optimizer = _adam(model, config)
     r = model.num_grasp_primitives
     history: list[dict[str, float]] = []
-    best_loss, best_epoch, best_state = float("inf"), 0, None
+    higher_is_better = MONITORS[config.monitor]
+    best_value, best_epoch, best_state = None, 0, None
     train_seconds, seen, removed = 0.0, 0, 0
     progress = tqdm(range(1, config.epochs + 1), desc="train_place", unit="epoch")
     for epoch in progress:
         start_time = time.perf_counter()
         model.train()
+        pos_weight = _positive_weight(samples, config)
         order = rng.permutation(len(samples))
         sums = dict.fromkeys(("loss", "grasp_bce", "place_bce", "rp1_bce", "rp_bce"), 0.0)
         count = 0
@@ -582,22 +772,29 @@ def fit_place(
             if len(rows) < 2:  # batch norm of the place NN needs two windows
                 continue
             g_rows = torch.from_numpy(next(grasp_batches))
-            g = model.grasp(torch.cat([grasps.centre()[g_rows], samples.grasp_windows(rows)]))
-            g = g.flatten(1)  # (B_g + B, R_g + E)
-            p = model.place(samples.place_windows(rows)).flatten(1)  # (B, 1 + E)
+            grasp_windows, sample_windows, place_windows = step_windows(
+                grasps, g_rows, samples, rows, mirror_rng if config.augment else None
+            )
+            g = model.grasp(torch.cat([grasp_windows, sample_windows])).flatten(1)
+            p = model.place(place_windows).flatten(1)  # (B, 1 + E); g: (B_g + B, R_g + E)
             label = samples.label[torch.from_numpy(rows)]
             grasp_bce = masked_bce(
                 g[: len(g_rows), :r], grasps.primitive_index[g_rows], grasps.reward[g_rows]
             )
-            rp1_bce = F.binary_cross_entropy_with_logits(p[:, 0], label)
             rp = model.merge(g[len(g_rows) :, r:] - p[:, 1:])
-            rp_bce = F.binary_cross_entropy_with_logits(rp, label)
-            place_bce = rp1_bce + PLACE_WEIGHT * rp_bce
-            loss = grasp_bce + place_bce
+            weighted = [
+                F.binary_cross_entropy_with_logits(z, label, pos_weight=pos_weight)
+                for z in (p[:, 0], rp)
+            ]
+            loss = grasp_bce + weighted[0] + PLACE_WEIGHT * weighted[1]
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
-            values = (loss, grasp_bce, place_bce, rp1_bce, rp_bce)
+            with torch.no_grad():  # the unweighted BCE, as validation reports it
+                rp1_bce, rp_bce = (
+                    F.binary_cross_entropy_with_logits(z, label) for z in (p[:, 0], rp)
+                )
+            values = (loss, grasp_bce, rp1_bce + PLACE_WEIGHT * rp_bce, rp1_bce, rp_bce)
             for key, value in zip(sums, values, strict=True):
                 sums[key] += value.item() * len(rows)
             count += len(rows)
@@ -605,15 +802,17 @@ def fit_place(
         train_seconds += time.perf_counter() - start_time
         record = {"epoch": epoch, **{f"train_{k}": v / max(count, 1) for k, v in sums.items()}}
         record["train_goal_samples"] = int(np.sum(samples.kind == GOAL_KIND))
+        record["train_positive_weight"] = 1.0 if pos_weight is None else float(pos_weight)
         record |= {
             f"val_{k}": v for k, v in validation_metrics(model, grasps_val, samples_val).items()
         }
         history.append(record)
         progress.set_postfix(
-            {k: f"{record[k]:.3f}" for k in ("train_place_bce", "val_place_bce", "val_rp_accuracy")}
+            {k: f"{record[k]:.3f}" for k in ("train_place_bce", "val_place_bce", "val_rp_rank")}
         )
-        if record["val_place_bce"] < best_loss:
-            best_loss, best_epoch = record["val_place_bce"], epoch
+        value = record[config.monitor]
+        if best_state is None or _better(value, best_value, higher_is_better):
+            best_value, best_epoch = value, epoch
             best_state = copy.deepcopy(model.state_dict())
         elif config.patience is not None and epoch - best_epoch >= config.patience:
             break
@@ -685,6 +884,7 @@ def train_place(
         )
     grasp_train, grasp_val, grasp_split = split_by_episode(grasp_data, config)
     train, val, sample_split = _split_samples(samples, config)
+    _check_monitor(val, config)
     with torch.random.fork_rng(devices=[]), torch_threads(config.num_threads):
         torch.manual_seed(config.seed)
         model = PickPlaceNet(**network_args(config))

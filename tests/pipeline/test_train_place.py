@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 import torch
@@ -38,12 +39,17 @@ from pipeline.geometry import GRASP_WIDTHS_M, NETWORK_PIXEL_SIZE_M, Orthographic
 from pipeline.labels.grasp import GraspLabelConfig, label_grasp
 from pipeline.networks import PickPlaceNet
 from pipeline.schema import decode_depth_png, encode_depth_png, write_tuples
+from pipeline.training.dataset import ActionWindows
 from pipeline.training.place import (
     HINDSIGHT_COLUMNS,
+    PlaceSamples,
     TrainPlaceConfig,
     load_place_samples,
+    mirror_windows,
     place_window_poses,
+    rank_fraction,
     read_hindsight_labels,
+    step_windows,
     train_place,
 )
 from pipeline.windows import crop_windows, network_input
@@ -293,6 +299,85 @@ def test_samples_crop_the_grasp_and_the_jiggled_place_pair_once(dataset) -> None
     assert pair[1, 16, 16] == pytest.approx(BOX_M[2] / 0.1, abs=0.01)  # the placed box
 
 
+def _mirrors(window: torch.Tensor) -> list[torch.Tensor]:
+    """The four mirror images of (..., H, W): none, x (last axis), y (rows), both."""
+    return [window, window.flip(-1), window.flip(-2), window.flip(-2, -1)]
+
+
+def test_mirror_windows_reflect_about_the_window_axes() -> None:
+    window = torch.zeros(4, 1, 32, 32)
+    window[:, 0, 3, 5] = 1.0  # row 3 (y), column 5 (x)
+    flip_x, flip_y = np.array([0, 1, 0, 1], bool), np.array([0, 0, 1, 1], bool)
+    out = mirror_windows(window, flip_x, flip_y)
+    peaks = [divmod(int(o.argmax()), 32) for o in out[:, 0]]
+    assert peaks == [(3, 5), (3, 26), (28, 5), (28, 26)]
+
+
+def test_step_windows_mirror_a_sample_s_three_windows_alike() -> None:
+    """Three different asymmetric windows (each an L at its own place) in every sample: the
+    mirror that maps the grasp window maps both place windows, drawn per sample."""
+    crops = torch.zeros(3, 1, 32, 32)
+    for k, (row, col) in enumerate([(2, 4), (20, 9), (7, 25)]):
+        crops[k, 0, row : row + 5, col] = 1.0
+        crops[k, 0, row, col : col + 3] = 2.0
+    n = 64
+    samples = PlaceSamples(
+        crops=crops,
+        grasp_row=np.zeros(n, np.int64),
+        before_row=np.ones(n, np.int64),
+        after_row=np.full(n, 2, np.int64),
+        label=torch.zeros(n),
+        kind=np.full(n, "hindsight"),
+        episode_index=np.zeros(n, np.int64),
+        grasp_index=np.zeros(n, np.int64),
+        place_index=np.zeros(n, np.int64),
+        pixel_size_m=NETWORK_PIXEL_SIZE_M,
+        data_hash="",
+    )
+    grasps = ActionWindows(
+        windows=crops[np.zeros(n, np.int64)],
+        primitive_index=torch.zeros(n, dtype=torch.int64),
+        reward=torch.zeros(n),
+        episode_index=np.zeros(n, np.int64),
+        margin_px=0,
+        pixel_size_m=NETWORK_PIXEL_SIZE_M,
+        data_hash="",
+    )
+    rows, g_rows = np.arange(n), torch.arange(n)
+    plain = step_windows(grasps, g_rows, samples, rows, None)
+    pair = torch.cat([crops[[1] * n], crops[[2] * n]], 1)
+    for out, expected in zip(plain, (crops[[0] * n], crops[[0] * n], pair), strict=True):
+        assert torch.equal(out, expected)  # augment off: as cropped
+
+    label_windows, grasp_windows, place_windows = step_windows(
+        grasps, g_rows, samples, rows, np.random.default_rng(0)
+    )
+    images = [_mirrors(crops[k, 0]) for k in range(3)]
+    assert len({tuple(m.flatten().tolist()) for m in images[0]}) == 4  # all four differ
+
+    def which(window: torch.Tensor, k: int) -> int:
+        (m,) = [i for i, image in enumerate(images[k]) if torch.equal(window, image)]
+        return m
+
+    drawn = [which(w[0], 0) for w in grasp_windows]
+    assert [which(p[0], 1) for p in place_windows] == drawn
+    assert [which(p[1], 2) for p in place_windows] == drawn
+    assert set(drawn) == {0, 1, 2, 3}
+    label_drawn = [which(w[0], 0) for w in label_windows]
+    assert set(label_drawn) == {0, 1, 2, 3} and label_drawn != drawn  # drawn on their own
+
+
+def test_rank_fraction_compares_hindsight_with_noise_of_the_same_key() -> None:
+    h, a = "hindsight", "augmented_hindsight"
+    kind = np.array([h, a, a, h, "goal", a, h, a])
+    key = np.array([1, 1, 1, 2, 2, 2, 3, 4])
+    logits = np.array([2.0, 1.0, 3.0, 0.5, 9.0, 0.5, 7.0, -5.0])
+    # place 1: 2 > 1, 2 < 3; place 2: a tie (the goal is another kind); 3 and 4: no pairs
+    assert rank_fraction(logits, kind, key, "augmented_hindsight") == pytest.approx(1.5 / 3)
+    assert rank_fraction(logits, kind, key, "goal") == 0.0
+    assert np.isnan(rank_fraction(logits, kind, key, "other_hindsight"))
+
+
 def test_tiny_run_writes_the_model_folder_and_removes_confident_goals(dataset, trained) -> None:
     out, summary = trained
     assert {p.name for p in out.iterdir()} == {
@@ -335,13 +420,33 @@ def test_tiny_run_writes_the_model_folder_and_removes_confident_goals(dataset, t
     assert summary["val_place_bce"] == pytest.approx(
         summary["val_rp1_bce"] + 2 * summary["val_rp_bce"]
     )
+    for name in ("augmented", "other", "goal"):
+        assert all(0.0 <= float(r[f"val_rp_rank_{name}"]) <= 1.0 for r in curves)
+    assert summary["val_rp_rank"] == pytest.approx(
+        (summary["val_rp_rank_augmented"] + summary["val_rp_rank_other"]) / 2
+    )
+    best = max(curves, key=lambda r: float(r["val_rp_rank"]))  # the default monitor
+    assert summary["val_rp_rank"] == pytest.approx(float(best["val_rp_rank"]))
+    assert summary["train_positive_weight"] == 1.0
     assert summary["best_epoch"] in (1, 2) and summary["epochs_run"] == 2
     assert not list(out.parent.glob(".*"))
 
 
 def test_a_threshold_of_one_keeps_every_goal(dataset, tmp_path) -> None:
-    config = replace(TINY, epochs=1, confident_threshold=1.0)
-    assert _train(dataset, tmp_path / "m", config)["confident_removed"] == 0
+    """Also the other branches: no augmentation, L2, positives weighted by the class ratio
+    (per training episode 6 positives and 15 negatives), the BCE monitored."""
+    config = replace(
+        TINY,
+        epochs=1,
+        confident_threshold=1.0,
+        augment=False,
+        weight_decay=0.01,
+        positive_weight=None,
+        monitor="val_place_bce",
+    )
+    summary = _train(dataset, tmp_path / "m", config)
+    assert summary["confident_removed"] == 0
+    assert summary["train_positive_weight"] == pytest.approx(15 / 6)
 
 
 def test_export_writes_three_graphs_that_match_torch(trained, exported) -> None:
@@ -422,6 +527,10 @@ def test_bad_configs_and_labels_raise(dataset, tmp_path) -> None:
         {"confident_learning_epoch": 0},
         {"validation_fraction": 1.0},
         {"bin_size_m": (0.2, 0.1)},
+        {"augment": "yes"},
+        {"weight_decay": -1e-4},
+        {"positive_weight": 0.0},
+        {"monitor": "val_rp_accuracy"},
     ):
         with pytest.raises(ValueError, match="train_place"):
             TrainPlaceConfig(**bad)
@@ -429,6 +538,16 @@ def test_bad_configs_and_labels_raise(dataset, tmp_path) -> None:
         TrainPlaceConfig.from_dict({"epoch": 3})
     config = TrainPlaceConfig.from_dict({"learning_rate": "2e-4", "confident_learning_epoch": None})
     assert config.learning_rate == 2e-4 and config.confident_learning_epoch is None
+    config = TrainPlaceConfig.from_dict(
+        {
+            "weight_decay": "1e-4",
+            "positive_weight": "2",
+            "augment": False,
+            "monitor": "val_place_bce",
+        }
+    )
+    assert (config.weight_decay, config.positive_weight) == (1e-4, 2.0) and not config.augment
+    assert TrainPlaceConfig.from_dict({"positive_weight": None}).positive_weight is None
 
     labels = pq.read_table(dataset["labels"])
     pq.write_table(labels.drop_columns(["jiggle_a_rad"]), tmp_path / "no_jiggle.parquet")
@@ -444,6 +563,12 @@ def test_bad_configs_and_labels_raise(dataset, tmp_path) -> None:
         load_place_samples(dataset["tuples"], wrong, "depth")
     with pytest.raises(ValueError, match="no color_before"):
         load_place_samples(dataset["tuples"], labels, "rgbd")
+    kinds = pa.array(labels.column("kind").to_pylist())
+    unpaired = labels.filter(pc.is_in(kinds, pa.array(["hindsight", "goal"])))
+    pq.write_table(unpaired, tmp_path / "unpaired.parquet")
+    paths = {**dataset, "labels": tmp_path / "unpaired.parquet"}
+    with pytest.raises(ValueError, match=r"monitor 'val_rp_rank_other'.*no hindsight sample"):
+        _train(paths, tmp_path / "x", replace(TINY, monitor="val_rp_rank_other"))
     write_model_folder(tmp_path / "grasp")
     with pytest.raises(ArtifactError, match="not a pick-and-place model"):
         load_place_model(tmp_path / "grasp")

@@ -124,6 +124,9 @@ def test_an_object_fits_its_pocket_but_not_beside_it(shape):
         cell.data.qpos[adr + 3 : adr + 7] = [np.cos(0.15), 0.0, 0.0, np.sin(0.15)]
         cell.settle()
         assert not is_inserted(cell, rim_z), "an object off the pocket must not count"
+        # On the floor beside the pocket it is low enough, but not in the pocket.
+        cell.set_down([0], PLACE_SCENE, [(-0.07, 0.0, 0.0)])
+        assert not is_inserted(cell, rim_z)
         assert np.allclose(cell.object_positions()[1][:2], pocket[:2], atol=2e-3)
     finally:
         cell.close()
