@@ -236,7 +236,7 @@ collect_place_r1:
 label_hindsight:              # section 6.4
   further_hindsight_steps: 3
   augmented_per_place: 2
-  other_per_place: 1
+  other_per_place: 3          # other hindsight: another pick-and-place's pair (negative)
   jiggle_max_m: 0.01          # augmented hindsight: at least 1 mm or 3 degrees
   jiggle_max_rad: 0.35
   seed: 0
@@ -248,6 +248,10 @@ train_place:                  # section 6.7.1
   channels: depth
   confident_learning_epoch: 10
   confident_threshold: 0.7
+  augment: true               # mirror x and y of all windows of a sample together
+  weight_decay: 0.0
+  positive_weight: 1.0
+  monitor: val_rp_rank        # keep the epoch that ranks real results above jiggled / other ones
   seed: 0
   num_threads: 2
 

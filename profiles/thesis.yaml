@@ -234,7 +234,7 @@ collect_place_r1:
 label_hindsight:
   further_hindsight_steps: 3
   augmented_per_place: 2
-  other_per_place: 1
+  other_per_place: 3
   jiggle_max_m: 0.01
   jiggle_max_rad: 0.35
   seed: 0
@@ -246,6 +246,10 @@ train_place:
   channels: depth
   confident_learning_epoch: 100   # section 6.7.1: "after 100 epochs"
   confident_threshold: 0.7
+  augment: true
+  weight_decay: 0.0
+  positive_weight: 1.0
+  monitor: val_rp_rank
   seed: 0
   num_threads: 2
 

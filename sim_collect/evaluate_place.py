@@ -45,7 +45,7 @@ from pipeline.config import check_fields
 from pipeline.place import PickPlaceController
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
-from sim_collect.objects import GeomPart, ObjectSpec, sample_objects
+from sim_collect.objects import OBJECT_SETS, GeomPart, ObjectSpec, sample_objects
 from sim_collect.place_policies import PLACE_MARGIN_M
 from sim_collect.policies import Observation
 from sim_collect.primitives import grasp, place
@@ -157,7 +157,8 @@ class MultiStepTrial:
 # --- the evaluation cell ------------------------------------------------------------------
 
 
-def _observe(cell: Cell, scene: str) -> Observation:
+def observe_scene(cell: Cell, scene: str) -> Observation:
+    """The scene's images now, as a policy or the controller sees them (nothing logged)."""
     depth, color = cell.render(scene, color=cell.config.render_color)
     return Observation(scene, depth, color, cell.camera_of(scene), cell.config.bin, cell.time_ns)
 
@@ -201,7 +202,7 @@ class PlaceCell:
         cell = Cell(config, objects)
         cell.park_objects(range(len(objects)))
         cell.set_down(targets, PLACE_SCENE, demo_poses(len(targets), cell, rng))
-        bench = cls(cell, targets, _observe(cell, PLACE_SCENE))
+        bench = cls(cell, targets, observe_scene(cell, PLACE_SCENE))
         cell.drop_objects(range(len(objects)), GRASP_SCENE, rng)
         return bench
 
@@ -225,7 +226,7 @@ class PlaceCell:
         """One decision on the current scenes and the goal, executed: (ids of the objects
         the grasp held, controller ms). The held object is placed; a failed grasp drops it."""
         cell = self.cell
-        grasp_obs, place_obs = _observe(cell, GRASP_SCENE), _observe(cell, PLACE_SCENE)
+        grasp_obs, place_obs = observe_scene(cell, GRASP_SCENE), observe_scene(cell, PLACE_SCENE)
         inference = controller.infer(
             grasp_obs.depth,
             grasp_obs.color,
@@ -364,7 +365,7 @@ def selection_trials(
     bench = PlaceCell.demonstrate(config, objects, [0], rng)
     try:
         cell = bench.cell
-        grasp_obs = _observe(cell, GRASP_SCENE)
+        grasp_obs = observe_scene(cell, GRASP_SCENE)
         goal_xy = bench.goal_positions[0][:2] - cell.layout.bin_origin(PLACE_SCENE)[:2]
         x, y = template_match_selection(bench.goal, grasp_obs, tuple(goal_xy))
         origin = cell.layout.bin_origin(GRASP_SCENE)[:2]
@@ -424,7 +425,7 @@ def decision_example(
     bench = PlaceCell.demonstrate(config, objects, [0], rng)
     try:
         cell = bench.cell
-        grasp_obs, place_obs = _observe(cell, GRASP_SCENE), _observe(cell, PLACE_SCENE)
+        grasp_obs, place_obs = observe_scene(cell, GRASP_SCENE), observe_scene(cell, PLACE_SCENE)
         inference = controller.infer(
             grasp_obs.depth,
             grasp_obs.color,
@@ -542,7 +543,7 @@ def insertion_trial(
         pose = demo_poses(1, cell, rng)
         cell.set_down([1], PLACE_SCENE, pose)
         cell.set_down([0], PLACE_SCENE, pose)
-        bench = PlaceCell(cell, [0], _observe(cell, PLACE_SCENE))
+        bench = PlaceCell(cell, [0], observe_scene(cell, PLACE_SCENE))
         goal_position = bench.goal_positions[0]
         rim_z = cell.layout.bin_origin(PLACE_SCENE)[2] + POCKET_WALL_M[1]
         cell.drop_objects([0, *range(2, len(objects))], GRASP_SCENE, rng)
@@ -580,7 +581,9 @@ class EvaluatePlaceConfig:
     multi_step_trials: int = 3
     multi_step_objects: int = 3
     insertion_trials: int = 5
-    """Trials per shape of :data:`INSERTION_SHAPES`, mode and setting (Table 6.1)."""
+    """Trials per shape, mode and setting (Table 6.1)."""
+    insertion_shapes: tuple[str, ...] = tuple(INSERTION_SHAPES)
+    """Keys of :data:`INSERTION_SHAPES`."""
     proposals: int = 200
     """N of Fig. 6.7 (grasp and place proposals each)."""
     max_grasp_attempts: int = 3
@@ -593,13 +596,21 @@ class EvaluatePlaceConfig:
         for name in ("clutter", "selection_trials", "multi_step_trials", "insertion_trials"):
             if getattr(self, name) < 0:
                 raise ValueError(f"evaluate_place.{name} must be >= 0, got {getattr(self, name)}")
+        unknown = [s for s in self.insertion_shapes if s not in INSERTION_SHAPES]
+        if unknown:
+            known = ", ".join(INSERTION_SHAPES)
+            raise ValueError(f"unknown insertion shapes {unknown}; known: {known}")
+        unknown = [s for s in self.object_sets if s not in OBJECT_SETS]
+        if unknown:
+            raise ValueError(f"unknown object sets {unknown} in evaluate_place.object_sets")
 
     @classmethod
     def from_dict(cls, values: dict) -> EvaluatePlaceConfig:
         check_fields(cls, values, "evaluate_place")
         values = dict(values)
-        if "object_sets" in values:
-            values["object_sets"] = tuple(values["object_sets"])
+        for key in ("object_sets", "insertion_shapes"):
+            if key in values:
+                values[key] = tuple(values[key])
         return cls(**values)
 
 
@@ -622,15 +633,16 @@ def evaluate_place(
     has its own generator (``[seed, experiment, trial]``), so results do not depend on order."""
     controller = PickPlaceController.from_folder(model_dir, backend=config.backend)
     jobs: list[tuple[str, int, object]] = []
+    settings = sorted({0, config.clutter})
     for s, object_set in enumerate(config.object_sets):
-        for clutter in (0, config.clutter):
+        for clutter in settings:
             for separated in (False, True):
                 for t in range(config.trials):
                     jobs.append(("placement", t, (s, object_set, clutter, separated)))
     jobs += [("selection", t, None) for t in range(config.selection_trials)]
     jobs += [("multi_step", t, None) for t in range(config.multi_step_trials)]
-    for s, shape in enumerate(INSERTION_SHAPES):
-        for clutter in (0, config.clutter):
+    for s, shape in enumerate(config.insertion_shapes):
+        for clutter in settings:
             for separated in (False, True):
                 for t in range(config.insertion_trials):
                     jobs.append(("insertion", t, (s, shape, clutter, separated)))

@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.controller import DEFAULT_BACKEND
 from pipeline.geometry import NUM_ROTATIONS, Pose, rotation_index_to_angle
 from pipeline.grasp_height import place_height
 from sim_collect.policies import (
@@ -126,7 +125,7 @@ class ModelPickPlacePolicy:
         widths_m: tuple[float, ...],
         model_dir: Path,
         strategy: str = DEFAULT_PLACE_STRATEGY,
-        backend: str = DEFAULT_BACKEND,
+        backend: str = "torch",
     ) -> None:
         from pipeline.place import PickPlaceController
 

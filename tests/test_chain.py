@@ -5,31 +5,49 @@ Grasping: collect (random) -> convert -> label_grasp -> train_grasp -> export ->
 collect (task shift, random) -> convert -> label_shift -> train_shift -> export -> collect
 (task shift, with the combined model) -> evaluate_shift. Semantic grasping (section 5.5):
 collect (task semantic) -> convert -> label_grasp -> label_contrastive -> train_semantic ->
-export -> evaluate_semantic. Real cell, real logs, real training; only the sizes are tiny.
+export -> evaluate_semantic. Pick-and-place (chapter 6): collect (task place) -> convert ->
+label_grasp -> label_hindsight -> train_place -> export_place -> collect (with the model) ->
+evaluate_place. Real cell, real logs, real training; only the sizes are tiny.
 """
 
 import json
 
+import numpy as np
 import polars as pl
 import pytest
 import yaml
 
-from pipeline.artifacts import ONNX_FILE, load_manifest
+from pipeline.artifacts import (
+    GRASP_ONNX_FILE,
+    MERGE_ONNX_FILE,
+    ONNX_FILE,
+    PLACE_ONNX_FILE,
+    load_manifest,
+)
 from pipeline.geometry import SHIFT_BIN_INNER_M, SHIFT_DIRECTIONS
 from pipeline.labels.shift import EXCLUDED_FLAGS, read_shift_labels
 from pipeline.messages import ACTION_TOPIC, read_log
 from pipeline.schema import read_tuples
+from sim_collect.cell import Cell
+from sim_collect.config import CellConfig
+from sim_collect.evaluate_place import observe_scene
+from sim_collect.objects import sample_objects
+from sim_collect.place_policies import ModelPickPlacePolicy
 from stages import (
     collect,
     convert,
     evaluate_grasp,
+    evaluate_place,
     evaluate_semantic,
     evaluate_shift,
     export,
+    export_place,
     label_contrastive,
     label_grasp,
+    label_hindsight,
     label_shift,
     train_grasp,
+    train_place,
     train_semantic,
     train_shift,
 )
@@ -427,4 +445,137 @@ def test_the_semantic_chain_at_a_tiny_size(tmp_path):
     assert {"heatmaps.png", "object_weight.png"} <= set(metrics["figures"])
     assert set(metrics["timings"]) >= {"planar grasping", "semantic grasping, new target"}
     assert (report / "report.md").read_text().startswith("# Semantic grasping")
+    assert metrics["model_id"] == manifest.model_id
+
+
+PLACE_CELL = {"object_set": "place_blocks", "num_objects": 6}
+
+
+@pytest.mark.slow
+def test_the_pick_and_place_chain_at_a_tiny_size(tmp_path):
+    """Random grasps and places (a few succeed), the hindsight labels, the three networks,
+    a round with the exported pick-and-place model, and the evaluation."""
+    d = tmp_path
+    params = {
+        "collect_place_r0": {
+            "task": "place",
+            "attempts": 150,
+            "seed": 0,
+            "workers": 1,
+            "policy": "random",
+            "cell": PLACE_CELL,
+        },
+        "collect_place_r1": {
+            "task": "place",
+            "round": 1,
+            "attempts": 12,
+            "seed": 1,
+            "workers": 1,
+            "policy": "model",
+            "model": str(d / "models/place"),
+            "strategy": "prob:20",
+            "cell": PLACE_CELL,
+        },
+        "convert": {"pixel_size_m": 0.003125},
+        "label_grasp": {"collision_as_failure": False},
+        "label_hindsight": {"seed": 0},
+        "train_place": {
+            "epochs": 2,
+            "confident_learning_epoch": 1,
+            "num_threads": 2,
+            "validation_fraction": 0.5,
+        },
+        "evaluate_place": {
+            "trials": 1,
+            "clutter": 1,
+            "object_sets": ["place_blocks"],
+            "selection_trials": 1,
+            "multi_step_trials": 1,
+            "multi_step_objects": 2,
+            "insertion_trials": 1,
+            "insertion_shapes": ["square"],
+            "proposals": 20,
+            "max_grasp_attempts": 1,
+            "cell": {"object_set": "place_blocks"},
+        },
+    }
+    p = d / "params.yaml"
+    p.write_text(yaml.safe_dump(params))
+    run = ["--params", str(p)]
+    collect.main(
+        [
+            *run,
+            "--section",
+            "collect_place_r0",
+            "--out",
+            str(d / "raw0"),
+            "--metrics",
+            str(d / "c.json"),
+        ]
+    )
+    places = json.loads((d / "c.json").read_text())["successes"]
+    tuples, grasps, samples = d / "t.parquet", d / "g.parquet", d / "h.parquet"
+    convert.main(
+        [*run, "--raw", str(d / "raw0"), "--out", str(tuples), "--report", str(d / "v.json"), "-q"]
+    )
+    rows = pl.from_arrow(read_tuples(tuples, columns=["primitive", "grasp_index"]))
+    assert rows.filter(pl.col("primitive") == "place").height == places >= 3
+    label_grasp.main([*run, "--tuples", str(tuples), "--out", str(grasps)])
+    label_hindsight.main([*run, "--tuples", str(tuples), "--out", str(samples)])
+    kinds = pl.read_parquet(samples)["kind"].value_counts()
+    assert dict(kinds.iter_rows())["hindsight"] == places
+    train_place.main(
+        [
+            *run,
+            "--tuples",
+            str(tuples),
+            "--grasp-labels",
+            str(grasps),
+            "--labels",
+            str(samples),
+            "--out",
+            str(d / "train/place"),
+        ]
+    )
+    model = d / "models/place"
+    export_place.main(["--model", str(d / "train/place"), "--out", str(model)])
+    manifest = load_manifest(model)
+    assert manifest.network == "pick_and_place"
+    assert {GRASP_ONNX_FILE, PLACE_ONNX_FILE, MERGE_ONNX_FILE} <= {f.name for f in model.iterdir()}
+
+    collect.main(
+        [
+            *run,
+            "--section",
+            "collect_place_r1",
+            "--out",
+            str(d / "raw1"),
+            "--metrics",
+            str(d / "c1.json"),
+        ]
+    )
+    # Its first episodes have no goal yet (the goal database fills as episodes end): random.
+    assert json.loads((d / "c1.json").read_text())["attempts"] == 12
+    # With a goal, the model policy chooses both actions through the controller.
+    policy = ModelPickPlacePolicy(CellConfig().grasp_widths_m, model, "prob:20")
+    objects = sample_objects("place_blocks", 6, np.random.default_rng(0))
+    cell = Cell(CellConfig(**PLACE_CELL), objects)
+    try:
+        cell.drop_objects(range(6), "bin_a", np.random.default_rng(1))
+        grasp_obs, place_obs = observe_scene(cell, "bin_a"), observe_scene(cell, "bin_b")
+        grasp_action, place_action = policy.select(
+            grasp_obs, place_obs, grasp_obs, np.random.default_rng(2)
+        )
+    finally:
+        cell.close()
+    assert grasp_action.policy == place_action.policy == "model:prob:20"
+    assert place_action.primitive == "place" and grasp_action.primitive.startswith("grasp")
+    assert place_action.estimated_reward <= grasp_action.estimated_reward
+
+    report = d / "rep"
+    evaluate_place.main([*run, "--model", str(model), "--out", str(report)])
+    metrics = json.loads((report / "metrics.json").read_text())
+    assert set(metrics["placement"]) == {"place_blocks/isolated", "place_blocks/clutter_1"}
+    assert metrics["selection"]["random_success_rate"] == pytest.approx(0.2)
+    assert (report / "report.md").is_file()
     assert metrics["model_id"] == manifest.model_id

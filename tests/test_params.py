@@ -6,8 +6,11 @@ import pytest
 import yaml
 
 from pipeline.labels.contrastive import ContrastiveLabelConfig
+from pipeline.labels.hindsight import HindsightLabelConfig
 from pipeline.training.config import TrainGraspConfig, TrainSemanticConfig, TrainShiftConfig
+from pipeline.training.place import TrainPlaceConfig
 from sim_collect.config import CellConfig
+from stages.evaluate_place import load_config as load_evaluate_place_config
 from stages.evaluate_semantic import EvaluateSemanticConfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,3 +39,9 @@ def test_every_stage_section_is_there_and_parses(path: Path) -> None:
             ContrastiveLabelConfig.from_dict(section)
         elif name == "evaluate_semantic":
             EvaluateSemanticConfig.from_dict(section)
+        elif name == "label_hindsight":
+            HindsightLabelConfig.from_dict(section)
+        elif name == "train_place":
+            TrainPlaceConfig.from_dict(section)
+        elif name == "evaluate_place":
+            load_evaluate_place_config(section)

@@ -101,18 +101,22 @@ RANK_PAIRS = {
 """Rank metric ``val_rp_rank_<name>`` -> (the noise kind a hindsight sample is compared with,
 the index both share): the jiggled copies of its own pair (the place pose), the other places
 with its own grasp (which grasp goes where), its own goal pair."""
+POOLED_RANKS = ("augmented", "other")
+"""The rank metrics whose pairs ``val_rp_rank`` pools."""
 MONITORS = {
     "val_rp_rank": True,
     "val_rp_rank_augmented": True,
     "val_rp_rank_other": True,
     "val_place_bce": False,
 }
-"""Metrics that may pick the kept epoch -> whether higher is better. ``val_rp_rank`` is the
-mean of ``val_rp_rank_augmented`` and ``val_rp_rank_other``: the controller takes the argmax
-of r_g r_p over grasp-place pairs, so what it needs is that the executed (real) outcome
-scores above a slightly shifted place and above a place meant for another grasp; a shift of
-all logits, which the BCE punishes and ranking ignores, does not change its choice. The goal
-comparison is left out: goal and result images should converge (section 6.4)."""
+"""Metrics that may pick the kept epoch -> whether higher is better. ``val_rp_rank`` pools
+the pairs of ``val_rp_rank_augmented`` and ``val_rp_rank_other`` (wins / pairs over both,
+so the more numerous pairs weigh more and the metric is less noisy than either): the
+controller takes the argmax of r_g r_p over grasp-place pairs, so what it needs is that the
+executed (real) outcome scores above a slightly shifted place and above a place meant for
+another grasp; a shift or a stretch of all logits, which the BCE punishes and ranking
+ignores, does not change its choice. The goal comparison is left out: goal and result
+images should converge (section 6.4)."""
 
 HINDSIGHT_COLUMNS = {
     "sample_index": pa.int64(),
@@ -136,6 +140,8 @@ COLOR_OF = {
     "goal_depth": "goal_color",
 }
 """Depth image column -> its colour column; the keys are the image columns a sample may name."""
+_ROW_COLUMNS = ("grasp_index", "place_index", "before_index", "after_index")
+"""The tuple rows a hindsight sample shows."""
 _NUMERIC_LABELS = [n for n, t in HINDSIGHT_COLUMNS.items() if t != pa.string()]
 _TEXT_LABELS = [n for n, t in HINDSIGHT_COLUMNS.items() if t == pa.string()]
 PLACE_CURVES = {
@@ -173,7 +179,7 @@ class TrainPlaceConfig:
     validation_fraction: float = 0.2
     """Fraction of episodes held out, chosen by a hash of the episode index."""
     seed: int = 0
-    """Seeds the split, the initial weights and the batch order."""
+    """Seeds the split, the initial weights, dropout, the batch order and the mirrors."""
     num_threads: int = 2
     """PyTorch CPU threads during training; 0 keeps PyTorch's default."""
     bin_size_m: tuple[float, float, float] = DEFAULT_BIN_INNER_M
@@ -192,11 +198,15 @@ class TrainPlaceConfig:
     weight_decay: float = 0.0
     """L2 penalty on the convolution and dense kernels, (weight_decay / 2) |w|^2 added to the
     loss: Adam's coupled weight decay, as ``train_grasp``'s ``weight_decay`` (batch-norm
-    parameters and biases are not penalised)."""
+    parameters and biases are not penalised). Off by default: 0.01 changed nothing measurable
+    in a pilot of 385 places once ``augment`` was on."""
     positive_weight: float | None = 1.0
     """Weight of the positive (C = 1) term in BCE(r_p1) and BCE(r_p) (``pos_weight`` of
     BCE-with-logits); ``None``: negatives / positives of the epoch's training samples. 1.0
-    is eq. 6.1 unweighted (see :data:`MONITORS` for why ranking does not need it)."""
+    is eq. 6.1 unweighted, the default: a weight w multiplies the odds sigma(r_p) estimates
+    by about w, which raises the accuracy on positives but not the ranking the controller
+    uses (:data:`MONITORS`), and moves what ``confident_threshold`` means (in the pilot, 44
+    goal samples removed instead of 6)."""
     monitor: str = "val_rp_rank"
     """The validation metric that picks the kept epoch (and ``patience``), one of
     :data:`MONITORS`."""
@@ -331,6 +341,9 @@ class PlaceSamples:
     """(N,) int64 tuple index of the sample's grasp row (pairs for :func:`rank_fraction`)."""
     place_index: np.ndarray
     """(N,) int64 tuple index of the row whose pose centres the place pair."""
+    row_episodes: np.ndarray
+    """(N, 4) int64 episodes of the rows the sample shows: grasp, place, before, after row
+    (for the split: an other-hindsight pair may come from another episode)."""
     pixel_size_m: float
     data_hash: str
 
@@ -350,6 +363,7 @@ class PlaceSamples:
             episode_index=self.episode_index[rows],
             grasp_index=self.grasp_index[rows],
             place_index=self.place_index[rows],
+            row_episodes=self.row_episodes[rows],
             pixel_size_m=self.pixel_size_m,
             data_hash=self.data_hash,
         )
@@ -368,7 +382,8 @@ class PlaceSamples:
 def _tuple_rows(tuples_path: Path, indices: np.ndarray, channels: str) -> pa.Table:
     """The tuple rows of ``indices`` (any order) with poses, cameras and image columns."""
     images = [*COLOR_OF, *COLOR_OF.values()] if channels == "rgbd" else list(COLOR_OF)
-    columns = ["index", "primitive", "pose_x", "pose_y", "pose_a", *CAMERA_COLUMNS, *images]
+    columns = ["index", "episode_index", "primitive", "pose_x", "pose_y", "pose_a"]
+    columns += [*CAMERA_COLUMNS, *images]
     tuples = read_tuples(tuples_path, columns=columns)
     rows = tuples.filter(pc.is_in(tuples.column("index"), value_set=pa.array(indices)))
     found = rows.column("index").to_numpy()
@@ -472,14 +487,7 @@ def load_place_samples(tuples_path: Path, labels: pa.Table, channels: str) -> Pl
     row or a ``grasp_index`` that is not a grasp, a named image that is null, mixed pixel
     sizes, or colour missing where ``channels`` is ``"rgbd"``.
     """
-    needed = np.unique(
-        np.concatenate(
-            [
-                labels.column(c).to_numpy()
-                for c in ("grasp_index", "place_index", "before_index", "after_index")
-            ]
-        )
-    )
+    needed = np.unique(np.concatenate([labels.column(c).to_numpy() for c in _ROW_COLUMNS]))
     rows = _tuple_rows(tuples_path, needed, channels)
     position = {int(i): p for p, i in enumerate(rows.column("index").to_pylist())}
     _check_primitives(rows, position, labels)
@@ -487,6 +495,11 @@ def load_place_samples(tuples_path: Path, labels: pa.Table, channels: str) -> Pl
     if len(pixel_sizes) != 1:
         raise ValueError(f"tuples mix pixel sizes {pixel_sizes.tolist()}: one model needs one")
     poses = np.stack([rows.column(c).to_numpy() for c in ("pose_x", "pose_y", "pose_a")], 1)
+    episodes = rows.column("episode_index").to_numpy()
+
+    def at(column: str) -> np.ndarray:  # the episodes of the rows of a label column
+        return episodes[[position[int(i)] for i in labels.column(column).to_numpy()]]
+
     crop_of: dict[Window, int] = {}
     sample_rows = {
         role: np.array([crop_of.setdefault(w, len(crop_of)) for w in windows], np.int64)
@@ -496,7 +509,8 @@ def load_place_samples(tuples_path: Path, labels: pa.Table, channels: str) -> Pl
     hasher.add_table(labels.select(_NUMERIC_LABELS))
     for name in _TEXT_LABELS:
         hasher.add_bytes("\n".join(labels.column(name).to_pylist()).encode())
-    hasher.add_table(rows.select(["index", "pose_x", "pose_y", "pose_a", *CAMERA_COLUMNS]))
+    hashed = ["index", "episode_index", "pose_x", "pose_y", "pose_a", *CAMERA_COLUMNS]
+    hasher.add_table(rows.select(hashed))
     crops = _crop_windows_once(rows, position, list(crop_of), channels, hasher)
     return PlaceSamples(
         crops=crops,
@@ -508,6 +522,7 @@ def load_place_samples(tuples_path: Path, labels: pa.Table, channels: str) -> Pl
         episode_index=labels.column("episode_index").to_numpy().astype(np.int64),
         grasp_index=labels.column("grasp_index").to_numpy().astype(np.int64),
         place_index=labels.column("place_index").to_numpy().astype(np.int64),
+        row_episodes=np.stack([at(c) for c in _ROW_COLUMNS], axis=1).astype(np.int64),
         pixel_size_m=float(pixel_sizes[0]),
         data_hash=hasher.hexdigest(),
     )
@@ -556,20 +571,33 @@ def step_windows(
 def _split_samples(
     samples: PlaceSamples, config: TrainPlaceConfig
 ) -> tuple[PlaceSamples, PlaceSamples, dict[str, int]]:
-    """Training and validation samples by the place row's episode; ``ValueError`` when either
-    side is empty or validation has nothing but goal samples."""
-    is_val = validation_mask(samples.episode_index, config.validation_fraction, config.seed)
-    if is_val.all() or not (is_val & (samples.kind != GOAL_KIND)).any():
+    """Training and validation samples by episode; ``ValueError`` when either side is empty
+    or validation has nothing but goal samples.
+
+    A sample is on the side of its place row's episode (``episode_index``) when every row it
+    shows (:attr:`PlaceSamples.row_episodes`) is on that side too, and is dropped otherwise
+    (``num_cross_split_samples``): an other-hindsight sample pairs a grasp with the real
+    pair of a place that may be of any episode. Kept across the split, a validation place's
+    real pair would be trained as a negative (the noise of a training grasp) and validation
+    other-hindsight samples would show pairs trained as positives.
+    """
+    fraction, seed = config.validation_fraction, config.seed
+    is_val = validation_mask(samples.episode_index, fraction, seed)
+    rows_val = validation_mask(samples.row_episodes.ravel(), fraction, seed)
+    rows_val = rows_val.reshape(samples.row_episodes.shape)
+    crossing = np.where(is_val, ~rows_val.all(axis=1), rows_val.any(axis=1))
+    if is_val.all() or not (is_val & ~crossing & (samples.kind != GOAL_KIND)).any():
         side = "training" if is_val.all() else "validation"
         raise ValueError(
             f"the episode split leaves no {side} hindsight samples "
             f"({len(np.unique(samples.episode_index))} episodes, validation_fraction "
             f"{config.validation_fraction}): collect more episodes or change the fraction or seed"
         )
-    train, val = samples.subset(~is_val), samples.subset(is_val)
+    train, val = samples.subset(~is_val & ~crossing), samples.subset(is_val & ~crossing)
     split = {
         "num_train_samples": len(train),
         "num_val_samples": len(val),
+        "num_cross_split_samples": int(crossing.sum()),
         "train_sample_episodes": len(np.unique(train.episode_index)),
         "val_sample_episodes": len(np.unique(val.episode_index)),
     }
@@ -578,23 +606,21 @@ def _split_samples(
     return train, val, split
 
 
-def _check_monitor(val: PlaceSamples, config: TrainPlaceConfig) -> None:
+def _check_monitor(pair_counts: dict[str, int], config: TrainPlaceConfig) -> None:
     """Raises ``ValueError`` when ``config.monitor`` is a rank metric without pairs among
-    the validation samples ``val`` (it would be NaN every epoch)."""
+    the validation samples (``pair_counts`` of :func:`rank_pair_counts`): it would be NaN."""
     if not config.monitor.startswith("val_rp_rank"):
         return
     names = (
-        ("augmented", "other")
+        POOLED_RANKS
         if config.monitor == "val_rp_rank"
         else (config.monitor.removeprefix("val_rp_rank_"),)
     )
-    zeros = np.zeros(len(val))
-    pairs = [RANK_PAIRS[n] for n in names]
-    if all(np.isnan(rank_fraction(zeros, val.kind, getattr(val, k), kind)) for kind, k in pairs):
+    if not sum(pair_counts[f"num_rank_pairs_{n}"] for n in names):
+        kinds = " or ".join(RANK_PAIRS[n][0] for n in names)
         raise ValueError(
             f"{config.SECTION} monitor {config.monitor!r}: the validation samples have no "
-            f"hindsight sample paired with {' or '.join(kind for kind, _ in pairs)} ones; "
-            "monitor 'val_place_bce' instead"
+            f"hindsight sample paired with {kinds} ones; monitor 'val_place_bce' instead"
         )
 
 
@@ -614,12 +640,12 @@ def _accuracy(logits: np.ndarray, label: np.ndarray) -> float:
     return float(np.mean((logits > 0) == (label >= 0.5)))
 
 
-def rank_fraction(
+def rank_pairs(
     logits: np.ndarray, kind: np.ndarray, key: np.ndarray, negative_kind: str
-) -> float:
-    """Fraction of the (hindsight sample, ``negative_kind`` sample) pairs with equal ``key``
-    where the hindsight logit is the higher; ties count 1/2 (the AUC of these pairs). NaN
-    without such pairs. All arguments (N,)."""
+) -> tuple[float, int]:
+    """(wins, pairs): of the (hindsight sample, ``negative_kind`` sample) pairs with equal
+    ``key``, how many there are and in how many the hindsight logit is the higher, a tie
+    counting 1/2. All arguments (N,)."""
     positive, negative = kind == HINDSIGHT, kind == negative_kind
     order = np.argsort(key[negative], kind="stable")
     neg_key, neg_logit = key[negative][order], logits[negative][order]
@@ -627,12 +653,19 @@ def rank_fraction(
     low = np.searchsorted(neg_key, pos_key, "left")
     counts = np.searchsorted(neg_key, pos_key, "right") - low
     total = int(counts.sum())
-    if total == 0:
-        return float("nan")
     starts = np.cumsum(counts) - counts
     rows = np.repeat(low - starts, counts) + np.arange(total)
     pos, neg = np.repeat(pos_logit, counts), neg_logit[rows]
-    return float(np.mean((pos > neg) + 0.5 * (pos == neg)))
+    return float(np.sum((pos > neg) + 0.5 * (pos == neg))), total
+
+
+def rank_fraction(
+    logits: np.ndarray, kind: np.ndarray, key: np.ndarray, negative_kind: str
+) -> float:
+    """The fraction wins / pairs of :func:`rank_pairs` (the AUC of those pairs); NaN without
+    pairs."""
+    wins, pairs = rank_pairs(logits, kind, key, negative_kind)
+    return wins / pairs if pairs else float("nan")
 
 
 @torch.no_grad()
@@ -667,7 +700,7 @@ def validation_metrics(
     """The grasp metrics (``grasp_*``), ``rp1_*``/``rp_*`` BCE and accuracy and ``place_bce``
     over the non-goal samples (unweighted, whatever ``positive_weight``),
     ``rp_accuracy_<kind>``/``rp_bce_<kind>``, the rank metrics ``rp_rank_<name>`` of
-    :data:`RANK_PAIRS` and their ``rp_rank`` (:data:`MONITORS`)."""
+    :data:`RANK_PAIRS` and ``rp_rank`` on the pairs of :data:`POOLED_RANKS` (:data:`MONITORS`)."""
     metrics = {
         f"grasp_{k}": v
         for k, v in grasp_metrics(grasp_logits(model, grasps), grasps.reward.numpy()).items()
@@ -686,12 +719,23 @@ def validation_metrics(
         mask = samples.kind == kind
         metrics[f"rp_accuracy_{kind}"] = _accuracy(rp[mask], label[mask])
         metrics[f"rp_bce_{kind}"] = _bce(rp[mask], label[mask])
+    counts = {}
     for name, (kind, key) in RANK_PAIRS.items():
-        metrics[f"rp_rank_{name}"] = rank_fraction(rp, samples.kind, getattr(samples, key), kind)
-    ranks = [metrics["rp_rank_augmented"], metrics["rp_rank_other"]]
-    ranks = [r for r in ranks if not np.isnan(r)]
-    metrics["rp_rank"] = float(np.mean(ranks)) if ranks else float("nan")
+        counts[name] = rank_pairs(rp, samples.kind, getattr(samples, key), kind)
+        wins, pairs = counts[name]
+        metrics[f"rp_rank_{name}"] = wins / pairs if pairs else float("nan")
+    wins, pairs = (sum(counts[n][k] for n in POOLED_RANKS) for k in (0, 1))
+    metrics["rp_rank"] = wins / pairs if pairs else float("nan")
     return metrics
+
+
+def rank_pair_counts(samples: PlaceSamples) -> dict[str, int]:
+    """``num_rank_pairs_<name>``: the pairs of each metric of :data:`RANK_PAIRS`."""
+    zeros = np.zeros(len(samples))
+    return {
+        f"num_rank_pairs_{name}": rank_pairs(zeros, samples.kind, getattr(samples, key), kind)[1]
+        for name, (kind, key) in RANK_PAIRS.items()
+    }
 
 
 def confident_goals(model: PickPlaceNet, samples: PlaceSamples, threshold: float) -> np.ndarray:
@@ -884,7 +928,8 @@ def train_place(
         )
     grasp_train, grasp_val, grasp_split = split_by_episode(grasp_data, config)
     train, val, sample_split = _split_samples(samples, config)
-    _check_monitor(val, config)
+    pair_counts = rank_pair_counts(val)
+    _check_monitor(pair_counts, config)
     with torch.random.fork_rng(devices=[]), torch_threads(config.num_threads):
         torch.manual_seed(config.seed)
         model = PickPlaceNet(**network_args(config))
@@ -896,7 +941,8 @@ def train_place(
         "grasp_val_episodes": grasp_split["val_episodes"],
     }
     metrics = final_metrics(
-        fit.result, {**split, **sample_split, "confident_removed": fit.confident_removed}
+        fit.result,
+        {**split, **sample_split, **pair_counts, "confident_removed": fit.confident_removed},
     )
     hasher = DataHasher()
     for part in (grasp_data.data_hash, samples.data_hash):

@@ -48,6 +48,7 @@ from pipeline.training.place import (
     mirror_windows,
     place_window_poses,
     rank_fraction,
+    rank_pairs,
     read_hindsight_labels,
     step_windows,
     train_place,
@@ -331,6 +332,7 @@ def test_step_windows_mirror_a_sample_s_three_windows_alike() -> None:
         episode_index=np.zeros(n, np.int64),
         grasp_index=np.zeros(n, np.int64),
         place_index=np.zeros(n, np.int64),
+        row_episodes=np.zeros((n, 4), np.int64),
         pixel_size_m=NETWORK_PIXEL_SIZE_M,
         data_hash="",
     )
@@ -373,6 +375,7 @@ def test_rank_fraction_compares_hindsight_with_noise_of_the_same_key() -> None:
     key = np.array([1, 1, 1, 2, 2, 2, 3, 4])
     logits = np.array([2.0, 1.0, 3.0, 0.5, 9.0, 0.5, 7.0, -5.0])
     # place 1: 2 > 1, 2 < 3; place 2: a tie (the goal is another kind); 3 and 4: no pairs
+    assert rank_pairs(logits, kind, key, "augmented_hindsight") == (1.5, 3)
     assert rank_fraction(logits, kind, key, "augmented_hindsight") == pytest.approx(1.5 / 3)
     assert rank_fraction(logits, kind, key, "goal") == 0.0
     assert np.isnan(rank_fraction(logits, kind, key, "other_hindsight"))
@@ -405,6 +408,7 @@ def test_tiny_run_writes_the_model_folder_and_removes_confident_goals(dataset, t
 
     labels = pq.read_table(dataset["labels"])
     assert summary["num_train_samples"] + summary["num_val_samples"] == labels.num_rows
+    assert summary["num_cross_split_samples"] == 0  # the other places are of one episode
     assert summary["num_samples_goal"] == EPISODES * PLACES_PER_EPISODE
     assert summary["num_train_grasps"] + summary["num_val_grasps"] == 24
     train_goals = 4 * PLACES_PER_EPISODE  # episodes 0, 1, 2, 5
@@ -422,8 +426,10 @@ def test_tiny_run_writes_the_model_folder_and_removes_confident_goals(dataset, t
     )
     for name in ("augmented", "other", "goal"):
         assert all(0.0 <= float(r[f"val_rp_rank_{name}"]) <= 1.0 for r in curves)
+    pairs = [summary[f"num_rank_pairs_{n}"] for n in ("augmented", "other")]
+    assert pairs == [2 * 3, 2 * 3]  # 2 validation episodes of 3 places, 1 jiggle and 1 other
     assert summary["val_rp_rank"] == pytest.approx(
-        (summary["val_rp_rank_augmented"] + summary["val_rp_rank_other"]) / 2
+        (summary["val_rp_rank_augmented"] + summary["val_rp_rank_other"]) / 2  # as many pairs
     )
     best = max(curves, key=lambda r: float(r["val_rp_rank"]))  # the default monitor
     assert summary["val_rp_rank"] == pytest.approx(float(best["val_rp_rank"]))
@@ -434,7 +440,18 @@ def test_tiny_run_writes_the_model_folder_and_removes_confident_goals(dataset, t
 
 def test_a_threshold_of_one_keeps_every_goal(dataset, tmp_path) -> None:
     """Also the other branches: no augmentation, L2, positives weighted by the class ratio
-    (per training episode 6 positives and 15 negatives), the BCE monitored."""
+    (per training episode 6 positives and 15 negatives), the BCE monitored; and two
+    other-hindsight samples whose pair crosses the split (episode 0 trains, 3 validates),
+    which are dropped."""
+    tuples = pq.read_table(dataset["tuples"]).to_pylist()
+    place_of = {r["episode_index"]: r["index"] for r in tuples if r["primitive"] == "place"}
+    samples = pq.read_table(dataset["labels"]).to_pylist()
+    for anchor, other in ((0, 3), (3, 0)):
+        (s,) = [s for s in samples if s["kind"] == "other_hindsight"][anchor * 3 : anchor * 3 + 1]
+        assert s["episode_index"] == anchor
+        s["place_index"] = s["before_index"] = s["after_index"] = place_of[other]
+    schema = pa.schema(list(HINDSIGHT_COLUMNS.items()))
+    pq.write_table(pa.Table.from_pylist(samples, schema=schema), tmp_path / "labels.parquet")
     config = replace(
         TINY,
         epochs=1,
@@ -444,9 +461,11 @@ def test_a_threshold_of_one_keeps_every_goal(dataset, tmp_path) -> None:
         positive_weight=None,
         monitor="val_place_bce",
     )
-    summary = _train(dataset, tmp_path / "m", config)
+    summary = _train({**dataset, "labels": tmp_path / "labels.parquet"}, tmp_path / "m", config)
     assert summary["confident_removed"] == 0
-    assert summary["train_positive_weight"] == pytest.approx(15 / 6)
+    assert summary["train_positive_weight"] == pytest.approx(15 / 6 - 1 / 24)  # 4 episodes
+    assert summary["num_cross_split_samples"] == 2
+    assert summary["num_train_samples"] + summary["num_val_samples"] == len(samples) - 2
 
 
 def test_export_writes_three_graphs_that_match_torch(trained, exported) -> None:

@@ -17,9 +17,9 @@ from sim_collect.evaluate_place import (
     POCKET_WALL_M,
     EvaluatePlaceConfig,
     PlaceCell,
-    _observe,
     insertion_objects,
     is_inserted,
+    observe_scene,
     rotation_error_deg,
     template_match_selection,
     translation_error_mm,
@@ -94,7 +94,8 @@ def test_a_demonstration_sets_the_object_down_at_its_pose_and_drops_it_into_the_
         assert bench.errors(0)[0] < 1.0
         # The template-matching baseline finds the demonstrated cube in the grasp bin.
         cell.set_down([0, 1], GRASP_SCENE, [(-0.06, 0.0, 0.4), (0.06, 0.0, 0.0)])
-        x, y = template_match_selection(bench.goal, _observe(cell, GRASP_SCENE), tuple(goal_xy))
+        grasp_obs = observe_scene(cell, GRASP_SCENE)
+        x, y = template_match_selection(bench.goal, grasp_obs, tuple(goal_xy))
         assert math.hypot(x + 0.06, y) < 0.01
     finally:
         bench.close()
