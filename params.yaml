@@ -213,18 +213,18 @@ place_cell: &place_cell
 collect_place_r0:
   task: place
   round: 0
-  attempts: 5000
+  attempts: 4000
   seed: 30
   workers: 2
   shard_attempts: 500
   policy: grasp_model
   model: data/models/grasp
-  strategy: egreedy:0.3:prob:2:top:25
+  strategy: top:5             # exploit the grasp model: places need successful grasps
   cell: *place_cell
 collect_place_r1:
   task: place
   round: 1
-  attempts: 2000
+  attempts: 1000
   seed: 31
   workers: 2
   shard_attempts: 250
@@ -242,11 +242,11 @@ label_hindsight:              # section 6.4
   seed: 0
 
 train_place:                  # section 6.7.1
-  epochs: 30
+  epochs: 15
   batch_size: 64
   learning_rate: 2.0e-4
   channels: depth
-  confident_learning_epoch: 10
+  confident_learning_epoch: 8
   confident_threshold: 0.7
   augment: true               # mirror x and y of all windows of a sample together
   weight_decay: 0.0
@@ -257,13 +257,13 @@ train_place:                  # section 6.7.1
 
 evaluate_place:               # Figs. 6.8, 6.10, 6.11
   seed: 0
-  trials: 10
+  trials: 5
   clutter: 5
   object_sets: [place_blocks, unknown_shapes]
   selection_trials: 10
   multi_step_trials: 3
   multi_step_objects: 3
-  insertion_trials: 3         # Table 6.1: per shape, mode and setting
+  insertion_trials: 2         # Table 6.1: per shape, mode and setting
   proposals: 200
   max_grasp_attempts: 3
   backend: torch

@@ -537,6 +537,43 @@ class PickPlaceController:
             psi_g, z_g, psi_p1[:, 0], z_p, grasp_plan, place_plan, grasp_bin, place_bin, timings
         )
 
+    def decide(
+        self,
+        grasp_images: tuple[np.ndarray, np.ndarray | None, OrthographicCamera, BinGeometry],
+        place_images: tuple[np.ndarray, np.ndarray | None, OrthographicCamera, BinGeometry],
+        goal_images: tuple[np.ndarray, np.ndarray | None],
+        rng: np.random.Generator,
+        n: int = NUM_PROPOSALS,
+        strategy: str = "top",
+        separated: bool = False,
+    ) -> PickPlaceDecision:
+        """:meth:`infer` then :meth:`select` on (depth, colour, camera, bin) of the grasp and
+        the place scene and (depth, colour) of the goal image of the place scene."""
+        grasp_depth, grasp_color, grasp_camera, grasp_bin = grasp_images
+        place_depth, place_color, place_camera, place_bin = place_images
+        inference = self.infer(
+            grasp_depth,
+            grasp_color,
+            grasp_camera,
+            grasp_bin,
+            place_depth,
+            place_color,
+            *goal_images,
+            place_camera,
+            place_bin,
+        )
+        return self.select(
+            inference,
+            rng,
+            n=n,
+            strategy=strategy,
+            separated=separated,
+            grasp_depth=grasp_depth,
+            grasp_camera=grasp_camera,
+            place_depth=place_depth,
+            place_camera=place_camera,
+        )
+
     def heatmaps(self, inference: PickPlaceInference) -> tuple[np.ndarray, np.ndarray]:
         """(H', W') grasp and (H'', W'') place heatmaps of Fig. 6.6: psi_g (mean over the
         primitives) and psi_p1 averaged over rotations on the unrotated output grid

@@ -163,6 +163,11 @@ def observe_scene(cell: Cell, scene: str) -> Observation:
     return Observation(scene, depth, color, cell.camera_of(scene), cell.config.bin, cell.time_ns)
 
 
+def _images(observation: Observation) -> tuple:
+    """(depth, colour, camera, bin) of an observation, as the controller takes them."""
+    return observation.depth, observation.color, observation.camera, observation.bin
+
+
 def demo_poses(
     count: int, cell: Cell, rng: np.random.Generator, tries: int = 200
 ) -> list[tuple[float, float, float]]:
@@ -226,29 +231,13 @@ class PlaceCell:
         """One decision on the current scenes and the goal, executed: (ids of the objects
         the grasp held, controller ms). The held object is placed; a failed grasp drops it."""
         cell = self.cell
-        grasp_obs, place_obs = observe_scene(cell, GRASP_SCENE), observe_scene(cell, PLACE_SCENE)
-        inference = controller.infer(
-            grasp_obs.depth,
-            grasp_obs.color,
-            grasp_obs.camera,
-            grasp_obs.bin,
-            place_obs.depth,
-            place_obs.color,
-            self.goal.depth,
-            self.goal.color,
-            place_obs.camera,
-            place_obs.bin,
-        )
-        decision = controller.select(
-            inference,
+        decision = controller.decide(
+            _images(observe_scene(cell, GRASP_SCENE)),
+            _images(observe_scene(cell, PLACE_SCENE)),
+            (self.goal.depth, self.goal.color),
             rng,
             n=proposals,
-            strategy="top",
             separated=separated,
-            grasp_depth=grasp_obs.depth,
-            grasp_camera=grasp_obs.camera,
-            place_depth=place_obs.depth,
-            place_camera=place_obs.camera,
         )
         result = grasp(
             cell,
@@ -426,28 +415,8 @@ def decision_example(
     try:
         cell = bench.cell
         grasp_obs, place_obs = observe_scene(cell, GRASP_SCENE), observe_scene(cell, PLACE_SCENE)
-        inference = controller.infer(
-            grasp_obs.depth,
-            grasp_obs.color,
-            grasp_obs.camera,
-            grasp_obs.bin,
-            place_obs.depth,
-            place_obs.color,
-            bench.goal.depth,
-            bench.goal.color,
-            place_obs.camera,
-            place_obs.bin,
-        )
-        decision = controller.select(
-            inference,
-            rng,
-            n=proposals,
-            strategy="top",
-            grasp_depth=grasp_obs.depth,
-            grasp_camera=grasp_obs.camera,
-            place_depth=place_obs.depth,
-            place_camera=place_obs.camera,
-        )
+        goal = (bench.goal.depth, bench.goal.color)
+        decision = controller.decide(_images(grasp_obs), _images(place_obs), goal, rng, proposals)
     finally:
         bench.close()
     return {

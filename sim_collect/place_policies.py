@@ -72,7 +72,7 @@ class RandomPlacePolicy:
     name = "random"
 
     def __init__(self, widths_m: tuple[float, ...]) -> None:
-        self.grasp_policy = RandomPolicy(widths_m)
+        self.grasp_policy: RandomPolicy | ModelPolicy = RandomPolicy(widths_m)
 
     def select(
         self,
@@ -85,7 +85,7 @@ class RandomPlacePolicy:
         return action, random_place(place, rng, action.gripper_width_m)
 
 
-class GraspModelPlacePolicy:
+class GraspModelPlacePolicy(RandomPlacePolicy):
     """The planar grasp model's grasp (section 5.1) and a random place."""
 
     name = "grasp_model"
@@ -95,16 +95,6 @@ class GraspModelPlacePolicy:
     ) -> None:
         self.grasp_policy = ModelPolicy(widths_m, model_dir, strategy)
         self.controller = self.grasp_policy.controller
-
-    def select(
-        self,
-        grasp: Observation,
-        place: Observation,
-        goal: Observation | None,
-        rng: np.random.Generator,
-    ) -> tuple[Action, Action]:
-        action = self.grasp_policy.select(grasp, rng)
-        return action, random_place(place, rng, action.gripper_width_m)
 
 
 def parse_place_strategy(spec: str) -> tuple[str, int]:
@@ -152,27 +142,13 @@ class ModelPickPlacePolicy:
         if goal is None:
             return self.fallback.select(grasp, place, goal, rng)
         c = self.controller
-        inference = c.infer(
-            grasp.depth,
-            grasp.color,
-            grasp.camera,
-            grasp.bin,
-            place.depth,
-            place.color,
-            goal.depth,
-            goal.color,
-            place.camera,
-            place.bin,
-        )
-        d = c.select(
-            inference,
+        d = c.decide(
+            (grasp.depth, grasp.color, grasp.camera, grasp.bin),
+            (place.depth, place.color, place.camera, place.bin),
+            (goal.depth, goal.color),
             rng,
             n=self.proposals,
             strategy=self.selection,
-            grasp_depth=grasp.depth,
-            grasp_camera=grasp.camera,
-            place_depth=place.depth,
-            place_camera=place.camera,
         )
         model_id = c.manifest.model_id
         grasp_action = Action(
