@@ -32,6 +32,10 @@ TRAINING_KEYS = (
     "val_rp1_accuracy",
     "val_rp_bce",
     "val_place_bce",
+    "val_rp_rank",
+    "val_rp_rank_augmented",
+    "val_rp_rank_other",
+    "val_rp_rank_goal",
     "best_epoch",
     "epochs_run",
     "confident_removed",
@@ -39,6 +43,7 @@ TRAINING_KEYS = (
     "num_val_grasps",
     "num_train_samples",
     "num_val_samples",
+    "num_cross_split_samples",
     "onnx_parity_max_abs_diff",
 )
 """Model manifest metrics shown in the report (pipeline.training.place, pipeline.export), with
