@@ -219,7 +219,7 @@ collect_place_r0:
   shard_attempts: 500
   policy: grasp_model
   model: data/models/grasp
-  strategy: top:5             # exploit the grasp model: places need successful grasps
+  strategy: egreedy:0.3:prob:2:top:25   # top:5 repeats failing grasps: 7.3 % of 4000
   cell: *place_cell
 collect_place_r1:
   task: place

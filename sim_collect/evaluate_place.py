@@ -54,7 +54,7 @@ from sim_collect.scene import SCENES
 GRASP_SCENE, PLACE_SCENE = SCENES
 TRAINED_SET = "place_blocks"
 UNKNOWN_SET = "unknown_shapes"
-DEMO_SEPARATION_M = 0.07
+DEMO_SEPARATION_M = 0.06
 """Objects demonstrated together are at least this far apart (multi-step goals)."""
 TEMPLATE_ROTATIONS = 36
 """Rotations of the template in the template-matching baseline (every 10°)."""
@@ -169,17 +169,17 @@ def _images(observation: Observation) -> tuple:
 
 
 def demo_poses(
-    count: int, cell: Cell, rng: np.random.Generator, tries: int = 200
+    count: int, cell: Cell, rng: np.random.Generator, tries: int = 1000
 ) -> list[tuple[float, float, float]]:
-    """``count`` planar poses (x, y, yaw) in the place bin, :data:`DEMO_SEPARATION_M` apart."""
+    """``count`` planar poses (x, y, yaw) in the place bin, :data:`DEMO_SEPARATION_M` apart:
+    the first of ``tries`` random sets whose positions are all that far apart."""
     half = np.array(cell.config.bin_inner_m[:2]) / 2 - PLACE_MARGIN_M
-    poses: list[tuple[float, float, float]] = []
     for _ in range(tries):
-        xy = rng.uniform(-half, half)
-        if all(np.hypot(xy[0] - x, xy[1] - y) >= DEMO_SEPARATION_M for x, y, _ in poses):
-            poses.append((float(xy[0]), float(xy[1]), float(rng.uniform(-np.pi, np.pi))))
-            if len(poses) == count:
-                return poses
+        xy = rng.uniform(-half, half, size=(count, 2))
+        gaps = np.hypot(*(xy[:, None] - xy[None]).transpose(2, 0, 1))
+        if count == 1 or gaps[np.triu_indices(count, 1)].min() >= DEMO_SEPARATION_M:
+            yaws = rng.uniform(-np.pi, np.pi, size=count)
+            return [(float(x), float(y), float(a)) for (x, y), a in zip(xy, yaws, strict=True)]
     raise ValueError(f"cannot demonstrate {count} objects {DEMO_SEPARATION_M} m apart in the bin")
 
 

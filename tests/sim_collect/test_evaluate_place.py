@@ -11,12 +11,14 @@ import pytest
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.evaluate_place import (
+    DEMO_SEPARATION_M,
     GRASP_SCENE,
     INSERTION_SHAPES,
     PLACE_SCENE,
     POCKET_WALL_M,
     EvaluatePlaceConfig,
     PlaceCell,
+    demo_poses,
     insertion_objects,
     is_inserted,
     observe_scene,
@@ -25,6 +27,7 @@ from sim_collect.evaluate_place import (
     translation_error_mm,
 )
 from sim_collect.objects import GeomPart, ObjectSpec
+from sim_collect.place_policies import PLACE_MARGIN_M
 from tests.sim_collect.conftest import box_spec
 
 
@@ -129,5 +132,23 @@ def test_an_object_fits_its_pocket_but_not_beside_it(shape):
         cell.set_down([0], PLACE_SCENE, [(-0.07, 0.0, 0.0)])
         assert not is_inserted(cell, rim_z)
         assert np.allclose(cell.object_positions()[1][:2], pocket[:2], atol=2e-3)
+    finally:
+        cell.close()
+
+
+@pytest.mark.parametrize("count", [1, 3])
+def test_demonstrated_poses_are_apart_and_inside_the_margin(count):
+    cell = Cell(CellConfig(object_set="place_blocks", num_objects=1), [box_spec()])
+    try:
+        for seed in range(20):
+            poses = np.array(demo_poses(count, cell, np.random.default_rng(seed)))
+            assert poses.shape == (count, 3)
+            assert np.all(np.abs(poses[:, 0]) <= 0.125 - PLACE_MARGIN_M)
+            assert np.all(np.abs(poses[:, 1]) <= 0.075 - PLACE_MARGIN_M)
+            for i in range(count):
+                for j in range(i):
+                    assert np.hypot(*(poses[i, :2] - poses[j, :2])) >= DEMO_SEPARATION_M
+        with pytest.raises(ValueError, match="cannot demonstrate"):
+            demo_poses(9, cell, np.random.default_rng(0), tries=50)
     finally:
         cell.close()
