@@ -294,7 +294,7 @@ stages:
   # retrained on both rounds into data/models/place and evaluated (Figs. 6.8, 6.10, 6.11).
   collect_place_r0:
     cmd: python -m stages.collect --params params.yaml --section collect_place_r0 --out data/raw/place_r0 --metrics data/metrics/collect_place_r0.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, pipeline/place.py, stages/collect.py, data/models/grasp]
+    deps: [sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, pipeline/place.py, stages/collect.py, data/models/grasp]
     params: [collect_place_r0]
     outs: [data/raw/place_r0]
     metrics:
@@ -327,7 +327,7 @@ stages:
     outs: [data/models/place_r0]
   collect_place_r1:
     cmd: python -m stages.collect --params params.yaml --section collect_place_r1 --out data/raw/place_r1 --metrics data/metrics/collect_place_r1.json
-    deps: [sim_collect, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, pipeline/place.py, stages/collect.py, data/models/place_r0]
+    deps: [sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, pipeline/place.py, stages/collect.py, data/models/place_r0]
     params: [collect_place_r1]
     outs: [data/raw/place_r1]
     metrics:

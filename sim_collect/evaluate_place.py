@@ -14,7 +14,9 @@ places towards the goal image, with the real Ruckig motions and MuJoCo contacts.
   best grasp and best place chosen independently). The rotation error is the smallest over
   the object's symmetries (:func:`rotation_error_deg`); spheres have none. Only places of the
   demonstrated object count ("we measure only places of the correct object type"); a grasp
-  of another object or a failed grasp is retried, up to ``max_grasp_attempts``.
+  of another object or a failed grasp is retried, up to ``max_grasp_attempts``. A planar
+  pick-and-place cannot turn an object onto another face, so the trials also record whether
+  it rests on the demonstrated face and, if so, its yaw error (:func:`resting_face_error`).
 * **Selection** (Fig. 6.10): the demonstrated object lies among 5 different objects in the
   grasp bin; a trial succeeds if it is the object picked and placed. Baselines: random
   selection (1 in 5, analytic) and template matching (:func:`template_match_selection`: the
@@ -113,6 +115,34 @@ def rotation_error_deg(goal_quat, final_quat, spec: ObjectSpec) -> float:
     return min(_angle_deg(goal.T @ final @ s) for s in symmetries)
 
 
+SAME_FACE_TILT_DEG = 20.0
+"""An object rests on the demonstrated face when, up to its symmetries, the rotation from the
+demonstrated to the final pose tilts the vertical by less than this."""
+
+
+def resting_face_error(goal_quat, final_quat, spec: ObjectSpec) -> tuple[bool | None, float]:
+    """(rests on the demonstrated face, yaw error in degrees) of one object, up to its
+    symmetries: a planar pick-and-place can turn an object about the vertical but not onto
+    another face. The yaw error is NaN when the face differs or the object has no yaw (a
+    sphere: (None, NaN); a cylinder: only the face counts)."""
+    goal, final = _quat_matrix(goal_quat), _quat_matrix(final_quat)
+    part = spec.parts[0] if len(spec.parts) == 1 else None
+    if part is not None and part.kind == "sphere":
+        return None, math.nan
+    if part is not None and part.kind == "cylinder":
+        same = rotation_error_deg(goal_quat, final_quat, spec) < SAME_FACE_TILT_DEG
+        return same, math.nan
+    symmetries = [np.eye(3)]
+    if part is not None and part.kind == "box":
+        symmetries = _box_symmetries(np.asarray(part.size))
+    yaws = []
+    for sym in symmetries:
+        world = final @ sym @ goal.T  # the rotation that takes the demonstrated pose to the final
+        if math.degrees(math.acos(float(np.clip(world[2, 2], -1.0, 1.0)))) < SAME_FACE_TILT_DEG:
+            yaws.append(abs(math.degrees(math.atan2(world[1, 0], world[0, 0]))))
+    return (True, min(yaws)) if yaws else (False, math.nan)
+
+
 def translation_error_mm(goal_position, final_position) -> float:
     """Planar distance (x, y) between two positions, millimetres."""
     return 1e3 * float(np.hypot(*(np.asarray(final_position)[:2] - np.asarray(goal_position)[:2])))
@@ -133,6 +163,10 @@ class PlaceTrial:
     """The demonstrated object was grasped and placed."""
     translation_error_mm: float | None = None
     rotation_error_deg: float | None = None
+    same_face: bool | None = None
+    """The object rests on the demonstrated face (:func:`resting_face_error`)."""
+    yaw_error_deg: float | None = None
+    """The yaw error of an object on the demonstrated face, else NaN."""
     wrong_object_grasps: int = 0
     controller_ms: list[float] = field(default_factory=list)
 
@@ -210,6 +244,12 @@ class PlaceCell:
         bench = cls(cell, targets, observe_scene(cell, PLACE_SCENE))
         cell.drop_objects(range(len(objects)), GRASP_SCENE, rng)
         return bench
+
+    def face(self, k: int) -> tuple[bool | None, float]:
+        """Whether target ``k`` rests on its demonstrated face, and its yaw error (°)."""
+        i = self.targets[k]
+        final = self.cell.object_quaternions()[i]
+        return resting_face_error(self.goal_quaternions[k], final, self.objects[i])
 
     def errors(self, k: int) -> tuple[float, float]:
         """Translation (mm) and rotation (°) error of target ``k`` (index into targets)."""
@@ -292,6 +332,7 @@ def placement_trial(
             elif held:
                 trial.placed = True
                 trial.translation_error_mm, trial.rotation_error_deg = bench.errors(0)
+                trial.same_face, trial.yaw_error_deg = bench.face(0)
                 break
     finally:
         bench.close()

@@ -259,6 +259,9 @@ def placement_metrics(trials: Sequence) -> dict:
         "wrong_object_grasps": wrong,
         "translation_error_mm": error_summary(t.translation_error_mm for t in placed),
         "rotation_error_deg": error_summary(t.rotation_error_deg for t in placed),
+        "same_face": sum(getattr(t, "same_face", None) is True for t in placed),
+        "face_defined": sum(getattr(t, "same_face", None) is not None for t in placed),
+        "yaw_error_deg": error_summary(getattr(t, "yaw_error_deg", None) for t in placed),
     }
 
 
@@ -832,6 +835,23 @@ def render_markdown(metrics: Mapping) -> str:
             )
     if not placement:
         lines.append(f"| {DASH} | | 0 | | | | | | | | | |")
+    if placement:
+        lines += [
+            "",
+            "A planar pick-and-place cannot turn an object onto another face: placed objects "
+            "that rest on the demonstrated face (up to the shape's symmetries), and their yaw "
+            "error (cylinders: the face only).",
+            "",
+            "| scenario | mode | on the demonstrated face | yaw error (°) | median (°) |",
+            "|---|---|---|---|---|",
+        ]
+        for scenario, modes in placement.items():
+            for mode, m in modes.items():
+                y = m.get("yaw_error_deg") or error_summary([])
+                lines.append(
+                    f"| {scenario} | {mode} | {m.get('same_face', 0)} / {m.get('face_defined', 0)} "
+                    f"| {_mean_se(y)} | {_num(y['median'])} |"
+                )
     ratios = metrics.get("separated_to_default") or {}
     if ratios:
         lines += [

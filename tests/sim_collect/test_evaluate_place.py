@@ -22,6 +22,7 @@ from sim_collect.evaluate_place import (
     insertion_objects,
     is_inserted,
     observe_scene,
+    resting_face_error,
     rotation_error_deg,
     template_match_selection,
     translation_error_mm,
@@ -152,3 +153,20 @@ def test_demonstrated_poses_are_apart_and_inside_the_margin(count):
             demo_poses(9, cell, np.random.default_rng(0), tries=50)
     finally:
         cell.close()
+
+
+def test_the_resting_face_and_the_yaw_error_up_to_the_symmetries():
+    cuboid = _spec("box", (0.03, 0.02, 0.01))
+    cube = _spec("box", (0.02, 0.02, 0.02))
+    cylinder = _spec("cylinder", (0.02, 0.03))
+    upright = _yaw(0.0)
+    same, yaw = resting_face_error(upright, _yaw(170.0), cuboid)
+    assert same and yaw == pytest.approx(10.0, abs=1e-6)
+    same, yaw = resting_face_error(upright, _roll(90.0), cuboid)
+    assert same is False and math.isnan(yaw)
+    same, yaw = resting_face_error(upright, _roll(90.0), cube)  # any face of a cube is its face
+    assert same and yaw == pytest.approx(0.0, abs=1e-6)
+    assert resting_face_error(upright, _yaw(60.0), cylinder)[0] is True
+    assert resting_face_error(upright, _roll(90.0), cylinder)[0] is False
+    same, yaw = resting_face_error(upright, _yaw(30.0), _spec("sphere", (0.02,)))
+    assert same is None and math.isnan(yaw)
