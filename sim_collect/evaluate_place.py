@@ -299,10 +299,6 @@ class PlaceCell:
 # --- the experiments ----------------------------------------------------------------------
 
 
-def _objects(object_set: str, count: int, rng: np.random.Generator) -> list[ObjectSpec]:
-    return sample_objects(object_set, count, rng)
-
-
 def placement_trial(
     controller: PickPlaceController,
     config: CellConfig,
@@ -314,7 +310,7 @@ def placement_trial(
     max_grasp_attempts: int,
 ) -> PlaceTrial:
     """Fig. 6.8: one demonstrated object (index 0) among ``clutter`` others."""
-    objects = _objects(object_set, 1 + clutter, rng)
+    objects = sample_objects(object_set, 1 + clutter, rng)
     scenario = f"{object_set}/{'isolated' if clutter == 0 else f'clutter_{clutter}'}"
     trial = PlaceTrial(scenario, "separated" if separated else "default", 0, False)
     bench = PlaceCell.demonstrate(config, objects, [0], rng)
@@ -391,7 +387,7 @@ def selection_trials(
 ) -> list[SelectionTrial]:
     """Fig. 6.10, one trial: 5 objects, the demonstrated one is object 0; the controller's
     outcome and the template-matching baseline's choice on the same scene."""
-    objects = _objects(TRAINED_SET, 5, rng)
+    objects = sample_objects(TRAINED_SET, 5, rng)
     bench = PlaceCell.demonstrate(config, objects, [0], rng)
     try:
         cell = bench.cell
@@ -424,7 +420,7 @@ def multi_step_trial(
 ) -> MultiStepTrial:
     """Fig. 6.11: ``objects_count`` objects demonstrated in one goal image, placed one by one
     with the same goal; errors of every object at the end (NaN for one not placed)."""
-    objects = _objects(TRAINED_SET, objects_count, rng)
+    objects = sample_objects(TRAINED_SET, objects_count, rng)
     bench = PlaceCell.demonstrate(config, objects, list(range(objects_count)), rng)
     attempts, placed = 0, set()
     try:
@@ -451,7 +447,7 @@ def decision_example(
 ) -> dict:
     """One decision of a clutter scene for the heatmaps of Fig. 6.6: the images, the
     decision's heatmaps and the chosen grasp and place."""
-    objects = _objects(TRAINED_SET, 6, rng)
+    objects = sample_objects(TRAINED_SET, 6, rng)
     bench = PlaceCell.demonstrate(config, objects, [0], rng)
     try:
         cell = bench.cell
@@ -544,7 +540,7 @@ def insertion_trial(
 ) -> InsertionTrial:
     """Table 6.1: the demonstration sets the object into its pocket in the place bin; the
     robot has to pick it (isolated or among ``clutter`` objects) and place it back in."""
-    objects = insertion_objects(shape) + _objects(TRAINED_SET, clutter, rng)
+    objects = insertion_objects(shape) + sample_objects(TRAINED_SET, clutter, rng)
     cell = Cell(config, objects)
     mode = "separated" if separated else "default"
     trial = InsertionTrial(shape, mode, clutter, False, 0)

@@ -39,6 +39,7 @@ from sim_collect.loop import (
     ShardRecorder,
     ShardSpec,
     ShardSummary,
+    other_bin,
     record_outcome,
     shard_metadata,
     shard_objects,
@@ -51,10 +52,6 @@ from sim_collect.scene import SCENES
 TASK = "pick_and_place"
 GOAL_DATABASE_SIZE = 64
 """Place results kept per scene as goals (the newest; older ones are forgotten)."""
-
-
-def other_scene(scene: str) -> str:
-    return SCENES[1] if scene == SCENES[0] else SCENES[0]
 
 
 class GoalDatabase:
@@ -81,7 +78,7 @@ class GoalDatabase:
 
 def _start(cell: Cell, scene: str, rng: np.random.Generator) -> None:
     """Drop every object into the grasp scene if it is empty (a fresh shard)."""
-    if not cell.objects_in(scene) and not cell.objects_in(other_scene(scene)):
+    if not cell.objects_in(scene) and not cell.objects_in(other_bin(scene)):
         cell.drop_objects(range(len(cell.objects)), scene, rng)
 
 
@@ -119,7 +116,7 @@ def run_place_shard(
         episode, failures, action_id = 0, 0, 0
         rec.episode(episode, grasp_scene, "start", None)
         grasp_obs = rec.observe(grasp_scene)
-        place_obs = rec.observe(other_scene(grasp_scene))
+        place_obs = rec.observe(other_bin(grasp_scene))
         for _ in range(shard.attempts):
             reason = None
             if not cell.objects_in(grasp_scene):
@@ -129,11 +126,11 @@ def run_place_shard(
             if reason is not None:
                 rec.episode(episode, grasp_scene, "end", reason)
                 goals.end_episode()
-                grasp_scene, episode, failures = other_scene(grasp_scene), episode + 1, 0
+                grasp_scene, episode, failures = other_bin(grasp_scene), episode + 1, 0
                 rec.episode(episode, grasp_scene, "start", None)
                 grasp_obs = rec.observe(grasp_scene)
-                place_obs = rec.observe(other_scene(grasp_scene))
-            place_scene = other_scene(grasp_scene)
+                place_obs = rec.observe(other_bin(grasp_scene))
+            place_scene = other_bin(grasp_scene)
             goal = goals.draw(place_scene, rng)
             grasp_action, place_action = policy.select(grasp_obs, place_obs, goal, rng)
 
