@@ -257,9 +257,15 @@ class Cell:
     def actuate_fingers(self, width_m: float, max_time_s: float = 2.0) -> float:
         """Drive the fingers to an opening; stop early once they stall on an object.
 
-        Returns the simulated duration in seconds.
+        An opening starts from where the fingers are: after a close on an object the command
+        has run on towards the target while the object holds the fingers apart, and ramping
+        it back from there would leave the fingers clamped (a real gripper starts a new move
+        from its measured position). Returns the simulated duration in seconds.
         """
         self.finger_target_m = float(np.clip(width_m / 2, 0.0, 0.0435))
+        if self.finger_target_m > self._finger_command_m:
+            measured = max(self._finger_command_m, float(np.max(self.data.qpos[self._finger_qpos])))
+            self._finger_command_m = min(measured, self.finger_target_m)
         start = self.time_s
         stall_steps = 0
         last = self.gripper_width()

@@ -355,7 +355,7 @@ def test_the_semantic_chain_at_a_tiny_size(tmp_path):
         "collect_semantic": {
             "task": "semantic",
             "attempts": 300,
-            "seed": 21,
+            "seed": 22,
             "workers": 1,
             "policy": "random",
             "cell": SEMANTIC_CELL,

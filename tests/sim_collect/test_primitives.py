@@ -22,6 +22,19 @@ def test_box_under_gripper_is_grasped_lifted_and_dropped(box_cell):
     assert box_cell.scene_of_objects() == ["bin_b"]
 
 
+@pytest.mark.parametrize("width_m", [0.05, 0.07])
+def test_a_released_object_leaves_the_hand_before_the_next_grasp(box_cell, width_m):
+    # Regression: the finger command ran on towards 0 while the box held the fingers apart,
+    # so the release ramped back from there, stalled and ended with the box still clamped;
+    # the next narrow grasp then "succeeded" on the box already in the hand.
+    first = grasp(box_cell, "bin_a", Pose(0.0, 0.0, 0.015, 0.3), width_m, "bin_b")
+    assert first.grasp_success
+    assert box_cell.held_objects() == []
+    assert box_cell.gripper_width() > 0.08
+    again = grasp(box_cell, "bin_a", Pose(0.05, 0.03, 0.01, 0.0), 0.025, "bin_b")
+    assert not again.grasp_success
+
+
 def test_grasp_in_empty_space_fails(box_cell):
     result = grasp(box_cell, "bin_a", Pose(0.08, 0.04, 0.01, 0.0), 0.05, "bin_b")
     assert not result.grasp_success
