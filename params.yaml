@@ -133,6 +133,7 @@ train_shift:
   epochs: 40
   patience: 8
   learning_rate: 1.0e-3
+  weight_decay: 0.0           # the grasp training's 0.01 outweighs an MSE of about 1e-3
   seed: 0
   channels: rgbd
   num_threads: 2
