@@ -81,7 +81,8 @@ evaluate_grasp:
 # Pre-grasping manipulation (section 5.4): the small bin (18 x 28 cm), cubes and cylinders
 # arranged against walls, in corners and packed together. A grasp round there first (3000
 # attempts; the grasp model of the shifting cell is retrained on all 14 000 grasps), then
-# 2500 shifts with 1-10 objects per episode, as many as the thesis recorded: random shifts
+# 8000 shifts with 1-10 objects per episode (the thesis recorded 2500; simulated shifts are
+# cheap, and on 2500 the shift network stayed at the constant prediction): random shifts
 # near objects first, then the combined model's shifts with the exploration of 5.4.1.
 shift_cell: &shift_cell
   object_set: blocks
@@ -106,19 +107,19 @@ train_grasp_shift:            # the grasp model of the shifting cell, on all gra
 collect_shift_r0:
   task: shift
   round: 0
-  attempts: 1250
+  attempts: 4000
   seed: 10
   workers: 2
-  shard_attempts: 250
+  shard_attempts: 500
   policy: random
   cell: *shift_cell
 collect_shift_r1:
   task: shift
   round: 1
-  attempts: 1250
+  attempts: 4000
   seed: 11
   workers: 2
-  shard_attempts: 250
+  shard_attempts: 500
   policy: model
   model: data/models/shift_r0
   strategy: egreedy:0.2:prob:4:top:10

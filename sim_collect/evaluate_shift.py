@@ -91,8 +91,15 @@ class ShiftScenarioResult:
 
     @property
     def picks_per_hour(self) -> float:
+        """Picks per hour of simulated motion plus the measured controller time."""
         seconds = self.motion_s + sum(self.controller_ms) / 1e3
         return 3600 * self.successes / seconds if seconds else 0.0
+
+    @property
+    def motion_picks_per_hour(self) -> float:
+        """Picks per hour of simulated motion alone: the same for the same seed, where
+        :attr:`picks_per_hour` moves with the measured controller time."""
+        return 3600 * self.successes / self.motion_s if self.motion_s else 0.0
 
     def metrics(self) -> dict:
         p, n = self.grasp_rate, self.attempts
@@ -113,6 +120,7 @@ class ShiftScenarioResult:
             ),
             "declared_empty_early": self.declared_empty_early,
             "picks_per_hour": self.picks_per_hour,
+            "motion_picks_per_hour": self.motion_picks_per_hour,
             "motion_s_per_action": self.motion_s / actions if actions else 0.0,
             "start_graspable_rate": (
                 self.graspable_starts / self.trials
@@ -281,7 +289,13 @@ def threshold_sweep(
                 "grasp_threshold": float(threshold),
                 **{
                     k: metrics[k]
-                    for k in ("picks_per_hour", "grasp_rate", "shifts_per_grasp", "attempts")
+                    for k in (
+                        "picks_per_hour",
+                        "motion_picks_per_hour",
+                        "grasp_rate",
+                        "shifts_per_grasp",
+                        "attempts",
+                    )
                 },
             }
         )

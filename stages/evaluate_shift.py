@@ -34,7 +34,14 @@ from sim_collect.evaluate_shift import evaluate_shift_scenario, threshold_sweep
 from stages.params import load_section
 
 HEATMAP_SAMPLES = 2
-TRAINING_KEYS = ("val_mse", "val_mse_constant", "val_mae_probability", "val_direction_accuracy")
+TRAINING_KEYS = (
+    "val_mse",
+    "val_mse_constant",
+    "val_mae_probability",
+    "val_direction_accuracy",
+    "val_mean_reward",
+    "val_top_decile_reward",
+)
 
 
 @dataclass(frozen=True)

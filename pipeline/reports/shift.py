@@ -139,11 +139,17 @@ def shift_heatmap_figure(samples: Sequence[ShiftHeatmapSample], path: Path) -> N
 
 
 def best_grasp_threshold(points: Sequence[dict]) -> float:
-    """The swept psi_g with the most picks per hour (ties: the lowest psi_g)."""
+    """The swept psi_g with the most picks per hour (ties: the lowest psi_g).
+
+    Points are compared on ``motion_picks_per_hour`` (simulated motion only) where they
+    have it, so that the choice does not move with the measured controller time of a run;
+    else on ``picks_per_hour``.
+    """
     if not points:
         raise ValueError("no sweep points")
     ordered = sorted(points, key=lambda p: p["grasp_threshold"])
-    return float(max(ordered, key=lambda p: p["picks_per_hour"])["grasp_threshold"])
+    best = max(ordered, key=lambda p: p.get("motion_picks_per_hour", p["picks_per_hour"]))
+    return float(best["grasp_threshold"])
 
 
 def threshold_sweep_figure(sweep: dict, path: Path) -> None:

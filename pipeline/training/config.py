@@ -122,6 +122,13 @@ class TrainShiftConfig(TrainGraspConfig):
 
     SECTION: ClassVar[str] = "train_shift"
     balance: str = "changed"
+    weight_decay: float = 0.0
+    """L2 on the kernels. The grasp training's 0.01 adds a penalty far above the MSE of the
+    shift rewards (about 2e-3): with it the network stayed at the constant prediction."""
+    init_from_grasp: bool = True
+    """Start the shift network's convolution layers from the exported grasp network's (the
+    features that tell a graspable configuration apart); its 1 x 1 output layer starts anew.
+    On 1933 shifts: validation MSE 0.00230 against 0.00240 from scratch (constant 0.00235)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()

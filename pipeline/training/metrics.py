@@ -51,8 +51,9 @@ def shift_metrics(logits: np.ndarray, reward: np.ndarray) -> dict[str, float]:
     the grasp-probability difference ceil(psi') - ceil(psi) = 2 r_s - 1 that rho implies, the
     thesis' "mean error ... of around 14 %"), ``mse_constant`` (the MSE of always predicting
     the mean reward: what the network has to beat), ``direction_accuracy`` (rho and r_s on the
-    same side of 0.5, over shifts that changed the grasp probability by more than 0.1) and
-    ``mean_reward``.
+    same side of 0.5, over shifts that changed the grasp probability by more than 0.1),
+    ``mean_reward`` and ``top_decile_reward`` (the mean r_s of the tenth of the shifts with the
+    highest rho: what choosing the best shift gains over ``mean_reward``).
     """
     if len(logits) == 0 or len(logits) != len(reward):
         raise ValueError(
@@ -70,4 +71,5 @@ def shift_metrics(logits: np.ndarray, reward: np.ndarray) -> dict[str, float]:
         "mse_constant": float(np.var(reward)),
         "direction_accuracy": float(same_side[changed].mean()) if changed.any() else 0.0,
         "mean_reward": float(reward.mean()),
+        "top_decile_reward": float(reward[np.argsort(-rho)[: max(1, len(rho) // 10)]].mean()),
     }

@@ -2,9 +2,11 @@
 
 :func:`train_shift` joins the shift labels (eq. 5.10) with the tuples, crops the window at
 every shift pose, splits by episode and trains a :class:`~pipeline.networks.GraspFCN`-shaped
-network with one output per shift direction on the masked MSE between rho = sigmoid(logit)
-and r_s (a regression, nothing oversampled; a window turned by pi shows the opposite
-direction, so the augmentation swaps +x/-x and +y/-y). The trained shift branch and the
+network with one output per shift direction (its convolutions start from the grasp
+network's, ``init_from_grasp``) on the masked MSE between rho = sigmoid(logit) and r_s (a
+regression; the shifts that changed the grasp probability are repeated to half of every
+epoch; a window turned by pi shows the opposite direction, so the augmentation swaps +x/-x
+and +y/-y). The trained shift branch and the
 exported grasp model are then put together into one
 :class:`~pipeline.networks.GraspShiftFCN`, so that one inference yields all grasp and shift
 rewards (section 5.4.1: "all predictions for the ... grasping and shifting primitives are
@@ -143,6 +145,8 @@ def train_shift(
     with torch.random.fork_rng(devices=[]), torch_threads(config.num_threads):
         torch.manual_seed(config.seed)
         shift = GraspFCN(grasp.in_channels, len(SHIFT_DIRECTIONS))
+        if config.init_from_grasp:
+            shift.features.load_state_dict(grasp.features.state_dict())
         result = fit(shift, train, val, config, rng, SHIFT_TASK)
     metrics = final_metrics(result, split)
     manifest = combined_manifest(grasp_manifest, config, data.pixel_size_m, data.data_hash, metrics)

@@ -181,3 +181,14 @@ def test_write_report(tmp_path):
     assert json.loads((tmp_path / "out" / "metrics.json").read_text()) == json.loads(json.dumps(m))
     assert (tmp_path / "out" / "report.md").read_text() == render_markdown(m)
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["metrics.json", "report.md"]
+
+
+def test_the_best_threshold_is_chosen_on_simulated_motion_where_points_have_it():
+    points = [
+        {"grasp_threshold": 0.5, "picks_per_hour": 251.0, "motion_picks_per_hour": 300.0},
+        {"grasp_threshold": 0.7, "picks_per_hour": 252.0, "motion_picks_per_hour": 300.0},
+        {"grasp_threshold": 0.8, "picks_per_hour": 240.0, "motion_picks_per_hour": 290.0},
+    ]
+    assert best_grasp_threshold(points) == 0.5  # a tie on motion: the lowest
+    points[1]["motion_picks_per_hour"] = 301.0
+    assert best_grasp_threshold(points) == 0.7

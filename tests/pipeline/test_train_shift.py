@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -57,6 +58,7 @@ def test_shift_metrics_on_known_values() -> None:
     assert metrics["mae_probability"] == pytest.approx(2 * np.mean(np.abs(error)))
     assert metrics["mse_constant"] == pytest.approx(np.var(reward))
     assert metrics["direction_accuracy"] == 1.0  # 0.9 and 0.2 changed; both on the right side
+    assert metrics["top_decile_reward"] == 0.9  # the highest rho (0.7) had r_s 0.9
     with pytest.raises(ValueError):
         shift_metrics(np.zeros(2), np.zeros(3))
 
@@ -119,6 +121,21 @@ def test_tiny_run_combines_the_grasp_model_with_the_shift_network(dataset, tmp_p
     assert exported.metrics["onnx_parity_max_abs_diff"] < 1e-5
     for backend in ("onnx", "torch-bf16"):
         assert GraspController.from_folder(tmp_path / "deploy", backend=backend).has_shift
+
+
+@pytest.mark.parametrize("init_from_grasp", [True, False])
+def test_the_shift_convolutions_start_from_the_grasp_network(
+    dataset, tmp_path, init_from_grasp
+) -> None:
+    config = replace(TINY, epochs=1, learning_rate=1e-12, init_from_grasp=init_from_grasp)
+    train_shift(dataset["tuples"], dataset["labels"], dataset["grasp"], tmp_path / "m", config)
+    combined, _ = load_torch_model(tmp_path / "m")
+    grasp, _ = load_torch_model(dataset["grasp"])
+    kernels = [(name, w) for name, w in combined.shift.features.named_parameters() if w.ndim == 4]
+    assert kernels
+    grasp_weights = dict(grasp.features.named_parameters())
+    same = [torch.allclose(w, grasp_weights[name], atol=1e-6) for name, w in kernels]
+    assert all(same) if init_from_grasp else not any(same)
 
 
 def test_inputs_must_match_the_grasp_model(dataset, tmp_path, capsys) -> None:
