@@ -64,7 +64,7 @@ train_grasp: &train_grasp
 evaluate_grasp:
   seed: 0
   trials: 5
-  backend: torch-bf16
+  backend: auto
   scenarios:
     - primitives/1_of_1
     - primitives/1_of_5
@@ -128,7 +128,7 @@ collect_shift_r1:
 label_shift:
   window_m: 0.13              # eq. 5.10: about 50 % larger than the gripper
   bin_inner_m: [0.28, 0.18, 0.09]
-  backend: torch-bf16
+  backend: auto
 
 train_shift:
   epochs: 40
@@ -143,7 +143,7 @@ train_shift:
 evaluate_shift:
   seed: 0
   trials: 5
-  backend: torch-bf16
+  backend: auto
   grasp_threshold: sweep      # psi_g of Fig. 5.29: the sweep's best (thesis: 0.75)
   shift_threshold: 0.6        # rho_s
   scenarios:
@@ -193,7 +193,7 @@ train_semantic:
 evaluate_semantic:
   seed: 0
   trials: 20
-  backend: torch-bf16
+  backend: auto
   object_weight: 0.5          # omega_o of Fig. 5.35 (eq. 5.11 with omega = 1 - omega_o)
   scenarios:                  # Table 5.11
     - semantic/1_of_6

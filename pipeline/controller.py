@@ -20,14 +20,17 @@ rotation only the rectangle of outputs that covers the bin mask is computed (abo
 network's work for the default bin). Rotations of similar rectangles run as one batch.
 Outputs outside the evaluated rectangles are 0 and never valid.
 
-Backends (:data:`BACKENDS`), all fed the same float32 canvases:
+Backends (:data:`BACKENDS`), all fed the same float32 canvases; ``"auto"`` (the default,
+:func:`resolve_backend`) picks ``"torch-bf16"`` on a CPU with native bf16, else ``"onnx"``
+where the folder has ``model.onnx``, else ``"torch"``:
 
 * ``"onnx"`` -- ONNX Runtime, fp32, the exported ``model.onnx``.
 * ``"torch"`` -- the PyTorch network in eval mode, fp32, exactly as trained.
 * ``"torch-bf16"`` -- batch norm folded into the convolutions, weights and activations in
   bfloat16, channels-last, ``torch.jit`` trace + freeze per input shape, run under the oneDNN
   Graph fuser (``torch.jit.fuser("fuser3")``). The default: ~10-14 ms end to end on 2 cores
-  with AVX512-BF16/AMX (fp32: ~50-60 ms); on CPUs without native bf16 use ``"onnx"``. bf16
+  with AVX512-BF16/AMX (fp32: ~50-60 ms); on a CPU without native bf16 it is emulated and
+  about 9x slower than fp32 (735 against 82 ms measured on an AVX2-only EPYC). bf16
   keeps ~3 significant digits: rewards differ from fp32 by up to ~1e-2 when the logits spread
   like a trained network's, so Top(1) may pick another of near-equal candidates
   (``benchmarks/controller_latency.py`` prints the difference for a given model).
@@ -92,7 +95,8 @@ MIN_VALID_DEPTH_FRACTION = 0.5
 """An image with less valid (finite) depth than this is rejected as a camera fault."""
 GROUP_SIZE = 4
 """Rotations evaluated in one network call."""
-DEFAULT_BACKEND = "torch-bf16"
+AUTO_BACKEND = "auto"
+DEFAULT_BACKEND = AUTO_BACKEND
 PLAN_CACHE_SIZE = 8
 """Evaluation plans kept per controller, one per (camera, bin)."""
 
@@ -236,6 +240,28 @@ BACKENDS: dict[str, Callable[[Path, ModelManifest, int | None], Backend]] = {
     "torch-bf16": TorchBf16Backend,
 }
 """Backend name (``backend=``) -> constructor taking (folder, manifest, num_threads)."""
+BACKEND_CHOICES = (AUTO_BACKEND, *BACKENDS)
+"""What ``backend=`` accepts: a name of :data:`BACKENDS` or ``"auto"``."""
+
+
+def native_bf16() -> bool:
+    """Whether this CPU computes bfloat16 natively (AVX512-BF16 or AMX, as oneDNN sees it)."""
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+def resolve_backend(backend: str, folder: Path) -> str:
+    """The backend name ``backend`` stands for on this machine for the model in ``folder``.
+
+    ``"auto"``: ``"torch-bf16"`` with native bf16, else ``"onnx"`` if ``folder`` has
+    ``model.onnx`` (fastest in fp32), else ``"torch"``. Any other name is checked and returned.
+    """
+    if backend == AUTO_BACKEND:
+        if native_bf16():
+            return "torch-bf16"
+        return "onnx" if (Path(folder) / ONNX_FILE).is_file() else "torch"
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKEND_CHOICES)}")
+    return backend
 
 
 # --- what to evaluate for a camera and a bin ----------------------------------------------
@@ -572,9 +598,9 @@ class GraspController:
         num_threads: int | None = None,
         mask_margin_m: float = MASK_MARGIN_M,
     ) -> GraspController:
-        """Load a model folder; ``num_threads`` (if given) sets PyTorch's and ONNX Runtime's."""
-        if backend not in BACKENDS:
-            raise ValueError(f"unknown backend {backend!r}; known: {', '.join(sorted(BACKENDS))}")
+        """Load a model folder; ``num_threads`` (if given) sets PyTorch's and ONNX Runtime's;
+        ``backend`` is a name of :data:`BACKEND_CHOICES` (``"auto"``: :func:`resolve_backend`)."""
+        backend = resolve_backend(backend, folder)
         manifest = load_manifest(folder)
         if num_threads is not None:
             torch.set_num_threads(num_threads)

@@ -52,6 +52,7 @@ from pipeline.controller import (
     Inference,
     _check_manifest,
     _ms,
+    resolve_backend,
 )
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.object_image import (
@@ -211,9 +212,8 @@ class SemanticController(GraspController):
         """Load ``folder`` (manipulation NN, with ``backend``) and ``folder/object`` (object NN:
         ONNX Runtime for ``"onnx"``, else fp32 PyTorch); ``num_threads`` as in
         :meth:`GraspController.from_folder`."""
-        if backend not in BACKENDS:
-            raise ValueError(f"unknown backend {backend!r}; known: {', '.join(sorted(BACKENDS))}")
         folder = Path(folder)
+        backend = resolve_backend(backend, folder)
         manifest = load_manifest(folder)
         _check_manifest(manifest, semantic=True)  # before looking for the object NN
         embedder = ObjectEmbedder.from_folder(

@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from pipeline.artifacts import load_torch_model
 from pipeline.config import check_fields
-from pipeline.controller import BACKENDS, GraspController
+from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController
 from pipeline.reports.grasp import (
     HeatmapSample,
     dataset_size_figure,
@@ -47,8 +47,8 @@ class EvaluateGraspConfig:
     trials: int = 5
     """Trials per scenario; each fills the bin anew."""
     seed: int = 0
-    backend: str = "torch-bf16"
-    """Controller backend (``pipeline.controller.BACKENDS``)."""
+    backend: str = AUTO_BACKEND
+    """Controller backend (``pipeline.controller.BACKEND_CHOICES``; ``auto`` picks by CPU)."""
     cell: dict | None = None
     """CellConfig fields for the evaluation cell (object set and count come per scenario)."""
 
@@ -57,8 +57,8 @@ class EvaluateGraspConfig:
         check_fields(cls, values, "evaluate_grasp")
         values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         config = cls(**values)
-        if config.backend not in BACKENDS:
-            raise ValueError(f"unknown backend {config.backend!r}; known: {sorted(BACKENDS)}")
+        if config.backend not in BACKEND_CHOICES:
+            raise ValueError(f"unknown backend {config.backend!r}; known: {list(BACKEND_CHOICES)}")
         if config.trials < 1:
             raise ValueError("trials must be >= 1")
         for key in config.scenarios:
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> None:
         "model_id": manifest.model_id,
         "training_rows": int(manifest.metrics.get("num_train", 0))
         + int(manifest.metrics.get("num_val", 0)),
-        "backend": config.backend,
+        "backend": controller.backend_name,
         "scenarios": {k: r.metrics() for k, r in results.items()},
         "controller_ms": percentile_summary(controller_ms),
         "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},

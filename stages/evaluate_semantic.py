@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from pipeline.artifacts import ArtifactError
 from pipeline.config import check_fields
-from pipeline.controller import BACKENDS, GraspController
+from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController
 from pipeline.reports.semantic import TimingRow, write_report
 from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, SemanticController
 from sim_collect.config import CellConfig
@@ -51,7 +51,7 @@ class EvaluateSemanticConfig:
     trials: int = 20
     """Trials of a 1-of-m scenario; an n-of-m scenario runs trials / n of them."""
     seed: int = 0
-    backend: str = "torch-bf16"
+    backend: str = AUTO_BACKEND
     object_weight: float = DEFAULT_OBJECT_WEIGHT
     """omega_o of Fig. 5.35: r = r_g^(1 - omega_o) r_o^omega_o (eq. 5.11)."""
     sweep_scenario: str = "semantic/1_of_3"
@@ -66,8 +66,8 @@ class EvaluateSemanticConfig:
         check_fields(cls, values, "evaluate_semantic")
         values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         config = cls(**values)
-        if config.backend not in BACKENDS:
-            raise ValueError(f"unknown backend {config.backend!r}; known: {sorted(BACKENDS)}")
+        if config.backend not in BACKEND_CHOICES:
+            raise ValueError(f"unknown backend {config.backend!r}; known: {list(BACKEND_CHOICES)}")
         if config.trials < 1 or config.sweep_trials < 0:
             raise ValueError("trials must be >= 1 and sweep_trials >= 0")
         weights = (config.object_weight, *config.sweep_weights)
@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> None:
             "model_id": manifest.model_id,
             "object_model_id": controller.embedder.manifest.model_id,
             "grasp_model_id": planar.manifest.model_id,
-            "backend": config.backend,
+            "backend": controller.backend_name,
             "object_weight": config.object_weight,
             "training": {k: manifest.metrics[k] for k in TRAINING_KEYS if k in manifest.metrics},
             "evaluation_wall_s": time.perf_counter() - start,

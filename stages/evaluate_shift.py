@@ -18,7 +18,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from pipeline.config import check_fields
-from pipeline.controller import BACKENDS
+from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.labels.shift import read_shift_labels
 from pipeline.reports.grasp import percentile_summary
 from pipeline.reports.shift import (
@@ -52,7 +52,7 @@ class EvaluateShiftConfig:
     """Scenario keys ``<object set>/<n>_of_<m>[/non_graspable]`` (Tables 5.9, 5.10)."""
     trials: int = 5
     seed: int = 0
-    backend: str = "torch-bf16"
+    backend: str = AUTO_BACKEND
     grasp_threshold: float | str = GRASP_THRESHOLD
     """psi_g of Fig. 5.29, or ``"sweep"``: the threshold with the most picks per hour in the
     sweep (Fig. 5.31), which then runs first (the thesis chose its psi_g = 0.75 so)."""
@@ -69,8 +69,8 @@ class EvaluateShiftConfig:
         check_fields(cls, values, "evaluate_shift")
         values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         config = cls(**values)
-        if config.backend not in BACKENDS:
-            raise ValueError(f"unknown backend {config.backend!r}; known: {sorted(BACKENDS)}")
+        if config.backend not in BACKEND_CHOICES:
+            raise ValueError(f"unknown backend {config.backend!r}; known: {list(BACKEND_CHOICES)}")
         if config.trials < 1 or config.sweep_trials < 0:
             raise ValueError("trials must be >= 1 and sweep_trials >= 0")
         if config.grasp_threshold == "sweep":
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> None:
     metrics = {
         "model_id": manifest.model_id,
         "grasp_model_id": manifest.metrics.get("grasp_model_id"),
-        "backend": config.backend,
+        "backend": controller.controller.backend_name,
         "thresholds": {
             "grasp": controller.grasp_threshold,
             "shift": controller.shift_threshold,

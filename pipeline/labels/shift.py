@@ -26,7 +26,7 @@ import pyarrow as pa
 from tqdm import tqdm
 
 from pipeline.config import check_fields
-from pipeline.controller import BACKENDS, GraspController, Inference
+from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController, Inference
 from pipeline.geometry import (
     SHIFT_BIN_INNER_M,
     SHIFT_DIRECTIONS,
@@ -88,16 +88,16 @@ class ShiftLabelConfig:
     """Side of the square window about the shift pose (eq. 5.10)."""
     bin_inner_m: tuple[float, float, float] = SHIFT_BIN_INNER_M
     """Inner size of the bin the shifts were made in (the grasp mask keeps clear of its walls)."""
-    backend: str = "torch-bf16"
-    """Controller backend of the grasp model (``pipeline.controller.BACKENDS``)."""
+    backend: str = AUTO_BACKEND
+    """Backend of the grasp model (``pipeline.controller.BACKEND_CHOICES``; auto: by CPU)."""
     num_threads: int = 0
     """CPU threads of the grasp model; 0 keeps the default."""
 
     def __post_init__(self) -> None:
         if not self.window_m > 0:
             raise ValueError(f"label_shift window_m must be positive, got {self.window_m}")
-        if self.backend not in BACKENDS:
-            raise ValueError(f"label_shift backend must be one of {sorted(BACKENDS)}")
+        if self.backend not in BACKEND_CHOICES:
+            raise ValueError(f"label_shift backend must be one of {list(BACKEND_CHOICES)}")
         if self.num_threads < 0:
             raise ValueError("label_shift num_threads must be >= 0")
         BinGeometry(*self.bin_inner_m)

@@ -18,6 +18,7 @@ from pipeline.controller import (
     GraspController,
     Inference,
     fold_batch_norm,
+    native_bf16,
 )
 from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import BinGeometry, OrthographicCamera
@@ -264,6 +265,17 @@ def test_loading_needs_the_backend_file_and_never_unpickles(folders, tmp_path):
     onnx_only = GraspController.from_folder(folder, backend="onnx")
     assert (folder / ONNX_FILE).is_file() and onnx_only.backend_name == "onnx"
     assert not marker.exists()
+
+
+def test_auto_backend_is_bf16_only_with_native_bf16_else_onnx_where_exported(folders):
+    """Emulated bf16 is ~9x slower than fp32, so "auto" must not pick it without AVX512-BF16/AMX."""
+    expected = {
+        "rgbd": "torch-bf16" if native_bf16() else "onnx",
+        "depth": "torch-bf16" if native_bf16() else "torch",  # no model.onnx there
+    }
+    for name, backend in expected.items():
+        assert GraspController.from_folder(folders[name], backend="auto").backend_name == backend
+    assert GraspController.from_folder(folders["rgbd"]).backend_name == expected["rgbd"]
 
 
 def test_grasps_whose_open_jaws_reach_over_a_wall_are_never_valid(controller, inference):
