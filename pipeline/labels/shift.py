@@ -17,6 +17,8 @@ shifts. Besides the reward the label keeps both window maxima and the bin-wide m
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -143,13 +145,33 @@ def shift_reward(grasp_before: float, grasp_after: float) -> float:
     return 0.5 * (grasp_after - grasp_before + 1.0)
 
 
-def _grasp_inference(
-    controller: GraspController, depth_png: bytes, color_png: bytes | None, camera, bin_geometry
-) -> Inference:
-    if controller.needs_color and color_png is None:
-        raise ValueError("the grasp model takes colour but a shift tuple has no colour image")
-    color = decode_color_png(color_png) if controller.needs_color else None
-    return controller.infer(decode_depth_png(depth_png), color, camera, bin_geometry)
+INFERENCE_CACHE_SIZE = 16
+"""Grasp inferences kept by image: a shift's after image is mostly the next one's before image
+(and an unchanged scene renders the same bytes), so 4000 shifts need ~3800 inferences, not 8000."""
+
+
+class _GraspInferences:
+    """The grasp model's inference per (image bytes, camera), with a small LRU cache."""
+
+    def __init__(self, controller: GraspController, bin_geometry: BinGeometry) -> None:
+        self.controller, self.bin_geometry = controller, bin_geometry
+        self._cache: OrderedDict[tuple, Inference] = OrderedDict()
+
+    def __call__(self, depth_png: bytes, color_png: bytes | None, camera) -> Inference:
+        controller = self.controller
+        if controller.needs_color and color_png is None:
+            raise ValueError("the grasp model takes colour but a shift tuple has no colour image")
+        colour_bytes = color_png if controller.needs_color else b""
+        key = (hashlib.blake2b(depth_png + b"|" + colour_bytes).digest(), camera)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        color = decode_color_png(color_png) if controller.needs_color else None
+        inference = controller.infer(decode_depth_png(depth_png), color, camera, self.bin_geometry)
+        self._cache[key] = inference
+        if len(self._cache) > INFERENCE_CACHE_SIZE:
+            self._cache.popitem(last=False)
+        return inference
 
 
 def _labelled_rows(tuples: pa.Table) -> pl.DataFrame:
@@ -177,7 +199,7 @@ def shift_labels(
 ) -> pa.Table:
     """Tuple rows (at least :data:`TUPLE_COLUMNS`) -> a :data:`SHIFT_LABEL_SCHEMA` table."""
     rows = _labelled_rows(tuples)
-    bin_geometry = BinGeometry(*config.bin_inner_m)
+    infer = _GraspInferences(controller, BinGeometry(*config.bin_inner_m))
     grasps = controller.primitive_indices("grasp")
     records = []
     for row in tqdm(rows.iter_rows(named=True), total=rows.height, desc="label_shift"):
@@ -185,9 +207,7 @@ def shift_labels(
         centre, angle = (row["pose_x"], row["pose_y"]), row["pose_a"]
         maxima = []
         for when in ("before", "after"):
-            inference = _grasp_inference(
-                controller, row[f"depth_{when}"], row[f"color_{when}"], camera, bin_geometry
-            )
+            inference = infer(row[f"depth_{when}"], row[f"color_{when}"], camera)
             window = window_max(
                 inference.rewards[:, grasps],
                 inference.x,

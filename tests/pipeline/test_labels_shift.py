@@ -186,6 +186,33 @@ def test_labels_match_the_windowed_grasp_model_on_hand_made_images(grasp_model) 
         assert 0.0 <= row["reward"] <= 1.0
 
 
+class _CountingController(GraspController):
+    """The real controller, counting its inferences."""
+
+    calls = 0
+
+    def infer(self, *args, **kwargs):
+        type(self).calls += 1
+        return super().infer(*args, **kwargs)
+
+
+def test_each_distinct_image_is_inferred_once_with_the_same_labels(grasp_model) -> None:
+    folder, _ = grasp_model
+    corner, centre = _images((-0.055, 0.035)), _images((-0.025, 0.005))
+    rows = [  # an episode: each shift's after image is the next one's before image
+        _shift_row(0, corner, centre, (-0.08, 0.035, 0.0), 0),
+        _shift_row(1, centre, corner, (-0.025, 0.005, 0.7), 2),
+        _shift_row(2, corner, corner, (-0.05, 0.03, 1.2), 1),
+    ]
+    counting = _CountingController.from_folder(folder, backend="torch")
+    labels = shift_labels(tuple_table(rows), counting, CONFIG)
+    assert _CountingController.calls == 2
+    plain = GraspController.from_folder(folder, backend="torch")
+    for k, row in enumerate(rows):
+        alone = shift_labels(tuple_table([row]), plain, CONFIG)
+        assert labels.slice(k, 1).to_pylist() == alone.to_pylist()
+
+
 def test_a_shift_that_changes_nothing_gets_one_half(grasp_model) -> None:
     folder, _ = grasp_model
     scene = _images((0.0, 0.0))
