@@ -403,8 +403,9 @@ def test_folder_backends_match_the_in_memory_network(folder, images, inference):
     np.testing.assert_array_equal(loaded.z_p, inference.z_p)
     onnx_controller = PickPlaceController.from_folder(folder, backend="onnx")
     onnx = run_infer(onnx_controller, images)
+    # fp32 kernels differ by CPU: up to 1.3e-5 on an AVX2-only EPYC (2.6e-5 on trained raw outputs)
     for name in ("psi_g", "z_g", "psi_p1", "z_p"):
-        np.testing.assert_allclose(getattr(onnx, name), getattr(inference, name), atol=1e-5)
+        np.testing.assert_allclose(getattr(onnx, name), getattr(inference, name), atol=5e-5)
     expected = run_select(torch_controller, loaded, images, seed=7)
     decision = run_select(onnx_controller, onnx, images, seed=7)
     assert decision.grasp_pose == expected.grasp_pose
