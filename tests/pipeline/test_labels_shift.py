@@ -204,6 +204,7 @@ def test_each_distinct_image_is_inferred_once_with_the_same_labels(grasp_model) 
         _shift_row(1, centre, corner, (-0.025, 0.005, 0.7), 2),
         _shift_row(2, corner, corner, (-0.05, 0.03, 1.2), 1),
     ]
+    _CountingController.calls = 0
     counting = _CountingController.from_folder(folder, backend="torch")
     labels = shift_labels(tuple_table(rows), counting, CONFIG)
     assert _CountingController.calls == 2
