@@ -245,8 +245,15 @@ BACKEND_CHOICES = (AUTO_BACKEND, *BACKENDS)
 
 
 def native_bf16() -> bool:
-    """Whether this CPU computes bfloat16 natively (AVX512-BF16 or AMX, as oneDNN sees it)."""
-    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    """Whether this CPU computes bfloat16 natively: AVX512-BF16 or AMX, as PyTorch's CPU
+    feature detection sees them. oneDNN's own bf16 check is not enough: it also says yes on
+    plain AVX512, where bf16 is emulated (4 s against 1.3 s for ONNX per decision, measured on
+    an AVX512 Xeon without AVX512-BF16)."""
+    cpu = torch.cpu
+    return any(
+        bool(getattr(cpu, check, lambda: False)())
+        for check in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+    )
 
 
 def resolve_backend(backend: str, folder: Path) -> str:

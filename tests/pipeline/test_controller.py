@@ -267,6 +267,16 @@ def test_loading_needs_the_backend_file_and_never_unpickles(folders, tmp_path):
     assert not marker.exists()
 
 
+@pytest.mark.skipif(not Path("/proc/cpuinfo").is_file(), reason="reads Linux CPU flags")
+def test_native_bf16_follows_the_cpu_flags_not_onednn():
+    """oneDNN reports bf16 on any AVX512 CPU; only AVX512-BF16 or AMX compute it natively."""
+    flags = set()
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("flags"):
+            flags |= set(line.split(":", 1)[1].split())
+    assert native_bf16() == bool(flags & {"avx512_bf16", "amx_bf16", "amx_tile"})
+
+
 def test_auto_backend_is_bf16_only_with_native_bf16_else_onnx_where_exported(folders):
     """Emulated bf16 is ~9x slower than fp32, so "auto" must not pick it without AVX512-BF16/AMX."""
     expected = {
