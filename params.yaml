@@ -89,7 +89,7 @@ shift_cell: &shift_cell
   num_objects: 10
   bin_inner_m: [0.28, 0.18, 0.09]
   shifts_per_episode: 10
-collect_grasp_shift:          # grasping in the small bin, objects in hard positions
+collect_grasp_shift_r0:       # grasping in the small bin, objects in hard positions
   round: 4
   attempts: 3000
   seed: 12
@@ -101,7 +101,19 @@ collect_grasp_shift:          # grasping in the small bin, objects in hard posit
   cell:
     <<: *shift_cell
     arrange_objects: true
-train_grasp_shift:            # the grasp model of the shifting cell, on all grasps so far
+collect_grasp_shift_r1:       # on-policy: the small-bin model corrects its own false positives
+  round: 5
+  attempts: 4000
+  seed: 13
+  workers: 2
+  shard_attempts: 500
+  policy: model
+  model: data/models/grasp_shift_r0
+  strategy: egreedy:0.3:prob:2:top:25
+  cell:
+    <<: *shift_cell
+    arrange_objects: true
+train_grasp_shift:            # both small-bin grasp models, each on all grasps so far
   <<: *train_grasp
   bin_size_m: [0.28, 0.18, 0.09]
 collect_shift_r0:

@@ -32,7 +32,13 @@ from pipeline.artifacts import (
     load_torch_model,
     save_artifact,
 )
-from pipeline.controller import BACKENDS, DEFAULT_BACKEND, GraspController, Inference
+from pipeline.controller import (
+    BACKENDS,
+    DEFAULT_BACKEND,
+    GraspController,
+    Inference,
+    resolve_backend,
+)
 from pipeline.convert import resample_color, resample_depth
 from pipeline.export import export_onnx
 from pipeline.geometry import (
@@ -172,7 +178,8 @@ def main() -> None:
     )
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.model or untrained_model(Path(tmp) / "model")
-        backends = sorted(set(args.backends) | {"torch", DEFAULT_BACKEND}, key=list(BACKENDS).index)
+        default = resolve_backend(DEFAULT_BACKEND, folder)
+        backends = sorted(set(args.backends) | {"torch", default}, key=list(BACKENDS).index)
         if "onnx" in backends and not (folder / ONNX_FILE).is_file():
             print(f"{folder} has no {ONNX_FILE}: skipping the onnx backend")
             backends.remove("onnx")
@@ -202,10 +209,10 @@ def main() -> None:
         f"{speed['measured_windows']} windows, extrapolated) -> "
         f"{speed['per_window_total_ms'] / speed['fcn_ms']:.0f}x"
     )
-    default_median = float(np.median(results[DEFAULT_BACKEND][0]))
+    default_median = float(np.median(results[default][0]))
     print(
         f"windows inside the bin only: {speed['per_window_in_mask_ms'] / 1e3:.2f} s vs "
-        f"{DEFAULT_BACKEND} controller {default_median:.1f} ms -> "
+        f"{DEFAULT_BACKEND} ({default}) controller {default_median:.1f} ms -> "
         f"{speed['per_window_in_mask_ms'] / default_median:.0f}x"
     )
     print(f"median_ms={default_median:.2f}")

@@ -10,7 +10,9 @@ at least one shift is needed before grasping); how often no such arrangement was
 ``NON_GRASPABLE_TRIES`` tries is reported as ``start_graspable_rate``.
 
 Picks per hour use the simulated (Ruckig) motion time of every grasp and shift plus the
-controller's measured calculation time. Shifts per grasp are shifts over grasp attempts.
+controller's measured calculation time. Shifts per grasp are shifts over grasp attempts. Each
+trial is also kept on its own (:class:`TrialRecord`), so a scenario's rate can be traced to
+the trials that made it (a bin cleared quickly, or one stuck on the same failing grasp).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -46,6 +48,8 @@ NON_GRASPABLE_TRIES = 10
 NON_GRASPABLE_WEIGHTS = {"corner": 0.5, "wall": 0.5}
 """Arrangements of a ``non_graspable`` start (:meth:`Cell.arrange_objects`)."""
 HEATMAP_ARROWS = 10
+TAKEN, DECLARED_EMPTY, ACTION_LIMIT = "taken", "empty", "action_limit"
+"""How a trial ended: n objects taken, the controller's "empty", or the action limit."""
 
 
 @dataclass
@@ -63,6 +67,21 @@ class ShapeCounts:
             "attempts": self.attempts,
             "successes": self.successes,
         }
+
+
+@dataclass(frozen=True)
+class TrialRecord:
+    """One trial of a scenario: its counts and how it ended."""
+
+    successes: int
+    grasps: int
+    shifts: int
+    objects_left: int
+    longest_failure_streak: int
+    """Most grasp failures in a row (shifts in between do not break a streak)."""
+    end: str
+    """:data:`TAKEN`, :data:`DECLARED_EMPTY` or :data:`ACTION_LIMIT`."""
+    motion_s: float
 
 
 @dataclass
@@ -84,6 +103,7 @@ class ShiftScenarioResult:
     graspable_starts: int = 0
     """``non_graspable`` trials whose start still showed a grasp above psi_g."""
     per_shape: dict[str, ShapeCounts] = field(default_factory=dict)
+    per_trial: list[TrialRecord] = field(default_factory=list)
 
     @property
     def grasp_rate(self) -> float:
@@ -128,6 +148,7 @@ class ShiftScenarioResult:
                 else None
             ),
             "per_shape": {k: v.metrics() for k, v in sorted(self.per_shape.items())},
+            "per_trial": [asdict(trial) for trial in self.per_trial],
         }
 
 
@@ -202,7 +223,8 @@ def run_shift_trial(
     cell = Cell(cell_config, objects)
     result.graspable_starts += int(_start(controller, cell, cell_config, scenario, rng))
     shape = objects[0].shape if scenario.m == 1 else None
-    taken = grasps = shifts = actions = 0
+    taken = grasps = shifts = actions = streak = longest_streak = 0
+    motion_start_s = result.motion_s
     declared_empty, last_failed = False, False
     max_actions = ACTIONS_PER_OBJECT * scenario.n + EXTRA_ACTIONS
     while taken < scenario.n and actions < max_actions:
@@ -229,6 +251,8 @@ def run_shift_trial(
             grasps += 1
             taken += int(outcome.grasp_success)
             last_failed = not outcome.grasp_success
+            streak = streak + 1 if last_failed else 0
+            longest_streak = max(longest_streak, streak)
             if outcome.grasp_success:
                 cell.settle()
         else:
@@ -246,6 +270,12 @@ def run_shift_trial(
     result.incomplete_trials += int(taken < scenario.n)
     result.bins_emptied += int(left == 0)
     result.declared_empty_early += int(declared_empty and left > 0)
+    end = TAKEN if taken >= scenario.n else DECLARED_EMPTY if declared_empty else ACTION_LIMIT
+    result.per_trial.append(
+        TrialRecord(
+            taken, grasps, shifts, left, longest_streak, end, result.motion_s - motion_start_s
+        )
+    )
     if shape is not None:
         counts = result.per_shape.setdefault(shape, ShapeCounts())
         counts.attempts += grasps

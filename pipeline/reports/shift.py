@@ -282,6 +282,26 @@ def render_markdown(metrics: dict) -> str:
             f"| {_num(s.get('motion_s_per_action'))} | {_pct(s.get('start_graspable_rate'))} |"
         )
 
+    traced = {k: s["per_trial"] for k, s in scenarios.items() if s.get("per_trial")}
+    if traced:
+        lines += [
+            "",
+            "### Trials",
+            "",
+            "Each trial as successes / grasps, shifts, objects left, the longest run of failed "
+            "grasps and how it ended (taken, declared empty, or the action limit of 4 n + 20).",
+            "",
+            "| scenario | trials |",
+            "|---|---|",
+        ]
+        for key, trials in traced.items():
+            cells = "; ".join(
+                f"{t['successes']}/{t['grasps']}, {t['shifts']} sh, {t['objects_left']} left, "
+                f"{t['longest_failure_streak']} fails, {t['end']}"
+                for t in trials
+            )
+            lines.append(f"| {key} | {cells} |")
+
     novel = {k: s for k, s in scenarios.items() if _object_set(k) != BLOCKS}
     if novel:
         lines += [

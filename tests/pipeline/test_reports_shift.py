@@ -60,7 +60,28 @@ def metrics() -> dict:
         "grasp_model_id": "grasp456",
         "thresholds": {"grasp": 0.75, "shift": 0.6},
         "scenarios": {
-            "blocks/10_of_10": scenario(),
+            "blocks/10_of_10": scenario(
+                per_trial=[
+                    {
+                        "successes": 10,
+                        "grasps": 11,
+                        "shifts": 1,
+                        "objects_left": 0,
+                        "longest_failure_streak": 1,
+                        "end": "taken",
+                        "motion_s": 120.0,
+                    },
+                    {
+                        "successes": 4,
+                        "grasps": 58,
+                        "shifts": 2,
+                        "objects_left": 6,
+                        "longest_failure_streak": 41,
+                        "end": "action_limit",
+                        "motion_s": 600.0,
+                    },
+                ]
+            ),
             "blocks/10_of_20": scenario(bins_emptied=0, bin_emptied_rate=None),
             "unknown_shapes/1_of_1/non_graspable": scenario(
                 attempts=20,
@@ -160,6 +181,12 @@ def test_markdown_tables_and_thesis_column():
     assert "median 42.0 ms" in text and "p95 61.5 ms" in text
     assert "(heatmaps.png)" in text and "(threshold_sweep.png)" in text
     assert "Ruckig" in text and "not the real robot" in text
+    # each trial of a scenario that kept them, in order
+    assert (
+        "| blocks/10_of_10 | 10/11, 1 sh, 0 left, 1 fails, taken; "
+        "4/58, 2 sh, 6 left, 41 fails, action_limit |"
+    ) in text
+    assert "| blocks/10_of_20 | 114" in text and "| blocks/10_of_20 | 10/" not in text
 
 
 def test_markdown_without_optional_sections():
@@ -168,7 +195,9 @@ def test_markdown_without_optional_sections():
         del m[key]
     del m["scenarios"]["unknown_shapes/1_of_1/non_graspable"]["per_shape"]
     m["scenarios"]["blocks/10_of_10"]["start_graspable_rate"] = None
+    del m["scenarios"]["blocks/10_of_10"]["per_trial"]
     text = render_markdown(m)
+    assert "### Trials" not in text
     assert "Fig. 5.31" not in text and "threshold_sweep.png" not in text
     assert "heatmaps.png" in text and "Shift dataset" not in text
     assert "| unknown_shapes/1_of_1/non_graspable | all |" in text

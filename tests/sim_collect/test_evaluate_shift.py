@@ -12,9 +12,12 @@ from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import EVAL_SCENE, Scenario, evaluate_scenario, trial_rng
 from sim_collect.evaluate_shift import (
+    ACTION_LIMIT,
     ACTIONS_PER_OBJECT,
+    DECLARED_EMPTY,
     EXTRA_ACTIONS,
     HEATMAP_ARROWS,
+    TAKEN,
     ShapeCounts,
     ShiftScenarioResult,
     heatmap_sample,
@@ -126,6 +129,18 @@ def test_a_zero_grasp_threshold_always_grasps(grasp_shift):
     assert len(result.controller_ms) == result.attempts
     assert result.motion_s > 0
     assert result.declared_empty_early == 0
+    (record,) = result.per_trial
+    assert (record.successes, record.grasps, record.shifts) == (
+        result.successes,
+        result.attempts,
+        0,
+    )
+    assert record.objects_left == 2 - result.successes
+    assert record.end == (TAKEN if result.successes else ACTION_LIMIT)
+    # Without a success every grasp failed in one run; a success ends the trial at once.
+    assert record.longest_failure_streak == result.attempts - result.successes
+    assert record.motion_s == pytest.approx(result.motion_s)
+    assert result.metrics()["per_trial"][0]["end"] == record.end
 
 
 def test_a_grasp_threshold_of_one_only_shifts_until_the_action_limit(grasp_shift):
@@ -137,6 +152,17 @@ def test_a_grasp_threshold_of_one_only_shifts_until_the_action_limit(grasp_shift
     metrics = result.metrics()
     assert metrics["grasp_rate"] == 0.0 and metrics["picks_per_hour"] == 0.0
     assert metrics["motion_s_per_action"] == pytest.approx(result.motion_s / 24)
+    assert metrics["per_trial"] == [
+        {
+            "successes": 0,
+            "grasps": 0,
+            "shifts": 24,
+            "objects_left": 2,
+            "longest_failure_streak": 0,
+            "end": ACTION_LIMIT,
+            "motion_s": pytest.approx(result.motion_s),
+        }
+    ]
 
 
 def test_both_thresholds_at_one_declare_the_bin_empty_at_once(grasp_shift):
@@ -146,6 +172,7 @@ def test_both_thresholds_at_one_declare_the_bin_empty_at_once(grasp_shift):
     assert result.motion_s == 0.0
     assert len(result.controller_ms) == 1
     assert result.incomplete_trials == 1
+    assert [r.end for r in result.per_trial] == [DECLARED_EMPTY]
 
     # A non-graspable start is found at once: no grasp exceeds psi_g = 1.
     arranged = trial(grasp_shift, "blocks/1_of_1/non_graspable", 1.0, 1.0)
