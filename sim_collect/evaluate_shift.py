@@ -98,6 +98,7 @@ class ShiftScenarioResult:
     controller_ms: list[float] = field(default_factory=list)
     incomplete_trials: int = 0
     bins_emptied: int = 0
+    """Trials that took all m objects out by grasping."""
     declared_empty_early: int = 0
     """Trials the controller ended as "empty" with objects still in the bin."""
     graspable_starts: int = 0
@@ -268,7 +269,8 @@ def run_shift_trial(
     result.successes += taken
     result.shifts += shifts
     result.incomplete_trials += int(taken < scenario.n)
-    result.bins_emptied += int(left == 0)
+    # Emptied by picking: every object grasped out, not pushed or dropped over a wall.
+    result.bins_emptied += int(left == 0 and taken == scenario.m)
     result.declared_empty_early += int(declared_empty and left > 0)
     end = TAKEN if taken >= scenario.n else DECLARED_EMPTY if declared_empty else ACTION_LIMIT
     result.per_trial.append(
