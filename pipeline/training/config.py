@@ -138,6 +138,9 @@ class TrainShiftConfig(TrainGraspConfig):
             )
 
 
+SEMANTIC_MONITORS = ("loss", "object_bce")
+
+
 @dataclass(frozen=True)
 class TrainSemanticConfig(TrainGraspConfig):
     """How semantic grasping (section 5.5.2) is trained: the object network is pre-trained on
@@ -163,6 +166,15 @@ class TrainSemanticConfig(TrainGraspConfig):
     """Maximum number of epochs of the object network's contrastive pre-training."""
     object_weight: float = 1.0
     """Weight of the object reward's BCE against the grasp reward's BCE in the loss."""
+    head_learning_rate: float | None = None
+    """Adam step size of the fresh object head; ``None``: ``learning_rate``. The grasp branch
+    starts trained, the head from scratch, and the head only learns from the product of
+    window and object image (every window and every image is half positive), so it may need
+    larger steps than the branch it sits on."""
+    monitor: str = "loss"
+    """Validation figure early stopping watches: ``"loss"`` (grasp BCE + weighted object BCE)
+    or ``"object_bce"`` (the object BCE alone, which the grasp BCE's epoch-to-epoch jumps
+    otherwise hide)."""
     pretrain_learning_rate: float = 1e-3
     """Adam step size of the pre-training (the object network starts from scratch)."""
     margin: float = 1.0
@@ -188,4 +200,12 @@ class TrainSemanticConfig(TrainGraspConfig):
         if self.balance == "changed":
             raise ValueError(
                 "train_semantic balance must be 'oversample' or 'none': both rewards are binary"
+            )
+        if self.head_learning_rate is not None and not self.head_learning_rate > 0:
+            raise ValueError(
+                f"{self.SECTION} head_learning_rate must be positive, got {self.head_learning_rate}"
+            )
+        if self.monitor not in SEMANTIC_MONITORS:
+            raise ValueError(
+                f"{self.SECTION} monitor must be one of {SEMANTIC_MONITORS}, got {self.monitor!r}"
             )

@@ -559,6 +559,25 @@ def validation_logits(
     return grasp_logits.numpy(), object_logits.numpy()
 
 
+def _semantic_optimizer(model: SemanticGraspFCN, config: TrainSemanticConfig):
+    """Adam as for grasping (weight decay on the kernels only), with the object head at
+    ``head_learning_rate`` where it is set."""
+    if config.head_learning_rate is None:
+        return _optimizer(model, config)
+    groups = []
+    for module, lr in (
+        (model.grasp, config.learning_rate),
+        (model.object_head, config.head_learning_rate),
+    ):
+        params = list(module.parameters())
+        groups += [
+            {"params": [q for q in params if q.ndim > 1], "weight_decay": config.weight_decay},
+            {"params": [q for q in params if q.ndim <= 1], "weight_decay": 0.0},
+        ]
+        groups[-2]["lr"] = groups[-1]["lr"] = lr
+    return torch.optim.Adam(groups, lr=config.learning_rate)
+
+
 def fit_semantic(
     model: SemanticGraspFCN,
     object_net: ObjectNet,
@@ -578,7 +597,7 @@ def fit_semantic(
     grasp_batches = _grasp_batches(
         grasp_train.reward.numpy(), config.batch_size, config.balance, rng
     )
-    optimizer = _optimizer(model, config)
+    optimizer = _semantic_optimizer(model, config)
     p = model.grasp.num_primitives
 
     def run_epoch() -> tuple[dict[str, float], int]:
@@ -635,7 +654,7 @@ def fit_semantic(
         }
 
     return _fit(
-        model, run_epoch, validate, config.epochs, config.patience, "loss", "train_semantic"
+        model, run_epoch, validate, config.epochs, config.patience, config.monitor, "train_semantic"
     )
 
 

@@ -8,6 +8,7 @@ object image, the box of its colour on a grey table.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 from dataclasses import replace
@@ -37,15 +38,17 @@ from pipeline.labels.contrastive import (
     write_contrastive_labels,
 )
 from pipeline.labels.grasp import GraspLabelConfig, label_grasp
-from pipeline.networks import ObjectNet, SemanticGraspFCN
+from pipeline.networks import GraspFCN, ObjectNet, SemanticGraspFCN
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M
 from pipeline.schema import encode_color_png, encode_depth_png, read_tuples, write_tuples
 from pipeline.training.config import TrainSemanticConfig
 from pipeline.training.semantic import (
+    _semantic_optimizer,
     augment_object_images,
     contrastive_loss,
     pair_metrics,
     retrieval_accuracy,
+    semantic_network,
     train_semantic,
     warp_object_images,
 )
@@ -382,6 +385,10 @@ def test_config_and_stage_errors(dataset, tmp_path, capsys) -> None:
         TrainSemanticConfig(balance="changed")
     with pytest.raises(ValueError, match="margin"):
         TrainSemanticConfig(margin=0.0)
+    with pytest.raises(ValueError, match="head_learning_rate"):
+        TrainSemanticConfig(head_learning_rate=0.0)
+    with pytest.raises(ValueError, match="monitor"):
+        TrainSemanticConfig(monitor="grasp_bce")
     with pytest.raises(ValueError, match="train_semantic"):
         TrainSemanticConfig.from_dict({"object_weigth": 1.0})
     params = tmp_path / "params.yaml"
@@ -405,3 +412,30 @@ def test_config_and_stage_errors(dataset, tmp_path, capsys) -> None:
         )
     assert "'grasp' labels, expected 'contrastive'" in capsys.readouterr().err
     assert not (tmp_path / "cli").exists()
+
+
+def test_the_object_head_can_take_its_own_step_size() -> None:
+    model = semantic_network(GraspFCN(4, 4), 8)
+    same = _semantic_optimizer(model, TINY)
+    assert {g["lr"] for g in same.param_groups} == {TINY.learning_rate}
+    split = _semantic_optimizer(model, replace(TINY, head_learning_rate=1e-2, weight_decay=0.1))
+    by_lr: dict[float, set[int]] = {}
+    for group in split.param_groups:
+        by_lr.setdefault(group["lr"], set()).update(id(q) for q in group["params"])
+        # weight decay on the kernels only, as in grasp training
+        assert {q.ndim > 1 for q in group["params"]} == {group["weight_decay"] == 0.1}
+    assert by_lr == {
+        TINY.learning_rate: {id(q) for q in model.grasp.parameters()},
+        1e-2: {id(q) for q in model.object_head.parameters()},
+    }
+    assert sum(len(g["params"]) for g in split.param_groups) == len(list(model.parameters()))
+
+
+def test_early_stopping_can_watch_the_object_bce_alone(dataset, tmp_path) -> None:
+    config = replace(TINY, epochs=3, patience=3, monitor="object_bce")
+    metrics = _train(dataset, tmp_path / "semantic", config)
+    with (tmp_path / "semantic" / "curves.csv").open() as f:
+        history = list(csv.DictReader(f))
+    best = min(history, key=lambda row: float(row["val_object_bce"]))
+    assert metrics["best_epoch"] == int(best["epoch"])
+    assert metrics["val_object_bce"] == pytest.approx(float(best["val_object_bce"]))
