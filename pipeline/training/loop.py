@@ -74,13 +74,22 @@ def changed_count(data: ActionWindows) -> int:
     return int(np.sum(np.abs(data.reward.numpy() - 0.5) > CHANGED_REWARD))
 
 
-def _optimizer(model: nn.Module, config: TrainGraspConfig) -> torch.optim.Optimizer:
-    kernels = [p for p in model.parameters() if p.ndim > 1]
-    others = [p for p in model.parameters() if p.ndim <= 1]
-    groups = [
-        {"params": kernels, "weight_decay": config.weight_decay},
-        {"params": others, "weight_decay": 0.0},
-    ]
+def _optimizer(
+    model: nn.Module,
+    config: TrainGraspConfig,
+    step_sizes: tuple[tuple[nn.Module, float], ...] | None = None,
+) -> torch.optim.Optimizer:
+    """Adam with weight decay on the kernels only; ``step_sizes`` gives each listed
+    submodule (together covering ``model``) its own learning rate."""
+    parts = step_sizes or ((model, config.learning_rate),)
+    groups = []
+    for module, lr in parts:
+        params = list(module.parameters())
+        groups += [
+            {"params": [p for p in params if p.ndim > 1], "weight_decay": config.weight_decay},
+            {"params": [p for p in params if p.ndim <= 1], "weight_decay": 0.0},
+        ]
+        groups[-2]["lr"] = groups[-1]["lr"] = lr
     return torch.optim.Adam(groups, lr=config.learning_rate)
 
 

@@ -560,22 +560,14 @@ def validation_logits(
 
 
 def _semantic_optimizer(model: SemanticGraspFCN, config: TrainSemanticConfig):
-    """Adam as for grasping (weight decay on the kernels only), with the object head at
-    ``head_learning_rate`` where it is set."""
+    """Adam as for grasping, with the object head at ``head_learning_rate`` where it is set."""
     if config.head_learning_rate is None:
         return _optimizer(model, config)
-    groups = []
-    for module, lr in (
-        (model.grasp, config.learning_rate),
-        (model.object_head, config.head_learning_rate),
-    ):
-        params = list(module.parameters())
-        groups += [
-            {"params": [q for q in params if q.ndim > 1], "weight_decay": config.weight_decay},
-            {"params": [q for q in params if q.ndim <= 1], "weight_decay": 0.0},
-        ]
-        groups[-2]["lr"] = groups[-1]["lr"] = lr
-    return torch.optim.Adam(groups, lr=config.learning_rate)
+    return _optimizer(
+        model,
+        config,
+        ((model.grasp, config.learning_rate), (model.object_head, config.head_learning_rate)),
+    )
 
 
 def fit_semantic(
