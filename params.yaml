@@ -169,6 +169,8 @@ evaluate_shift:
   sweep_scenario: blocks/10_of_10
   sweep_thresholds: [0.3, 0.4, 0.5, 0.6, 0.7, 0.75, 0.8]
   sweep_trials: 2
+  repeat_guard_m: 0.02         # not Fig. 5.29: no retry of an action that left the bin as it was
+  compare_without_guard: [blocks/10_of_10, blocks/20_of_20]
   cell:
     bin_inner_m: [0.28, 0.18, 0.09]
 

@@ -439,6 +439,9 @@ class Inference:
     plan: EvaluationPlan
     timings_ms: dict[str, float]
     """preprocess, rotate, network, postprocess, total."""
+    excluded: np.ndarray | None = None
+    """(R, P, H', W') bool: actions ruled out after inference (:mod:`pipeline.repeat_guard`),
+    or None."""
 
     @property
     def x(self) -> np.ndarray:
@@ -456,8 +459,11 @@ class Inference:
 
     @property
     def valid(self) -> np.ndarray:
-        """(R, P, H', W') bool: the actions that may be selected (mask and jaw clearance)."""
-        return self.plan.valid
+        """(R, P, H', W') bool: the actions that may be selected (mask and jaw clearance,
+        less the excluded ones)."""
+        if self.excluded is None:
+            return self.plan.valid
+        return self.plan.valid & ~self.excluded
 
     @property
     def angles(self) -> np.ndarray:

@@ -16,7 +16,7 @@ the bin.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +29,7 @@ from pipeline.controller import (
     Inference,
 )
 from pipeline.geometry import BIN_MARGIN_M, BinGeometry, OrthographicCamera
+from pipeline.repeat_guard import RepeatGuard
 from pipeline.selection import Strategy
 
 GRASP_THRESHOLD = 0.75
@@ -119,10 +120,20 @@ class CombinedController:
         rng: np.random.Generator,
         grasp_strategy: Strategy | str = "top:1",
         shift_strategy: Strategy | str = "top:1",
+        guard: RepeatGuard | None = None,
     ) -> CombinedDecision:
-        """One decision of Fig. 5.29 (inputs as in :meth:`GraspController.infer`)."""
+        """One decision of Fig. 5.29 (inputs as in :meth:`GraspController.infer`).
+
+        ``guard``: the bin's :class:`~pipeline.repeat_guard.RepeatGuard`, which sees the image,
+        rules out the actions that left the scene unchanged before the thresholds are applied,
+        and is told the chosen action; None runs Fig. 5.29 as published.
+        """
         start = time.perf_counter()
         inference = self.controller.infer(depth, color, camera, bin_geometry)
+        if guard is not None:
+            guard.observe(depth, camera)
+            kinds = [p.kind for p in self.manifest.primitives]
+            inference = replace(inference, excluded=guard.excluded(inference.x, inference.y, kinds))
         max_grasp = self.controller.max_reward(inference, GRASP)
         max_shift = self.controller.max_reward(inference, SHIFT)
         action = combined_action(max_grasp, max_shift, self.grasp_threshold, self.shift_threshold)
@@ -130,6 +141,8 @@ class CombinedController:
         if action != EMPTY:
             strategy = grasp_strategy if action == GRASP else shift_strategy
             decision = self.controller.select(inference, strategy, rng, depth, camera, kind=action)
+            if guard is not None:
+                guard.acted(action, decision.pose.x, decision.pose.y)
         timings = dict(decision.timings_ms if decision else inference.timings_ms)
         timings["total"] = (time.perf_counter() - start) * 1e3
         return CombinedDecision(action, decision, max_grasp, max_shift, inference, timings)

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from pipeline.geometry import rot_z, shift_offset_local
+from pipeline.repeat_guard import RepeatGuard
 from pipeline.reports.shift import ShiftHeatmapSample, best_grasp_threshold
 from pipeline.shifting import EMPTY, GRASP, CombinedController, CombinedDecision
 from pipeline.windows import output_poses
@@ -217,8 +218,13 @@ def run_shift_trial(
     rng: np.random.Generator,
     result: ShiftScenarioResult,
     snapshot: Callable[[ShiftHeatmapSample], None] | None = None,
+    guard_radius_m: float = 0.0,
 ) -> None:
-    """One trial: m objects into the bin, Fig. 5.29 until n are out, "empty" or the limit."""
+    """One trial: m objects into the bin, Fig. 5.29 until n are out, "empty" or the limit.
+
+    ``guard_radius_m`` > 0 gives the trial a :class:`~pipeline.repeat_guard.RepeatGuard` of
+    that radius (an action that left the bin unchanged is not repeated); 0 runs Fig. 5.29 as
+    published."""
     cell_config = replace(config, object_set=scenario.object_set, num_objects=scenario.m)
     objects = sample_objects(scenario.object_set, scenario.m, rng)
     cell = Cell(cell_config, objects)
@@ -228,6 +234,7 @@ def run_shift_trial(
     motion_start_s = result.motion_s
     declared_empty, last_failed = False, False
     max_actions = ACTIONS_PER_OBJECT * scenario.n + EXTRA_ACTIONS
+    guard = RepeatGuard(guard_radius_m) if guard_radius_m > 0 else None
     while taken < scenario.n and actions < max_actions:
         depth, color = cell.render(EVAL_SCENE, color=cell_config.render_color)
         start = time.perf_counter()
@@ -239,6 +246,7 @@ def run_shift_trial(
             rng,
             STRATEGY_AFTER_FAILURE if last_failed else STRATEGY_AFTER_SUCCESS,
             SHIFT_STRATEGY,
+            guard,
         )
         result.controller_ms.append((time.perf_counter() - start) * 1e3)
         if snapshot is not None and actions == 0:
@@ -293,13 +301,13 @@ def evaluate_shift_scenario(
     trials: int,
     seed: int,
     snapshot: Callable[[ShiftHeatmapSample], None] | None = None,
+    guard_radius_m: float = 0.0,
 ) -> ShiftScenarioResult:
     """All trials of a scenario, each seeded by :func:`sim_collect.evaluate.trial_rng`."""
     result = ShiftScenarioResult(scenario)
     for t in range(trials):
-        run_shift_trial(
-            controller, config, scenario, trial_rng(seed, scenario, t), result, snapshot
-        )
+        rng = trial_rng(seed, scenario, t)
+        run_shift_trial(controller, config, scenario, rng, result, snapshot, guard_radius_m)
     return result
 
 
@@ -310,12 +318,15 @@ def threshold_sweep(
     thresholds: tuple[float, ...],
     trials: int,
     seed: int,
+    guard_radius_m: float = 0.0,
 ) -> dict:
     """Fig. 5.31: picks per hour and grasp rate of ``scenario`` for each psi_g."""
     points = []
     for threshold in thresholds:
         swept = CombinedController(controller.controller, threshold, controller.shift_threshold)
-        metrics = evaluate_shift_scenario(swept, config, scenario, trials, seed).metrics()
+        metrics = evaluate_shift_scenario(
+            swept, config, scenario, trials, seed, guard_radius_m=guard_radius_m
+        ).metrics()
         points.append(
             {
                 "grasp_threshold": float(threshold),

@@ -20,6 +20,7 @@ from tqdm import tqdm
 from pipeline.config import check_fields
 from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.labels.shift import read_shift_labels
+from pipeline.repeat_guard import RADIUS_M
 from pipeline.reports.grasp import percentile_summary
 from pipeline.reports.shift import (
     ShiftHeatmapSample,
@@ -61,6 +62,12 @@ class EvaluateShiftConfig:
     """Scenario of the psi_g sweep (Fig. 5.31)."""
     sweep_thresholds: tuple[float, ...] = (0.5, 0.6, 0.7, 0.75, 0.8, 0.9)
     sweep_trials: int = 2
+    repeat_guard_m: float = RADIUS_M
+    """Radius of :class:`pipeline.repeat_guard.RepeatGuard` (an action that left the bin
+    unchanged is not repeated there, a deviation from Fig. 5.29); 0 runs Fig. 5.29 as
+    published."""
+    compare_without_guard: tuple[str, ...] = ()
+    """Scenarios run once more without the guard, for the report's comparison."""
     cell: dict | None = None
     """CellConfig fields of the shifting cell (object set and count come per scenario)."""
 
@@ -80,7 +87,11 @@ class EvaluateShiftConfig:
             raise ValueError(
                 f"grasp_threshold must be a number or 'sweep', got {config.grasp_threshold!r}"
             )
-        for key in (*config.scenarios, config.sweep_scenario):
+        if config.repeat_guard_m < 0:
+            raise ValueError(f"repeat_guard_m must be >= 0, got {config.repeat_guard_m}")
+        if config.compare_without_guard and not config.repeat_guard_m:
+            raise ValueError("compare_without_guard needs repeat_guard_m > 0")
+        for key in (*config.scenarios, config.sweep_scenario, *config.compare_without_guard):
             Scenario.parse(key)
         return config
 
@@ -128,6 +139,7 @@ def main(argv: list[str] | None = None) -> None:
             config.sweep_thresholds,
             config.sweep_trials,
             config.seed,
+            config.repeat_guard_m,
         )
     if swept:
         controller = CombinedController(
@@ -143,7 +155,14 @@ def main(argv: list[str] | None = None) -> None:
             config.trials,
             config.seed,
             samples.append,
+            config.repeat_guard_m,
         )
+    unguarded = {
+        key: evaluate_shift_scenario(
+            controller, cell_config, Scenario.parse(key), config.trials, config.seed
+        )
+        for key in tqdm(config.compare_without_guard, desc="without the repeat guard")
+    }
     wall_s = time.perf_counter() - start
 
     args.out.mkdir(parents=True, exist_ok=True)
@@ -168,7 +187,9 @@ def main(argv: list[str] | None = None) -> None:
             "shift": controller.shift_threshold,
             "grasp_chosen_by": "sweep" if swept else "params",
         },
+        "repeat_guard": {"radius_m": config.repeat_guard_m} if config.repeat_guard_m else None,
         "scenarios": {k: r.metrics() for k, r in results.items()},
+        "without_repeat_guard": {k: r.metrics() for k, r in unguarded.items()},
         "threshold_sweep": sweep,
         "dataset": _dataset(args.labels),
         "training": {k: manifest.metrics[k] for k in TRAINING_KEYS if k in manifest.metrics},
@@ -177,12 +198,13 @@ def main(argv: list[str] | None = None) -> None:
         "evaluation_wall_s": wall_s,
     }
     write_report(args.out, metrics)
-    for key, r in results.items():
-        m = r.metrics()
-        print(
-            f"{key:<36} {100 * m['grasp_rate']:5.1f} % ({m['attempts']} grasps, "
-            f"{m['shifts_per_grasp']:.2f} shifts/grasp, {m['picks_per_hour']:.0f} picks/h)"
-        )
+    for label, runs in (("", results), (" (no guard)", unguarded)):
+        for key, r in runs.items():
+            m = r.metrics()
+            print(
+                f"{key + label:<48} {100 * m['grasp_rate']:5.1f} % ({m['attempts']} grasps, "
+                f"{m['shifts_per_grasp']:.2f} shifts/grasp, {m['picks_per_hour']:.0f} picks/h)"
+            )
     if sweep:
         print(json.dumps({"best_grasp_threshold": sweep["best_grasp_threshold"]}))
 

@@ -219,6 +219,7 @@ def shift_params(d) -> dict:
             "sweep_thresholds": [0.5, 0.9],
             "sweep_trials": 1,
             "grasp_threshold": "sweep",
+            "compare_without_guard": SHIFT_SCENARIOS[:1],
             "cell": {"bin_inner_m": SHIFT_BIN},
         },
     }
@@ -334,6 +335,9 @@ def shifting_chain(d, run: list[str], grasp_model) -> None:
     assert {"heatmaps.png", "threshold_sweep.png"} <= set(metrics["figures"])
     assert metrics["model_id"] == manifest.model_id
     assert metrics["dataset"]["shifts"] == labelled.height
+    assert metrics["repeat_guard"] == {"radius_m": 0.02}
+    assert list(metrics["without_repeat_guard"]) == SHIFT_SCENARIOS[:1]
+    assert "Without the repeat guard" in (report / "report.md").read_text()
 
 
 SEMANTIC_CELL = {

@@ -231,6 +231,17 @@ def _chosen(thresholds: dict) -> str:
     return ""
 
 
+def _guard_text(guard: dict | None) -> str:
+    if not guard:
+        return "The state machine runs as published (no repeat guard)."
+    return (
+        "Deviation from Fig. 5.29: a repeat guard (`pipeline.repeat_guard`) rules out, "
+        f"within {1e3 * guard['radius_m']:.0f} mm, an action after which the depth image did "
+        "not change, until the scene changes; without it the controller retries a grasp "
+        "that closes on air on an unchanged bin."
+    )
+
+
 def render_markdown(metrics: dict) -> str:
     """The report as Markdown; the optional sections (sweep, dataset, training, timing,
     per-shape rows) are left out when absent."""
@@ -251,6 +262,8 @@ def render_markdown(metrics: dict) -> str:
         "from a bin of m without replacement; *non_graspable* scenarios start from object "
         "poses that need at least one shift. Picks per hour come from the simulated Ruckig "
         "motion times plus the measured controller time, not the real robot.",
+        "",
+        _guard_text(metrics.get("repeat_guard")),
         "",
         "## Bin picking (Table 5.9)",
         "",
@@ -301,6 +314,28 @@ def render_markdown(metrics: dict) -> str:
                 for t in trials
             )
             lines.append(f"| {key} | {cells} |")
+
+    unguarded = metrics.get("without_repeat_guard") or {}
+    if unguarded:
+        lines += [
+            "",
+            "### Without the repeat guard (Fig. 5.29 as published)",
+            "",
+            "The same trials (same seeds) with the state machine alone, against the guarded "
+            "run above.",
+            "",
+            "| scenario | picks / h: guard, none | grasp rate (%): guard, none "
+            "| shifts per grasp: guard, none | bins emptied: guard, none |",
+            "|---|---|---|---|---|",
+        ]
+        for key, off in unguarded.items():
+            on = scenarios.get(key, {})
+            lines.append(
+                f"| {key} | {_num(on.get('picks_per_hour'), '.0f')}, "
+                f"{_num(off.get('picks_per_hour'), '.0f')} | {_rate_with_se(on)}, "
+                f"{_rate_with_se(off)} | {_num(on.get('shifts_per_grasp'))}, "
+                f"{_num(off.get('shifts_per_grasp'))} | {_bins_emptied(on)}, {_bins_emptied(off)} |"
+            )
 
     novel = {k: s for k, s in scenarios.items() if _object_set(k) != BLOCKS}
     if novel:

@@ -187,6 +187,29 @@ def test_markdown_tables_and_thesis_column():
         "4/58, 2 sh, 6 left, 41 fails, action_limit |"
     ) in text
     assert "| blocks/10_of_20 | 114" in text and "| blocks/10_of_20 | 10/" not in text
+    assert "published (no repeat guard)" in text and "### Without the repeat guard" not in text
+
+
+def test_markdown_compares_the_guarded_run_with_fig_5_29_alone():
+    m = metrics()
+    unguarded = m["scenarios"]["blocks/10_of_10"] | {
+        "grasp_rate": 0.5,
+        "grasp_rate_se": 0.05,
+        "picks_per_hour": 150.2,
+        "shifts_per_grasp": 0.0,
+        "bins_emptied": 2,
+        "bin_emptied_rate": 2 / 12,
+    }
+    m |= {
+        "repeat_guard": {"radius_m": 0.02},
+        "without_repeat_guard": {"blocks/10_of_10": unguarded},
+    }
+    text = render_markdown(m)
+    assert "Deviation from Fig. 5.29" in text and "within 20 mm" in text
+    assert (
+        "| blocks/10_of_10 | 281, 150 | 95.0 ± 2.0, 50.0 ± 5.0 | 0.10, 0.00 "
+        "| 11 / 12 (92 %), 2 / 12 (17 %) |"
+    ) in text
 
 
 def test_markdown_without_optional_sections():
