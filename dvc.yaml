@@ -2,10 +2,10 @@
 # round 0 collects at random; round N collects with the model exported in round N-1, then
 # converts, labels and retrains on everything collected so far. The last round's model is
 # exported to data/models/grasp and evaluated in closed loop.
-# Shifting (section 5.4) happens in the small bin. First two more grasp rounds there, with the
-# objects arranged against walls and in corners: one with the final grasp model, one with the
-# small-bin model it gave (on-policy, so the model tries and unlearns its own false positives),
-# each retrained on all grasps so far (data/models/grasp_shift: the thesis trains its grasp
+# Shifting (section 5.4) happens in the small bin. First three more grasp rounds there, with the
+# objects arranged against walls and in corners: one with the final grasp model, two with the
+# small-bin model of the round before (on-policy, so the model tries and unlearns its own false
+# positives), each retrained on all grasps so far (data/models/grasp_shift: the thesis trains its grasp
 # model in the shifting setup, on 25 000 grasps, and asks for >= 15 000 for reliable rho). Then two
 # shift rounds: random shifts, then shifts chosen by the combined model with the exploration
 # of section 5.4.1. Every shift is labelled with that grasp model (eq. 5.10), so retraining
@@ -186,9 +186,37 @@ stages:
     outs: [data/raw/grasp_shift_r1]
     metrics:
       - data/metrics/collect_grasp_shift_r1.json: {cache: false}
-  convert_grasp_shift:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift_r0 data/raw/grasp_shift_r1 --out data/tuples/grasp_shift.parquet --report data/metrics/convert_grasp_shift.json -q
+  convert_grasp_shift_r1:
+    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift_r0 data/raw/grasp_shift_r1 --out data/tuples/grasp_shift_r1.parquet --report data/metrics/convert_grasp_shift_r1.json -q
     deps: [data/raw/r0, data/raw/r1, data/raw/r2, data/raw/r3, data/raw/grasp_shift_r0, data/raw/grasp_shift_r1, pipeline/convert.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/convert.py]
+    params: [convert]
+    outs: [data/tuples/grasp_shift_r1.parquet]
+    metrics:
+      - data/metrics/convert_grasp_shift_r1.json: {cache: false}
+  label_grasp_shift_r1:
+    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/grasp_shift_r1.parquet --out data/labels/grasp_shift_r1.parquet
+    deps: [data/tuples/grasp_shift_r1.parquet, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/schema.py, pipeline/messages.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/label_grasp.py]
+    params: [label_grasp]
+    outs: [data/labels/grasp_shift_r1.parquet]
+  train_grasp_shift_r1:
+    cmd: python -m stages.train_grasp --params params.yaml --section train_grasp_shift --tuples data/tuples/grasp_shift_r1.parquet --labels data/labels/grasp_shift_r1.parquet --out data/train/grasp_shift_r1
+    deps: [data/tuples/grasp_shift_r1.parquet, data/labels/grasp_shift_r1.parquet, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/networks.py, pipeline/windows.py, pipeline/schema.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/artifacts.py, pipeline/geometry.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/train_grasp.py]
+    params: [train_grasp_shift]
+    outs: [data/train/grasp_shift_r1]
+  export_grasp_shift_r1:
+    cmd: python -m stages.export --model data/train/grasp_shift_r1 --out data/models/grasp_shift_r1
+    deps: [data/train/grasp_shift_r1, pipeline/export.py, pipeline/artifacts.py, pipeline/networks.py, stages/export.py]
+    outs: [data/models/grasp_shift_r1]
+  collect_grasp_shift_r2:
+    cmd: python -m stages.collect --params params.yaml --section collect_grasp_shift_r2 --out data/raw/grasp_shift_r2 --metrics data/metrics/collect_grasp_shift_r2.json
+    deps: [sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/geometry.py, pipeline/messages.py, pipeline/grasp_height.py, pipeline/provenance.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, pipeline/controller.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, pipeline/networks.py, pipeline/artifacts.py, pipeline/convert.py, pipeline/object_image.py, stages/collect.py, data/models/grasp_shift_r0]
+    params: [collect_grasp_shift_r2]
+    outs: [data/raw/grasp_shift_r2]
+    metrics:
+      - data/metrics/collect_grasp_shift_r2.json: {cache: false}
+  convert_grasp_shift:
+    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift_r0 data/raw/grasp_shift_r1 data/raw/grasp_shift_r2 --out data/tuples/grasp_shift.parquet --report data/metrics/convert_grasp_shift.json -q
+    deps: [data/raw/r0, data/raw/r1, data/raw/r2, data/raw/r3, data/raw/grasp_shift_r0, data/raw/grasp_shift_r1, data/raw/grasp_shift_r2, pipeline/convert.py, pipeline/schema.py, pipeline/messages.py, pipeline/geometry.py, pipeline/config.py, pipeline/atomic.py, stages/params.py, stages/convert.py]
     params: [convert]
     outs: [data/tuples/grasp_shift.parquet]
     metrics:

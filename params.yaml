@@ -79,8 +79,9 @@ evaluate_grasp:
     - unknown_hulls/5_of_10
 
 # Pre-grasping manipulation (section 5.4): the small bin (18 x 28 cm), cubes and cylinders
-# arranged against walls, in corners and packed together. A grasp round there first (3000
-# attempts; the grasp model of the shifting cell is retrained on all 14 000 grasps), then
+# arranged against walls, in corners and packed together. Three grasp rounds there first
+# (3000 attempts with the final grasp model, then 4000 and 4000 on-policy with the small-bin
+# model of the round before; each model is retrained on all grasps, 22 000 in the end), then
 # 8000 shifts with 1-10 objects per episode (the thesis recorded 2500; simulated shifts are
 # cheap, and on 2500 the shift network stayed at the constant prediction): random shifts
 # near objects first, then the combined model's shifts with the exploration of 5.4.1.
@@ -113,7 +114,19 @@ collect_grasp_shift_r1:       # on-policy: the small-bin model corrects its own 
   cell:
     <<: *shift_cell
     arrange_objects: true
-train_grasp_shift:            # both small-bin grasp models, each on all grasps so far
+collect_grasp_shift_r2:       # on-policy again, with the model of round 1
+  round: 6
+  attempts: 4000
+  seed: 14
+  workers: 2
+  shard_attempts: 500
+  policy: model
+  model: data/models/grasp_shift_r1
+  strategy: egreedy:0.3:prob:2:top:25
+  cell:
+    <<: *shift_cell
+    arrange_objects: true
+train_grasp_shift:            # the three small-bin grasp models, each on all grasps so far
   <<: *train_grasp
   bin_size_m: [0.28, 0.18, 0.09]
 collect_shift_r0:
