@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 
 from pipeline.controller import GraspController
 from pipeline.geometry import SHIFT_BIN_INNER_M, SHIFT_DISTANCE_M
+from pipeline.repeat_guard import scene_changed
 from pipeline.shifting import EMPTY, SHIFT, CombinedController
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
@@ -239,3 +242,35 @@ def test_the_combined_controller_reports_empty_without_a_decision(grasp_shift):
     assert step.action == EMPTY and step.decision is None
     assert 0.0 <= step.max_grasp <= 1.0 and 0.0 <= step.max_shift <= 1.0
     assert "total" in step.timings_ms
+
+
+class RecordingController(CombinedController):
+    """The combined controller, keeping every image it saw and what it chose."""
+
+    def __init__(self, *args) -> None:
+        super().__init__(*args)
+        self.seen = []
+
+    def step(self, depth, color, camera, *args, **kwargs):
+        step = super().step(depth, color, camera, *args, **kwargs)
+        self.seen.append((depth.copy(), camera, step))
+        return step
+
+
+def test_the_guarded_trial_never_repeats_a_grasp_that_changed_nothing(grasp_shift):
+    controller = RecordingController(grasp_shift, 0.0, 0.0)  # always grasp
+    scenario = Scenario.parse("blocks/1_of_2")
+    result = ShiftScenarioResult(scenario)
+    run_shift_trial(controller, CELL, scenario, trial_rng(0, scenario, 0), result, None, 0.02)
+    assert result.attempts == len(controller.seen) >= 2
+    # Every grasp keeps 2 cm from the grasps that left the bin as it was since it last changed.
+    ruled_out, checked = [], 0
+    for (before, camera, previous), (after, _, step) in pairwise(controller.seen):
+        if scene_changed(before, after, camera):
+            ruled_out = []
+        else:
+            ruled_out.append(previous.decision.pose)
+        for pose in ruled_out:
+            checked += 1
+            assert np.hypot(step.decision.pose.x - pose.x, step.decision.pose.y - pose.y) > 0.02
+    assert checked > 0  # some of the untrained network's grasps do close on air
