@@ -110,7 +110,10 @@ class RepeatGuard:
             return None
         excluded = np.zeros((x.shape[0], len(primitive_kinds), *x.shape[1:]), bool)
         kinds = np.array(primitive_kinds)
-        for action in self.ruled_out:
-            near = np.hypot(x - action.x, y - action.y) <= self.radius_m  # (R, H', W')
-            excluded[:, kinds == action.kind] |= near[:, None]
+        for kind in {action.kind for action in self.ruled_out}:
+            near = np.zeros(x.shape, bool)  # (R, H', W')
+            for action in self.ruled_out:
+                if action.kind == kind:
+                    near |= (x - action.x) ** 2 + (y - action.y) ** 2 <= self.radius_m**2
+            excluded[:, kinds == kind] = near[:, None]
         return excluded
