@@ -126,9 +126,14 @@ collect_grasp_shift_r2:       # on-policy again, with the model of round 1
   cell:
     <<: *shift_cell
     arrange_objects: true
-train_grasp_shift:            # the three small-bin grasp models, each on all grasps so far
+train_grasp_shift: &train_grasp_shift  # the small-bin models of rounds 0 and 1, on all grasps so far
   <<: *train_grasp
   bin_size_m: [0.28, 0.18, 0.09]
+train_grasp_shift_final:      # the last one, which labels the shifts and is deployed: 20 epochs
+  <<: *train_grasp_shift      # annealed to 0; at a constant 1e-3 its validation BCE jumped
+  epochs: 20                  # 0.36 -> 0.71 -> 0.46 between epochs and early stopping kept
+  patience: 20                # epoch 1 of 9
+  lr_schedule: cosine
 collect_shift_r0:
   task: shift
   round: 0

@@ -14,6 +14,7 @@ BALANCE_MODES = ("oversample", "none", "changed")
 CHANGED_REWARD = 0.02
 """A shift whose reward is further than this from 0.5 changed the grasp probability."""
 CHANNEL_MODES = ("rgbd", "depth")
+LR_SCHEDULES = ("constant", "cosine")
 _SCALARS = {"int": int, "float": float, "str": str}
 
 
@@ -59,6 +60,11 @@ class TrainGraspConfig:
     bin_size_m: tuple[float, float, float] = DEFAULT_BIN_INNER_M
     """Inner length, width and depth of the bin the model is meant for (written to the
     manifest; the controller sizes its inference canvas from it)."""
+    lr_schedule: str = "constant"
+    """``"constant"``: Adam at ``learning_rate`` throughout; ``"cosine"``: every step size
+    annealed to 0 over ``epochs`` (``torch.optim.lr_scheduler.CosineAnnealingLR``, stepped
+    per epoch), so the later epochs settle instead of jumping in validation BCE and early
+    stopping does not keep a lucky first epoch."""
 
     def __post_init__(self) -> None:
         positive = ("epochs", "batch_size", "learning_rate", "patience")
@@ -86,6 +92,10 @@ class TrainGraspConfig:
             )
         if self.num_threads < 0:
             raise ValueError(f"{self.SECTION} num_threads must be >= 0, got {self.num_threads}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"{self.SECTION} lr_schedule must be one of {LR_SCHEDULES}: {self.lr_schedule}"
+            )
         if len(self.bin_size_m) != 3 or min(self.bin_size_m) <= 0:
             raise ValueError(
                 f"{self.SECTION} bin_size_m must be 3 positive sizes: {self.bin_size_m}"

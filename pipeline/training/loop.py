@@ -93,6 +93,15 @@ def _optimizer(
     return torch.optim.Adam(groups, lr=config.learning_rate)
 
 
+def _lr_scheduler(
+    optimizer: torch.optim.Optimizer, config: TrainGraspConfig
+) -> torch.optim.lr_scheduler.LRScheduler | None:
+    """The per-epoch step-size schedule of ``config.lr_schedule``; None for "constant"."""
+    if config.lr_schedule == "cosine":
+        return torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=config.epochs)
+    return None
+
+
 @dataclass
 class FitResult:
     """Per-epoch metrics and where the kept weights came from."""
@@ -164,6 +173,7 @@ def fit(
 ) -> FitResult:
     """Train ``model`` in place until ``config.epochs`` or early stopping; keeps the best one."""
     optimizer = _optimizer(model, config)
+    scheduler = _lr_scheduler(optimizer, config)
     history: list[dict[str, float]] = []
     best_loss, best_epoch, best_state = float("inf"), 0, None
     train_seconds, windows_seen = 0.0, 0
@@ -172,6 +182,8 @@ def fit(
     for epoch in progress:
         start = time.perf_counter()
         train_loss, train_rate, seen = _train_epoch(model, optimizer, train, config, rng, task)
+        if scheduler is not None:
+            scheduler.step()
         train_seconds += time.perf_counter() - start
         windows_seen += seen
         val_metrics = task.metrics(executed_logits(model, val), val.reward.numpy())

@@ -76,7 +76,7 @@ from pipeline.training.dataset import (
     oversampled_order,
     validation_mask,
 )
-from pipeline.training.loop import EVAL_BATCH, FitResult, _optimizer, masked_bce
+from pipeline.training.loop import EVAL_BATCH, FitResult, _lr_scheduler, _optimizer, masked_bce
 from pipeline.training.metrics import grasp_metrics
 from pipeline.windows import CHANNELS_RGBD
 
@@ -590,6 +590,7 @@ def fit_semantic(
         grasp_train.reward.numpy(), config.batch_size, config.balance, rng
     )
     optimizer = _semantic_optimizer(model, config)
+    scheduler = _lr_scheduler(optimizer, config)
     p = model.grasp.num_primitives
 
     def run_epoch() -> tuple[dict[str, float], int]:
@@ -628,6 +629,8 @@ def fit_semantic(
             for key, value in zip(sums, (loss, grasp_bce, object_bce), strict=True):
                 sums[key] += value.item() * len(pair_rows)
             seen += len(x)
+        if scheduler is not None:
+            scheduler.step()
         return {k: v / len(order) for k, v in sums.items()}, seen
 
     def validate() -> dict[str, float]:

@@ -29,7 +29,7 @@ from pipeline.training.dataset import (
     oversampled_order,
     validation_mask,
 )
-from pipeline.training.loop import executed_logits, masked_bce
+from pipeline.training.loop import _lr_scheduler, _optimizer, executed_logits, masked_bce
 from pipeline.training.metrics import grasp_metrics, precision_at_top
 from pipeline.windows import crop_windows, network_input
 from stages import train_grasp as stage
@@ -230,6 +230,28 @@ def test_same_seed_same_weights(dataset: tuple[Path, Path], tmp_path: Path) -> N
     assert first["model_id"] == second["model_id"]
     other = replace(config, seed=config.seed + 1)
     assert train_grasp(tuples, labels, tmp_path / "c", other)["model_id"] != first["model_id"]
+
+
+def test_the_cosine_schedule_anneals_every_step_size_to_zero_over_the_epochs(
+    dataset: tuple[Path, Path], tmp_path: Path
+) -> None:
+    model = torch.nn.Sequential(torch.nn.Conv2d(1, 2, 3), torch.nn.BatchNorm2d(2))
+    config = replace(TINY, epochs=4, learning_rate=1e-3, lr_schedule="cosine")
+    optimizer = _optimizer(model, config)
+    scheduler = _lr_scheduler(optimizer, config)
+    rates = []
+    for _ in range(config.epochs):
+        optimizer.step()
+        scheduler.step()
+        rates.append([group["lr"] for group in optimizer.param_groups])
+    assert rates[1] == pytest.approx([5e-4, 5e-4])  # cos(pi / 2): half way
+    assert rates[-1] == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert _lr_scheduler(optimizer, replace(config, lr_schedule="constant")) is None
+    with pytest.raises(ValueError, match="lr_schedule must be one of"):
+        replace(config, lr_schedule="step")
+    tuples, labels = dataset
+    summary = train_grasp(tuples, labels, tmp_path / "cosine", replace(config, epochs=2))
+    assert summary["epochs_run"] == 2
 
 
 def test_bad_inputs_fail_clearly(dataset: tuple[Path, Path], tmp_path: Path) -> None:
