@@ -161,8 +161,9 @@ label_shift:
   backend: auto
 
 train_shift:
-  epochs: 40
-  patience: 8
+  epochs: 30                  # annealed to 0 (cosine), all epochs run: at a constant 1e-3 the
+  patience: 30                # validation MSE jumped 0.0025 <-> 0.0041 between epochs
+  lr_schedule: cosine
   learning_rate: 1.0e-3
   weight_decay: 0.0           # the grasp training's 0.01 outweighs an MSE of about 1e-3
   seed: 0
