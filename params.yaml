@@ -1,6 +1,6 @@
-# Embedded default parameters: `make repro` (dvc repro) runs on these, sized to finish in
-# about an hour on 2 CPU cores (grasping ~23 min, shifting ~15, semantic grasping ~8,
-# pick-and-place ~15). Each top-level section is one stage's config; unknown keys fail loudly. profiles/thesis.yaml holds the thesis-scale variant (Fig. 5.5: ~25 000 attempts).
+# Embedded default parameters: `make repro` (dvc repro) runs on these, sized for 2 CPU cores
+# (measured on an AVX512 Xeon with ONNX: grasping ~35 min, shifting with its three small-bin
+# grasp rounds ~110, semantic grasping ~8, pick-and-place ~15). Each top-level section is one stage's config; unknown keys fail loudly. profiles/thesis.yaml holds the thesis-scale variant (Fig. 5.5: ~25 000 attempts).
 
 cell: &cell                  # sim_collect.config.CellConfig fields shared by the rounds
   object_set: primitives
