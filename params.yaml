@@ -215,9 +215,12 @@ label_contrastive:
   seed: 0
 
 train_semantic:
-  epochs: 40
-  patience: 8
+  epochs: 20                  # annealed to 0 (cosine), all epochs run
+  patience: 20
+  lr_schedule: cosine
   learning_rate: 1.0e-3
+  head_learning_rate: 1.0e-2  # the fresh object head takes larger steps than the trained branch
+  monitor: object_bce         # the grasp BCE's jumps hid the object BCE from early stopping
   weight_decay: 0.0           # the grasp training's 0.01 keeps the object head from learning
   pretrain_epochs: 30
   seed: 0
