@@ -28,6 +28,7 @@ from sim_collect.evaluate_shift import (
     threshold_sweep,
 )
 from sim_collect.objects import sample_objects
+from stages.evaluate_shift import EvaluateShiftConfig
 from tests.models import write_combined_model_folder
 
 CELL = CellConfig(bin_inner_m=SHIFT_BIN_INNER_M)
@@ -274,3 +275,17 @@ def test_the_guarded_trial_never_repeats_a_grasp_that_changed_nothing(grasp_shif
             checked += 1
             assert np.hypot(step.decision.pose.x - pose.x, step.decision.pose.y - pose.y) > 0.02
     assert checked > 0  # some of the untrained network's grasps do close on air
+
+
+def test_the_stage_config_checks_the_guard_and_its_comparison():
+    config = EvaluateShiftConfig.from_dict({"compare_without_guard": ["blocks/20_of_20"]})
+    assert config.repeat_guard_m == 0.02 and config.compare_without_guard == ("blocks/20_of_20",)
+    assert EvaluateShiftConfig.from_dict({"repeat_guard_m": 0}).repeat_guard_m == 0
+    with pytest.raises(ValueError, match="repeat_guard_m must be >= 0"):
+        EvaluateShiftConfig.from_dict({"repeat_guard_m": -0.01})
+    with pytest.raises(ValueError, match="compare_without_guard needs repeat_guard_m > 0"):
+        EvaluateShiftConfig.from_dict(
+            {"repeat_guard_m": 0, "compare_without_guard": ["blocks/1_of_1"]}
+        )
+    with pytest.raises(ValueError):
+        EvaluateShiftConfig.from_dict({"compare_without_guard": ["blocks/2_of_1"]})
