@@ -143,10 +143,11 @@ stages:
     deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, data/models/grasp, sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/reports/semantic.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/shifting.py, pipeline/stats.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/windows.py, stages/evaluate_grasp.py, data/train/grasp_r0, data/train/grasp_r1, data/train/grasp_r2, data/train/grasp_r3, data/metrics/collect_r0.json, data/metrics/collect_r1.json, data/metrics/collect_r2.json, data/metrics/collect_r3.json]
     params: [evaluate_grasp]
     outs:
-      - data/reports/grasp/report.md
-      - data/reports/grasp/heatmaps.png
-      - data/reports/grasp/resolution.png
-      - data/reports/grasp/dataset_size.png
+      - data/reports/grasp/report.md: {cache: false}
+    plots:
+      - data/reports/grasp/heatmaps.png: {cache: false}
+      - data/reports/grasp/resolution.png: {cache: false}
+      - data/reports/grasp/dataset_size.png: {cache: false}
     metrics:
       - data/reports/grasp/metrics.json: {cache: false}
 
@@ -299,9 +300,10 @@ stages:
     deps: [data/models/shift, data/labels/shift_r1.parquet, sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/reports/semantic.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/shifting.py, pipeline/stats.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/windows.py, stages/evaluate_shift.py]
     params: [evaluate_shift]
     outs:
-      - data/reports/shift/report.md
-      - data/reports/shift/heatmaps.png
-      - data/reports/shift/threshold_sweep.png
+      - data/reports/shift/report.md: {cache: false}
+    plots:
+      - data/reports/shift/heatmaps.png: {cache: false}
+      - data/reports/shift/threshold_sweep.png: {cache: false}
     metrics:
       - data/reports/shift/metrics.json: {cache: false}
 
@@ -343,7 +345,7 @@ stages:
     deps: [data/models/semantic, data/models/grasp, sim_collect/__init__.py, sim_collect/__main__.py, sim_collect/cell.py, sim_collect/cli.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/evaluate_shift.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/reports/semantic.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/shifting.py, pipeline/stats.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/training/shift.py, pipeline/windows.py, stages/evaluate_semantic.py]
     params: [evaluate_semantic]
     outs:
-      - data/reports/semantic/report.md
+      - data/reports/semantic/report.md: {cache: false}
     metrics:
       - data/reports/semantic/metrics.json: {cache: false}
 
@@ -422,6 +424,6 @@ stages:
     deps: [data/models/place, sim_collect, pipeline, stages/evaluate_place.py]
     params: [evaluate_place]
     outs:
-      - data/reports/place/report.md
+      - data/reports/place/report.md: {cache: false}
     metrics:
       - data/reports/place/metrics.json: {cache: false}

@@ -14,6 +14,12 @@ resolution in ``object_depth`` / ``object_color`` with ``object_pixel_size_m``. 
 names an object image the log lacks keeps its row, with the object columns null, and is
 counted.
 
+A result's ``executed_pose`` (log format 1.3) is the measured pose the primitive acted at; it
+goes into the ``executed_pose_*`` columns, and a row whose executed pose is more than
+:data:`POSE_TOLERANCE_M` or :data:`POSE_TOLERANCE_RAD` off its command (see
+:meth:`pipeline.geometry.PoseError.exceeds`) gets the flag ``pose_error``, is counted and
+warned about, and no label learns from it: the cell did not do what its action says.
+
 Pick-and-place (thesis chapter 6): a place action's ``grasp_action_id`` becomes the
 ``grasp_index`` of the grasp's row, and its ``goal_image_time_ns`` names images on the place
 scene's own topics, stored like the before-images in ``goal_depth`` / ``goal_color``; a goal
@@ -35,9 +41,10 @@ import pyarrow as pa
 from tqdm import tqdm
 
 from pipeline.config import check_fields
-from pipeline.geometry import NETWORK_PIXEL_SIZE_M, OrthographicCamera
+from pipeline.geometry import NETWORK_PIXEL_SIZE_M, OrthographicCamera, Pose, PoseError
 from pipeline.messages import (
     ACTION_TOPIC,
+    FLAG_POSE_ERROR,
     FLAG_UNSTABLE,
     ORTHOGRAPHIC,
     RESULT_TOPIC,
@@ -52,6 +59,7 @@ from pipeline.messages import (
 )
 from pipeline.object_image import OBJECT_SCENE
 from pipeline.schema import (
+    EXECUTED_POSE_COLUMNS,
     OBJECT_COLUMNS,
     TUPLE_SCHEMA,
     encode_color_png,
@@ -61,7 +69,12 @@ from pipeline.schema import (
 
 LOG_PATTERNS = ("*.mcap", "*.mcap.partial")
 """File names searched for in input directories: complete and unfinished logs."""
-"""Result flag of an attempt whose physics cannot be trusted (``sim_collect.loop``)."""
+POSE_TOLERANCE_M = 0.005
+"""An executed pose further than this from its command (x, y, or z without a force stop) is
+a ``pose_error``."""
+POSE_TOLERANCE_RAD = np.deg2rad(3.0)
+"""An executed yaw further than this (3 degrees, modulo pi) from its command is a
+``pose_error``."""
 RUN_METADATA = "run"
 """Metadata record with the log's ``seed``, ``object_set`` and ``round``."""
 
@@ -103,6 +116,10 @@ class ConvertReport:
     """Rows whose result names an object image the log lacks (object columns left null)."""
     missing_goal_images: int
     """Place rows whose action names a goal image the log lacks (goal columns left null)."""
+    pose_errors: int
+    """Rows flagged ``pose_error``: executed pose off its command (labels exclude them)."""
+    without_executed_pose: int
+    """Rows whose result has no ``executed_pose`` (logs before format 1.3): not checked."""
     mb_read: float
     seconds: float
     mb_per_s: float
@@ -118,6 +135,8 @@ class ConvertReport:
             f"skipped incomplete  {self.skipped_incomplete}",
             f"no object image     {self.missing_object_images} (referenced, not in the log)",
             f"no goal image       {self.missing_goal_images} (referenced, not in the log)",
+            f"pose errors         {self.pose_errors} (executed pose off its command)",
+            f"no executed pose    {self.without_executed_pose} (not checked)",
             f"read                {self.mb_read:.1f} MB in {self.seconds:.2f} s",
             f"speed               {self.mb_per_s:.1f} MB/s, {self.actions_per_s:.0f} actions/s",
         ]
@@ -131,6 +150,8 @@ class _Counts:
     skipped_incomplete: int = 0
     missing_object_images: int = 0
     missing_goal_images: int = 0
+    pose_errors: int = 0
+    without_executed_pose: int = 0
     truncated_names: list[str] = field(default_factory=list)
 
 
@@ -339,10 +360,13 @@ class _Columns:
         images: tuple,
         obj: dict,
         place: dict,
+        executed: dict,
     ) -> None:
         """One row: ``run`` ``(seed, round, object_set)``, ``images`` from :func:`_row_images`,
         ``obj`` the :data:`~pipeline.schema.OBJECT_COLUMNS` from :func:`_object_image`,
-        ``place`` the :data:`~pipeline.schema.PLACE_COLUMNS` from :func:`_place_columns`."""
+        ``place`` the :data:`~pipeline.schema.PLACE_COLUMNS` from :func:`_place_columns`,
+        ``executed`` the :data:`~pipeline.schema.EXECUTED_POSE_COLUMNS` from
+        :func:`_executed_pose` (``result["flags"]`` already holds its ``pose_error``)."""
         a = action.data
         episode = self._episodes.setdefault((source, a["episode_index"]), len(self._episodes))
         frame = self._frames.get(episode, 0)
@@ -370,7 +394,7 @@ class _Columns:
         row |= {name: a[name] for name in _ACTION_COLUMNS}
         row |= {f"pose_{key}": a["pose"][key] for key in _POSE_KEYS}
         row |= {name: result[name] for name in _RESULT_COLUMNS}
-        row |= obj | place
+        row |= obj | place | executed
         for name, value in row.items():
             self.data[name].append(value)
 
@@ -408,7 +432,8 @@ def _convert_log(
             place = _place_columns(scene, action.data, rows_of_actions, counts)
             rows_of_actions[action.data["action_id"]] = len(columns)
             obj = _object_image(objects, result, counts)
-            columns.add(source, run, action, result, images, obj, place)
+            result, executed = _executed_pose(action.data, result, counts)
+            columns.add(source, run, action, result, images, obj, place, executed)
 
 
 def _has_images(scene: _Scene, before_t: int, after_t: int | None) -> bool:
@@ -428,6 +453,25 @@ def _row_images(scene: _Scene, before_t: int, after_t: int | None) -> tuple:
             f"({camera} -> {after_camera}); one row holds images of one camera"
         )
     return camera, before, after
+
+
+_NO_EXECUTED_POSE = dict.fromkeys(EXECUTED_POSE_COLUMNS)
+
+
+def _executed_pose(action: dict, result: dict, counts: _Counts) -> tuple[dict, dict]:
+    """``(result, executed pose columns)``: the columns of the result's ``executed_pose``
+    (null without one, counted), and the result with ``pose_error`` added to its flags when
+    that pose is off the action's command (counted)."""
+    executed = result.get("executed_pose")
+    if executed is None:
+        counts.without_executed_pose += 1
+        return result, _NO_EXECUTED_POSE
+    error = PoseError.between(Pose.from_dict(action["pose"]), Pose.from_dict(executed))
+    if error.exceeds(POSE_TOLERANCE_M, POSE_TOLERANCE_RAD, stopped_on_contact=result["collision"]):
+        counts.pose_errors += 1
+        result = result | {"flags": [*result["flags"], FLAG_POSE_ERROR]}
+    pose = Pose.from_dict(executed).to_dict()
+    return result, {f"executed_pose_{key}": pose[key] for key in _POSE_KEYS}
 
 
 _NO_OBJECT_IMAGE = dict.fromkeys(OBJECT_COLUMNS)
@@ -505,6 +549,8 @@ def convert_logs(
         "skipped_incomplete": counts.skipped_incomplete,
         "missing_object_images": counts.missing_object_images,
         "missing_goal_images": counts.missing_goal_images,
+        "pose_errors": counts.pose_errors,
+        "without_executed_pose": counts.without_executed_pose,
     }
     write_tuples(
         columns.table(),
@@ -541,6 +587,15 @@ def _warn(counts: _Counts, files: int) -> None:
             f"convert: skipped {skipped} of {counts.actions} actions: "
             f"{counts.skipped_unstable} flagged {FLAG_UNSTABLE!r}, "
             f"{counts.skipped_incomplete} without a result or images",
+            ConvertWarning,
+            stacklevel=3,
+        )
+    if counts.pose_errors:
+        warnings.warn(
+            f"convert: {counts.pose_errors} of {counts.actions} actions were executed more "
+            f"than {POSE_TOLERANCE_M * 1e3:.0f} mm or {np.rad2deg(POSE_TOLERANCE_RAD):.0f} deg "
+            f"from their command: flagged {FLAG_POSE_ERROR!r}, no label learns from them; "
+            "check the cell (executed_pose_* against pose_*)",
             ConvertWarning,
             stacklevel=3,
         )

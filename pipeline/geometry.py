@@ -154,6 +154,40 @@ class Pose:
         return cls(**{k: float(d[k]) for k in ("x", "y", "z", "a", "b", "c") if k in d})
 
 
+@dataclass(frozen=True)
+class PoseError:
+    """How far an executed pose is from its command: metres and radians.
+
+    ``planar_m`` is the distance in x, y; ``rise_m`` is executed z minus commanded z (positive
+    when a guarded approach stopped above its target on contact); ``yaw_rad`` is the yaw
+    difference in [0, pi/2], using the symmetry of the jaws under pi.
+    """
+
+    planar_m: float
+    rise_m: float
+    yaw_rad: float
+
+    @classmethod
+    def between(cls, commanded: Pose, executed: Pose) -> PoseError:
+        return cls(
+            planar_m=math.hypot(executed.x - commanded.x, executed.y - commanded.y),
+            rise_m=executed.z - commanded.z,
+            yaw_rad=abs(wrap_gripper_angle(executed.a - commanded.a)),
+        )
+
+    def exceeds(self, tolerance_m: float, tolerance_rad: float, stopped_on_contact: bool) -> bool:
+        """Whether the pose is off its command: more than ``tolerance_m`` in x, y or below the
+        target, more than ``tolerance_rad`` in yaw, or more than ``tolerance_m`` above the
+        target unless a force stop (``stopped_on_contact``) explains it."""
+        too_high = self.rise_m > tolerance_m and not stopped_on_contact
+        return (
+            self.planar_m > tolerance_m
+            or self.rise_m < -tolerance_m
+            or too_high
+            or self.yaw_rad > tolerance_rad
+        )
+
+
 def rot_x(angle: float) -> np.ndarray:
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])

@@ -46,10 +46,11 @@ from pipeline.geometry import OrthographicCamera
 
 FORMAT_NAME = "primitive-manipulation-log"
 """MCAP header profile and ``name`` of the "format" metadata record."""
-FORMAT_VERSION = "1.2"
+FORMAT_VERSION = "1.3"
 """Format version; readers accept every file of the same major version. 1.1 added the optional
 ``object_image_time_ns`` of :data:`RESULT_SCHEMA`, 1.2 the optional ``grasp_action_id`` and
-``goal_image_time_ns`` of :data:`ACTION_SCHEMA` (pick-and-place)."""
+``goal_image_time_ns`` of :data:`ACTION_SCHEMA` (pick-and-place), 1.3 the optional
+``executed_pose`` of :data:`RESULT_SCHEMA` (the measured pose the primitive acted at)."""
 FORMAT_METADATA = "format"
 """Name of the metadata record that holds ``{"name": FORMAT_NAME, "version": ...}``."""
 
@@ -57,6 +58,12 @@ FLAG_UNSTABLE = "unstable"
 """Result flag: the physics went wrong during the action; its outcome must not be learned from."""
 FLAG_OBJECTS_RESET = "objects_reset"
 """Result flag: objects that left the workspace were put back after the action."""
+FLAG_POSE_ERROR = "pose_error"
+"""Tuple flag set by ``pipeline.convert``: the executed pose is too far from the commanded one
+(the cell did not do what the action says); labels exclude such rows."""
+EXCLUDED_FLAGS = (FLAG_UNSTABLE, FLAG_POSE_ERROR)
+"""Flags whose rows no label learns from: untrusted physics, or an action not executed as
+commanded."""
 
 TF_TOPIC = "/tf"
 ACTION_TOPIC = "/cell/action"
@@ -207,6 +214,12 @@ RESULT_SCHEMA = _with_optional(
             "Optional (since 1.1): log time of this grasp's object image on "
             "/camera/object/{depth,color} (semantic grasping, thesis 5.5.1); absent or null "
             "when none was taken.",
+        ),
+        "executed_pose": _described(
+            {**_POSE, "type": ["object", "null"]},
+            "Optional (since 1.3): the measured tool centre point in the action's bin frame "
+            "where the primitive acted (grasp: when the fingers start to close; shift: when "
+            "the push starts; place: when the fingers open); absent or null if not measured.",
         ),
     },
 )

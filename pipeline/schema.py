@@ -41,7 +41,7 @@ import pyarrow.parquet as pq
 
 from pipeline.geometry import OrthographicCamera
 
-SCHEMA_VERSION = "1.2"
+SCHEMA_VERSION = "1.3"
 """Tuple schema version; readers accept files of the same major version."""
 DEPTH_PNG_SCALE_M = 1e-4
 """One unit of a 16-bit depth PNG is 0.1 mm; the range is 0.1 mm to 6.5535 m."""
@@ -92,6 +92,12 @@ TUPLE_SCHEMA = pa.schema(
         pa.field("grasp_index", pa.int64()),
         pa.field("goal_depth", pa.binary()),
         pa.field("goal_color", pa.binary()),
+        pa.field("executed_pose_x", pa.float64()),
+        pa.field("executed_pose_y", pa.float64()),
+        pa.field("executed_pose_z", pa.float64()),
+        pa.field("executed_pose_a", pa.float64()),
+        pa.field("executed_pose_b", pa.float64()),
+        pa.field("executed_pose_c", pa.float64()),
     ]
 )
 """Column names, types and nullability of ``data/tuples/*.parquet``."""
@@ -117,6 +123,12 @@ UNITS = {
     "grasp_index": "index of the grasp row whose object this place row set down",
     "goal_depth": f"16-bit PNG, depth = value * {DEPTH_PNG_SCALE_M} m, 0 = missing",
     "goal_color": "8-bit RGB PNG",
+    "executed_pose_x": "m, bin frame, measured where the primitive acted",
+    "executed_pose_y": "m, bin frame, measured where the primitive acted",
+    "executed_pose_z": "m, bin frame, measured where the primitive acted",
+    "executed_pose_a": "rad, measured yaw (equivalent to pose_a under pi for the jaws)",
+    "executed_pose_b": "rad, measured",
+    "executed_pose_c": "rad, measured",
 }
 
 OBJECT_COLUMNS = ("object_depth", "object_color", "object_pixel_size_m")
@@ -133,7 +145,10 @@ IMAGE_COLUMNS = (
     "goal_color",
 )
 """The PNG columns."""
-ADDED_COLUMNS = {"1.1": OBJECT_COLUMNS, "1.2": PLACE_COLUMNS}
+EXECUTED_POSE_COLUMNS = tuple(f"executed_pose_{key}" for key in "xyzabc")
+"""The measured pose a primitive acted at (log format 1.3); null where the log has none. A row
+whose executed pose is off its command carries the flag ``pose_error`` (``pipeline.convert``)."""
+ADDED_COLUMNS = {"1.1": OBJECT_COLUMNS, "1.2": PLACE_COLUMNS, "1.3": EXECUTED_POSE_COLUMNS}
 """Nullable columns each minor version appended to :data:`TUPLE_SCHEMA`: null when reading a
 file of an older minor version."""
 

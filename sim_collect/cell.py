@@ -175,6 +175,12 @@ class Cell:
         """Measured (x, y, z, yaw) of the TCP in the world frame, shape (4,)."""
         return self.data.qpos[self._joint_qpos].copy()
 
+    def tcp_pose(self, scene: str) -> Pose:
+        """Measured TCP pose in the bin frame of ``scene`` (metres, radians): where the
+        primitive actually is, to log beside the commanded pose (``executed_pose``)."""
+        x, y, z, yaw = self.gripper_position() - np.append(self.layout.bin_origin(scene), 0.0)
+        return Pose(float(x), float(y), float(z), float(yaw))
+
     def gripper_width(self) -> float:
         """Measured opening between the finger pads, metres."""
         return float(self.data.qpos[self._finger_qpos].sum())

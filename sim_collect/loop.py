@@ -231,6 +231,7 @@ class ShardRecorder:
                 "duration_s": r.duration_s,
                 "image_time_ns": after_t,
                 "object_image_time_ns": r.object_image_time_ns,
+                "executed_pose": None if r.executed_pose is None else r.executed_pose.to_dict(),
                 "flags": r.flags,
             },
         )

@@ -20,6 +20,9 @@ class PrimitiveResult:
     """Outcome of one primitive; ``reward`` follows the primitive's own definition.
 
     ``final_gripper_width_m`` is the opening after the gripper closed (grasp) or at the end.
+    ``executed_pose`` is the measured TCP pose in the action's bin frame where the primitive
+    acted: when the fingers start to close (grasp), when the sideways push starts (shift), when
+    the fingers open (place); compared with the commanded pose by ``pipeline.convert``.
     """
 
     reward: float
@@ -29,6 +32,7 @@ class PrimitiveResult:
     held_object_ids: list[int]
     durations_s: dict[str, float] = field(default_factory=dict)
     flags: list[str] = field(default_factory=list)
+    executed_pose: Pose | None = None
     held_slip_m: float | None = None
     """Sim-only: how far the held object moved relative to the hand during the transfer."""
     object_image_time_ns: int | None = None
@@ -85,6 +89,7 @@ def grasp(
     durations: dict[str, float] = {}
     durations["preshape"] = cell.actuate_fingers(width_m)
     collision = _approach(cell, scene, pose, durations)
+    executed = cell.tcp_pose(scene)
     durations["close"] = cell.actuate_fingers(0.0)
     final_width = cell.gripper_width()
     detected = final_width > cell.config.detect_width_m
@@ -112,6 +117,7 @@ def grasp(
         final_gripper_width_m=final_width,
         held_object_ids=held,
         durations_s=durations,
+        executed_pose=executed,
         held_slip_m=slip,
     )
 
@@ -139,6 +145,7 @@ def shift(cell: Cell, scene: str, pose: Pose, direction: str) -> PrimitiveResult
     durations: dict[str, float] = {"preshape": cell.actuate_fingers(0.0)}
     collision = _approach(cell, scene, pose, durations, cell.config.shift_retract_m)
     start = cell.trajectory.position
+    executed = cell.tcp_pose(scene)
     local = pose.translated_local(dx=dx, dy=dy)
     target = cell.world_target(scene, local)
     target[2] = start[2]
@@ -152,6 +159,7 @@ def shift(cell: Cell, scene: str, pose: Pose, direction: str) -> PrimitiveResult
         final_gripper_width_m=cell.gripper_width(),
         held_object_ids=[],
         durations_s=durations,
+        executed_pose=executed,
     )
 
 
@@ -160,6 +168,7 @@ def place(cell: Cell, scene: str, pose: Pose) -> PrimitiveResult:
     durations: dict[str, float] = {}
     held = cell.held_objects()
     collision = _approach(cell, scene, pose, durations)
+    executed = cell.tcp_pose(scene)
     durations["open"] = cell.actuate_fingers(max(cell.config.grasp_widths_m))
     _lift_out(cell, scene, durations)
     return PrimitiveResult(
@@ -169,4 +178,5 @@ def place(cell: Cell, scene: str, pose: Pose) -> PrimitiveResult:
         final_gripper_width_m=cell.gripper_width(),
         held_object_ids=held,
         durations_s=durations,
+        executed_pose=executed,
     )

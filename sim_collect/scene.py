@@ -274,6 +274,9 @@ def build_scene(config: CellConfig, objects: list[ObjectSpec]) -> mujoco.MjSpec:
     layout = SceneLayout(config)
     spec = mujoco.MjSpec()
     spec.modelname = "bin_picking_cell"
+    # MjSpec reads angles (hinge ranges, euler) in degrees unless told otherwise: every angle
+    # of this scene is in radians (a yaw range of +-2 pi compiled to +-0.11 rad before).
+    spec.compiler.degree = False
     opt = spec.option
     opt.timestep = config.timestep_s
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST

@@ -13,10 +13,19 @@ import json
 import os
 from pathlib import Path
 
+import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.messages import EXCLUDED_FLAGS
+
 LABEL_METADATA_KEY = b"primitive_manipulation_labels"
+
+
+def flagged(flags: tuple[str, ...] = EXCLUDED_FLAGS, column: str = "flags") -> pl.Expr:
+    """Polars expression: the row's ``column`` (list of strings) holds one of ``flags``; by
+    default the flags no label learns from (unstable physics, a pose error)."""
+    return pl.any_horizontal(*(pl.col(column).list.contains(flag) for flag in flags))
 
 
 class LabelSchemaError(ValueError):

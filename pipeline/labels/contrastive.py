@@ -25,8 +25,7 @@ import polars as pl
 import pyarrow as pa
 
 from pipeline.config import check_fields
-from pipeline.labels import read_labels, write_labels
-from pipeline.messages import FLAG_UNSTABLE
+from pipeline.labels import flagged, read_labels, write_labels
 from pipeline.schema import read_tuples
 
 KIND = "contrastive"
@@ -93,7 +92,7 @@ def _grasps_with_object_images(tuples: pa.Table) -> pl.DataFrame:
     return frame.filter(
         pl.col("primitive").str.starts_with("grasp")
         & pl.col("grasp_success")
-        & ~pl.col("flags").list.contains(FLAG_UNSTABLE)
+        & ~flagged()
         & pl.col("object_pixel_size_m").is_not_null()
     ).sort("index")
 

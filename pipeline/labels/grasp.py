@@ -22,8 +22,7 @@ import polars as pl
 import pyarrow as pa
 
 from pipeline.config import check_fields
-from pipeline.labels import read_labels, write_labels
-from pipeline.messages import FLAG_UNSTABLE
+from pipeline.labels import flagged, read_labels, write_labels
 from pipeline.schema import read_tuples
 
 KIND = "grasp"
@@ -79,10 +78,7 @@ def grasp_labels(tuples: pa.Table, config: GraspLabelConfig) -> pa.Table:
     if config.collision_as_failure:
         success = success & ~pl.col("collision")
     labels = (
-        frame.filter(
-            pl.col("primitive").str.starts_with("grasp")
-            & ~pl.col("flags").list.contains(FLAG_UNSTABLE)
-        )
+        frame.filter(pl.col("primitive").str.starts_with("grasp") & ~flagged())
         .with_columns(reward=success.cast(pl.Float64))
         .select(GRASP_LABEL_SCHEMA.names)
         .sort("index")
@@ -108,12 +104,12 @@ def label_grasp(tuples_path: Path, out_path: Path, config: GraspLabelConfig) -> 
     labels = grasp_labels(tuples, config)
     write_grasp_labels(labels, out_path, config)
     grasps = pl.from_arrow(tuples).filter(pl.col("primitive").str.starts_with("grasp"))
-    stable = grasps.filter(~pl.col("flags").list.contains(FLAG_UNSTABLE))
+    stable = grasps.filter(~flagged())
     rewards = labels.column("reward").to_numpy()
     return {
         "tuples": tuples.num_rows,
         "grasps": grasps.height,
-        "excluded_unstable": grasps.height - stable.height,
+        "excluded_flagged": grasps.height - stable.height,
         "labels": labels.num_rows,
         "successes": int(rewards.sum()),
         "collisions": int(stable["collision"].sum()),

@@ -62,8 +62,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pipeline.config import check_fields
-from pipeline.labels import read_labels, write_labels
-from pipeline.messages import FLAG_UNSTABLE
+from pipeline.labels import flagged, read_labels, write_labels
 from pipeline.schema import read_tuples
 
 KIND = "hindsight"
@@ -236,14 +235,13 @@ def _place_rows(frame: pl.DataFrame) -> pl.DataFrame:
             f"place rows {bad['index'].head(5).to_list()} have a grasp_index that names no "
             f"grasp row of the tuples ({bad['grasp_index'].head(5).to_list()})"
         )
-    unstable = pl.lit(FLAG_UNSTABLE)
     return places.with_columns(
         eligible=(
             pl.col("grasp_index").is_not_null()
             & pl.col("grasp_succeeded").fill_null(False)
             & pl.col("has_depth_after")
-            & ~pl.col("flags").list.contains(unstable)
-            & ~pl.col("grasp_flags").list.contains(unstable).fill_null(False)
+            & ~flagged()
+            & ~flagged(column="grasp_flags").fill_null(False)
         )
     )
 

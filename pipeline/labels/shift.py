@@ -36,8 +36,9 @@ from pipeline.geometry import (
     BinGeometry,
     shift_primitive_name,
 )
-from pipeline.labels import read_labels, write_labels
-from pipeline.messages import FLAG_OBJECTS_RESET, FLAG_UNSTABLE
+from pipeline.labels import flagged, read_labels, write_labels
+from pipeline.messages import EXCLUDED_FLAGS as UNTRUSTED_FLAGS
+from pipeline.messages import FLAG_OBJECTS_RESET
 from pipeline.schema import camera_of, decode_color_png, decode_depth_png, read_tuples
 
 KIND = "shift"
@@ -79,7 +80,7 @@ TUPLE_COLUMNS = [
     "depth_after",
     "color_after",
 ]
-EXCLUDED_FLAGS = (FLAG_UNSTABLE, FLAG_OBJECTS_RESET)
+EXCLUDED_FLAGS = (*UNTRUSTED_FLAGS, FLAG_OBJECTS_RESET)
 
 
 @dataclass(frozen=True)
@@ -177,12 +178,9 @@ class _GraspInferences:
 def _labelled_rows(tuples: pa.Table) -> pl.DataFrame:
     """The shift tuples that can be labelled, sorted by ``index``."""
     frame = pl.from_arrow(tuples)
-    excluded = pl.lit(False)
-    for flag in EXCLUDED_FLAGS:
-        excluded = excluded | pl.col("flags").list.contains(flag)
     rows = frame.filter(
         pl.col("primitive").str.starts_with("shift")
-        & ~excluded
+        & ~flagged(EXCLUDED_FLAGS)
         & pl.col("depth_after").is_not_null()
     ).sort("index")
     for name, index in zip(rows["primitive"], rows["primitive_index"], strict=True):

@@ -16,7 +16,8 @@ from mcap_protobuf.schema import register_schema as register_protobuf_schema
 
 from pipeline import messages as msg
 from pipeline.convert import ConvertWarning, convert_logs, resample_color, resample_depth
-from pipeline.geometry import NETWORK_PIXEL_SIZE_M
+from pipeline.geometry import NETWORK_PIXEL_SIZE_M, Pose
+from pipeline.labels.grasp import GraspLabelConfig, grasp_labels
 from pipeline.schema import (
     TUPLE_SCHEMA,
     decode_color_png,
@@ -27,7 +28,8 @@ from pipeline.schema import (
 from pipeline.stats import dataset_statistics
 from pipeline.stats import main as stats_main
 from sim_collect.config import CellConfig
-from sim_collect.loop import ShardSpec, run_shard
+from sim_collect.loop import ShardSpec, other_bin, run_shard
+from sim_collect.primitives import grasp
 from stages.convert import main as stage_main
 
 ATTEMPTS = 6
@@ -309,3 +311,44 @@ def test_warnings_are_not_raised_for_a_clean_log(raw, tmp_path):
         warnings.simplefilter("error")
         report = convert_logs([raw / "a.mcap"], tmp_path / "t.parquet", progress=False)
     assert report.skipped_unstable == report.skipped_incomplete == report.truncated_files == 0
+
+
+def turned_by_half_a_radian(rec, scene, action):
+    """A cell that does not do what its action says: it grasps 0.5 rad off the logged yaw."""
+    turned = Pose(action.pose.x, action.pose.y, action.pose.z, action.pose.a + 0.5)
+    return grasp(rec.cell, scene, turned, action.gripper_width_m, other_bin(scene))
+
+
+def test_actions_executed_off_their_command_are_flagged_and_never_labelled(raw, tmp_path):
+    run_shard(
+        CellConfig(num_objects=3),
+        ShardSpec(index=0, attempts=4, seed=2, path=tmp_path / "off.mcap"),
+        execute=turned_by_half_a_radian,
+    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        report = convert_logs([tmp_path / "off.mcap", raw / "a.mcap"], tmp_path / "t.parquet")
+    assert report.pose_errors == 4 and report.without_executed_pose == 0
+    assert any(
+        "4 of 10 actions were executed more than 5 mm or 3 deg" in str(w.message) for w in caught
+    )
+    rows = pl.read_parquet(tmp_path / "t.parquet")
+    flagged = rows.filter(pl.col("flags").list.contains(msg.FLAG_POSE_ERROR))
+    assert sorted(flagged["source_file"].unique()) == ["off.mcap"]
+    turn = (flagged["executed_pose_a"] - flagged["pose_a"] + np.pi / 2) % np.pi - np.pi / 2
+    np.testing.assert_allclose(turn, 0.5, atol=0.01)
+    labels = grasp_labels(read_tuples(tmp_path / "t.parquet"), GraspLabelConfig())
+    assert (
+        sorted(labels.column("index").to_pylist())
+        == rows.filter(pl.col("source_file") == "a.mcap")["index"].to_list()
+    )
+
+
+def test_the_executed_pose_of_a_clean_log_matches_its_command(tuples):
+    rows = pl.read_parquet(tuples)
+    assert rows["executed_pose_x"].null_count() == 0
+    planar = np.hypot(
+        rows["executed_pose_x"] - rows["pose_x"], rows["executed_pose_y"] - rows["pose_y"]
+    )
+    assert planar.max() < 0.005
+    assert not rows["flags"].list.contains(msg.FLAG_POSE_ERROR).any()

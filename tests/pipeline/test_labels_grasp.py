@@ -126,7 +126,7 @@ def test_label_file_round_trip_and_summary(tmp_path: Path) -> None:
     out = tmp_path / "labels" / "grasp.parquet"
     summary = label_grasp(tuples, out, GraspLabelConfig(collision_as_failure=True))
     assert summary["labels"] == 5
-    assert summary["excluded_unstable"] == 1
+    assert summary["excluded_flagged"] == 1
     assert summary["successes"] == 2
     assert summary["collisions"] == 2
     labels = read_grasp_labels(out)

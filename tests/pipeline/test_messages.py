@@ -239,7 +239,7 @@ def test_json_schemas_are_titled_with_every_field_but_the_later_additions_requir
     for schema in [*m.JSON_SCHEMAS.values(), m.PROJECTION_SCHEMA]:
         # Logs written before semantic grasping (1.1) and pick-and-place (1.2) lack these.
         optional = {
-            id(m.RESULT_SCHEMA): {"object_image_time_ns"},
+            id(m.RESULT_SCHEMA): {"object_image_time_ns", "executed_pose"},
             id(m.ACTION_SCHEMA): {"grasp_action_id", "goal_image_time_ns"},
         }.get(id(schema), set())
         assert schema["required"] == [p for p in schema["properties"] if p not in optional]

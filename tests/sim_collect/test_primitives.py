@@ -126,7 +126,7 @@ def test_shift_pushes_the_box_along_its_direction_in_the_rotated_gripper_frame(d
     assert not result.grasp_success
     assert set(result.durations_s) >= {"preshape", "approach", "descend", "shift", "lift"}
     assert 0.01 < along < 0.035
-    assert angle < 25.0
+    assert angle < 5.0
     assert cell.scene_of_objects() == ["bin_a"]
     cell.close()
 
