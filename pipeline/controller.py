@@ -75,7 +75,7 @@ from pipeline.geometry import (
     Pose,
     rotation_angles,
 )
-from pipeline.grasp_height import action_height, jaws_inside_bin
+from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, HEIGHT_RULES, action_height, jaws_inside_bin
 from pipeline.networks import STRIDE, SemanticGraspFCN, num_outputs, output_size
 from pipeline.object_image import SEMANTIC_NETWORK
 from pipeline.selection import Strategy, parse_strategy
@@ -594,12 +594,17 @@ class GraspController:
         backend: Backend,
         backend_name: str,
         mask_margin_m: float = MASK_MARGIN_M,
+        height_rule: str = DEFAULT_HEIGHT_RULE,
     ) -> None:
         _check_manifest(manifest, self.semantic)
+        if height_rule not in HEIGHT_RULES:
+            raise ControllerError(f"unknown height rule {height_rule!r}; known: {HEIGHT_RULES}")
         self.manifest = manifest
         self.backend = backend
         self.backend_name = backend_name
         self.mask_margin_m = mask_margin_m
+        self.height_rule = height_rule
+        """How a grasp's z is read from the depth image (:data:`HEIGHT_RULES`)."""
         self.angles = rotation_angles(manifest.num_rotations)
         self._plans: dict[tuple[OrthographicCamera, BinGeometry], EvaluationPlan] = {}
 
@@ -610,16 +615,17 @@ class GraspController:
         backend: str = DEFAULT_BACKEND,
         num_threads: int | None = None,
         mask_margin_m: float = MASK_MARGIN_M,
+        height_rule: str = DEFAULT_HEIGHT_RULE,
     ) -> GraspController:
         """Load a model folder; ``num_threads`` (if given) sets PyTorch's and ONNX Runtime's;
-        ``backend`` is a name of :data:`BACKEND_CHOICES` (``"auto"``: :func:`resolve_backend`)."""
+        ``backend`` is a name of :data:`BACKEND_CHOICES` (``"auto"``: :func:`resolve_backend`);
+        ``height_rule`` one of :data:`pipeline.grasp_height.HEIGHT_RULES`."""
         backend = resolve_backend(backend, folder)
         manifest = load_manifest(folder)
         if num_threads is not None:
             torch.set_num_threads(num_threads)
-        return cls(
-            manifest, BACKENDS[backend](Path(folder), manifest, num_threads), backend, mask_margin_m
-        )
+        engine = BACKENDS[backend](Path(folder), manifest, num_threads)
+        return cls(manifest, engine, backend, mask_margin_m, height_rule)
 
     @property
     def needs_color(self) -> bool:
@@ -786,7 +792,8 @@ class GraspController:
         """Choose one valid action of ``kind`` by ``strategy`` (section 3.7), complete its pose.
 
         depth and camera are the images given to :meth:`infer` (any pixel size): a grasp's z
-        is read from them by :func:`pipeline.grasp_height.action_height` for the chosen width.
+        is read from them by :func:`pipeline.grasp_height.action_height` for the chosen width
+        with the controller's ``height_rule``.
         ``invert`` selects on 1 - reward instead (the shift exploration that lowers the grasp
         probability, section 5.4.1); the decision still reports the estimated reward.
         """
@@ -809,7 +816,7 @@ class GraspController:
         angle = float(inference.angles[r])
         if primitive.kind == "grasp":
             width = float(primitive.gripper_width_m)
-            z = action_height(depth, camera, x, y, angle, width)
+            z = action_height(depth, camera, x, y, angle, width, rule=self.height_rule)
         else:
             width, z = 0.0, SHIFT_HEIGHT_M
         u, v = camera.xy_to_pixel(x, y)

@@ -2,8 +2,13 @@
 
 "We calculate the height z directly from the depth image using classical computer vision":
 the TCP goes ``GRASP_DEPTH_OFFSET_M`` below the lowest surface in a small patch at the grasp
-point, but never below what the jaws would land on (the highest surface under the finger
-pads) and never into the floor.
+point, never into the floor. Two rules (:data:`HEIGHT_RULES`) differ in what the fingertips may
+land on:
+
+* ``"jaw_side"`` (default): never below the highest surface under either finger pad, so the
+  fingertips end on top of a neighbour rather than push into it;
+* ``"centre"``: the thesis' rule as written, the centre patch alone; the guarded approach stops
+  on whatever the fingertips touch first (section 5.1.1).
 """
 
 from __future__ import annotations
@@ -18,6 +23,9 @@ JAW_PATCH_M = (0.010, 0.020)
 """Size of a finger pad's footprint: along the closing direction, across it."""
 FLOOR_CLEARANCE_M = 0.003
 """The fingertips stay at least this far above the bin floor."""
+HEIGHT_RULES = ("jaw_side", "centre")
+"""How :func:`action_height` limits the depth: by the finger pads' footprints too, or not."""
+DEFAULT_HEIGHT_RULE = "jaw_side"
 
 
 def _patch_heights(
@@ -54,19 +62,23 @@ def action_height(
     angle: float,
     width_m: float,
     offset_m: float = GRASP_DEPTH_OFFSET_M,
+    rule: str = DEFAULT_HEIGHT_RULE,
 ) -> float:
     """TCP height z (bin frame, metres) for a planar action at (x, y, angle) of opening width.
 
-    depth: (H, W) float32 metres of an orthographic top-down camera (NaN = no depth).
-    Returns at least ``FLOOR_CLEARANCE_M``; without any valid depth at the point, that value.
+    depth: (H, W) float32 metres of an orthographic top-down camera (NaN = no depth). ``rule``
+    is one of :data:`HEIGHT_RULES`. Returns at least ``FLOOR_CLEARANCE_M``; without any valid
+    depth at the point, that value.
     """
     if depth.shape != (camera.height_px, camera.width_px):
         raise ValueError(f"depth shape {depth.shape} does not match the camera {camera}")
+    if rule not in HEIGHT_RULES:
+        raise ValueError(f"unknown height rule {rule!r}; known: {', '.join(HEIGHT_RULES)}")
     heights = camera.depth_to_z(depth)
     centre = _patch_heights(heights, camera, x, y, angle, (CENTRE_PATCH_M, CENTRE_PATCH_M))
     z = float(np.min(centre)) - offset_m if centre.size else FLOOR_CLEARANCE_M
     jaw_offset = width_m / 2 + JAW_PATCH_M[0] / 2
-    for sign in (-1.0, 1.0):
+    for sign in (-1.0, 1.0) if rule == "jaw_side" else ():
         jx = x + sign * jaw_offset * np.cos(angle)
         jy = y + sign * jaw_offset * np.sin(angle)
         jaw = _patch_heights(heights, camera, jx, jy, angle, JAW_PATCH_M)

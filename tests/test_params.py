@@ -45,3 +45,27 @@ def test_every_stage_section_is_there_and_parses(path: Path) -> None:
             TrainPlaceConfig.from_dict(section)
         elif name == "evaluate_place":
             load_evaluate_place_config(section)
+
+
+def _data_paths(value) -> list[str]:
+    """Every string under ``value`` (a params section) that names something in data/."""
+    if isinstance(value, dict):
+        return [p for v in value.values() for p in _data_paths(v)]
+    if isinstance(value, list):
+        return [p for v in value for p in _data_paths(v)]
+    return [value] if isinstance(value, str) and value.startswith("data/") else []
+
+
+def test_every_model_or_dataset_a_stage_reads_from_its_params_is_a_dependency() -> None:
+    # collect_grasp_shift_r2 once collected with grasp_shift_r1 (params) while dvc.yaml
+    # listed grasp_shift_r0: retraining r1 re-collected nothing.
+    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    missing = []
+    for name, stage in stages.items():
+        deps = [str(d) for d in stage.get("deps", [])]
+        for section in stage.get("params", []):
+            for path in _data_paths(params[section]):
+                if not any(path == d or path.startswith(f"{d}/") for d in deps):
+                    missing.append(f"{name}: {path}")
+    assert not missing, missing

@@ -84,3 +84,17 @@ def test_action_height_reads_the_depth_image():
     assert action_height(depth, CAMERA, 0.0, 0.0, 0.0, 0.025) == pytest.approx(0.04, abs=1e-4)
     with pytest.raises(ValueError, match="does not match"):
         action_height(depth[:10], CAMERA, 0.0, 0.0, 0.0, 0.05)
+
+
+def test_the_centre_height_rule_ignores_what_lies_under_the_finger_pads():
+    depth = np.full((128, 192), 0.40, np.float32)
+    u0, v0 = (round(c) for c in CAMERA.xy_to_pixel(0.0, 0.0))
+    depth[v0 - 12 : v0 + 13, u0 - 12 : u0 + 13] = 0.36  # a 4 cm box under a narrow grasp
+    assert action_height(depth, CAMERA, 0.0, 0.0, 0.0, 0.025, rule="centre") == pytest.approx(
+        0.015, abs=1e-4
+    )
+    assert action_height(depth, CAMERA, 0.0, 0.0, 0.0, 0.025, rule="jaw_side") == pytest.approx(
+        0.04, abs=1e-4
+    )
+    with pytest.raises(ValueError, match="unknown height rule"):
+        action_height(depth, CAMERA, 0.0, 0.0, 0.0, 0.025, rule="top")
