@@ -64,7 +64,13 @@ train_grasp: &train_grasp
 evaluate_grasp:
   seed: 0
   trials: 5
+  scenario_trials:             # the headline scenarios: >= 100 attempts each
+    primitives/5_of_20: 20
+    primitives/10_of_20: 10
   backend: auto
+  oracle: lookahead            # the cell's ceiling on the same trials
+  height_rule: jaw_side
+  compare_height_rule: [primitives/5_of_20, primitives/10_of_20]
   scenarios:
     - primitives/1_of_1
     - primitives/1_of_5

@@ -17,7 +17,7 @@ import numpy as np
 from pipeline.geometry import OrthographicCamera, Pose, rot_z
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M, OBJECT_SCENE
 from sim_collect.config import CellConfig
-from sim_collect.motion import KinematicLimits, OnlineTrajectory
+from sim_collect.motion import KinematicLimits, OnlineTrajectory, TrajectoryState
 from sim_collect.objects import ObjectSpec
 from sim_collect.scene import (
     FINGER_JOINTS,
@@ -70,6 +70,22 @@ class MotionOutcome:
     duration_s: float
     force_stop: bool
     peak_force_n: float
+
+
+@dataclass(frozen=True)
+class CellState:
+    """A copy of everything that determines how a :class:`Cell` goes on (:meth:`Cell.snapshot`).
+
+    ``data`` is a spare ``MjData`` holding a copy of the physics (``mj_copyData``: time,
+    qpos, qvel, warm starts, contacts, warning counters, sleep state); the rest is the cell's
+    Python-side control state: the Ruckig trajectory and the finger target and command (m,
+    per finger).
+    """
+
+    data: mujoco.MjData
+    trajectory: TrajectoryState
+    finger_target_m: float
+    finger_command_m: float
 
 
 class Cell:
@@ -168,6 +184,29 @@ class Cell:
         self._finger_command_m += float(delta)
         self._apply_controls()
         mujoco.mj_step(self.model, self.data)
+
+    # --- snapshots ---------------------------------------------------------------------
+
+    def snapshot(self, into: CellState | None = None) -> CellState:
+        """Copy the cell's state (physics and control) to go back to it with :meth:`restore`.
+
+        ``into`` reuses the ``MjData`` of an earlier snapshot instead of allocating one.
+        MuJoCo is deterministic, so after ``restore`` the same commands give bit-identical
+        physics; take snapshots between motions (the trajectory at rest), as the look-ahead
+        of :mod:`sim_collect.oracle` does.
+        """
+        data = into.data if into is not None else mujoco.MjData(self.model)
+        mujoco.mj_copyData(data, self.model, self.data)
+        return CellState(
+            data, self.trajectory.snapshot(), self.finger_target_m, self._finger_command_m
+        )
+
+    def restore(self, state: CellState) -> None:
+        """Go back to a :meth:`snapshot` (which stays valid: it can be restored again)."""
+        mujoco.mj_copyData(self.data, self.model, state.data)
+        self.trajectory.restore(state.trajectory)
+        self.finger_target_m = state.finger_target_m
+        self._finger_command_m = state.finger_command_m
 
     # --- gripper sensing ---------------------------------------------------------------
 

@@ -5,6 +5,11 @@ until n objects have been taken (or an attempt limit is hit); the grasp rate is 
 over attempts. The exported model runs through the deployable controller, with Top(1) after
 a success and Top(10) after a failure. Picks per hour use the simulated (Ruckig) motion time
 of every attempt plus the controller's measured calculation time.
+
+Every scenario also runs with the ground-truth oracle of :mod:`sim_collect.oracle` on the
+same trial seeds (the same objects dropped the same way), so each learned grasp rate has the
+cell's own ceiling beside it: ``"heuristic"`` grasps the oracle's best-ranked candidate,
+``"lookahead"`` tries its top candidates from a snapshot and keeps the first that succeeds.
 """
 
 from __future__ import annotations
@@ -21,13 +26,19 @@ from pipeline.reports.grasp import HeatmapSample
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import sample_objects
-from sim_collect.primitives import grasp
+from sim_collect.oracle import LOOKAHEAD_TRIES, GraspCandidate, Oracle
+from sim_collect.primitives import PrimitiveResult, grasp
 
 EVAL_SCENE, FILING_SCENE = "bin_a", "bin_b"
 STRATEGY_AFTER_SUCCESS = "top:1"
 STRATEGY_AFTER_FAILURE = "top:10"
 ATTEMPTS_PER_OBJECT, EXTRA_ATTEMPTS = 3, 20
 """A trial stops after 3 n + 20 attempts; such trials count as incomplete in the report."""
+ORACLE_REST_SPEED_MPS, ORACLE_WAIT_S = 0.002, 10.0
+"""The oracle plans once every object is slower than this (m/s), or after this wait (s)."""
+ORACLE_MODES = ("heuristic", "lookahead", "none")
+"""How the oracle runs beside the learned model: its best-ranked grasp, the first success of
+its top candidates tried from a snapshot, or not at all."""
 
 
 STARTS = ("drop", "non_graspable")
@@ -81,6 +92,18 @@ class ScenarioResult:
     controller_ms: list[float] = field(default_factory=list)
     step_ms: dict[str, list[float]] = field(default_factory=dict)
     incomplete_trials: int = 0
+    wall_s: float = 0.0
+    """Real seconds spent choosing and executing the attempts."""
+    wall_blocked_objects: int = 0
+    """Oracle trials: per trial, the objects the oracle saw wall-blocked (fitting a width, but
+    only with a finger pad on a wall) at some attempt, summed over trials."""
+    lookahead_tries: int = 0
+    """Oracle look-ahead trials: grasps tried from snapshots, over all attempts."""
+    gave_up_trials: int = 0
+    """Trials that ended because the chooser had nothing left to try (the oracle)."""
+    oracle: ScenarioResult | None = None
+    """The oracle's trials of the same scenario and seeds (None: not run)."""
+    oracle_mode: str = "none"
 
     @property
     def grasp_rate(self) -> float:
@@ -100,7 +123,9 @@ class ScenarioResult:
         return 3600 * self.successes / seconds if seconds else 0.0
 
     def metrics(self) -> dict:
-        return {
+        """Plain numbers for ``metrics.json``; with an oracle run, its figures as
+        ``oracle_*`` and ``wall_blocked_objects`` beside the learned ones."""
+        metrics = {
             "grasp_rate": self.grasp_rate,
             "grasp_rate_se": self.grasp_rate_se,
             "attempts": self.attempts,
@@ -110,36 +135,50 @@ class ScenarioResult:
             "picks_per_hour": self.picks_per_hour,
             "motion_s_per_attempt": self.motion_s / self.attempts if self.attempts else 0.0,
         }
+        oracle = self.oracle
+        if oracle is not None:
+            per_attempt = oracle.wall_s / oracle.attempts if oracle.attempts else 0.0
+            metrics |= {
+                "oracle": self.oracle_mode,
+                "oracle_grasp_rate": oracle.grasp_rate,
+                "oracle_grasp_rate_se": oracle.grasp_rate_se,
+                "oracle_attempts": oracle.attempts,
+                "oracle_successes": oracle.successes,
+                "oracle_incomplete_trials": oracle.incomplete_trials,
+                "oracle_gave_up_trials": oracle.gave_up_trials,
+                "oracle_wall_s_per_attempt": per_attempt,
+                "wall_blocked_objects": oracle.wall_blocked_objects,
+            }
+        return metrics
 
 
-def run_trial(
+Attempt = Callable[[Cell, np.random.Generator, bool, int], PrimitiveResult | None]
+"""Chooses and executes one grasp of a trial in ``EVAL_SCENE``, filing into ``FILING_SCENE``:
+(cell, the trial's generator, whether the last attempt succeeded, attempt index) -> result,
+or None when it has nothing to try (the trial ends there)."""
+
+
+def learned_attempt(
     controller: GraspController,
-    config: CellConfig,
-    scenario: Scenario,
-    rng: np.random.Generator,
     result: ScenarioResult,
-    max_attempts: int,
     snapshot: Callable[[HeatmapSample], None] | None = None,
-) -> None:
-    """One trial: m objects into the bin, grasp until n are out or ``max_attempts``."""
-    cell_config = replace(config, object_set=scenario.object_set, num_objects=scenario.m)
-    objects = sample_objects(scenario.object_set, scenario.m, rng)
-    cell = Cell(cell_config, objects)
-    cell.drop_objects(range(len(objects)), EVAL_SCENE, rng)
-    taken, attempts, last_success = 0, 0, True
-    while taken < scenario.n and attempts < max_attempts and cell.objects_in(EVAL_SCENE):
-        depth, color = cell.render(EVAL_SCENE, color=cell_config.render_color)
+) -> Attempt:
+    """The learned model's attempt: the deployable controller chooses (Top(1) after a success,
+    Top(10) after a failure; its timings go to ``result``), the grasp primitive executes."""
+
+    def attempt(cell: Cell, rng: np.random.Generator, last_success: bool, index: int):
+        depth, color = cell.render(EVAL_SCENE, color=cell.config.render_color)
         start = time.perf_counter()
-        inference = controller.infer(depth, color, cell.camera, cell_config.bin)
+        inference = controller.infer(depth, color, cell.camera, cell.config.bin)
         strategy = STRATEGY_AFTER_SUCCESS if last_success else STRATEGY_AFTER_FAILURE
         decision = controller.select(inference, strategy, rng, depth, cell.camera)
         result.controller_ms.append((time.perf_counter() - start) * 1e3)
         for step, ms in decision.timings_ms.items():
             result.step_ms.setdefault(step, []).append(ms)
-        if snapshot is not None and attempts == 0:
+        if snapshot is not None and index == 0:
             snapshot(
                 HeatmapSample(
-                    scenario.key,
+                    result.scenario.key,
                     depth,
                     cell.camera,
                     inference.rewards,
@@ -152,7 +191,81 @@ def run_trial(
                 )
             )
         width = controller.manifest.primitives[decision.primitive_index].gripper_width_m
-        outcome = grasp(cell, EVAL_SCENE, decision.pose, width, FILING_SCENE)
+        return grasp(cell, EVAL_SCENE, decision.pose, width, FILING_SCENE)
+
+    return attempt
+
+
+class OracleAttempt:
+    """The ground-truth oracle's attempt (:class:`sim_collect.oracle.Oracle`), one per trial.
+
+    ``mode`` ``"heuristic"`` grasps the best-ranked candidate; ``"lookahead"`` tries up to
+    ``max_tries`` candidates from a snapshot and keeps the first success (else the first
+    try's outcome). Before it plans it waits (up to ``ORACLE_WAIT_S`` of simulated time,
+    counted as motion time) for every object to slow below ``ORACLE_REST_SPEED_MPS``: the
+    objects have no rolling friction, and a sphere nudged by a failed grasp rolls on for
+    seconds. A grasp that failed without moving its object is not repeated; with no candidate
+    left (every object wall-blocked or ruled out) the oracle gives up and returns None, which
+    ends the trial. The objects seen wall-blocked collect in ``wall_blocked``; the look-ahead's
+    tries are added to ``result.lookahead_tries``.
+    """
+
+    def __init__(self, mode: str, result: ScenarioResult, max_tries: int = LOOKAHEAD_TRIES):
+        if mode not in ORACLE_MODES[:2]:
+            raise ValueError(f"oracle mode must be one of {ORACLE_MODES[:2]}, got {mode!r}")
+        self.mode = mode
+        self.result = result
+        self.oracle = Oracle(max_tries if mode == "lookahead" else 1)
+        self.wall_blocked: set[int] = set()
+
+    def __call__(
+        self, cell: Cell, rng: np.random.Generator, last_success: bool, index: int
+    ) -> PrimitiveResult | None:
+        # Ground truth says whether something still rolls (a sphere nudged by a failed grasp
+        # rolls at mm/s for seconds): the oracle waits for it rather than grasp where it was.
+        start = cell.time_s
+        while (
+            cell.max_object_speed() > ORACLE_REST_SPEED_MPS and cell.time_s - start < ORACLE_WAIT_S
+        ):
+            cell.wait(0.05)
+        self.result.motion_s += cell.time_s - start
+        depth, _ = cell.render(EVAL_SCENE, color=False)
+
+        def execute(candidate: GraspCandidate) -> PrimitiveResult:
+            return grasp(cell, EVAL_SCENE, candidate.pose, candidate.width_m, FILING_SCENE)
+
+        choice = self.oracle.choose(cell, EVAL_SCENE, depth, execute)
+        self.wall_blocked.update(choice.plan.wall_blocked)
+        if choice.candidate is None:
+            return None
+        if choice.look_ahead is not None:
+            self.result.lookahead_tries += choice.look_ahead.tries
+            return choice.look_ahead.result
+        return execute(choice.candidate)
+
+
+def run_trial(
+    attempt: Attempt,
+    config: CellConfig,
+    scenario: Scenario,
+    rng: np.random.Generator,
+    result: ScenarioResult,
+    max_attempts: int,
+) -> None:
+    """One trial: m objects into the bin, grasp with ``attempt`` until n are out,
+    ``max_attempts`` were made or ``attempt`` gives up."""
+    cell_config = replace(config, object_set=scenario.object_set, num_objects=scenario.m)
+    objects = sample_objects(scenario.object_set, scenario.m, rng)
+    cell = Cell(cell_config, objects)
+    cell.drop_objects(range(len(objects)), EVAL_SCENE, rng)
+    taken, attempts, last_success = 0, 0, True
+    while taken < scenario.n and attempts < max_attempts and cell.objects_in(EVAL_SCENE):
+        start = time.perf_counter()
+        outcome = attempt(cell, rng, last_success, attempts)
+        result.wall_s += time.perf_counter() - start
+        if outcome is None:
+            result.gave_up_trials += 1
+            break
         attempts += 1
         last_success = outcome.grasp_success
         taken += int(outcome.grasp_success)
@@ -175,6 +288,38 @@ def trial_rng(seed: int, scenario: Scenario, trial: int) -> np.random.Generator:
     return np.random.default_rng(key)
 
 
+def _max_attempts(scenario: Scenario) -> int:
+    return ATTEMPTS_PER_OBJECT * scenario.n + EXTRA_ATTEMPTS
+
+
+def _check_drop_start(scenario: Scenario) -> None:
+    if scenario.start != "drop":
+        raise ValueError(
+            f"scenario {scenario.key}: the grasp evaluation drops its objects; a "
+            f"{scenario.start!r} start needs the combined controller (evaluate_shift)"
+        )
+
+
+def evaluate_oracle(
+    config: CellConfig,
+    scenario: Scenario,
+    trials: int,
+    seed: int,
+    mode: str = "lookahead",
+    max_tries: int = LOOKAHEAD_TRIES,
+) -> ScenarioResult:
+    """The oracle's trials of a scenario (``mode`` of :data:`ORACLE_MODES` but ``"none"``),
+    each seeded by :func:`trial_rng` like the learned model's."""
+    _check_drop_start(scenario)
+    result = ScenarioResult(scenario)
+    for t in range(trials):
+        attempt = OracleAttempt(mode, result, max_tries)
+        rng = trial_rng(seed, scenario, t)
+        run_trial(attempt, config, scenario, rng, result, _max_attempts(scenario))
+        result.wall_blocked_objects += len(attempt.wall_blocked)
+    return result
+
+
 def evaluate_scenario(
     controller: GraspController,
     config: CellConfig,
@@ -182,16 +327,19 @@ def evaluate_scenario(
     trials: int,
     seed: int,
     snapshot: Callable[[HeatmapSample], None] | None = None,
+    oracle: str = "none",
 ) -> ScenarioResult:
-    """All trials of a scenario, each seeded by :func:`trial_rng`."""
-    if scenario.start != "drop":
-        raise ValueError(
-            f"scenario {scenario.key}: the grasp evaluation drops its objects; a "
-            f"{scenario.start!r} start needs the combined controller (evaluate_shift)"
-        )
+    """All trials of a scenario, each seeded by :func:`trial_rng`; with ``oracle`` (one of
+    :data:`ORACLE_MODES`) the oracle's trials on the same seeds in ``result.oracle``."""
+    _check_drop_start(scenario)
+    if oracle not in ORACLE_MODES:
+        raise ValueError(f"oracle must be one of {ORACLE_MODES}, got {oracle!r}")
     result = ScenarioResult(scenario)
+    attempt = learned_attempt(controller, result, snapshot)
     for t in range(trials):
         rng = trial_rng(seed, scenario, t)
-        max_attempts = ATTEMPTS_PER_OBJECT * scenario.n + EXTRA_ATTEMPTS
-        run_trial(controller, config, scenario, rng, result, max_attempts, snapshot)
+        run_trial(attempt, config, scenario, rng, result, _max_attempts(scenario))
+    if oracle != "none":
+        result.oracle = evaluate_oracle(config, scenario, trials, seed, oracle)
+        result.oracle_mode = oracle
     return result

@@ -171,7 +171,7 @@ class ShardRecorder:
             self.log.write_color(scene, t, color, f"camera_{scene}")
         self.log.write_transforms(t, self._transforms())
         self.log.write_json(msg.GROUND_TRUTH_TOPIC, t, self._ground_truth("observation", None, []))
-        return Observation(scene, depth, color, cell.camera_of(scene), cell.config.bin, t)
+        return Observation(scene, depth, color, cell.camera_of(scene), cell.config.bin, t, cell)
 
     def action(
         self,

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
@@ -44,19 +45,68 @@ class KinematicLimits:
         return KinematicLimits(tuple(v), self.acceleration, self.jerk)
 
 
+_INPUT_FIELDS = (
+    "current_position",
+    "current_velocity",
+    "current_acceleration",
+    "target_position",
+    "target_velocity",
+    "target_acceleration",
+    "max_velocity",
+    "max_acceleration",
+    "max_jerk",
+    "control_interface",
+)
+"""The fields of Ruckig's input that :class:`OnlineTrajectory` sets (a snapshot keeps them)."""
+
+
+@dataclass(frozen=True)
+class TrajectoryState:
+    """A copy of an :class:`OnlineTrajectory`'s state (Ruckig's objects cannot be copied).
+
+    ``inputs`` pairs each of :data:`_INPUT_FIELDS` with its value (tuples of per-DoF floats,
+    the control interface); ``active`` tells whether a motion or brake was running.
+    """
+
+    inputs: tuple[tuple[str, Any], ...]
+    active: bool
+
+
 class OnlineTrajectory:
     """Commanded state of ``dofs`` DoFs, advanced by Ruckig every ``dt`` seconds."""
 
     def __init__(self, position: Sequence[float], dt: float) -> None:
         self.dofs = len(position)
         self.dt = dt
-        self._otg = Ruckig(self.dofs, dt)
-        self._inp = InputParameter(self.dofs)
-        self._out = OutputParameter(self.dofs)
+        self._new_generator()
         self._inp.current_position = list(map(float, position))
         self._inp.current_velocity = [0.0] * self.dofs
         self._inp.current_acceleration = [0.0] * self.dofs
         self._active = False
+
+    def _new_generator(self) -> None:
+        self._otg = Ruckig(self.dofs, self.dt)
+        self._inp = InputParameter(self.dofs)
+        self._out = OutputParameter(self.dofs)
+
+    def snapshot(self) -> TrajectoryState:
+        """The commanded state, target, limits and interface, to :meth:`restore` later."""
+        inputs = tuple((name, _frozen(getattr(self._inp, name))) for name in _INPUT_FIELDS)
+        return TrajectoryState(inputs, self._active)
+
+    def restore(self, state: TrajectoryState) -> None:
+        """Go back to a :meth:`snapshot`: a fresh Ruckig generator with the saved input.
+
+        Exact for a state taken at rest (between motions: the next :meth:`move_to` plans
+        from scratch either way); a state taken mid-motion is re-planned from the saved
+        kinematic state towards the same target, which follows the same time-optimal path
+        up to round-off.
+        """
+        self._new_generator()
+        for name, value in state.inputs:
+            # Whole lists are assigned (element assignment into these properties is lost).
+            setattr(self._inp, name, list(value) if isinstance(value, tuple) else value)
+        self._active = state.active
 
     @property
     def position(self) -> np.ndarray:
@@ -127,3 +177,8 @@ class OnlineTrajectory:
             self.hold(position)
             return True
         return False
+
+
+def _frozen(value):
+    """A per-DoF list of Ruckig's input as a tuple of floats; anything else unchanged."""
+    return tuple(map(float, value)) if isinstance(value, list) else value

@@ -9,13 +9,18 @@ Shifting (section 5.4.1): the random shift policy samples rotations x directions
 near objects (round 0, before any shift model exists); the model shift policy runs a combined
 grasp/shift model with the exploration of section 5.4.1 (raise the bin's best grasp
 probability while it is below 0.2 until it reaches 0.8, then lower it again).
+
+The oracle policies (``"oracle"``, ``"oracle_lookahead"``) are SIMULATION ONLY: they choose
+from the simulator's ground truth (:mod:`sim_collect.oracle`) through the observation's
+``cell``, to measure what the cell allows; what they log must never be an input of learning.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -37,6 +42,12 @@ from pipeline.geometry import (
 from pipeline.grasp_height import action_height
 from pipeline.selection import parse_strategy
 from pipeline.shifting import EXPLORE_HIGH, EXPLORE_LOW, ShiftExploration
+from sim_collect.oracle import LOOKAHEAD_TRIES, GraspCandidate, Oracle, OracleChoice
+from sim_collect.primitives import PrimitiveResult, grasp
+from sim_collect.scene import SCENES
+
+if TYPE_CHECKING:
+    from sim_collect.cell import Cell
 
 
 @dataclass(frozen=True)
@@ -51,6 +62,9 @@ class Observation:
     camera: OrthographicCamera
     bin: BinGeometry
     time_ns: int
+    cell: Cell | None = field(default=None, repr=False, compare=False)
+    """SIMULATION ONLY: the cell the image was taken in, for the ground-truth oracle
+    policies; None on a real cell (and no other policy may read it)."""
 
 
 @dataclass(frozen=True)
@@ -308,10 +322,112 @@ class ModelShiftPolicy:
         )
 
 
+class OraclePolicy:
+    """SIMULATION ONLY: grasps chosen from ground truth by :class:`sim_collect.oracle.Oracle`.
+
+    Needs ``observation.cell`` (set by :meth:`sim_collect.loop.ShardRecorder.observe`). The
+    heuristic takes the best-ranked candidate; a grasp that failed without moving its object is
+    not chosen again while it stays put. With nothing left to choose (every object
+    wall-blocked or ruled out) it grasps the best candidate anyway, with a pad on a wall if need
+    be, or the bin's centre: the loop's bin switch after consecutive failures ends that. Logged
+    with policy ``"oracle"``.
+    """
+
+    name = "oracle"
+    max_tries = 1
+
+    def __init__(self, widths_m: tuple[float, ...], num_rotations: int = NUM_ROTATIONS) -> None:
+        self.widths_m = tuple(widths_m)
+        self.num_rotations = num_rotations
+        self.oracle = Oracle(self.max_tries)
+        self.last_choice: OracleChoice | None = None
+        """What the last :meth:`select` decided (with the look-ahead's tries), for inspection."""
+
+    def _cell(self, observation: Observation) -> Cell:
+        cell = observation.cell
+        if cell is None:
+            raise ValueError(
+                f"policy {self.name!r} reads the simulator's ground truth: the observation "
+                "carries no cell (a real cell has no oracle)"
+            )
+        if not np.allclose(cell.config.grasp_widths_m, self.widths_m):
+            raise ValueError(
+                f"policy {self.name!r} was made for widths {self.widths_m} m but the cell "
+                f"grasps with {cell.config.grasp_widths_m} m"
+            )
+        return cell
+
+    def _choose(self, cell: Cell, observation: Observation) -> OracleChoice:
+        return self.oracle.choose(cell, observation.scene, observation.depth)
+
+    def select(self, observation: Observation, rng: np.random.Generator) -> Action:
+        cell = self._cell(observation)
+        choice = self.last_choice = self._choose(cell, observation)
+        fallback = (*choice.plan.candidates, *choice.plan.outside_walls)
+        candidate = choice.candidate or (fallback[0] if fallback else None)
+        if candidate is None:
+            return self._centre(observation)
+        u, v = observation.camera.xy_to_pixel(candidate.pose.x, candidate.pose.y)
+        return Action(
+            primitive=grasp_primitive_name(candidate.primitive_index),
+            primitive_index=candidate.primitive_index,
+            pose=candidate.pose,
+            pixel=(float(u), float(v)),
+            rotation_index=candidate.rotation_index,
+            gripper_width_m=candidate.width_m,
+            policy=self.name,
+        )
+
+    def _centre(self, observation: Observation) -> Action:
+        """No object fits any width: close at the bin's centre, widest, height from depth."""
+        index = int(np.argmax(self.widths_m))
+        width = self.widths_m[index]
+        rotation = self.num_rotations // 2
+        angle = rotation_index_to_angle(rotation, self.num_rotations)
+        z = action_height(observation.depth, observation.camera, 0.0, 0.0, angle, width)
+        u, v = observation.camera.xy_to_pixel(0.0, 0.0)
+        return Action(
+            primitive=grasp_primitive_name(index),
+            primitive_index=index,
+            pose=Pose(0.0, 0.0, z, angle),
+            pixel=(float(u), float(v)),
+            rotation_index=rotation,
+            gripper_width_m=width,
+            policy=self.name,
+        )
+
+
+class OracleLookaheadPolicy(OraclePolicy):
+    """SIMULATION ONLY: the oracle that tries its top candidates before it chooses.
+
+    Each try runs :func:`sim_collect.primitives.grasp` into the other bin from a snapshot of
+    the cell (:meth:`Cell.snapshot`), which is restored afterwards; the first candidate that
+    succeeded is returned, and the loop's execution of it repeats that success (MuJoCo is
+    deterministic). Logged with policy ``"oracle_lookahead"``.
+    """
+
+    name = "oracle_lookahead"
+    max_tries = LOOKAHEAD_TRIES
+
+    def _choose(self, cell: Cell, observation: Observation) -> OracleChoice:
+        scene = observation.scene
+        drop = next(s for s in SCENES if s != scene)
+
+        def execute(candidate: GraspCandidate) -> PrimitiveResult:
+            return grasp(cell, scene, candidate.pose, candidate.width_m, drop)
+
+        return self.oracle.choose(cell, scene, observation.depth, execute, restore=True)
+
+
 POLICIES: dict[str, dict[str, Callable]] = {
-    "grasp": {"random": RandomPolicy, "model": ModelPolicy},
+    "grasp": {
+        "random": RandomPolicy,
+        "model": ModelPolicy,
+        "oracle": OraclePolicy,
+        "oracle_lookahead": OracleLookaheadPolicy,
+    },
     "shift": {"random": RandomShiftPolicy, "model": ModelShiftPolicy},
-    "semantic": {"random": RandomPolicy, "model": ModelPolicy},
+    "semantic": {"random": RandomPolicy, "model": ModelPolicy, "oracle": OraclePolicy},
 }
 """Task -> policy name (``--policy``) -> constructor taking the grasp widths and its options."""
 

@@ -57,6 +57,12 @@ every pad contact."""
 BIN_FRICTION = 0.5
 """Sliding friction of the bin's floor and walls; with priority over the objects it is the
 friction of every object-bin contact (a wooden block on a plastic bin: about 0.3-0.5)."""
+BIN_TORSION_ROLLING = (0.005, 0.0001)
+"""Torsional and rolling friction of the bin (metres: torque per newton of normal force)."""
+BIN_CONDIM = 6
+"""Contact dimension of the bin's floor and walls (its priority makes it every object-bin
+contact's): 6 applies the rolling friction, so a sphere on the floor comes to rest (with 3 it
+rolled at a constant 5 cm/s for as long as it was left)."""
 SLEEP_TOLERANCE = 0.01
 OBJECT_TABLE_X_M = 0.30
 """World x of the object table's spot (the bins stand at x = 0)."""
@@ -100,7 +106,8 @@ def _add_bin(spec: mujoco.MjSpec, scene: str, layout: SceneLayout) -> None:
         size=[length / 2 + wall, width / 2 + wall, wall / 2],
         pos=[0, 0, wall / 2],
         rgba=rgba,
-        friction=[BIN_FRICTION, 0.005, 0.0001],
+        friction=[BIN_FRICTION, *BIN_TORSION_ROLLING],
+        condim=BIN_CONDIM,
         priority=1,
     )
     half_h = depth / 2
@@ -118,7 +125,8 @@ def _add_bin(spec: mujoco.MjSpec, scene: str, layout: SceneLayout) -> None:
             size=size,
             pos=pos,
             rgba=rgba,
-            friction=[BIN_FRICTION, 0.005, 0.0001],
+            friction=[BIN_FRICTION, *BIN_TORSION_ROLLING],
+            condim=BIN_CONDIM,
             priority=1,
         )
     body.add_site(name=f"{scene}_frame", pos=[0, 0, wall], size=[0.005, 0, 0])

@@ -1,9 +1,11 @@
 """DVC stage ``evaluate_grasp``: closed-loop evaluation of the exported grasp model.
 
 Runs the n-out-of-m scenarios of Table 5.1 in the simulated cell through the deployable
-controller, sweeps the maximum grasp reward against rotational and translational resolution
-(Fig. 5.7), draws heatmaps (Fig. 5.2) and the rounds' grasp rate against dataset size
-(Fig. 5.5), and writes ``report.md``, PNG figures and ``metrics.json`` to ``--out``.
+controller, and the ground-truth oracle on the same trials (the cell's ceiling, section 5.1.1
+grasps chosen from the simulator's state), sweeps the maximum grasp reward against rotational
+and translational resolution (Fig. 5.7), draws heatmaps (Fig. 5.2) and the rounds' grasp rate
+against dataset size (Fig. 5.5), and writes ``report.md``, PNG figures and ``metrics.json``
+to ``--out``.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from tqdm import tqdm
 from pipeline.artifacts import load_torch_model
 from pipeline.config import check_fields
 from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController
+from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, HEIGHT_RULES
 from pipeline.reports.grasp import (
     HeatmapSample,
     dataset_size_figure,
@@ -32,7 +35,7 @@ from pipeline.reports.grasp import (
     write_report,
 )
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import Scenario, evaluate_scenario
+from sim_collect.evaluate import ORACLE_MODES, Scenario, evaluate_scenario
 from stages.params import load_section
 
 HEATMAP_SAMPLES = 2
@@ -46,11 +49,23 @@ class EvaluateGraspConfig:
     """Scenario keys ``<object set>/<n>_of_<m>`` (Table 5.1)."""
     trials: int = 5
     """Trials per scenario; each fills the bin anew."""
+    scenario_trials: dict | None = None
+    """Trials of particular scenarios instead of ``trials`` (``{key: count}``): the headline
+    scenarios get enough for >= 100 attempts."""
     seed: int = 0
     backend: str = AUTO_BACKEND
     """Controller backend (``pipeline.controller.BACKEND_CHOICES``; ``auto`` picks by CPU)."""
     cell: dict | None = None
     """CellConfig fields for the evaluation cell (object set and count come per scenario)."""
+    height_rule: str = DEFAULT_HEIGHT_RULE
+    """How the controller reads a grasp's z from the depth image
+    (:data:`pipeline.grasp_height.HEIGHT_RULES`)."""
+    compare_height_rule: tuple[str, ...] = ()
+    """Scenarios run once more with the other height rule (the model only), same seeds."""
+    oracle: str = "lookahead"
+    """The ground-truth oracle on the same trials, the cell's ceiling beside the model
+    (:data:`sim_collect.evaluate.ORACLE_MODES`): ``"lookahead"`` (tries its top candidates
+    from a snapshot), ``"heuristic"`` (its best-ranked grasp) or ``"none"``."""
 
     @classmethod
     def from_dict(cls, values: dict) -> EvaluateGraspConfig:
@@ -59,11 +74,29 @@ class EvaluateGraspConfig:
         config = cls(**values)
         if config.backend not in BACKEND_CHOICES:
             raise ValueError(f"unknown backend {config.backend!r}; known: {list(BACKEND_CHOICES)}")
-        if config.trials < 1:
+        if config.trials < 1 or any(n < 1 for n in config.trials_of.values()):
             raise ValueError("trials must be >= 1")
-        for key in config.scenarios:
+        unknown = sorted(set(config.trials_of) - set(config.scenarios))
+        if unknown:
+            raise ValueError(f"scenario_trials names scenarios not in scenarios: {unknown}")
+        if config.oracle not in ORACLE_MODES:
+            raise ValueError(f"unknown oracle {config.oracle!r}; known: {list(ORACLE_MODES)}")
+        if config.height_rule not in HEIGHT_RULES:
+            raise ValueError(f"unknown height_rule {config.height_rule!r}; known: {HEIGHT_RULES}")
+        for key in (*config.scenarios, *config.compare_height_rule):
             Scenario.parse(key)
         return config
+
+    @property
+    def trials_of(self) -> dict[str, int]:
+        return dict(self.scenario_trials or {})
+
+    def trials_for(self, key: str) -> int:
+        return int(self.trials_of.get(key, self.trials))
+
+    @property
+    def other_height_rule(self) -> str:
+        return next(rule for rule in HEIGHT_RULES if rule != self.height_rule)
 
 
 def _round_history(pairs: list[str], tuples: Path | None, labels: Path | None) -> list[dict]:
@@ -120,7 +153,9 @@ def main(argv: list[str] | None = None) -> None:
     try:
         config = EvaluateGraspConfig.from_dict(load_section(args.params, "evaluate_grasp"))
         cell_config = CellConfig.from_dict(config.cell or {})
-        controller = GraspController.from_folder(args.model, backend=config.backend)
+        controller = GraspController.from_folder(
+            args.model, backend=config.backend, height_rule=config.height_rule
+        )
     except (ValueError, KeyError, FileNotFoundError) as error:
         parser.error(str(error))
 
@@ -134,8 +169,25 @@ def main(argv: list[str] | None = None) -> None:
     for key in tqdm(config.scenarios, desc="scenarios"):
         scenario = Scenario.parse(key)
         results[key] = evaluate_scenario(
-            controller, cell_config, scenario, config.trials, config.seed, keep
+            controller,
+            cell_config,
+            scenario,
+            config.trials_for(key),
+            config.seed,
+            keep,
+            config.oracle,
         )
+    if config.compare_height_rule:
+        controller.height_rule = config.other_height_rule
+        compared = {
+            key: evaluate_scenario(
+                controller, cell_config, Scenario.parse(key), config.trials_for(key), config.seed
+            ).metrics()
+            for key in tqdm(
+                config.compare_height_rule, desc=f"height rule {controller.height_rule}"
+            )
+        }
+        controller.height_rule = config.height_rule
     wall_s = time.perf_counter() - start
 
     model, manifest = load_torch_model(args.model)
@@ -167,6 +219,7 @@ def main(argv: list[str] | None = None) -> None:
         "training_rows": int(manifest.metrics.get("num_train", 0))
         + int(manifest.metrics.get("num_val", 0)),
         "backend": controller.backend_name,
+        "height_rule": config.height_rule,
         "scenarios": {k: r.metrics() for k, r in results.items()},
         "controller_ms": percentile_summary(controller_ms),
         "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},
@@ -175,11 +228,23 @@ def main(argv: list[str] | None = None) -> None:
         "figures": figures,
         "evaluation_wall_s": wall_s,
     }
+    if config.compare_height_rule:
+        metrics["height_rule_comparison"] = {
+            "height_rule": config.other_height_rule,
+            "scenarios": compared,
+        }
     write_report(args.out, metrics)
     for key, r in results.items():
+        oracle = r.oracle
+        beside = (
+            ""
+            if oracle is None
+            else f", oracle {100 * oracle.grasp_rate:.1f} % ({oracle.attempts} attempts, "
+            f"{oracle.wall_blocked_objects} wall-blocked)"
+        )
         print(
             f"{key:<26} {100 * r.grasp_rate:5.1f} % ± {100 * r.grasp_rate_se:.1f} "
-            f"({r.attempts} attempts, {r.picks_per_hour:.0f} picks/h)"
+            f"({r.attempts} attempts, {r.picks_per_hour:.0f} picks/h{beside})"
         )
 
 

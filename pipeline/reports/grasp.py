@@ -3,7 +3,11 @@
 Pure functions over measured results; the closed-loop trials themselves run in the simulated
 cell (``sim_collect.evaluate``). ``metrics.json`` is shaped
 ``{"scenarios": {"<set>/<n>_of_<m>": {"grasp_rate", "grasp_rate_se", "attempts",
-"picks_per_hour", ...}}, "controller_ms": {"median", "p95"}, ...}``.
+"picks_per_hour", ...}}, "controller_ms": {"median", "p95"}, ...}``. A scenario evaluated with
+the simulator's ground-truth oracle beside the model also has ``oracle`` (its mode),
+``oracle_grasp_rate``, ``oracle_grasp_rate_se``, ``oracle_attempts``, ``oracle_successes``,
+``oracle_incomplete_trials`` and ``wall_blocked_objects`` (plain numbers: this module never
+sees the simulator).
 """
 
 from __future__ import annotations
@@ -216,6 +220,15 @@ def _pct(value: float) -> str:
     return f"{100 * value:.1f}"
 
 
+def _oracle(scenario: dict) -> str:
+    """The oracle's grasp rate cell of a scenario row: ``"97.0 ± 1.2 (lookahead)"`` or –."""
+    if "oracle_grasp_rate" not in scenario:
+        return "–"
+    rate = f"{_pct(scenario['oracle_grasp_rate'])} ± {_pct(scenario['oracle_grasp_rate_se'])}"
+    mode = scenario.get("oracle")
+    return f"{rate} ({mode})" if mode else rate
+
+
 def render_markdown(metrics: dict) -> str:
     lines = [
         "# Planar grasping: closed-loop evaluation",
@@ -228,16 +241,49 @@ def render_markdown(metrics: dict) -> str:
         "",
         "## Grasp rate (Table 5.1)",
         "",
-        "| scenario | grasp rate (%) | ± SE | attempts | trials (incomplete) | picks / h "
-        "| thesis |",
-        "|---|---|---|---|---|---|---|",
+        "The oracle grasps on the same trials (the same objects dropped the same way) with "
+        "the simulator's ground truth: the object poses and shapes give each object's grasp "
+        "(rotation, pre-shaped width, height, both pads inside the walls), ranked by free "
+        "pads; `lookahead` tries its top candidates from a snapshot of the simulation and "
+        "keeps the first that succeeds, `heuristic` takes the best-ranked one. It is the "
+        "cell's ceiling, not a model: where it fails, the gripper, bin or physics cannot do "
+        "it. Wall-blocked: objects the oracle saw fitting a width only with a pad on a wall "
+        "(per trial, summed).",
+        "",
+        "| scenario | grasp rate (%) | ± SE | oracle (%) | attempts (oracle) "
+        "| trials (incomplete: model, oracle) | wall-blocked | picks / h | thesis |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for key, s in metrics["scenarios"].items():
         lines.append(
-            f"| {key} | {_pct(s['grasp_rate'])} | {_pct(s['grasp_rate_se'])} | {s['attempts']} "
-            f"| {s['trials']} ({s.get('incomplete_trials', 0)}) | {s['picks_per_hour']:.0f} "
-            f"| {THESIS_TABLE_5_1.get(key, '')} |"
+            f"| {key} | {_pct(s['grasp_rate'])} | {_pct(s['grasp_rate_se'])} | {_oracle(s)} "
+            f"| {s['attempts']} ({s.get('oracle_attempts', '–')}) "
+            f"| {s['trials']} ({s.get('incomplete_trials', 0)}, "
+            f"{s.get('oracle_incomplete_trials', '–')}) | {s.get('wall_blocked_objects', '–')} "
+            f"| {s['picks_per_hour']:.0f} | {THESIS_TABLE_5_1.get(key, '')} |"
         )
+    comparison = metrics.get("height_rule_comparison")
+    if comparison:
+        other = comparison["height_rule"]
+        lines += [
+            "",
+            "## Height rule (section 5.1.1)",
+            "",
+            f"The same model and trials with the grasp height of rule `{other}` instead of "
+            f"`{metrics.get('height_rule', 'jaw_side')}` (`jaw_side`: never below the highest "
+            "surface under either finger pad; `centre`: the depth at the grasp point alone, "
+            "the guarded approach stopping on contact).",
+            "",
+            f"| scenario | grasp rate, `{metrics.get('height_rule', 'jaw_side')}` (%) "
+            f"| grasp rate, `{other}` (%) | ± SE | attempts |",
+            "|---|---|---|---|---|",
+        ]
+        for key, s in comparison["scenarios"].items():
+            main = metrics["scenarios"].get(key)
+            lines.append(
+                f"| {key} | {_pct(main['grasp_rate']) if main else '–'} "
+                f"| {_pct(s['grasp_rate'])} | {_pct(s['grasp_rate_se'])} | {s['attempts']} |"
+            )
     timing = metrics["controller_ms"]
     lines += [
         "",

@@ -76,7 +76,22 @@ def test_percentiles_and_markdown():
                 "attempts": 100,
                 "trials": 20,
                 "picks_per_hour": 700.0,
-            }
+            },
+            "primitives/10_of_20": {
+                "grasp_rate": 0.5,
+                "grasp_rate_se": 0.05,
+                "attempts": 100,
+                "trials": 5,
+                "incomplete_trials": 2,
+                "picks_per_hour": 300.0,
+                "oracle": "lookahead",
+                "oracle_grasp_rate": 0.98,
+                "oracle_grasp_rate_se": 0.014,
+                "oracle_attempts": 51,
+                "oracle_successes": 50,
+                "oracle_incomplete_trials": 0,
+                "wall_blocked_objects": 3,
+            },
         },
         "controller_ms": stats,
         "controller_steps_ms": {"network": 12.0},
@@ -85,7 +100,22 @@ def test_percentiles_and_markdown():
             {"round": 0, "attempts_before": 0, "dataset_attempts": 100, "collect_grasp_rate": 0.02}
         ],
     }
+    metrics["height_rule_comparison"] = {
+        "height_rule": "centre",
+        "scenarios": {
+            "primitives/5_of_20": {"grasp_rate": 0.8, "grasp_rate_se": 0.04, "attempts": 90}
+        },
+    }
     text = render_markdown(metrics)
-    assert "| primitives/5_of_20 | 90.0 | 3.0 | 100 | 20 (0) | 700 | 95.9 ± 1.2 % |" in text
+    assert "| primitives/5_of_20 | 90.0 | 80.0 | 4.0 | 90 |" in text
+    # Without an oracle (older metrics) its cells stay empty; with one it sits beside the model.
+    assert (
+        "| primitives/5_of_20 | 90.0 | 3.0 | – | 100 (–) | 20 (0, –) | – | 700 | 95.9 ± 1.2 % |"
+        in text
+    )
+    assert (
+        "| primitives/10_of_20 | 50.0 | 5.0 | 98.0 ± 1.4 (lookahead) | 100 (51) | 5 (2, 0) | 3 "
+        "| 300 |  |" in text
+    )
     assert "| 0 | 0 | 2.0 | 100 | nan | nan |" in text
     assert "heatmaps.png" in text and "resolution.png" not in text

@@ -5,7 +5,7 @@ import pytest
 
 from pipeline.controller import GraspController
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import Scenario, ScenarioResult, evaluate_scenario
+from sim_collect.evaluate import Scenario, ScenarioResult, evaluate_oracle, evaluate_scenario
 from tests.models import write_model_folder
 
 
@@ -43,3 +43,73 @@ def test_an_evaluation_trial_runs_the_controller_in_the_cell(tmp_path):
     assert len(samples) == 1 and samples[0].rewards.shape[:2] == (20, 4)
     metrics = result.metrics()
     assert {"grasp_rate", "grasp_rate_se", "attempts", "picks_per_hour"} <= set(metrics)
+
+
+def test_the_oracle_runs_beside_the_model_on_the_same_trials(tmp_path):
+    folder = tmp_path / "grasp"
+    write_model_folder(folder)
+    controller = GraspController.from_folder(folder, backend="torch")
+    scenario = Scenario("primitives", 1, 3)
+    result = evaluate_scenario(controller, CellConfig(), scenario, 1, 0, oracle="heuristic")
+    metrics = result.metrics()
+    assert metrics["oracle"] == "heuristic"
+    assert metrics["oracle_attempts"] >= 1 and metrics["oracle_successes"] == 1
+    assert metrics["oracle_grasp_rate"] == 1 / metrics["oracle_attempts"]
+    assert metrics["oracle_incomplete_trials"] == 0 and metrics["wall_blocked_objects"] >= 0
+    assert {"oracle_grasp_rate_se", "oracle_wall_s_per_attempt"} <= set(metrics)
+    # The oracle's own trials are those of the model: same seeds, same objects, same drop.
+    alone = evaluate_oracle(CellConfig(), scenario, 1, 0, "heuristic")
+    assert (alone.attempts, alone.successes) == (result.oracle.attempts, result.oracle.successes)
+    assert alone.motion_s == result.oracle.motion_s
+    without = evaluate_scenario(controller, CellConfig(), scenario, 1, 0)
+    assert "oracle_grasp_rate" not in without.metrics()
+    assert without.attempts == result.attempts and without.successes == result.successes
+    with pytest.raises(ValueError, match="oracle"):
+        evaluate_scenario(controller, CellConfig(), scenario, 1, 0, oracle="psychic")
+
+
+def test_the_look_ahead_oracle_takes_a_lone_object_first_time():
+    result = evaluate_oracle(CellConfig(), Scenario("primitives", 1, 1), 2, 0, "lookahead")
+    assert (result.trials, result.attempts, result.successes) == (2, 2, 2)
+    assert result.lookahead_tries == 2 and result.incomplete_trials == 0
+
+
+def test_the_stage_config_runs_the_look_ahead_oracle_unless_told_otherwise():
+    from stages.evaluate_grasp import EvaluateGraspConfig
+
+    assert EvaluateGraspConfig.from_dict({}).oracle == "lookahead"
+    assert EvaluateGraspConfig.from_dict({"oracle": "none"}).oracle == "none"
+    with pytest.raises(ValueError, match="unknown oracle"):
+        EvaluateGraspConfig.from_dict({"oracle": "psychic"})
+
+
+def test_the_stage_config_checks_the_height_rule_and_its_comparison():
+    from stages.evaluate_grasp import EvaluateGraspConfig
+
+    config = EvaluateGraspConfig.from_dict({"compare_height_rule": ["primitives/5_of_20"]})
+    assert (config.height_rule, config.other_height_rule) == ("jaw_side", "centre")
+    assert EvaluateGraspConfig.from_dict({"height_rule": "centre"}).other_height_rule == "jaw_side"
+    with pytest.raises(ValueError, match="unknown height_rule"):
+        EvaluateGraspConfig.from_dict({"height_rule": "top"})
+    with pytest.raises(ValueError, match="bad scenario"):
+        EvaluateGraspConfig.from_dict({"compare_height_rule": ["five of twenty"]})
+
+
+def test_headline_scenarios_can_run_more_trials():
+    from stages.evaluate_grasp import EvaluateGraspConfig
+
+    config = EvaluateGraspConfig.from_dict(
+        {
+            "scenarios": ["primitives/1_of_1", "primitives/5_of_20"],
+            "trials": 3,
+            "scenario_trials": {"primitives/5_of_20": 20},
+        }
+    )
+    assert (config.trials_for("primitives/1_of_1"), config.trials_for("primitives/5_of_20")) == (
+        3,
+        20,
+    )
+    with pytest.raises(ValueError, match="not in scenarios"):
+        EvaluateGraspConfig.from_dict({"scenario_trials": {"primitives/10_of_20": 5}})
+    with pytest.raises(ValueError, match="trials must be >= 1"):
+        EvaluateGraspConfig.from_dict({"scenario_trials": {"primitives/5_of_20": 0}})

@@ -260,9 +260,10 @@ class RecordingController(CombinedController):
 
 def test_the_guarded_trial_never_repeats_a_grasp_that_changed_nothing(grasp_shift):
     controller = RecordingController(grasp_shift, 0.0, 0.0)  # always grasp
-    scenario = Scenario.parse("blocks/1_of_2")
+    # A trial (seed 1) in which the untrained network's grasps close on air twice.
+    scenario = Scenario.parse("blocks/2_of_2")
     result = ShiftScenarioResult(scenario)
-    run_shift_trial(controller, CELL, scenario, trial_rng(0, scenario, 0), result, None, 0.02)
+    run_shift_trial(controller, CELL, scenario, trial_rng(1, scenario, 0), result, None, 0.02)
     assert result.attempts == len(controller.seen) >= 2
     # Every grasp keeps 2 cm from the grasps that left the bin as it was since it last changed.
     ruled_out, checked = [], 0
