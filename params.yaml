@@ -69,7 +69,7 @@ evaluate_grasp:
     primitives/10_of_20: 10
   backend: auto
   oracle: lookahead            # the cell's ceiling on the same trials
-  height_rule: jaw_side
+  height_rule: centre
   compare_height_rule: [primitives/5_of_20, primitives/10_of_20]
   scenarios:
     - primitives/1_of_1

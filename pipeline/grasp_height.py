@@ -5,10 +5,16 @@ the TCP goes ``GRASP_DEPTH_OFFSET_M`` below the lowest surface in a small patch 
 point, never into the floor. Two rules (:data:`HEIGHT_RULES`) differ in what the fingertips may
 land on:
 
-* ``"jaw_side"`` (default): never below the highest surface under either finger pad, so the
-  fingertips end on top of a neighbour rather than push into it;
-* ``"centre"``: the thesis' rule as written, the centre patch alone; the guarded approach stops
-  on whatever the fingertips touch first (section 5.1.1).
+* ``"centre"`` (default): the thesis' rule as written, the centre patch alone; the guarded
+  approach stops on whatever the fingertips touch first (section 5.1.1);
+* ``"jaw_side"``: never below the highest surface under either finger pad, so the fingertips
+  end on top of a neighbour rather than push into it.
+
+``centre`` is the default because it grasps more in clutter: the same grasp model, evaluated
+with each rule on the same trials, grasped 89.3 % of 5 of 20 and 84.0 % of 10 of 20 with
+``centre`` against 68.5 % and 77.5 % with ``jaw_side`` (docs/results.md). Lifted to the top of
+a neighbour, the fingertips close above the target; pushed down beside it, they slide a
+neighbour aside or stop on it, and the grasp still closes around the target.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ FLOOR_CLEARANCE_M = 0.003
 """The fingertips stay at least this far above the bin floor."""
 HEIGHT_RULES = ("jaw_side", "centre")
 """How :func:`action_height` limits the depth: by the finger pads' footprints too, or not."""
-DEFAULT_HEIGHT_RULE = "jaw_side"
+DEFAULT_HEIGHT_RULE = "centre"
 
 
 def _patch_heights(

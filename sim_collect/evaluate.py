@@ -202,11 +202,11 @@ class OracleAttempt:
     ``mode`` ``"heuristic"`` grasps the best-ranked candidate; ``"lookahead"`` tries up to
     ``max_tries`` candidates from a snapshot and keeps the first success (else the first
     try's outcome). Before it plans it waits (up to ``ORACLE_WAIT_S`` of simulated time,
-    counted as motion time) for every object to slow below ``ORACLE_REST_SPEED_MPS``: the
-    objects have no rolling friction, and a sphere nudged by a failed grasp rolls on for
-    seconds. A grasp that failed without moving its object is not repeated; with no candidate
-    left (every object wall-blocked or ruled out) the oracle gives up and returns None, which
-    ends the trial. The objects seen wall-blocked collect in ``wall_blocked``; the look-ahead's
+    counted as motion time) for every object to slow below ``ORACLE_REST_SPEED_MPS``: a
+    sphere or cylinder nudged by a failed grasp may still roll when the next grasp is planned.
+    A grasp that failed without moving its object is not repeated; with no candidate left
+    (every object wall-blocked or ruled out) the oracle gives up and returns None, which ends
+    the trial. The objects seen wall-blocked collect in ``wall_blocked``; the look-ahead's
     tries are added to ``result.lookahead_tries``.
     """
 

@@ -63,6 +63,10 @@ BIN_CONDIM = 6
 """Contact dimension of the bin's floor and walls (its priority makes it every object-bin
 contact's): 6 applies the rolling friction, so a sphere on the floor comes to rest (with 3 it
 rolled at a constant 5 cm/s for as long as it was left)."""
+BIN_SOLREF = (0.004, 1.0)
+"""Stiff bin contacts (time constant 4 ms, critically damped). With MuJoCo's default 0.02 s a
+flat hull dropped into the bin sank about 10 mm into the 8 mm floor on impact and stayed there
+(7 of 20 lone hulls; measured), out of reach of every grasp."""
 SLEEP_TOLERANCE = 0.01
 OBJECT_TABLE_X_M = 0.30
 """World x of the object table's spot (the bins stand at x = 0)."""
@@ -108,6 +112,7 @@ def _add_bin(spec: mujoco.MjSpec, scene: str, layout: SceneLayout) -> None:
         rgba=rgba,
         friction=[BIN_FRICTION, *BIN_TORSION_ROLLING],
         condim=BIN_CONDIM,
+        solref=list(BIN_SOLREF),
         priority=1,
     )
     half_h = depth / 2
@@ -127,6 +132,7 @@ def _add_bin(spec: mujoco.MjSpec, scene: str, layout: SceneLayout) -> None:
             rgba=rgba,
             friction=[BIN_FRICTION, *BIN_TORSION_ROLLING],
             condim=BIN_CONDIM,
+            solref=list(BIN_SOLREF),
             priority=1,
         )
     body.add_site(name=f"{scene}_frame", pos=[0, 0, wall], size=[0.005, 0, 0])

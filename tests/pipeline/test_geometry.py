@@ -80,8 +80,8 @@ def test_action_height_reads_the_depth_image():
     u0, v0 = (round(c) for c in CAMERA.xy_to_pixel(0.0, 0.0))
     depth[v0 - 12 : v0 + 13, u0 - 12 : u0 + 13] = 0.36  # a 4 cm tall, 4 cm wide box
     assert action_height(depth, CAMERA, 0.0, 0.0, 0.0, 0.07) == pytest.approx(0.015, abs=1e-4)
-    # jaws of a narrow grasp would land on the box top: the TCP stays at the box top
-    assert action_height(depth, CAMERA, 0.0, 0.0, 0.0, 0.025) == pytest.approx(0.04, abs=1e-4)
+    # the default rule is the thesis' centre patch: 2.5 cm below the box top
+    assert action_height(depth, CAMERA, 0.0, 0.0, 0.0, 0.025) == pytest.approx(0.015, abs=1e-4)
     with pytest.raises(ValueError, match="does not match"):
         action_height(depth[:10], CAMERA, 0.0, 0.0, 0.0, 0.05)
 

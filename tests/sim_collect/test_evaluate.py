@@ -87,8 +87,8 @@ def test_the_stage_config_checks_the_height_rule_and_its_comparison():
     from stages.evaluate_grasp import EvaluateGraspConfig
 
     config = EvaluateGraspConfig.from_dict({"compare_height_rule": ["primitives/5_of_20"]})
-    assert (config.height_rule, config.other_height_rule) == ("jaw_side", "centre")
-    assert EvaluateGraspConfig.from_dict({"height_rule": "centre"}).other_height_rule == "jaw_side"
+    assert (config.height_rule, config.other_height_rule) == ("centre", "jaw_side")
+    assert EvaluateGraspConfig.from_dict({"height_rule": "jaw_side"}).other_height_rule == "centre"
     with pytest.raises(ValueError, match="unknown height_rule"):
         EvaluateGraspConfig.from_dict({"height_rule": "top"})
     with pytest.raises(ValueError, match="bad scenario"):

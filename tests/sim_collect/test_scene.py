@@ -5,7 +5,7 @@ import numpy as np
 
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
-from sim_collect.objects import GeomPart, ObjectSpec
+from sim_collect.objects import GeomPart, ObjectSpec, sample_convex_hull
 
 
 def test_a_rolling_sphere_comes_to_rest_on_the_bin_floor():
@@ -22,3 +22,16 @@ def test_a_rolling_sphere_comes_to_rest_on_the_bin_floor():
     assert np.linalg.norm(cell.data.qvel[dof : dof + 3]) < 1e-3
     assert cell.scene_of_objects() == ["bin_a"]
     cell.close()
+
+
+def test_dropped_hulls_rest_on_the_bin_floor_instead_of_sinking_into_it():
+    """With MuJoCo's default contact stiffness (solref 0.02 s) hull 2 of these sank 7.7 mm into
+    the 8 mm floor on impact and stayed there, below every grasp (scene.BIN_SOLREF)."""
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        cell = Cell(CellConfig(object_set="unknown_hulls", num_objects=1), [sample_convex_hull(rng)])
+        cell.drop_objects([0], "bin_a", rng)
+        assert cell.scene_of_objects() == ["bin_a"], seed
+        assert cell.max_penetration_m() < 0.002, seed
+        assert cell.object_positions()[0, 2] > cell.layout.bin_origin("bin_a")[2], seed
+        cell.close()
