@@ -29,7 +29,9 @@ def test_dropped_hulls_rest_on_the_bin_floor_instead_of_sinking_into_it():
     the 8 mm floor on impact and stayed there, below every grasp (scene.BIN_SOLREF)."""
     for seed in range(12):
         rng = np.random.default_rng(seed)
-        cell = Cell(CellConfig(object_set="unknown_hulls", num_objects=1), [sample_convex_hull(rng)])
+        cell = Cell(
+            CellConfig(object_set="unknown_hulls", num_objects=1), [sample_convex_hull(rng)]
+        )
         cell.drop_objects([0], "bin_a", rng)
         assert cell.scene_of_objects() == ["bin_a"], seed
         assert cell.max_penetration_m() < 0.002, seed
