@@ -196,6 +196,7 @@ evaluate_shift:
   sweep_trials: 2
   repeat_guard_m: 0.02         # not Fig. 5.29: no retry of an action that left the bin as it was
   compare_without_guard: [blocks/10_of_10, blocks/20_of_20]
+  oracle: lookahead            # the cell's ceiling on the same trials: grasps, and shifts of what it cannot grasp
   cell:
     bin_inner_m: [0.28, 0.18, 0.09]
 

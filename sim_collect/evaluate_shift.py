@@ -27,20 +27,24 @@ import numpy as np
 from pipeline.geometry import rot_z, shift_offset_local
 from pipeline.repeat_guard import RepeatGuard
 from pipeline.reports.shift import ShiftHeatmapSample, best_grasp_threshold
-from pipeline.shifting import EMPTY, GRASP, CombinedController, CombinedDecision
+from pipeline.shifting import EMPTY, GRASP, SHIFT, CombinedController, CombinedDecision
 from pipeline.windows import output_poses
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import (
     EVAL_SCENE,
     FILING_SCENE,
+    ORACLE_MODES,
     STRATEGY_AFTER_FAILURE,
     STRATEGY_AFTER_SUCCESS,
+    OracleAttempt,
     Scenario,
     trial_rng,
 )
 from sim_collect.objects import sample_objects
-from sim_collect.primitives import grasp, shift
+from sim_collect.oracle import LOOKAHEAD_TRIES, MOVED_M
+from sim_collect.oracle_shift import plan_shift
+from sim_collect.primitives import PrimitiveResult, grasp, shift
 
 SHIFT_STRATEGY = "top:1"
 ACTIONS_PER_OBJECT, EXTRA_ACTIONS = 4, 20
@@ -106,6 +110,13 @@ class ShiftScenarioResult:
     """``non_graspable`` trials whose start still showed a grasp above psi_g."""
     per_shape: dict[str, ShapeCounts] = field(default_factory=dict)
     per_trial: list[TrialRecord] = field(default_factory=list)
+    wall_blocked_objects: int = 0
+    """Oracle runs: objects seen with no grasp whose pads clear the walls."""
+    lookahead_tries: int = 0
+    """Oracle runs: grasps tried from snapshots by the look-ahead."""
+    oracle: ShiftScenarioResult | None = None
+    """The ground-truth oracle's trials on the same seeds and starts
+    (:func:`evaluate_shift_oracle`)."""
 
     @property
     def grasp_rate(self) -> float:
@@ -151,6 +162,18 @@ class ShiftScenarioResult:
             ),
             "per_shape": {k: v.metrics() for k, v in sorted(self.per_shape.items())},
             "per_trial": [asdict(trial) for trial in self.per_trial],
+        } | self._oracle_metrics()
+
+    def _oracle_metrics(self) -> dict:
+        """The oracle's figures as ``oracle_*`` and ``wall_blocked_objects`` (none without)."""
+        if self.oracle is None:
+            return {}
+        oracle = self.oracle.metrics()
+        keys = ("grasp_rate", "grasp_rate_se", "attempts", "successes", "shifts")
+        keys += ("shifts_per_grasp", "trials", "bins_emptied", "bin_emptied_rate")
+        keys += ("incomplete_trials",)
+        return {f"oracle_{k}": oracle[k] for k in keys} | {
+            "wall_blocked_objects": self.oracle.wall_blocked_objects
         }
 
 
@@ -211,52 +234,117 @@ def _start(
     return True
 
 
-def run_shift_trial(
+ShiftStep = Callable[[Cell, np.random.Generator, bool, int], tuple[str, PrimitiveResult | None]]
+"""Chooses and executes one action of a shift trial in ``EVAL_SCENE``: (cell, the trial's
+generator, whether the last grasp failed, action index) -> (:data:`GRASP`, :data:`SHIFT` or
+:data:`EMPTY`, the primitive's result; None with EMPTY)."""
+
+
+def learned_step(
     controller: CombinedController,
-    config: CellConfig,
-    scenario: Scenario,
-    rng: np.random.Generator,
     result: ShiftScenarioResult,
     snapshot: Callable[[ShiftHeatmapSample], None] | None = None,
     guard_radius_m: float = 0.0,
-) -> None:
-    """One trial: m objects into the bin, Fig. 5.29 until n are out, "empty" or the limit.
-
-    ``guard_radius_m`` > 0 gives the trial a :class:`~pipeline.repeat_guard.RepeatGuard` of
-    that radius (an action that left the bin unchanged is not repeated); 0 runs Fig. 5.29 as
-    published."""
-    cell_config = replace(config, object_set=scenario.object_set, num_objects=scenario.m)
-    objects = sample_objects(scenario.object_set, scenario.m, rng)
-    cell = Cell(cell_config, objects)
-    result.graspable_starts += int(_start(controller, cell, cell_config, scenario, rng))
-    shape = objects[0].shape if scenario.m == 1 else None
-    taken = grasps = shifts = actions = streak = longest_streak = 0
-    motion_start_s = result.motion_s
-    declared_empty, last_failed = False, False
-    max_actions = ACTIONS_PER_OBJECT * scenario.n + EXTRA_ACTIONS
+) -> ShiftStep:
+    """Fig. 5.29 of one trial: the combined controller chooses (its timings go to ``result``),
+    the grasp or shift primitive executes. ``guard_radius_m`` > 0 gives the trial a
+    :class:`~pipeline.repeat_guard.RepeatGuard` of that radius (an action that left the bin
+    unchanged is not repeated); 0 runs Fig. 5.29 as published."""
     guard = RepeatGuard(guard_radius_m) if guard_radius_m > 0 else None
-    while taken < scenario.n and actions < max_actions:
-        depth, color = cell.render(EVAL_SCENE, color=cell_config.render_color)
+
+    def step(cell: Cell, rng: np.random.Generator, last_failed: bool, index: int):
+        depth, color = cell.render(EVAL_SCENE, color=cell.config.render_color)
         start = time.perf_counter()
-        step = controller.step(
+        decided = controller.step(
             depth,
             color,
             cell.camera,
-            cell_config.bin,
+            cell.config.bin,
             rng,
             STRATEGY_AFTER_FAILURE if last_failed else STRATEGY_AFTER_SUCCESS,
             SHIFT_STRATEGY,
             guard,
         )
         result.controller_ms.append((time.perf_counter() - start) * 1e3)
-        if snapshot is not None and actions == 0:
-            snapshot(heatmap_sample(controller, step, scenario.key, depth, color, cell.camera))
-        if step.action == EMPTY:
+        if snapshot is not None and index == 0:
+            snapshot(
+                heatmap_sample(controller, decided, result.scenario.key, depth, color, cell.camera)
+            )
+        decision = decided.decision
+        if decided.action == GRASP:
+            width = decision.gripper_width_m
+            return GRASP, grasp(cell, EVAL_SCENE, decision.pose, width, FILING_SCENE)
+        if decided.action == SHIFT:
+            direction = controller.manifest.primitives[decision.primitive_index].shift_direction
+            return SHIFT, shift(cell, EVAL_SCENE, decision.pose, direction)
+        return EMPTY, None
+
+    return step
+
+
+class OracleShiftStep:
+    """The ground-truth oracle's step of a shift trial, one per trial (SIMULATION ONLY).
+
+    It grasps as :class:`sim_collect.evaluate.OracleAttempt` does (the look-ahead over
+    ``max_tries`` candidates); when no candidate is left, it shifts the first object that only
+    a shift can free (wall-blocked, or whose grasps all failed without moving it) towards the
+    bin's centre (:func:`sim_collect.oracle.plan_shift`). An object whose last shift did not
+    move it is not shifted again until it moves; with nothing left to grasp or shift the
+    oracle declares the bin empty.
+    """
+
+    def __init__(self, result: ShiftScenarioResult, max_tries: int = LOOKAHEAD_TRIES):
+        mode = "lookahead" if max_tries > 1 else "heuristic"
+        self.grasping = OracleAttempt(mode, result, max_tries)
+        self._shifted: dict[int, np.ndarray] = {}
+        """object -> its position when it was last shifted."""
+
+    @property
+    def wall_blocked(self) -> set[int]:
+        return self.grasping.wall_blocked
+
+    def __call__(self, cell: Cell, rng: np.random.Generator, last_failed: bool, index: int):
+        outcome = self.grasping(cell, rng, not last_failed, index)
+        if outcome is not None:
+            return GRASP, outcome
+        positions = cell.object_positions()
+        for i in cell.objects_in(EVAL_SCENE):
+            before = self._shifted.get(i)
+            if before is not None and np.linalg.norm(positions[i] - before) <= MOVED_M:
+                continue
+            self._shifted[i] = positions[i].copy()
+            candidate = plan_shift(cell, EVAL_SCENE, i)
+            return SHIFT, shift(cell, EVAL_SCENE, candidate.pose, candidate.direction)
+        return EMPTY, None
+
+
+def run_shift_trial(
+    step: ShiftStep,
+    start_controller: CombinedController,
+    config: CellConfig,
+    scenario: Scenario,
+    rng: np.random.Generator,
+    result: ShiftScenarioResult,
+) -> None:
+    """One trial: m objects into the bin, ``step`` until n are out, "empty" or the limit.
+
+    ``start_controller`` judges a ``non_graspable`` start (:func:`_start`), so the learned
+    model and the oracle start their trials of one seed from the same arrangement."""
+    cell_config = replace(config, object_set=scenario.object_set, num_objects=scenario.m)
+    objects = sample_objects(scenario.object_set, scenario.m, rng)
+    cell = Cell(cell_config, objects)
+    result.graspable_starts += int(_start(start_controller, cell, cell_config, scenario, rng))
+    shape = objects[0].shape if scenario.m == 1 else None
+    taken = grasps = shifts = actions = streak = longest_streak = 0
+    motion_start_s = result.motion_s
+    declared_empty, last_failed = False, False
+    max_actions = ACTIONS_PER_OBJECT * scenario.n + EXTRA_ACTIONS
+    while taken < scenario.n and actions < max_actions:
+        action, outcome = step(cell, rng, last_failed, actions)
+        if action == EMPTY:
             declared_empty = True
             break
-        decision = step.decision
-        if step.action == GRASP:
-            outcome = grasp(cell, EVAL_SCENE, decision.pose, decision.gripper_width_m, FILING_SCENE)
+        if action == GRASP:
             grasps += 1
             taken += int(outcome.grasp_success)
             last_failed = not outcome.grasp_success
@@ -265,8 +353,6 @@ def run_shift_trial(
             if outcome.grasp_success:
                 cell.settle()
         else:
-            direction = controller.manifest.primitives[decision.primitive_index].shift_direction
-            outcome = shift(cell, EVAL_SCENE, decision.pose, direction)
             shifts += 1
             last_failed = False
         result.motion_s += outcome.duration_s
@@ -302,12 +388,41 @@ def evaluate_shift_scenario(
     seed: int,
     snapshot: Callable[[ShiftHeatmapSample], None] | None = None,
     guard_radius_m: float = 0.0,
+    oracle: str = "none",
 ) -> ShiftScenarioResult:
-    """All trials of a scenario, each seeded by :func:`sim_collect.evaluate.trial_rng`."""
+    """All trials of a scenario, each seeded by :func:`sim_collect.evaluate.trial_rng`; with
+    ``oracle`` (one of :data:`~sim_collect.evaluate.ORACLE_MODES`) the oracle's trials on the
+    same seeds in ``result.oracle``."""
+    if oracle not in ORACLE_MODES:
+        raise ValueError(f"oracle must be one of {ORACLE_MODES}, got {oracle!r}")
     result = ShiftScenarioResult(scenario)
     for t in range(trials):
         rng = trial_rng(seed, scenario, t)
-        run_shift_trial(controller, config, scenario, rng, result, snapshot, guard_radius_m)
+        step = learned_step(controller, result, snapshot, guard_radius_m)
+        run_shift_trial(step, controller, config, scenario, rng, result)
+    if oracle != "none":
+        tries = LOOKAHEAD_TRIES if oracle == "lookahead" else 1
+        result.oracle = evaluate_shift_oracle(controller, config, scenario, trials, seed, tries)
+    return result
+
+
+def evaluate_shift_oracle(
+    controller: CombinedController,
+    config: CellConfig,
+    scenario: Scenario,
+    trials: int,
+    seed: int,
+    max_tries: int = LOOKAHEAD_TRIES,
+) -> ShiftScenarioResult:
+    """The oracle's trials of a scenario on the learned model's seeds and starts
+    (``controller`` only judges a ``non_graspable`` start); the wall-blocked objects it saw
+    are counted in ``wall_blocked_objects``."""
+    result = ShiftScenarioResult(scenario)
+    for t in range(trials):
+        rng = trial_rng(seed, scenario, t)
+        step = OracleShiftStep(result, max_tries)
+        run_shift_trial(step, controller, config, scenario, rng, result)
+        result.wall_blocked_objects += len(step.wall_blocked)
     return result
 
 

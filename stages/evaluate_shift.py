@@ -30,7 +30,7 @@ from pipeline.reports.shift import (
 )
 from pipeline.shifting import GRASP_THRESHOLD, SHIFT_THRESHOLD, CombinedController
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import Scenario
+from sim_collect.evaluate import ORACLE_MODES, Scenario
 from sim_collect.evaluate_shift import evaluate_shift_scenario, threshold_sweep
 from stages.params import load_section
 
@@ -68,6 +68,9 @@ class EvaluateShiftConfig:
     published."""
     compare_without_guard: tuple[str, ...] = ()
     """Scenarios run once more without the guard, for the report's comparison."""
+    oracle: str = "lookahead"
+    """The ground-truth oracle (grasps, and shifts of what it cannot grasp) on the same trials,
+    the cell's ceiling beside the model (:data:`sim_collect.evaluate.ORACLE_MODES`)."""
     cell: dict | None = None
     """CellConfig fields of the shifting cell (object set and count come per scenario)."""
 
@@ -87,6 +90,8 @@ class EvaluateShiftConfig:
             raise ValueError(
                 f"grasp_threshold must be a number or 'sweep', got {config.grasp_threshold!r}"
             )
+        if config.oracle not in ORACLE_MODES:
+            raise ValueError(f"unknown oracle {config.oracle!r}; known: {list(ORACLE_MODES)}")
         if config.repeat_guard_m < 0:
             raise ValueError(f"repeat_guard_m must be >= 0, got {config.repeat_guard_m}")
         if config.compare_without_guard and not config.repeat_guard_m:
@@ -156,6 +161,7 @@ def main(argv: list[str] | None = None) -> None:
             config.seed,
             samples.append,
             config.repeat_guard_m,
+            config.oracle,
         )
     unguarded = {
         key: evaluate_shift_scenario(
@@ -201,9 +207,15 @@ def main(argv: list[str] | None = None) -> None:
     for label, runs in (("", results), (" (no guard)", unguarded)):
         for key, r in runs.items():
             m = r.metrics()
+            oracle = (
+                f", oracle {100 * m['oracle_grasp_rate']:.1f} % ({m['oracle_attempts']} grasps)"
+                if "oracle_grasp_rate" in m
+                else ""
+            )
             print(
                 f"{key + label:<48} {100 * m['grasp_rate']:5.1f} % ({m['attempts']} grasps, "
                 f"{m['shifts_per_grasp']:.2f} shifts/grasp, {m['picks_per_hour']:.0f} picks/h)"
+                + oracle
             )
     if sweep:
         print(json.dumps({"best_grasp_threshold": sweep["best_grasp_threshold"]}))

@@ -7,7 +7,8 @@ exceeds rho_s, else declare the bin empty; Fig. 5.29) run in the simulated cell 
 "scenarios": {"<set>/<n>_of_<m>[/non_graspable]": {"grasp_rate", "grasp_rate_se",
 "attempts", "successes", "shifts", "shifts_per_grasp", "trials", "incomplete_trials",
 "bins_emptied", "bin_emptied_rate", "declared_empty_early", "picks_per_hour",
-"motion_s_per_action", "start_graspable_rate", "per_shape"}}, "threshold_sweep",
+"motion_s_per_action", "start_graspable_rate", "per_shape", and with the oracle "oracle_*",
+"wall_blocked_objects"}}, "threshold_sweep",
 "dataset", "training", "controller_ms": {"median", "p95"}, "grasp_model_id"}``; everything
 but the model id, backend, thresholds and scenarios is optional.
 """
@@ -242,6 +243,35 @@ def _guard_text(guard: dict | None) -> str:
     )
 
 
+def _oracle_lines(scenarios: dict) -> list[str]:
+    """The oracle beside the model, scenario by scenario (none without an oracle run)."""
+    rows = {k: s for k, s in scenarios.items() if not _missing(s.get("oracle_grasp_rate"))}
+    if not rows:
+        return []
+    lines = [
+        "",
+        "### Beside the oracle (the cell's ceiling)",
+        "",
+        "The ground-truth oracle on the same trials (seeds and starts): it grasps from the "
+        "simulator's object poses through the same primitive (a look-ahead over candidate "
+        "grasps on a copy of the physics state) and shifts towards the bin's centre what no "
+        "grasp can take. *Wall-blocked* objects had no grasp whose pads clear the walls.",
+        "",
+        "| scenario | grasp rate (%): model | oracle ± SE | bins emptied: model | oracle "
+        "| shifts per grasp: model | oracle | wall-blocked objects |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for key, s in rows.items():
+        oracle = {k.removeprefix("oracle_"): v for k, v in s.items() if k.startswith("oracle_")}
+        lines.append(
+            f"| {key} | {_pct(s.get('grasp_rate'))} | {_rate_with_se(oracle)} "
+            f"| {_bins_emptied(s)} | {_bins_emptied(oracle)} "
+            f"| {_num(s.get('shifts_per_grasp'))} | {_num(oracle.get('shifts_per_grasp'))} "
+            f"| {s.get('wall_blocked_objects', '–')} |"
+        )
+    return lines
+
+
 def render_markdown(metrics: dict) -> str:
     """The report as Markdown; the optional sections (sweep, dataset, training, timing,
     per-shape rows) are left out when absent."""
@@ -281,6 +311,7 @@ def render_markdown(metrics: dict) -> str:
             f"| {_num(s.get('shifts_per_grasp'))} | {s.get('attempts', '–')} "
             f"| {_bins_emptied(s)} | {THESIS_TABLE_5_9.get(key, '')} |"
         )
+    lines += _oracle_lines(scenarios)
     lines += [
         "",
         "| scenario | successes | shifts | trials | incomplete | declared empty early "

@@ -244,3 +244,23 @@ def test_the_best_threshold_is_chosen_on_simulated_motion_where_points_have_it()
     assert best_grasp_threshold(points) == 0.5  # a tie on motion: the lowest
     points[1]["motion_picks_per_hour"] = 301.0
     assert best_grasp_threshold(points) == 0.7
+
+
+def test_markdown_puts_the_oracle_beside_the_model():
+    m = metrics()
+    assert "Beside the oracle" not in render_markdown(m)
+    m["scenarios"]["blocks/10_of_10"] |= {
+        "oracle_grasp_rate": 0.99,
+        "oracle_grasp_rate_se": 0.01,
+        "oracle_trials": 12,
+        "oracle_bins_emptied": 12,
+        "oracle_bin_emptied_rate": 1.0,
+        "oracle_shifts_per_grasp": 0.02,
+        "wall_blocked_objects": 3,
+    }
+    text = render_markdown(m)
+    assert "Beside the oracle" in text
+    assert (
+        "| blocks/10_of_10 | 95.0 | 99.0 ± 1.0 | 11 / 12 (92 %) | 12 / 12 (100 %) "
+        "| 0.10 | 0.02 | 3 |"
+    ) in text

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from itertools import pairwise
 
+import mujoco
 import numpy as np
 import pytest
 
 from pipeline.controller import GraspController
-from pipeline.geometry import SHIFT_BIN_INNER_M, SHIFT_DISTANCE_M
+from pipeline.geometry import SHIFT_BIN_INNER_M, SHIFT_DISTANCE_M, rot_z, shift_offset_local
 from pipeline.repeat_guard import scene_changed
 from pipeline.shifting import EMPTY, SHIFT, CombinedController
 from sim_collect.cell import Cell
@@ -23,11 +24,14 @@ from sim_collect.evaluate_shift import (
     TAKEN,
     ShapeCounts,
     ShiftScenarioResult,
+    evaluate_shift_scenario,
     heatmap_sample,
+    learned_step,
     run_shift_trial,
     threshold_sweep,
 )
 from sim_collect.objects import sample_objects
+from sim_collect.oracle_shift import SHIFT_PRESS_M, plan_shift
 from stages.evaluate_shift import EvaluateShiftConfig
 from tests.models import write_combined_model_folder
 
@@ -48,7 +52,8 @@ def trial(
     combined = CombinedController(controller, grasp_threshold, shift_threshold)
     scenario = Scenario.parse(key)
     result = ShiftScenarioResult(scenario)
-    run_shift_trial(combined, CELL, scenario, trial_rng(0, scenario, 0), result)
+    step = learned_step(combined, result)
+    run_shift_trial(step, combined, CELL, scenario, trial_rng(0, scenario, 0), result)
     return result
 
 
@@ -263,7 +268,8 @@ def test_the_guarded_trial_never_repeats_a_grasp_that_changed_nothing(grasp_shif
     # A trial (seed 1) in which the untrained network's grasps close on air twice.
     scenario = Scenario.parse("blocks/2_of_2")
     result = ShiftScenarioResult(scenario)
-    run_shift_trial(controller, CELL, scenario, trial_rng(1, scenario, 0), result, None, 0.02)
+    step = learned_step(controller, result, guard_radius_m=0.02)
+    run_shift_trial(step, controller, CELL, scenario, trial_rng(1, scenario, 0), result)
     assert result.attempts == len(controller.seen) >= 2
     # Every grasp keeps 2 cm from the grasps that left the bin as it was since it last changed.
     ruled_out, checked = [], 0
@@ -290,3 +296,34 @@ def test_the_stage_config_checks_the_guard_and_its_comparison():
         )
     with pytest.raises(ValueError):
         EvaluateShiftConfig.from_dict({"compare_without_guard": ["blocks/2_of_1"]})
+
+
+def test_the_oracle_shift_points_at_the_bin_centre_from_the_object_top():
+    cell = Cell(CELL, sample_objects("blocks", 1, np.random.default_rng(3)))
+    cell.arrange_objects([0], EVAL_SCENE, np.random.default_rng(4), {"corner": 1.0})
+    candidate = plan_shift(cell, EVAL_SCENE, 0)
+    push = rot_z(candidate.pose.a)[:2, :2] @ shift_offset_local(candidate.direction)
+    toward = -np.array([candidate.pose.x, candidate.pose.y])
+    assert np.hypot(*toward) > 0.05  # in a corner
+    assert push @ toward / (np.hypot(*push) * np.hypot(*toward)) > np.cos(np.radians(5))
+    rotation = np.empty(9)
+    mujoco.mju_quat2Mat(rotation, cell.object_quaternions()[0])
+    _, hi = cell.object_extents(0, rotation.reshape(3, 3))
+    top = cell.object_positions()[0, 2] + hi[2] - cell.layout.bin_origin(EVAL_SCENE)[2]
+    assert candidate.pose.z == pytest.approx(top - SHIFT_PRESS_M, abs=1e-6)
+    cell.close()
+
+
+def test_the_oracle_shifts_what_it_cannot_grasp_then_empties_the_bin(grasp_shift):
+    combined = CombinedController(grasp_shift, 0.75, 0.6)
+    result = evaluate_shift_scenario(
+        combined, CELL, Scenario.parse("blocks/1_of_1/non_graspable"), 2, 0, oracle="heuristic"
+    )
+    oracle = result.oracle
+    assert oracle is not None and oracle.trials == 2
+    assert oracle.shifts >= 1 and oracle.wall_blocked_objects >= 1
+    assert oracle.bins_emptied == 2
+    metrics = result.metrics()
+    assert metrics["oracle_bin_emptied_rate"] == 1.0 and metrics["wall_blocked_objects"] >= 1
+    with pytest.raises(ValueError, match="oracle must be one of"):
+        evaluate_shift_scenario(combined, CELL, Scenario.parse("blocks/1_of_1"), 1, 0, oracle="x")
