@@ -247,6 +247,7 @@ evaluate_semantic:
   sweep_scenario: semantic/1_of_3   # Fig. 5.35
   sweep_weights: [0.0, 0.25, 0.5, 0.75, 1.0]
   sweep_trials: 10
+  oracle: lookahead           # the cell's ceiling, same trials: grasps of the target class only
 
 # Pick-and-place (chapter 6): place_blocks (cubes, cuboids and cylinders of 2.5-5 cm, section
 # 6.7.1) in the grasp bin; the cell places them one by one into the other bin and the bins

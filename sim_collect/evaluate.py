@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -207,7 +207,8 @@ class OracleAttempt:
     A grasp that failed without moving its object is not repeated; with no candidate left
     (every object wall-blocked or ruled out) the oracle gives up and returns None, which ends
     the trial. The objects seen wall-blocked collect in ``wall_blocked``; the look-ahead's
-    tries are added to ``result.lookahead_tries``.
+    tries are added to ``result.lookahead_tries``. ``targets`` (object indices, None: all)
+    restricts the grasps to those objects; semantic grasping sets it to the target class.
     """
 
     def __init__(self, mode: str, result: ScenarioResult, max_tries: int = LOOKAHEAD_TRIES):
@@ -217,6 +218,7 @@ class OracleAttempt:
         self.result = result
         self.oracle = Oracle(max_tries if mode == "lookahead" else 1)
         self.wall_blocked: set[int] = set()
+        self.targets: Collection[int] | None = None
 
     def __call__(
         self, cell: Cell, rng: np.random.Generator, last_success: bool, index: int
@@ -234,7 +236,7 @@ class OracleAttempt:
         def execute(candidate: GraspCandidate) -> PrimitiveResult:
             return grasp(cell, EVAL_SCENE, candidate.pose, candidate.width_m, FILING_SCENE)
 
-        choice = self.oracle.choose(cell, EVAL_SCENE, depth, execute)
+        choice = self.oracle.choose(cell, EVAL_SCENE, depth, execute, objects=self.targets)
         self.wall_blocked.update(choice.plan.wall_blocked)
         if choice.candidate is None:
             return None

@@ -45,12 +45,15 @@ from sim_collect.evaluate import (
     EVAL_SCENE,
     EXTRA_ATTEMPTS,
     FILING_SCENE,
+    ORACLE_MODES,
     STRATEGY_AFTER_FAILURE,
     STRATEGY_AFTER_SUCCESS,
+    OracleAttempt,
     Scenario,
     trial_rng,
 )
 from sim_collect.objects import SEMANTIC_CLASSES, sample_of_class
+from sim_collect.oracle import LOOKAHEAD_TRIES
 from sim_collect.primitives import grasp
 
 TIMING_VARIANTS = {
@@ -76,6 +79,10 @@ class SemanticScenarioCounts:
     controller_ms: list[float] = field(default_factory=list)
     timings_ms: dict[str, list[dict[str, float]]] = field(default_factory=dict)
     """Table 5.12: a :data:`TIMING_VARIANTS` key -> per-decision phase timings in ms."""
+    lookahead_tries: int = 0
+    """Oracle runs: grasps tried from snapshots by the look-ahead."""
+    oracle: SemanticScenarioCounts | None = None
+    """The ground-truth oracle's trials of the same seeds (:func:`evaluate_semantic_oracle`)."""
 
     def add_timings(self, variant: str, timings: dict[str, float], rendering_ms: float) -> None:
         row = {"rendering": rendering_ms, **table_5_12_timings(timings)}
@@ -95,6 +102,7 @@ class SemanticScenarioCounts:
             self.correct,
             self.object_weight,
             3600 * self.grasps / seconds if seconds else None,
+            self.oracle.result() if self.oracle is not None else None,
         )
 
     def timing_rows(self) -> list[TimingRow]:
@@ -252,6 +260,48 @@ def run_semantic_trial(
     cell.close()
 
 
+def run_semantic_oracle_trial(
+    config: CellConfig,
+    scenario: Scenario,
+    rng: np.random.Generator,
+    counts: SemanticScenarioCounts,
+    max_tries: int = LOOKAHEAD_TRIES,
+) -> None:
+    """One trial of the ground-truth oracle (SIMULATION ONLY): the same bin and first target
+    as the learned trial of this seed (targets drawn as there; later ones differ where the
+    controller's sampling drew from ``rng``), and the oracle's grasps
+    (:class:`sim_collect.evaluate.OracleAttempt`, look-ahead over ``max_tries``) restricted to
+    the objects of the target class: the cell's ceiling for taking the right object."""
+    bin_ = _SemanticBin(config, scenario, rng)
+    cell = bin_.cell
+    attempt = OracleAttempt("lookahead" if max_tries > 1 else "heuristic", counts, max_tries)
+    max_attempts = ATTEMPTS_PER_OBJECT * scenario.n + EXTRA_ATTEMPTS
+    taken, attempts, last_success = 0, 0, True
+    target = bin_.draw_target(rng)
+    bin_.target_image(target, rng)
+    while taken < scenario.n and attempts < max_attempts and bin_.remaining():
+        attempt.targets = {i for i in bin_.remaining() if cell.objects[i].object_class == target}
+        outcome = attempt(cell, rng, last_success, attempts)
+        if outcome is None:
+            break
+        attempts += 1
+        counts.motion_s += outcome.duration_s
+        last_success = outcome.grasp_success
+        if outcome.grasp_success:
+            taken += 1
+            grasped = {cell.objects[i].object_class for i in outcome.held_object_ids}
+            counts.correct += int(target in grasped)
+            cell.settle()
+            if taken < scenario.n and bin_.remaining():
+                target = bin_.draw_target(rng)
+                bin_.target_image(target, rng)
+    counts.trials += 1
+    counts.attempts += attempts
+    counts.grasps += taken
+    counts.incomplete_trials += int(taken < scenario.n)
+    cell.close()
+
+
 def warm_up(
     controller: SemanticController, config: CellConfig, planar: GraspController | None = None
 ) -> None:
@@ -280,16 +330,35 @@ def evaluate_semantic_scenario(
     object_weight: float = DEFAULT_OBJECT_WEIGHT,
     planar: GraspController | None = None,
     snapshot: Callable[[SemanticHeatmapSample], None] | None = None,
+    oracle: str = "none",
 ) -> SemanticScenarioCounts:
-    """All trials of a scenario (:func:`scenario_trials`), each seeded by :func:`trial_rng`."""
+    """All trials of a scenario (:func:`scenario_trials`), each seeded by :func:`trial_rng`;
+    with ``oracle`` (one of :data:`~sim_collect.evaluate.ORACLE_MODES`) the oracle's trials
+    of the same seeds in ``counts.oracle``."""
     if scenario.start != "drop":
         raise ValueError(f"scenario {scenario.key}: semantic grasping drops its objects")
     if not 0.0 <= object_weight <= 1.0:
         raise ValueError(f"the object weight must be in [0, 1], got {object_weight}")
+    if oracle not in ORACLE_MODES:
+        raise ValueError(f"oracle must be one of {ORACLE_MODES}, got {oracle!r}")
     counts = SemanticScenarioCounts(scenario, object_weight)
     for t in range(scenario_trials(scenario, trials)):
         rng = trial_rng(seed, scenario, t)
         run_semantic_trial(controller, config, scenario, rng, counts, planar, snapshot)
+    if oracle != "none":
+        tries = LOOKAHEAD_TRIES if oracle == "lookahead" else 1
+        counts.oracle = evaluate_semantic_oracle(config, scenario, trials, seed, tries)
+    return counts
+
+
+def evaluate_semantic_oracle(
+    config: CellConfig, scenario: Scenario, trials: int, seed: int, max_tries: int = LOOKAHEAD_TRIES
+) -> SemanticScenarioCounts:
+    """The oracle's trials of a scenario (:func:`run_semantic_oracle_trial`), on the seeds of
+    :func:`evaluate_semantic_scenario`."""
+    counts = SemanticScenarioCounts(scenario, 0.0)
+    for t in range(scenario_trials(scenario, trials)):
+        run_semantic_oracle_trial(config, scenario, trial_rng(seed, scenario, t), counts, max_tries)
     return counts
 
 

@@ -54,7 +54,7 @@ grasp exists at all, not whether the ranking found it.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -311,12 +311,18 @@ def _within_object(c: GraspCandidate) -> tuple:
 
 
 def plan_grasps(
-    cell: Cell, scene: str, depth: np.ndarray, num_rotations: int = NUM_ROTATIONS
+    cell: Cell,
+    scene: str,
+    depth: np.ndarray,
+    num_rotations: int = NUM_ROTATIONS,
+    objects: Collection[int] | None = None,
 ) -> OraclePlan:
     """Rank the oracle's grasps of the objects in ``scene`` (a bin) from the ground truth.
 
     depth: (H, W) float32 metres, the bin's top-down image from :meth:`Cell.render` taken in
-    the current state (it shows which pad footprints are free).
+    the current state (it shows which pad footprints are free). ``objects`` (object indices)
+    restricts the plan to those objects, e.g. the target class of semantic grasping; the
+    others still count as neighbours under the pads.
     """
     camera = cell.camera_of(scene)
     if depth.shape != (camera.height_px, camera.width_px):
@@ -332,6 +338,8 @@ def plan_grasps(
     per_object: list[list[GraspCandidate]] = []
     wall_blocked, too_wide = [], []
     for index in cell.objects_in(scene):
+        if objects is not None and index not in objects:
+            continue
         spec = cell.objects[index]
         rotation = np.empty(9)
         mujoco.mju_quat2Mat(rotation, quaternions[index])
@@ -534,16 +542,18 @@ class Oracle:
         depth: np.ndarray,
         execute: Callable[[GraspCandidate], PrimitiveResult] | None = None,
         restore: bool = False,
+        objects: Collection[int] | None = None,
     ) -> OracleChoice:
         """Plan the bin (``depth`` its current image), drop ruled-out candidates, choose.
 
         With the look-ahead (``max_tries`` > 1) ``execute`` runs one candidate on ``cell``;
         then the cell ends as the chosen candidate's try left it, or with ``restore`` as it
         was (see :func:`look_ahead`). Without ``execute`` the heuristic's choice is returned.
+        ``objects`` restricts the choice to those objects (:func:`plan_grasps`).
         """
         state = self._bin_state(cell, scene)
         self._update_memory(state)
-        plan = plan_grasps(cell, scene, depth)
+        plan = plan_grasps(cell, scene, depth, objects=objects)
         left = [
             c for c in plan.candidates if (c.object_index, c.rotation_index) not in self._ruled_out
         ]

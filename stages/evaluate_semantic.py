@@ -21,7 +21,7 @@ from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController
 from pipeline.reports.semantic import TimingRow, write_report
 from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, SemanticController
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import Scenario
+from sim_collect.evaluate import ORACLE_MODES, Scenario
 from sim_collect.evaluate_semantic import (
     TIMING_VARIANTS,
     evaluate_semantic_scenario,
@@ -58,6 +58,9 @@ class EvaluateSemanticConfig:
     sweep_weights: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)
     sweep_trials: int = 10
     num_threads: int | None = None
+    oracle: str = "lookahead"
+    """The ground-truth oracle (grasps of the target class) on the same trials, the cell's
+    ceiling beside the model (:data:`sim_collect.evaluate.ORACLE_MODES`)."""
     cell: dict | None = None
     """CellConfig fields (object set and count come per scenario)."""
 
@@ -70,6 +73,8 @@ class EvaluateSemanticConfig:
             raise ValueError(f"unknown backend {config.backend!r}; known: {list(BACKEND_CHOICES)}")
         if config.trials < 1 or config.sweep_trials < 0:
             raise ValueError("trials must be >= 1 and sweep_trials >= 0")
+        if config.oracle not in ORACLE_MODES:
+            raise ValueError(f"unknown oracle {config.oracle!r}; known: {list(ORACLE_MODES)}")
         weights = (config.object_weight, *config.sweep_weights)
         if not all(0.0 <= w <= 1.0 for w in weights):
             raise ValueError(f"object weights must be in [0, 1], got {weights}")
@@ -114,6 +119,7 @@ def main(argv: list[str] | None = None) -> None:
             config.object_weight,
             planar,
             heatmaps.append if not heatmaps else None,
+            config.oracle,
         )
     sweeps = []
     if config.sweep_trials and config.sweep_weights:
@@ -151,9 +157,11 @@ def main(argv: list[str] | None = None) -> None:
     for key, m in metrics["scenarios"].items():
         rates = (m["selection_attempt_rate"], m["selection_grasp_rate"], m["grasp_rate"])
         attempt, grasped, grasp = (f"{100 * r:.1f} %" if r is not None else "-" for r in rates)
+        oracle = m.get("oracle_grasp_rate")
         print(
             f"{key:<28} selection {attempt} of attempts, {grasped} of grasps, grasp rate "
             f"{grasp} ({m['attempts']} attempts)"
+            + ("" if oracle is None else f", oracle grasp rate {100 * oracle:.1f} %")
         )
     for sweep in sweeps:
         print(f"best object weight (Fig. 5.35): {sweep.best_object_weight}")

@@ -12,7 +12,9 @@ object still in the bin, grasping without replacement. Rates (section 5.5.3):
 
 ``metrics.json`` is shaped ``{"scenarios": {"<set>/<n>_of_<m>": {"object_set", "n", "m",
 "object_weight", "attempts", "grasps", "correct", "grasp_rate", "selection_attempt_rate",
-"selection_grasp_rate", "random_selection_attempt_rate", "picks_per_hour"}}, "sweep":
+"selection_grasp_rate", "random_selection_attempt_rate", "picks_per_hour", and with the
+oracle "oracle_attempts", "oracle_grasps", "oracle_correct", "oracle_grasp_rate",
+"oracle_selection_attempt_rate", "oracle_selection_grasp_rate"}}, "sweep":
 {"<set>/<n>_of_<m>": {"points": [<scenario entries>], "best_object_weight"}}, "timings":
 {"<row>": {"count", "<phase>": {"mean", "std"}}}, "figures": [...]}`` plus the caller's
 ``meta`` (model ids, backend, ...) at the top level; rates without a denominator are null.
@@ -122,6 +124,8 @@ class SemanticScenarioResult:
     """w = omega_o of eq. 5.11 / Fig. 5.35 used for selection."""
     picks_per_hour: float | None = None
     """Successful grasps per hour (simulated motion plus controller time), if measured."""
+    oracle: SemanticScenarioResult | None = None
+    """The ground-truth oracle on the same trials (grasps of the target class only), if run."""
 
     def __post_init__(self) -> None:
         if not 0 < self.n <= self.m:
@@ -173,6 +177,19 @@ class SemanticScenarioResult:
             "selection_grasp_rate": _json_number(self.selection_grasp_rate),
             "random_selection_attempt_rate": self.random_selection_attempt_rate,
             "picks_per_hour": _json_number(self.picks_per_hour),
+        } | self._oracle_metrics()
+
+    def _oracle_metrics(self) -> dict:
+        if self.oracle is None:
+            return {}
+        o = self.oracle
+        return {
+            "oracle_attempts": o.attempts,
+            "oracle_grasps": o.grasps,
+            "oracle_correct": o.correct,
+            "oracle_grasp_rate": _json_number(o.grasp_rate),
+            "oracle_selection_attempt_rate": _json_number(o.selection_attempt_rate),
+            "oracle_selection_grasp_rate": _json_number(o.selection_grasp_rate),
         }
 
 
@@ -428,6 +445,33 @@ def _meta_lines(metrics: dict) -> list[str]:
     return lines
 
 
+def _oracle_lines(scenarios: dict) -> list[str]:
+    """The oracle beside the model, scenario by scenario (none without an oracle run)."""
+    rows = {k: s for k, s in scenarios.items() if "oracle_attempts" in s}
+    if not rows:
+        return []
+    lines = [
+        "",
+        "### Beside the oracle (the cell's ceiling)",
+        "",
+        "The ground-truth oracle on the same trials (the same bins and first targets): it "
+        "grasps only objects of the target class, chosen from the simulator's object poses "
+        "through the same primitive (a look-ahead over candidate grasps on a copy of the "
+        "physics state). Its grasp rate is what the cell allows for the right object.",
+        "",
+        "| scenario | selection grasp rate (%): model | oracle | grasp rate (%): model "
+        "| oracle | attempts: model | oracle |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, s in rows.items():
+        lines.append(
+            f"| {name} | {_pct(s['selection_grasp_rate'])} "
+            f"| {_pct(s['oracle_selection_grasp_rate'])} | {_pct(s['grasp_rate'])} "
+            f"| {_pct(s['oracle_grasp_rate'])} | {s['attempts']} | {s['oracle_attempts']} |"
+        )
+    return lines
+
+
 def render_markdown(metrics: dict) -> str:
     """The report as Markdown from the ``metrics.json`` content; empty sections are left out."""
     lines = [
@@ -461,6 +505,8 @@ def render_markdown(metrics: dict) -> str:
             f"| {_pct(s['random_selection_attempt_rate'])} "
             f"| {'–' if pph is None else f'{pph:.0f}'} | {_thesis_5_11(name)} |"
         )
+
+    lines += _oracle_lines(metrics["scenarios"])
 
     for name, sweep in (metrics.get("sweep") or {}).items():
         best = sweep.get("best_object_weight")

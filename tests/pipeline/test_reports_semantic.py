@@ -253,3 +253,15 @@ def test_every_thesis_row_names_a_semantic_object_set():
         assert object_set in SEMANTIC_CLASSES
         n, m = (int(v) for v in counts.split("_of_"))
         assert 0 < n <= m
+
+
+def test_the_report_puts_the_oracle_beside_the_model():
+    oracle = SemanticScenarioResult("semantic", 1, 6, attempts=21, grasps=20, correct=20)
+    row = SemanticScenarioResult("semantic", 1, 6, 40, 20, 12, oracle=oracle)
+    metrics = {"scenarios": {row.name: row.metrics()}}
+    assert metrics["scenarios"]["semantic/1_of_6"]["oracle_grasp_rate"] == pytest.approx(20 / 21)
+    text = render_markdown(metrics)
+    assert "Beside the oracle" in text
+    assert "| semantic/1_of_6 | 60.0 | 100.0 | 50.0 | 95.2 | 40 | 21 |" in text
+    plain = SemanticScenarioResult("semantic", 1, 6, 40, 20, 12)
+    assert "Beside the oracle" not in render_markdown({"scenarios": {"s": plain.metrics()}})

@@ -9,6 +9,7 @@ from sim_collect.config import CellConfig
 from sim_collect.evaluate import Scenario
 from sim_collect.evaluate_semantic import (
     SemanticScenarioCounts,
+    evaluate_semantic_oracle,
     evaluate_semantic_scenario,
     object_weight_sweep,
     scenario_classes,
@@ -82,3 +83,19 @@ def test_the_sweep_reports_every_weight_and_the_best(tmp_path):
     assert sweep.best_object_weight in (0.0, 1.0)
     with pytest.raises(ValueError, match="object weight"):
         evaluate_semantic_scenario(controller, CellConfig(), Scenario("semantic", 1, 2), 1, 0, 2.0)
+
+
+def test_the_oracle_grasps_only_the_target_class(tmp_path):
+    scenario = Scenario("semantic", 1, 6)
+    oracle = evaluate_semantic_oracle(CellConfig(), scenario, 3, 0)
+    assert oracle.trials == 3 and oracle.grasps >= 1
+    assert oracle.correct == oracle.grasps  # it only ever grasps an object of the target class
+    counts = SemanticScenarioCounts(scenario, 0.5, trials=3, attempts=9, grasps=3, correct=1)
+    counts.oracle = oracle
+    metrics = counts.result().metrics()
+    assert metrics["oracle_selection_grasp_rate"] == 1.0
+    assert metrics["oracle_attempts"] == oracle.attempts
+    write_semantic_model_folder(tmp_path / "semantic")
+    controller = SemanticController.from_folder(tmp_path / "semantic", backend="torch")
+    with pytest.raises(ValueError, match="oracle must be one of"):
+        evaluate_semantic_scenario(controller, CellConfig(), scenario, 1, 0, oracle="best")
