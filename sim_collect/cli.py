@@ -7,12 +7,24 @@ from pathlib import Path
 import typer
 import yaml
 
-from sim_collect.collect import CollectJob, collect
+from sim_collect.collect import TASK_POLICIES, CollectJob, collect
 from sim_collect.config import CellConfig
 from sim_collect.objects import OBJECT_SETS
-from sim_collect.policies import POLICIES
 
 app = typer.Typer(add_completion=False, help=__doc__)
+
+TASK_HELP = {
+    "grasp": "bin picking between two bins (5.1.3)",
+    "shift": "the shifting loop (5.4.1)",
+    "semantic": "bin picking that images every grasped object on the object table (5.5.3)",
+    "place": "pick-and-place from one bin into the other towards goal images (6.6)",
+}
+"""What each task of :data:`sim_collect.collect.RUNNERS` collects, for ``--help``."""
+
+
+def _policies_help() -> str:
+    per_task = "; ".join(f"{t}: {', '.join(sorted(p))}" for t, p in TASK_POLICIES.items())
+    return f"Policy of the task ({per_task})."
 
 
 @app.command()
@@ -21,22 +33,21 @@ def main(
     task: str = typer.Option(
         "grasp",
         "--task",
-        help="grasp: bin picking between two bins (5.1.3); shift: the shifting loop (5.4.1); "
-        "semantic: bin picking that images every grasped object on the object table (5.5.3).",
+        help="; ".join(f"{task}: {text}" for task, text in TASK_HELP.items()) + ".",
     ),
     out: Path = typer.Option(..., "--out", "-o", help="Output directory for the MCAP shards."),
     objects: int = typer.Option(20, "--objects", "-m", help="Objects in the cell."),
     object_set: str = typer.Option(
         "primitives", "--object-set", help=f"One of: {', '.join(sorted(OBJECT_SETS))}."
     ),
-    seed: int = typer.Option(0, "--seed", "-s", help="Base seed; shard i uses [seed, i]."),
+    seed: int = typer.Option(
+        0, "--seed", "-s", help="Base seed; shard i is seeded by the pair (seed, i)."
+    ),
     workers: int = typer.Option(1, "--workers", "-j", help="Parallel worker processes."),
     shard_attempts: int = typer.Option(
         500, "--shard-attempts", help="Attempts per shard (one MCAP file each)."
     ),
-    policy: str = typer.Option(
-        "random", "--policy", help=f"One of: {', '.join(sorted(POLICIES['grasp']))}."
-    ),
+    policy: str = typer.Option("random", "--policy", help=_policies_help()),
     model: Path | None = typer.Option(
         None, "--model", help="Model folder for --policy model (data/models/grasp)."
     ),
@@ -55,7 +66,8 @@ def main(
     force: bool = typer.Option(False, "--force", help="Replace a non-empty output directory."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
-    """Collect self-supervised grasp (or shift) attempts in the simulated cell as MCAP logs."""
+    """Collect self-supervised attempts of a task (grasp, shift, semantic, place) in the
+    simulated cell as MCAP logs."""
     values = {}
     if config is not None:
         if not config.is_file():
