@@ -242,13 +242,22 @@ class Cell:
 
     # --- motions -----------------------------------------------------------------------
 
-    def world_target(self, scene: str, pose: Pose) -> np.ndarray:
-        """Joint target (x, y, z, yaw) for a bin-frame pose, yaw unwrapped near the current."""
+    def world_target(self, scene: str, pose: Pose, exact_yaw: bool = False) -> np.ndarray:
+        """Joint target (x, y, z, yaw) for a bin-frame pose, yaw unwrapped near the current.
+
+        The empty jaws are symmetric under pi, so by default the yaw is the equivalent of
+        ``pose.a`` in [-pi, pi] nearest the current one. An object in the hand is not: with
+        ``exact_yaw`` the yaw is ``pose.a`` itself, so that a grasp and the place that sets
+        its object down turn the object by exactly the difference of their angles (the
+        rotation their image windows imply; pick-and-place, section 6.2).
+        """
         origin = self.layout.bin_origin(scene)
-        yaw_now = self.trajectory.position[3]
-        # The jaws are symmetric under pi: take the equivalent yaw in [-pi, pi] nearest now.
-        candidates = [c for c in (pose.a - np.pi, pose.a, pose.a + np.pi) if abs(c) <= np.pi]
-        yaw = min(candidates, key=lambda c: abs(c - yaw_now))
+        if exact_yaw:
+            yaw = float(pose.a)
+        else:
+            yaw_now = self.trajectory.position[3]
+            candidates = [c for c in (pose.a - np.pi, pose.a, pose.a + np.pi) if abs(c) <= np.pi]
+            yaw = min(candidates, key=lambda c: abs(c - yaw_now))
         return np.array([origin[0] + pose.x, origin[1] + pose.y, origin[2] + pose.z, yaw])
 
     def move(
@@ -653,23 +662,34 @@ class Cell:
         let it settle: how a target object is shown to the object camera (section 5.5.3)."""
         self.set_down([index], OBJECT_SCENE, [(0.0, 0.0, float(rng.uniform(-np.pi, np.pi)))])
 
-    def set_down(self, indices, scene: str, poses_xya) -> None:
+    def set_down(self, indices, scene: str, poses_xya, quaternions=None) -> None:
         """Put objects upright at planar poses ``(x, y, yaw)`` of ``scene``'s frame (metres,
         radians), just above its floor, and let them settle. The demonstrations of
         pick-and-place (section 6.4) are made this way: the simulator stands in for the
-        person who sets the goal."""
+        person who sets the goal.
+
+        ``quaternions`` (one (w, x, y, z) per object, or None: upright): the orientation to
+        set each object down in before its yaw, e.g. the one it rests in elsewhere, so that it
+        comes to rest on the same face turned by ``yaw`` about the vertical."""
         origin = self.layout.bin_origin(scene)
-        for index, (x, y, yaw) in zip(indices, poses_xya, strict=True):
-            lo, _ = self.object_extents(index, np.eye(3))
+        bases = [None] * len(indices) if quaternions is None else quaternions
+        for index, (x, y, yaw), base in zip(indices, poses_xya, bases, strict=True):
+            quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+            rotation = np.eye(3)  # upright: a turn about z leaves the vertical extent as is
+            if base is not None:
+                turned = np.empty(4)
+                mujoco.mju_mulQuat(turned, quat, np.asarray(base, dtype=float))
+                quat = turned / np.linalg.norm(turned)
+                flat = np.empty(9)
+                mujoco.mju_quat2Mat(flat, quat)
+                rotation = flat.reshape(3, 3)
+            lo, _ = self.object_extents(index, rotation)
             adr = self._object_qpos[index]
             self.data.qpos[adr : adr + 7] = [
                 origin[0] + x,
                 origin[1] + y,
                 origin[2] - lo[2] + ARRANGE_LIFT_M,
-                np.cos(yaw / 2),
-                0.0,
-                0.0,
-                np.sin(yaw / 2),
+                *quat,
             ]
             self.data.qvel[self._object_dof[index] : self._object_dof[index] + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)

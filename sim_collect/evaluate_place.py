@@ -1,18 +1,30 @@
 """Closed-loop pick-and-place from a goal image in the simulated cell (thesis section 6.7).
 
-Every trial starts with a *demonstration*: the simulator sets the object(s) down upright at
-random poses in the empty place bin (standing in for the person of the thesis), the place
-camera takes the goal image, and the ground truth keeps the demonstrated poses. Then the
-objects are dropped into the grasp bin (with the clutter of the scenario) and the
-pick-and-place controller (:class:`pipeline.place.PickPlaceController`, Fig. 6.7) grasps and
-places towards the goal image, with the real Ruckig motions and MuJoCo contacts.
+Every trial starts with a *demonstration*: the objects are dropped into the grasp bin (with
+the clutter of the scenario), the simulator sets the demonstrated object(s) down at random
+poses in the empty place bin, each on the face it rests on in the grasp bin turned by a random
+yaw (standing in for the person of the thesis: a planar pick-and-place cannot turn an object
+onto another face, so a goal on another face could not be reached), the place camera takes
+the goal image, the ground truth keeps the demonstrated poses, and the cell goes back to the
+grasp bin as dropped (:meth:`PlaceCell.demonstrate`). Then the pick-and-place controller
+(:class:`pipeline.place.PickPlaceController`, Fig. 6.7) grasps and places towards the goal
+image, with the real Ruckig motions and MuJoCo contacts. Grasp and place turn the hand to
+their angles exactly (``exact_yaw``), as in data collection.
+
+* **Oracle** (the cell's ceiling, SIMULATION ONLY): before the controller, on the same scene
+  (restored afterwards), the ground truth grasps the demonstrated object
+  (:func:`sim_collect.oracle.plan_grasps`) and places it so that it lands on its demonstrated
+  pose (:meth:`PlaceCell.oracle_pick_and_place`), through the same primitives; its errors are
+  reported beside the controller's per scenario and mode (``oracle`` of the config).
 
 * **Placement error** (Fig. 6.8): the translational (mm, in the plane) and rotational (°)
   distance between the demonstrated pose and the pose after the place, for trained
   (``place_blocks``) and unknown (``unknown_shapes``) objects, isolated and in clutter, with
   the default controller (N = 200 proposals and the merge NN) and the separated one (N = 1:
   best grasp and best place chosen independently). The rotation error is the smallest over
-  the object's symmetries (:func:`rotation_error_deg`); spheres have none. Only places of the
+  the object's symmetries (:func:`shape_symmetries`, :func:`rotation_error_deg`: a box's, a
+  ring's turns by a segment, no turn about the axis of a cylinder or a bottle); spheres have
+  none. Only places of the
   demonstrated object count ("we measure only places of the correct object type"); a grasp
   of another object or a failed grasp is retried, up to ``max_grasp_attempts``. A planar
   pick-and-place cannot turn an object onto another face, so the trials also record whether
@@ -35,6 +47,7 @@ places towards the goal image, with the real Ruckig motions and MuJoCo contacts.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,10 +57,13 @@ import numpy as np
 from tqdm import tqdm
 
 from pipeline.config import check_fields
+from pipeline.geometry import Pose
+from pipeline.grasp_height import place_height
 from pipeline.place import PickPlaceController
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import OBJECT_SETS, GeomPart, ObjectSpec, sample_objects
+from sim_collect.oracle import plan_grasps
 from sim_collect.place_policies import PLACE_MARGIN_M
 from sim_collect.policies import Observation
 from sim_collect.primitives import grasp, place
@@ -78,8 +94,14 @@ def _quat_matrix(q: np.ndarray) -> np.ndarray:
     )
 
 
-def _box_symmetries(half_sizes: np.ndarray) -> list[np.ndarray]:
+def _box_symmetries(half_sizes) -> list[np.ndarray]:
     """The proper rotations (signed permutations, det +1) that map a box onto itself."""
+    return list(_box_symmetries_of(tuple(float(h) for h in half_sizes)))
+
+
+@functools.lru_cache(maxsize=256)
+def _box_symmetries_of(half_sizes: tuple[float, ...]) -> tuple[np.ndarray, ...]:
+    half_sizes = np.asarray(half_sizes)
     found = []
     for perm in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):
         for signs in np.ndindex(2, 2, 2):
@@ -88,59 +110,214 @@ def _box_symmetries(half_sizes: np.ndarray) -> list[np.ndarray]:
                 m[row, col] = 1.0 if s == 0 else -1.0
             if np.linalg.det(m) > 0 and np.allclose(np.abs(m) @ half_sizes, half_sizes, rtol=1e-6):
                 found.append(m)
-    return found
+    return tuple(found)
 
 
 def _angle_deg(rotation: np.ndarray) -> float:
     return math.degrees(math.acos(float(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))
 
 
+def _rot_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+SYMMETRY_TOLERANCE_M = 1e-6
+"""Parts map onto each other when their centres and sizes agree to this (metres)."""
+_FLIP_X = np.diag([1.0, -1.0, -1.0])
+_CANDIDATES = (
+    _box_symmetries(np.ones(3))  # the 24 rotations of a cube (all signed permutations)
+    + [_rot_z(2 * math.pi * k / n) for n in range(3, 9) for k in range(1, n)]
+    + [_rot_z(2 * math.pi * k / n) @ _FLIP_X for n in range(3, 9) for k in range(1, n)]
+)
+"""Rotations tried as an object's symmetries: the cube's, and turns by 2 pi k / n (n <= 8)
+about the body z axis, alone and after a flip (a ring of 8 segments has those)."""
+
+
+def _part_frame(part: GeomPart) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(part.pos, float), _quat_matrix(part.quat)
+
+
+def _part_maps_onto(part: GeomPart, rotation: np.ndarray, other: GeomPart) -> bool:
+    """Whether ``part`` turned by ``rotation`` (about the body origin) is ``other``."""
+    if part.kind != other.kind or not np.allclose(part.size, other.size, atol=1e-9):
+        return False
+    pos, frame = _part_frame(part)
+    other_pos, other_frame = _part_frame(other)
+    if np.linalg.norm(rotation @ pos - other_pos) > SYMMETRY_TOLERANCE_M:
+        return False
+    relative = other_frame.T @ rotation @ frame  # part's axes seen in other's frame
+    if part.kind == "sphere":
+        return True
+    if part.kind == "cylinder":
+        return abs(abs(relative[2, 2]) - 1.0) < 1e-6
+    if part.kind == "box":
+        return any(np.allclose(relative, m, atol=1e-6) for m in _box_symmetries_of(part.size))
+    return np.allclose(relative, np.eye(3), atol=1e-9)  # a mesh: only itself
+
+
+def _is_axisymmetric(spec: ObjectSpec) -> bool:
+    """Every part a sphere or a cylinder on the body z axis (a cylinder, a bottle): turning
+    the object about that axis changes nothing."""
+    for part in spec.parts:
+        pos, frame = _part_frame(part)
+        if np.hypot(pos[0], pos[1]) > SYMMETRY_TOLERANCE_M:
+            return False
+        if part.kind == "cylinder" and abs(abs(frame[2, 2]) - 1.0) > 1e-6:
+            return False
+        if part.kind not in ("cylinder", "sphere"):
+            return False
+    return True
+
+
+@functools.lru_cache(maxsize=256)
+def shape_symmetries(spec: ObjectSpec) -> tuple[tuple[np.ndarray, ...], bool]:
+    """(the proper rotations of the body frame that map the object onto itself, the identity
+    first; whether it is also symmetric under every turn about its body z axis).
+
+    Found from the parts (kind, size, position, orientation): a box has its 4, 8 or 24, a
+    cylinder its flip, a ring of 8 segments its 16, an L none; a single sphere all (its list
+    is just the identity and it has no orientation, see :func:`rotation_error_deg`)."""
+    found = [np.eye(3)]
+    for rotation in _CANDIDATES:
+        if any(np.allclose(rotation, f, atol=1e-9) for f in found):
+            continue
+        if all(any(_part_maps_onto(p, rotation, q) for q in spec.parts) for p in spec.parts):
+            found.append(rotation)
+    return tuple(found), _is_axisymmetric(spec)
+
+
+def _is_sphere(spec: ObjectSpec) -> bool:
+    return len(spec.parts) == 1 and spec.parts[0].kind == "sphere"
+
+
 def rotation_error_deg(goal_quat, final_quat, spec: ObjectSpec) -> float:
     """Rotation between two orientations (w, x, y, z) of one object, up to its symmetries.
 
-    A box: the smallest angle over the rotations that map it onto itself (a cube has 24, a
-    cuboid 4); a cylinder: the angle between the axes (its own turn and a flip do not
-    count); a sphere: NaN (no orientation); anything else: the plain angle.
+    The smallest angle over the rotations that map the object onto itself
+    (:func:`shape_symmetries`: a cube has 24, a cuboid 4, a ring of 8 segments 16); an
+    axisymmetric object (a cylinder, a bottle): the angle between the axes, its own turn not
+    counting (a flip only where it maps the object onto itself: a cylinder's does, a
+    bottle's not); a sphere: NaN (no orientation); anything else: the plain angle.
     """
     goal, final = _quat_matrix(goal_quat), _quat_matrix(final_quat)
-    part = spec.parts[0] if len(spec.parts) == 1 else None
-    if part is not None and part.kind == "sphere":
+    if _is_sphere(spec):
         return math.nan
-    if part is not None and part.kind == "cylinder":
-        cos = abs(float(goal[:, 2] @ final[:, 2]))
-        return math.degrees(math.acos(min(cos, 1.0)))
-    symmetries = [np.eye(3)]
-    if part is not None and part.kind == "box":
-        symmetries = _box_symmetries(np.asarray(part.size))
+    symmetries, axisymmetric = shape_symmetries(spec)
+    if axisymmetric:
+        cos = max(float(goal[:, 2] @ (final @ s)[:, 2]) for s in symmetries)
+        return math.degrees(math.acos(min(max(cos, -1.0), 1.0)))
     return min(_angle_deg(goal.T @ final @ s) for s in symmetries)
 
 
 SAME_FACE_TILT_DEG = 20.0
 """An object rests on the demonstrated face when, up to its symmetries, the rotation from the
-demonstrated to the final pose tilts the vertical by less than this."""
+demonstrated to the final pose tilts the vertical by less than this. An axisymmetric object
+whose axis is tilted less than this from the vertical stands upright (it has no yaw)."""
+
+
+def _axis_turns(goal: np.ndarray, final: np.ndarray, flips: bool) -> list[float | None]:
+    """An axisymmetric object's turns about the vertical (radians) that bring its axis from
+    ``final`` (3, 3) onto ``goal``'s, one per orientation of the axis that counts (both where
+    the object ``flips`` onto itself) whose tilt from the vertical is within
+    :data:`SAME_FACE_TILT_DEG` of the goal's (the same face); None for an upright axis."""
+    target = goal[:, 2]
+    turns: list[float | None] = []
+    for sign in (1.0, -1.0) if flips else (1.0,):
+        axis = sign * final[:, 2]
+        tilt = [math.degrees(math.acos(float(np.clip(v[2], -1.0, 1.0)))) for v in (target, axis)]
+        if abs(tilt[0] - tilt[1]) >= SAME_FACE_TILT_DEG:
+            continue
+        if min(tilt[0], 180.0 - tilt[0]) < SAME_FACE_TILT_DEG:
+            turns.append(None)  # upright (or upside down): no yaw to speak of
+            continue
+        cross = axis[0] * target[1] - axis[1] * target[0]
+        turns.append(math.atan2(cross, axis[0] * target[0] + axis[1] * target[1]))
+    return turns
+
+
+def _flips(symmetries) -> bool:
+    return any(s[2, 2] < 0 for s in symmetries)
 
 
 def resting_face_error(goal_quat, final_quat, spec: ObjectSpec) -> tuple[bool | None, float]:
     """(rests on the demonstrated face, yaw error in degrees) of one object, up to its
     symmetries: a planar pick-and-place can turn an object about the vertical but not onto
     another face. The yaw error is NaN when the face differs or the object has no yaw (a
-    sphere: (None, NaN); a cylinder: only the face counts)."""
+    sphere: (None, NaN); an axisymmetric object, a cylinder or a bottle, standing upright:
+    only the face counts; lying, its yaw is that of its axis)."""
     goal, final = _quat_matrix(goal_quat), _quat_matrix(final_quat)
-    part = spec.parts[0] if len(spec.parts) == 1 else None
-    if part is not None and part.kind == "sphere":
+    if _is_sphere(spec):
         return None, math.nan
-    if part is not None and part.kind == "cylinder":
-        same = rotation_error_deg(goal_quat, final_quat, spec) < SAME_FACE_TILT_DEG
-        return same, math.nan
-    symmetries = [np.eye(3)]
-    if part is not None and part.kind == "box":
-        symmetries = _box_symmetries(np.asarray(part.size))
+    symmetries, axisymmetric = shape_symmetries(spec)
+    if axisymmetric:
+        turns = _axis_turns(goal, final, _flips(symmetries))
+        if not turns:
+            return False, math.nan
+        yaws = [abs(math.degrees(t)) for t in turns if t is not None]
+        return True, (min(yaws) if yaws else math.nan)
     yaws = []
     for sym in symmetries:
         world = final @ sym @ goal.T  # the rotation that takes the demonstrated pose to the final
         if math.degrees(math.acos(float(np.clip(world[2, 2], -1.0, 1.0)))) < SAME_FACE_TILT_DEG:
             yaws.append(abs(math.degrees(math.atan2(world[1, 0], world[0, 0]))))
     return (True, min(yaws)) if yaws else (False, math.nan)
+
+
+def planar_turn(goal_quat, quat, spec: ObjectSpec) -> float | None:
+    """The turn about the vertical (radians, the smallest over the object's symmetries) that
+    brings an object from orientation ``quat`` to ``goal_quat`` (w, x, y, z), or None when no
+    turn does (it is not on the demonstrated face): what the oracle's place turns the object
+    by. 0 for a sphere and an upright axisymmetric object."""
+    if _is_sphere(spec):
+        return 0.0
+    goal, now = _quat_matrix(goal_quat), _quat_matrix(quat)
+    symmetries, axisymmetric = shape_symmetries(spec)
+    if axisymmetric:
+        found = _axis_turns(goal, now, _flips(symmetries))
+        turns = [0.0 if t is None else t for t in found]
+    else:
+        turns = []
+        for sym in symmetries:
+            world = goal @ sym @ now.T  # takes the current pose to the demonstrated one
+            tilt = math.degrees(math.acos(float(np.clip(world[2, 2], -1.0, 1.0))))
+            if tilt < SAME_FACE_TILT_DEG:
+                turns.append(math.atan2(world[1, 0], world[0, 0]))
+    return min(turns, key=abs) if turns else None
+
+
+TURN_STEPS = 360
+"""Turns about the vertical :func:`nearest_turn` tries (every degree)."""
+
+
+def nearest_turn(goal_quat, quat, spec: ObjectSpec) -> float:
+    """The turn about the vertical (radians, in (-pi, pi]) after which an object at ``quat``
+    is nearest ``goal_quat`` (:func:`rotation_error_deg`, tried every degree; of equal ones
+    the smallest turn): the best a planar place can do for an object held on another face
+    than the demonstrated one. 0 for a sphere."""
+    if _is_sphere(spec):
+        return 0.0
+    turns = np.linspace(-math.pi, math.pi, TURN_STEPS, endpoint=False) + 2 * math.pi / TURN_STEPS
+    errors = []
+    for t in turns:
+        turned = np.array([math.cos(t / 2), 0.0, 0.0, math.sin(t / 2)])
+        errors.append(rotation_error_deg(goal_quat, _quat_product(turned, quat), spec))
+    best = min(range(len(turns)), key=lambda j: (round(errors[j], 6), abs(turns[j])))
+    return float(turns[best])
+
+
+def _quat_product(a, b) -> np.ndarray:
+    """The quaternion (w, x, y, z) of rotation ``b`` followed by ``a``."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
 
 
 def translation_error_mm(goal_position, final_position) -> float:
@@ -169,6 +346,22 @@ class PlaceTrial:
     """The yaw error of an object on the demonstrated face, else NaN."""
     wrong_object_grasps: int = 0
     controller_ms: list[float] = field(default_factory=list)
+    oracle: OracleTrial | None = None
+    """The ground truth's pick-and-place on the same scene (the cell's ceiling), or None."""
+
+
+@dataclass
+class OracleTrial:
+    """The oracle's pick-and-place towards the same goal from the same scene
+    (:meth:`PlaceCell.oracle_pick_and_place`), with the fields of :class:`PlaceTrial`."""
+
+    grasp_attempts: int = 0
+    placed: bool = False
+    translation_error_mm: float | None = None
+    rotation_error_deg: float | None = None
+    same_face: bool | None = None
+    yaw_error_deg: float | None = None
+    wrong_object_grasps: int = 0
 
 
 @dataclass
@@ -236,13 +429,25 @@ class PlaceCell:
         targets: list[int],
         rng: np.random.Generator,
     ) -> PlaceCell:
-        """Set ``targets`` down at random poses of the empty place bin, take the goal image,
-        then drop every object into the grasp bin."""
+        """Drop every object into the grasp bin; set ``targets`` down at random poses of the
+        empty place bin, each on the face it rests on in the grasp bin (its orientation there
+        turned by the pose's yaw), take the goal image; then put the cell back as it was
+        after the drop (:meth:`Cell.snapshot`).
+
+        A planar pick-and-place turns an object about the vertical only, so a goal on another
+        face than the object lies on cannot be reached (the thesis measures the error as the
+        2D transformation that aligns goal and result images, which exists only on the same
+        face). Goals set down upright were on another face for most cuboids and cylinders
+        dropped into the bin: 90 degrees off even for a ground-truth pick-and-place.
+        """
         cell = Cell(config, objects)
         cell.park_objects(range(len(objects)))
-        cell.set_down(targets, PLACE_SCENE, demo_poses(len(targets), cell, rng))
-        bench = cls(cell, targets, observe_scene(cell, PLACE_SCENE))
         cell.drop_objects(range(len(objects)), GRASP_SCENE, rng)
+        dropped = cell.snapshot()
+        resting = cell.object_quaternions()[targets]
+        cell.set_down(targets, PLACE_SCENE, demo_poses(len(targets), cell, rng), resting)
+        bench = cls(cell, targets, observe_scene(cell, PLACE_SCENE))
+        cell.restore(dropped)
         return bench
 
     def face(self, k: int) -> tuple[bool | None, float]:
@@ -286,11 +491,71 @@ class PlaceCell:
             decision.gripper_width_m,
             PLACE_SCENE,
             release=False,
+            exact_yaw=True,
         )
         if result.grasp_success:
             place(cell, PLACE_SCENE, decision.place_pose)
         held = result.held_object_ids if result.grasp_success else []
         return held, float(decision.timings_ms["total"])
+
+    def oracle_pick_and_place(self, k: int, tried: set[int] | None = None) -> list[int]:
+        """The ground truth's pick-and-place of target ``k`` (index into targets): the best
+        untried grasp of it from :func:`sim_collect.oracle.plan_grasps` (``tried``: rotation
+        indices of earlier attempts, updated), then a place that sets it down at its
+        demonstrated pose, through the same primitives as the controller's. Returns the ids
+        of the objects the grasp held ([] when it failed or the object has no grasp left).
+
+        The place: the turn about the vertical that brings the held object onto its
+        demonstrated orientation (:func:`planar_turn`; where it is held on another face, the
+        turn that brings it nearest, :func:`nearest_turn`), and the TCP position that puts
+        the object's centre, as it hangs in the hand now, on the demonstrated one; the height
+        as the controller's (:func:`pipeline.grasp_height.place_height`). SIMULATION ONLY: it
+        reads true poses.
+        """
+        cell, i = self.cell, self.targets[k]
+        tried = set() if tried is None else tried
+        depth, _ = cell.render(GRASP_SCENE, color=False)
+        plan = plan_grasps(cell, GRASP_SCENE, depth)
+        own = [c for c in (*plan.candidates, *plan.outside_walls) if c.object_index == i]
+        left = [c for c in own if c.rotation_index not in tried]
+        if not left:
+            return []
+        choice = left[0]
+        tried.add(choice.rotation_index)
+        result = grasp(
+            cell,
+            GRASP_SCENE,
+            choice.pose,
+            choice.width_m,
+            PLACE_SCENE,
+            release=False,
+            exact_yaw=True,
+        )
+        if not result.grasp_success:
+            return []
+        if i in result.held_object_ids:
+            place(cell, PLACE_SCENE, self.oracle_place_pose(k))
+        else:
+            place(cell, PLACE_SCENE, Pose(0.0, 0.0, 0.0, float(cell.tcp_pose(PLACE_SCENE).a)))
+        return list(result.held_object_ids)
+
+    def oracle_place_pose(self, k: int) -> Pose:
+        """Where the oracle sets held target ``k`` down (:meth:`oracle_pick_and_place`)."""
+        cell, i = self.cell, self.targets[k]
+        tcp = cell.tcp_pose(PLACE_SCENE)
+        origin = cell.layout.bin_origin(PLACE_SCENE)
+        quat = cell.object_quaternions()[i]
+        turn = planar_turn(self.goal_quaternions[k], quat, self.objects[i])
+        if turn is None:  # held on another face (e.g. it leaned in the grasp bin)
+            turn = nearest_turn(self.goal_quaternions[k], quat, self.objects[i])
+        c, s = math.cos(turn), math.sin(turn)
+        offset = cell.object_positions()[i][:2] - origin[:2] - np.array([tcp.x, tcp.y])
+        turned = np.array([c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]])
+        x, y = self.goal_positions[k][:2] - origin[:2] - turned
+        a = math.remainder(tcp.a + turn, 2 * math.pi)
+        depth, _ = cell.render(PLACE_SCENE, color=False)
+        z = place_height(depth, cell.camera_of(PLACE_SCENE), float(x), float(y), cell.config.bin)
+        return Pose(float(x), float(y), z, a)
 
     def close(self) -> None:
         self.cell.close()
@@ -308,13 +573,20 @@ def placement_trial(
     rng: np.random.Generator,
     proposals: int,
     max_grasp_attempts: int,
+    oracle: bool = False,
 ) -> PlaceTrial:
-    """Fig. 6.8: one demonstrated object (index 0) among ``clutter`` others."""
+    """Fig. 6.8: one demonstrated object (index 0) among ``clutter`` others. With ``oracle``
+    the ground truth's pick-and-place (:func:`oracle_trial`) runs first from the same scene,
+    which is then restored for the controller (the oracle draws from its own generator)."""
     objects = sample_objects(object_set, 1 + clutter, rng)
     scenario = f"{object_set}/{'isolated' if clutter == 0 else f'clutter_{clutter}'}"
     trial = PlaceTrial(scenario, "separated" if separated else "default", 0, False)
     bench = PlaceCell.demonstrate(config, objects, [0], rng)
     try:
+        if oracle:
+            start = bench.cell.snapshot()
+            trial.oracle = oracle_trial(bench, rng.spawn(1)[0], max_grasp_attempts)
+            bench.cell.restore(start)
         while trial.grasp_attempts < max_grasp_attempts:
             trial.grasp_attempts += 1
             held, ms = bench.pick_and_place(
@@ -332,6 +604,27 @@ def placement_trial(
                 break
     finally:
         bench.close()
+    return trial
+
+
+def oracle_trial(
+    bench: PlaceCell, rng: np.random.Generator, max_grasp_attempts: int
+) -> OracleTrial:
+    """The oracle's pick-and-place of target 0 of ``bench`` (as :func:`placement_trial`'s
+    loop: up to ``max_grasp_attempts`` grasps, another object's put back into the grasp bin
+    with ``rng``; each attempt the best grasp of the target not tried yet)."""
+    trial, tried = OracleTrial(), set()
+    while trial.grasp_attempts < max_grasp_attempts:
+        trial.grasp_attempts += 1
+        held = bench.oracle_pick_and_place(0, tried)
+        if held and bench.targets[0] not in held:
+            trial.wrong_object_grasps += 1
+            bench.cell.drop_objects(held, GRASP_SCENE, rng)
+        elif held:
+            trial.placed = True
+            trial.translation_error_mm, trial.rotation_error_deg = bench.errors(0)
+            trial.same_face, trial.yaw_error_deg = bench.face(0)
+            break
     return trial
 
 
@@ -594,6 +887,9 @@ class EvaluatePlaceConfig:
     """N of Fig. 6.7 (grasp and place proposals each)."""
     max_grasp_attempts: int = 3
     backend: str = "torch"
+    oracle: bool = True
+    """Run the ground truth's pick-and-place (:func:`oracle_trial`) on every placement
+    trial's scene too: the cell's ceiling beside the controller's errors."""
 
     def __post_init__(self) -> None:
         for name in ("trials", "proposals", "max_grasp_attempts", "multi_step_objects"):
@@ -667,6 +963,7 @@ def evaluate_place(
                     rng,
                     config.proposals,
                     config.max_grasp_attempts,
+                    oracle=config.oracle,
                 )
             )
         elif kind == "selection":

@@ -3,7 +3,9 @@
 Two bins: the cell grasps out of the *grasp scene* and, after a successful grasp, places the
 object into the other bin, the *place scene*; the object stays in the hand in between
 (:func:`~sim_collect.primitives.grasp` with ``release=False``, then
-:func:`~sim_collect.primitives.place`). When the grasp scene is empty, or after
+:func:`~sim_collect.primitives.place`). Grasp and place turn the hand to their angles exactly
+(``exact_yaw``), so the object turns by the place angle minus the grasp angle, the rotation
+between the logged grasp and place windows. When the grasp scene is empty, or after
 ``switch_after_failures`` consecutive failed grasps, the bins swap roles and a new episode
 starts, so every episode is a run of places into one scene and later places of the episode
 provide *further hindsight* (section 6.4, Fig. 6.3).
@@ -138,7 +140,15 @@ def run_place_shard(
             rec.action(grasp_id, episode, grasp_scene, grasp_action, grasp_obs.time_ns)
             health = cell.instability_count(), cell.time_s
             width = grasp_action.gripper_width_m
-            result = grasp(cell, grasp_scene, grasp_action.pose, width, place_scene, release=False)
+            result = grasp(
+                cell,
+                grasp_scene,
+                grasp_action.pose,
+                width,
+                place_scene,
+                release=False,
+                exact_yaw=True,
+            )
             grasp_obs, unstable = record_outcome(
                 rec,
                 summary,

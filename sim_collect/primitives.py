@@ -49,10 +49,13 @@ def _approach(
     pose: Pose,
     durations: dict[str, float],
     retract_m: float | None = None,
+    exact_yaw: bool = False,
 ) -> bool:
     """Move above the pose, then approach it along -z, guarded. Returns True on a force stop.
 
-    ``retract_m``: where to stay above the contact after a force stop (default: the config's).
+    ``retract_m``: where to stay above the contact after a force stop (default: the config's);
+    ``exact_yaw``: turn to ``pose.a`` itself, not its nearest equivalent under pi
+    (:meth:`Cell.world_target`).
     """
     above = pose.translated_local(dz=cell.config.approach_distance_m)
     home = cell.layout.home_pose(scene)
@@ -63,9 +66,11 @@ def _approach(
         durations["return"] = (
             cell.move(lifted).duration_s + cell.move([*home[:3], position[3]]).duration_s
         )
-    durations["approach"] = cell.move(cell.world_target(scene, above)).duration_s
+    durations["approach"] = cell.move(cell.world_target(scene, above, exact_yaw)).duration_s
     outcome = cell.move(
-        cell.world_target(scene, pose), guard_force_n=cell.config.force_stop_n, retract_m=retract_m
+        cell.world_target(scene, pose, exact_yaw),
+        guard_force_n=cell.config.force_stop_n,
+        retract_m=retract_m,
     )
     durations["descend"] = outcome.duration_s
     return outcome.force_stop
@@ -78,17 +83,30 @@ def _lift_out(cell: Cell, scene: str, durations: dict[str, float], key: str = "l
 
 
 def grasp(
-    cell: Cell, scene: str, pose: Pose, width_m: float, drop_scene: str, release: bool = True
+    cell: Cell,
+    scene: str,
+    pose: Pose,
+    width_m: float,
+    drop_scene: str,
+    release: bool = True,
+    exact_yaw: bool = False,
 ) -> PrimitiveResult:
     """Grasp at ``pose`` with pre-shaped ``width_m``; on success drop into ``drop_scene``.
 
     Reward (eq. 5.1) is 1 if an object is detected by the finger width after closing, lifted,
     moved above ``drop_scene`` and still held there; then it is dropped there, or with
     ``release=False`` kept in the hand (to be set down by :func:`place`).
+
+    ``exact_yaw``: the hand turns to ``pose.a`` itself rather than its nearest equivalent
+    under pi (:meth:`Cell.world_target`). The grasp of a pick-and-place needs it: the place
+    turns to its own angle exactly, and the object then turns by the place angle minus the
+    grasp angle, as the two image windows imply. With the nearest equivalent, one of the two
+    could end pi off: the object turned by pi from what was commanded (a chiral shape then
+    lies the wrong way round, an off-centre grasp's object on the other side of the TCP).
     """
     durations: dict[str, float] = {}
     durations["preshape"] = cell.actuate_fingers(width_m)
-    collision = _approach(cell, scene, pose, durations)
+    collision = _approach(cell, scene, pose, durations, exact_yaw=exact_yaw)
     executed = cell.tcp_pose(scene)
     durations["close"] = cell.actuate_fingers(0.0)
     final_width = cell.gripper_width()
@@ -164,10 +182,14 @@ def shift(cell: Cell, scene: str, pose: Pose, direction: str) -> PrimitiveResult
 
 
 def place(cell: Cell, scene: str, pose: Pose) -> PrimitiveResult:
-    """Approach ``pose`` guarded with the object held, open the fingers and retreat (6.2)."""
+    """Approach ``pose`` guarded with the object held, open the fingers and retreat (6.2).
+
+    The hand turns to ``pose.a`` exactly (an object in the hand is not symmetric under pi):
+    after a grasp with ``exact_yaw`` the object turns by ``pose.a`` minus the grasp's angle.
+    """
     durations: dict[str, float] = {}
     held = cell.held_objects()
-    collision = _approach(cell, scene, pose, durations)
+    collision = _approach(cell, scene, pose, durations, exact_yaw=True)
     executed = cell.tcp_pose(scene)
     durations["open"] = cell.actuate_fingers(max(cell.config.grasp_widths_m))
     _lift_out(cell, scene, durations)

@@ -6,8 +6,9 @@ its inner floor and has a site and a top-down orthographic camera of the same sc
 
 The gripper is a Franka-like parallel-jaw hand carried by Cartesian joints
 (:data:`GRIPPER_JOINTS`: x, y, z, yaw; two lateral hinges can be inserted before the hand for
-6-DoF grasping). The hand body's frame is the tool centre point (TCP) between the fingertips,
-with z up along the fingers and x the closing direction. Gripper geoms live in geom group
+6-DoF grasping); its two fingers are coupled (:data:`FINGER_COUPLING_SOLREF`). The hand
+body's frame is the tool centre point (TCP) between the fingertips, with z up along the
+fingers and x the closing direction. Gripper geoms live in geom group
 :data:`GRIPPER_GROUP`, which the cameras do not render: the images are taken with the arm out
 of view, as with the thesis' camera poses.
 
@@ -49,6 +50,13 @@ GRIPPER_KP = 20000.0
 FINGER_KP = 3000.0
 TABLE_HALF_SIZE_M = (0.45, 0.6, 0.02)
 FINGER_SOLREF = (0.004, 1.0)
+FINGER_COUPLING_SOLREF = (0.004, 1.0)
+"""The fingers are coupled (``finger_left == finger_right``, a joint equality), as a Franka
+hand's are by its rack and pinion: the jaws close symmetrically about the TCP and hold the
+object there. Without it each finger was its own force-limited servo: closed on an object
+both sat at their force limit, nothing kept the pair centred, and the object slid with both
+fingers along the closing direction by 5-9 mm during a transfer and back by up to 11 mm when
+it touched down (measured), which set the placement error of a perfect pick-and-place."""
 FINGER_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 """Stiff pad contacts: a 30 N grip must not sink millimetres into the object."""
 PAD_FRICTION = 1.2
@@ -233,6 +241,11 @@ def _add_gripper(spec: mujoco.MjSpec, layout: SceneLayout) -> None:
             density=0,
         )
     spec.add_exclude(bodyname1=FINGER_JOINTS[0], bodyname2=FINGER_JOINTS[1])
+    coupling = spec.add_equality(name="finger_coupling")
+    coupling.type = mujoco.mjtEq.mjEQ_JOINT
+    coupling.name1, coupling.name2 = FINGER_JOINTS
+    coupling.data[0:5] = [0.0, 1.0, 0.0, 0.0, 0.0]  # q_left = 0 + 1 * q_right
+    coupling.solref = list(FINGER_COUPLING_SOLREF)
     for joint in GRIPPER_JOINTS:
         act = spec.add_actuator(name=joint, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=GRIPPER_KP if joint != "gripper_yaw" else 200.0, dampratio=1.0)

@@ -4,7 +4,9 @@ Pure functions over a measured evaluation; the closed-loop trials of
 :class:`pipeline.place.PickPlaceController` run in the simulated cell elsewhere
 (``sim_collect.evaluate_place``; ``pipeline`` never imports the simulator, so the evaluation
 is read by its fields: ``placements`` (PlaceTrial: scenario, mode, grasp_attempts, placed,
-translation_error_mm, rotation_error_deg, wrong_object_grasps, controller_ms),
+translation_error_mm, rotation_error_deg, wrong_object_grasps, controller_ms and optionally
+same_face, yaw_error_deg and ``oracle``: the ground truth's trial on the same scene, with
+grasp_attempts, placed, translation_error_mm, rotation_error_deg, same_face),
 ``selections`` (SelectionTrial: mode, correct, grasp_attempts), ``multi_step``
 (MultiStepTrial: objects, attempts, placed, translation_errors_mm, rotation_errors_deg),
 ``insertions`` (InsertionTrial: shape, mode, clutter, inserted, grasp_attempts,
@@ -20,9 +22,13 @@ A selection rate carries the binomial standard error sqrt(p (1 - p) / n).
 ``metrics.json`` is shaped ``{"run": {<EvaluatePlaceConfig fields>}, "placement":
 {"<set>/<isolated|clutter_k>": {"<mode>": {"trials", "placed", "place_rate",
 "grasp_attempts", "grasps", "grasp_rate", "wrong_object_grasps", "translation_error_mm":
-<errors>, "rotation_error_deg": <errors>}}}, "separated_to_default": {"<scenario>":
-{"translation", "rotation"}}, "selection": {"<mode>": {"trials", "correct", "success_rate",
-"success_rate_se", "grasp_attempts"}, "random_success_rate"}, "multi_step": {"trials",
+<errors>, "rotation_error_deg": <errors>, "same_face", "face_defined", "yaw_error_deg":
+<errors>, and where the oracle ran (:func:`oracle_metrics`) "oracle_trials",
+"oracle_placed", "oracle_grasp_attempts", "oracle_translation_error_mm": <errors>,
+"oracle_rotation_error_deg": <errors>, "oracle_same_face"}}}, "separated_to_default":
+{"<scenario>": {"translation", "rotation"}}, "selection": {"<mode>": {"trials", "correct",
+"success_rate", "success_rate_se", "grasp_attempts"}, "random_success_rate"}, "multi_step":
+{"trials",
 "objects", "attempts", "placed", "place_rate", "complete_trials", "translation_error_mm",
 "rotation_error_deg"}, "insertion": {"<mode>/<isolated|clutter>": {"trials", "inserted",
 "success_rate", "success_rate_se", "grasp_attempts", "translation_error_mm", "per_shape":
@@ -262,6 +268,26 @@ def placement_metrics(trials: Sequence) -> dict:
         "same_face": sum(getattr(t, "same_face", None) is True for t in placed),
         "face_defined": sum(getattr(t, "same_face", None) is not None for t in placed),
         "yaw_error_deg": error_summary(getattr(t, "yaw_error_deg", None) for t in placed),
+        **oracle_metrics(trials),
+    }
+
+
+def oracle_metrics(trials: Sequence) -> dict:
+    """The ground truth's pick-and-place on the same scenes (a trial's ``oracle``, None where
+    it did not run): ``oracle_trials``, ``oracle_placed``, ``oracle_grasp_attempts``,
+    ``oracle_translation_error_mm`` and ``oracle_rotation_error_deg`` (<errors>), and
+    ``oracle_same_face``; {} when no trial has one."""
+    oracles = [t.oracle for t in trials if getattr(t, "oracle", None) is not None]
+    if not oracles:
+        return {}
+    placed = [o for o in oracles if o.placed]
+    return {
+        "oracle_trials": len(oracles),
+        "oracle_placed": len(placed),
+        "oracle_grasp_attempts": sum(o.grasp_attempts for o in oracles),
+        "oracle_translation_error_mm": error_summary(o.translation_error_mm for o in placed),
+        "oracle_rotation_error_deg": error_summary(o.rotation_error_deg for o in placed),
+        "oracle_same_face": sum(o.same_face is True for o in placed),
     }
 
 
@@ -677,6 +703,13 @@ def comparison_lines(metrics: Mapping) -> list[str]:
                     scenario, "rotation", default["rotation_error_deg"], rotation, "°", source
                 ),
             ]
+        if default.get("oracle_placed"):
+            t, r = default["oracle_translation_error_mm"], default["oracle_rotation_error_deg"]
+            lines.append(
+                f"- {scenario}: the oracle's pick-and-place on the same scenes (the cell's "
+                f"ceiling) is off by {_mean_se(t)} mm and {_mean_se(r)}° "
+                f"({default['oracle_placed']} of {default['oracle_trials']} placed)."
+            )
         if _layout(scenario) == "clutter" and object_set in THESIS_CLUTTER_GRASP_RATE:
             target = THESIS_CLUTTER_GRASP_RATE[object_set]
             k, n = default["grasps"], default["grasp_attempts"]
@@ -746,9 +779,11 @@ def _run_lines(metrics: Mapping) -> list[str]:
     if run:
         lines += [
             "Evaluated in the simulated cell through the deployable pick-and-place controller "
-            "(Fig. 6.7): each trial demonstrates the object(s) at random poses in the empty "
-            "place bin, takes the goal image, drops the objects into the grasp bin and lets the "
-            "controller grasp and place towards the goal. Placement errors come from the "
+            "(Fig. 6.7): each trial drops the objects into the grasp bin, demonstrates the "
+            "object(s) at random poses in the empty place bin, each on the face it rests on in "
+            "the grasp bin (a planar pick-and-place cannot turn it onto another), takes the "
+            "goal image, puts the grasp bin back as dropped and lets the controller grasp and "
+            "place towards the goal. Placement errors come from the "
             "simulator's ground-truth poses (the thesis aligned goal and result images); "
             "rotation errors respect each shape's symmetry. Every trial has its own random "
             f"generator seeded from (seed {run.get('seed')}, experiment, trial).",
@@ -840,7 +875,8 @@ def render_markdown(metrics: Mapping) -> str:
             "",
             "A planar pick-and-place cannot turn an object onto another face: placed objects "
             "that rest on the demonstrated face (up to the shape's symmetries), and their yaw "
-            "error (cylinders: the face only).",
+            "error (cylinders and bottles: the yaw of a lying one's axis, the face only when "
+            "upright).",
             "",
             "| scenario | mode | on the demonstrated face | yaw error (°) | median (°) |",
             "|---|---|---|---|---|",
@@ -851,6 +887,29 @@ def render_markdown(metrics: Mapping) -> str:
                 lines.append(
                     f"| {scenario} | {mode} | {m.get('same_face', 0)} / {m.get('face_defined', 0)} "
                     f"| {_mean_se(y)} | {_num(y['median'])} |"
+                )
+    if any("oracle_trials" in m for modes in placement.values() for m in modes.values()):
+        lines += [
+            "",
+            "The cell's ceiling: the oracle (simulator ground truth) grasps the demonstrated "
+            "object through the same grasp and place primitives from the same scene and sets "
+            "it down at the demonstrated pose.",
+            "",
+            "| scenario | mode | oracle trials | oracle placed | oracle grasp attempts "
+            "| oracle translation (mm) | median (mm) | oracle rotation (°) | median (°) "
+            "| on the demonstrated face |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for scenario, modes in placement.items():
+            for mode, m in modes.items():
+                if "oracle_trials" not in m:
+                    continue
+                t, r = m["oracle_translation_error_mm"], m["oracle_rotation_error_deg"]
+                lines.append(
+                    f"| {scenario} | {mode} | {m['oracle_trials']} | {m['oracle_placed']} "
+                    f"| {m['oracle_grasp_attempts']} | {_mean_se(t)} | {_num(t['median'])} "
+                    f"| {_mean_se(r)} | {_num(r['median'])} "
+                    f"| {m['oracle_same_face']} / {m['oracle_placed']} |"
                 )
     ratios = metrics.get("separated_to_default") or {}
     if ratios:

@@ -37,6 +37,7 @@ from sim_collect.evaluate_place import (
     EvaluatePlaceConfig,
     InsertionTrial,
     MultiStepTrial,
+    OracleTrial,
     PlaceEvaluation,
     PlaceTrial,
     SelectionTrial,
@@ -394,6 +395,26 @@ def test_markdown_renders_from_the_json_content(tmp_path):
     with pytest.raises(ValueError, match="meta may not set"):
         place_metrics(evaluation(), {}, CONFIG, {"placement": 1})
     assert metrics["placement"][TRAINED]["default"]["trials"] == 3
+
+
+def test_the_oracle_s_ceiling_is_reported_beside_the_controller(tmp_path):
+    with_oracle = evaluation()
+    trials = [t for t in with_oracle.placements if t.scenario == TRAINED and t.mode == "default"]
+    trials[0].oracle = OracleTrial(1, True, 0.2, 0.5, True, 0.5)
+    trials[1].oracle = OracleTrial(2, True, 0.4, 1.5, True, 1.5, wrong_object_grasps=1)
+    trials[2].oracle = OracleTrial(3, False)
+    metrics = write_report(with_oracle, TRAINING, CONFIG, tmp_path, model_pixel_size_m=PIXEL_M)
+    d = metrics["placement"][TRAINED]["default"]
+    assert (d["oracle_trials"], d["oracle_placed"], d["oracle_grasp_attempts"]) == (3, 2, 6)
+    assert d["oracle_translation_error_mm"]["mean"] == pytest.approx(0.3)
+    assert d["oracle_rotation_error_deg"]["median"] == pytest.approx(1.0)
+    assert d["oracle_same_face"] == 2
+    # Where no trial ran the oracle there are no oracle keys.
+    assert "oracle_trials" not in metrics["placement"][TRAINED]["separated"]
+    report = (tmp_path / "report.md").read_text()
+    assert "| place_blocks/isolated | default | 3 | 2 | 6 | 0.30 ± 0.10 | 0.30 |" in report
+    assert any("oracle" in line and "0.30 ± 0.10 mm" in line for line in comparison_lines(metrics))
+    assert render_markdown(json.loads((tmp_path / "metrics.json").read_text())) == report
 
 
 # --- the stage -------------------------------------------------------------------------

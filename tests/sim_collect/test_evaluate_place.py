@@ -21,9 +21,13 @@ from sim_collect.evaluate_place import (
     demo_poses,
     insertion_objects,
     is_inserted,
+    nearest_turn,
     observe_scene,
+    oracle_trial,
+    planar_turn,
     resting_face_error,
     rotation_error_deg,
+    shape_symmetries,
     template_match_selection,
     translation_error_mm,
 )
@@ -170,3 +174,141 @@ def test_the_resting_face_and_the_yaw_error_up_to_the_symmetries():
     assert resting_face_error(upright, _roll(90.0), cylinder)[0] is False
     same, yaw = resting_face_error(upright, _yaw(30.0), _spec("sphere", (0.02,)))
     assert same is None and math.isnan(yaw)
+
+
+def _compose(first: np.ndarray, then: np.ndarray) -> np.ndarray:
+    """The quaternion of rotation ``then`` after ``first`` (w, x, y, z)."""
+    w1, x1, y1, z1 = then
+    w2, x2, y2, z2 = first
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
+def _bottle() -> ObjectSpec:
+    parts = (
+        GeomPart("cylinder", (0.02, 0.05)),
+        GeomPart("cylinder", (0.009, 0.015), pos=(0.0, 0.0, 0.065)),
+    )
+    return ObjectSpec("test", "bottle", parts, 500.0, 0.8, (1, 0, 0, 1), 0.09)
+
+
+def _ring(n: int = 8) -> ObjectSpec:
+    parts = tuple(
+        GeomPart(
+            "box",
+            (0.006, 0.012, 0.008),
+            pos=(0.025 * math.cos(2 * math.pi * k / n), 0.025 * math.sin(2 * math.pi * k / n), 0.0),
+            quat=tuple(_yaw(360.0 * k / n)),
+        )
+        for k in range(n)
+    )
+    return ObjectSpec("test", "ring", parts, 500.0, 0.8, (1, 0, 0, 1), 0.04)
+
+
+def _l_shape() -> ObjectSpec:
+    parts = (
+        GeomPart("box", (0.03, 0.01, 0.01)),
+        GeomPart("box", (0.01, 0.02, 0.01), pos=(-0.02, -0.03, 0.0)),
+    )
+    return ObjectSpec("test", "l_shape", parts, 500.0, 0.8, (1, 0, 0, 1), 0.06)
+
+
+def test_compound_shapes_have_their_symmetries_in_the_errors():
+    """Regression: a compound object had no symmetry at all, so an upright bottle's invisible
+    turn about its axis counted as a rotation error, and a ring's turn by one segment did."""
+    bottle, ring, l_shape = _bottle(), _ring(), _l_shape()
+    upright = _yaw(0.0)
+    assert len(shape_symmetries(ring)[0]) == 16 and not shape_symmetries(ring)[1]
+    assert len(shape_symmetries(l_shape)[0]) == 1
+    assert shape_symmetries(bottle)[1]
+    assert rotation_error_deg(upright, _yaw(70.0), bottle) == pytest.approx(0.0, abs=1e-6)
+    assert rotation_error_deg(upright, _roll(180.0), bottle) == pytest.approx(180.0, abs=1e-6)
+    assert rotation_error_deg(upright, _yaw(45.0), ring) == pytest.approx(0.0, abs=1e-6)
+    assert rotation_error_deg(upright, _yaw(50.0), ring) == pytest.approx(5.0, abs=1e-6)
+    assert rotation_error_deg(upright, _yaw(180.0), l_shape) == pytest.approx(180.0, abs=1e-6)
+    same, yaw = resting_face_error(upright, _yaw(70.0), bottle)
+    assert same and math.isnan(yaw)
+    assert resting_face_error(upright, _yaw(50.0), ring) == (True, pytest.approx(5.0, abs=1e-6))
+
+
+def test_a_lying_cylinder_has_the_yaw_of_its_axis():
+    cylinder = _spec("cylinder", (0.015, 0.03))
+    lying = _roll(90.0)
+    turned = _compose(lying, _yaw(30.0))  # lying, then turned by 30 degrees about the vertical
+    same, yaw = resting_face_error(lying, turned, cylinder)
+    assert same and yaw == pytest.approx(30.0, abs=1e-4)
+    assert rotation_error_deg(lying, turned, cylinder) == pytest.approx(30.0, abs=1e-4)
+    assert planar_turn(lying, turned, cylinder) == pytest.approx(math.radians(-30.0), abs=1e-6)
+    # Upright it has no yaw: any turn about its axis is the same pose.
+    same, yaw = resting_face_error(_yaw(0.0), _yaw(30.0), cylinder)
+    assert same and math.isnan(yaw)
+    assert planar_turn(_yaw(0.0), _yaw(30.0), cylinder) == 0.0
+    assert planar_turn(_yaw(0.0), lying, cylinder) is None  # another face: no turn reaches it
+
+
+def test_the_planar_turn_is_the_smallest_over_the_symmetries():
+    cuboid = _spec("box", (0.03, 0.02, 0.01))
+    assert planar_turn(_yaw(10.0), _yaw(-150.0), cuboid) == pytest.approx(math.radians(-20.0))
+    assert planar_turn(_yaw(10.0), _yaw(-150.0), _l_shape()) == pytest.approx(math.radians(160.0))
+    assert planar_turn(_yaw(0.0), _roll(90.0), cuboid) is None
+    # Held on another face, the best turn brings it nearest (a lean of 30 degrees remains).
+    leaning = _compose(_roll(30.0), _yaw(-40.0))
+    assert nearest_turn(_yaw(0.0), leaning, cuboid) == pytest.approx(math.radians(40.0), abs=0.02)
+
+
+CUBOID = _spec("box", (0.024, 0.017, 0.011))
+
+
+def test_a_demonstration_rests_each_target_on_the_face_it_lies_on_in_the_grasp_bin():
+    """The goal must be reachable by a planar pick-and-place: demonstrated upright, most
+    cuboids and cylinders dropped into the grasp bin lay on another face, 90 degrees off
+    even for the ground truth's own pick-and-place."""
+    config = CellConfig(object_set="place_blocks", num_objects=2)
+    tilted = 0
+    for seed in range(3):
+        bench = PlaceCell.demonstrate(
+            config, [CUBOID, box_spec(0.015)], [0], np.random.default_rng(seed)
+        )
+        try:
+            cell = bench.cell
+            assert cell.scene_of_objects() == [GRASP_SCENE, GRASP_SCENE]
+            now = cell.object_quaternions()[0]
+            assert resting_face_error(bench.goal_quaternions[0], now, CUBOID)[0] is True
+            tilted += not resting_face_error(_yaw(0.0), now, CUBOID)[0]
+            # The goal image shows the object where the ground truth keeps it.
+            goal_xy = bench.goal_positions[0][:2] - cell.layout.bin_origin(PLACE_SCENE)[:2]
+            heights = bench.goal.camera.depth_to_z(bench.goal.depth)
+            u, v = bench.goal.camera.xy_to_pixel(*goal_xy)
+            assert heights[round(v), round(u)] > 0.015
+        finally:
+            bench.close()
+    assert tilted >= 1, "every cuboid landed upright: the seeds test nothing"
+
+
+def test_the_oracle_sets_the_demonstrated_object_down_at_its_pose():
+    """The ceiling of the cell: the ground truth's grasp and place through the same
+    primitives put a cuboid lying on its side in clutter within a millimetre and a degree."""
+    config = CellConfig(object_set="place_blocks", num_objects=3)
+    rng = np.random.default_rng(0)
+    bench = PlaceCell.demonstrate(config, [CUBOID, box_spec(0.015), box_spec(0.02)], [0], rng)
+    try:
+        assert not resting_face_error(_yaw(0.0), bench.cell.object_quaternions()[0], CUBOID)[0]
+        trial = oracle_trial(bench, np.random.default_rng(0), 3)
+        assert trial.placed
+        assert trial.translation_error_mm < 1.0
+        assert trial.rotation_error_deg < 1.0
+        assert trial.same_face
+        assert bench.cell.scene_of_objects()[0] == PLACE_SCENE
+    finally:
+        bench.close()
+
+
+def test_the_oracle_runs_by_default():
+    assert EvaluatePlaceConfig().oracle is True
+    assert EvaluatePlaceConfig.from_dict({"oracle": False}).oracle is False

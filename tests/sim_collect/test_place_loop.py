@@ -55,6 +55,28 @@ def test_every_place_follows_its_successful_grasp_in_the_other_bin(shard_log):
     assert all("grasp_action_id" not in a for a in grasps)
 
 
+def test_a_place_turns_the_hand_by_its_angle_minus_its_grasp_s(shard_log):
+    """Grasp and place turn the hand to their logged angles exactly, so the held object turns
+    by place angle minus grasp angle, the rotation between their windows. (The nearest yaw
+    equivalent under pi put a third of the places here pi off that.)"""
+    _, path = shard_log
+    log = msg.read_log(path)
+    actions = {m.data["action_id"]: m.data for m in log.messages if m.topic == msg.ACTION_TOPIC}
+    results = {m.data["action_id"]: m.data for m in log.messages if m.topic == msg.RESULT_TOPIC}
+    places = [a for a in actions.values() if a["primitive"] == "place"]
+    wide = 0
+    for p in places:
+        g = actions[p["grasp_action_id"]]
+        commanded = p["pose"]["a"] - g["pose"]["a"]
+        executed = (
+            results[p["action_id"]]["executed_pose"]["a"]
+            - results[g["action_id"]]["executed_pose"]["a"]
+        )
+        assert executed == pytest.approx(commanded, abs=np.radians(3.0))
+        wide += abs(commanded) > np.pi / 2
+    assert wide >= 1, "no place turned the object by more than 90 degrees: nothing tested"
+
+
 def test_goals_are_earlier_place_results_of_the_same_scene_from_earlier_episodes(shard_log):
     _, path = shard_log
     log = msg.read_log(path)

@@ -6,7 +6,7 @@ import pytest
 from pipeline.geometry import SHIFT_DIRECTIONS, SHIFT_HEIGHT_M, Pose, rot_z, shift_offset_local
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
-from sim_collect.primitives import grasp, shift
+from sim_collect.primitives import grasp, place, shift
 from tests.sim_collect.conftest import BOX_HALF_M, box_spec, place_object
 
 
@@ -157,3 +157,51 @@ def test_a_shift_landing_on_a_block_in_a_corner_drags_it_out():
     assert result.collision  # it landed on the block
     assert 0.02 < moved < 0.035
     cell.close()
+
+
+def _hand_offset_m(cell: Cell, index: int = 0) -> np.ndarray:
+    """(along the closing direction, across it) of an object's centre from the TCP, metres."""
+    x, y, _, yaw = cell.gripper_position()
+    d = cell.object_positions()[index][:2] - (x, y)
+    return rot_z(-yaw)[:2, :2] @ d
+
+
+def _yaw(cell: Cell, index: int = 0) -> float:
+    w, _, _, z = cell.object_quaternions()[index]
+    return float(2 * np.arctan2(z, w))
+
+
+def test_a_carried_object_stays_centred_between_the_coupled_fingers(box_cell):
+    """Regression: each finger was its own force-limited servo, so closed on an object both
+    sat at their limit, nothing held the pair centred, and the carried box slid with both
+    fingers along the closing direction (5-9 mm during the transfer, back by up to 11 mm when
+    it touched down): a pick-and-place missed by that much."""
+    result = grasp(box_cell, "bin_a", Pose(0.0, 0.0, 0.015, 0.3), 0.07, "bin_b", release=False)
+    assert result.grasp_success and box_cell.held_objects() == [0]
+    left, right = box_cell.data.qpos[box_cell._finger_qpos]
+    assert abs(left - right) < 5e-4
+    assert np.all(np.abs(_hand_offset_m(box_cell)) < 5e-4)
+    place(box_cell, "bin_b", Pose(0.03, -0.02, 0.0, 0.3))
+    box_cell.settle()
+    origin = box_cell.layout.bin_origin("bin_b")
+    np.testing.assert_allclose(
+        box_cell.object_positions()[0][:2] - origin[:2], [0.03, -0.02], atol=1e-3
+    )
+
+
+def test_a_pick_and_place_turns_the_object_by_the_place_angle_minus_the_grasp_angle(box_cell):
+    """With ``exact_yaw`` the grasp and the place turn the hand to their own angles, not to
+    the nearest equivalent under pi: the object turns by the difference (here 2.2 rad; the
+    nearest equivalent turned it by 2.2 - pi)."""
+    place_object(box_cell, 0, "bin_a", yaw=-1.0)  # square to the jaws: closing does not turn it
+    before = _yaw(box_cell)
+    result = grasp(
+        box_cell, "bin_a", Pose(0.0, 0.0, 0.015, -1.0), 0.07, "bin_b", release=False, exact_yaw=True
+    )
+    assert result.grasp_success
+    assert result.executed_pose.a == pytest.approx(-1.0, abs=0.01)
+    placed = place(box_cell, "bin_b", Pose(0.0, 0.0, 0.0, 1.2))
+    assert placed.executed_pose.a == pytest.approx(1.2, abs=0.01)
+    box_cell.settle()
+    turn = np.angle(np.exp(1j * (_yaw(box_cell) - before)))
+    assert turn == pytest.approx(2.2, abs=0.03)
