@@ -79,9 +79,12 @@ WIDTH_MARGIN_M = 0.006
 each side for the servo's lag and the depth of the pads' contact)."""
 WALL_MARGIN_M = 0.002
 """The finger pads stay this far inside the bin's inner walls."""
-HEIGHT_FRACTION = 0.4
-"""The TCP goes to this fraction of the object's height above its lowest point (below the
-equator of a sphere or a lying cylinder, so the pads close over the widest part)."""
+HEIGHT_FRACTION = 0.25
+"""The TCP goes to this fraction of the object's height above its lowest point: the pads,
+which reach well above the fingertips, close over the widest part of a sphere or a lying
+cylinder, and the fingertips get under the wide rim of a flat hull. (Measured with the
+look-ahead on 10 trials: lone hulls 90 % against 73 % at 0.4, 5 of 10 hulls 100 % against
+78 %, primitives 10 of 20 97.1 % against 98.0 %.)"""
 PAD_CLEARANCE_M = 0.002
 """A pad footprint is free when its highest depth pixel is this far below the TCP."""
 ASKEW_MAX_WIDTH_M = 0.075
