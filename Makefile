@@ -26,6 +26,7 @@ test: $(STAMP) lint
 # PROFILE=profiles/thesis.yaml runs another params profile (copied over params.yaml).
 repro: $(STAMP)
 	$(if $(PROFILE),cp $(PROFILE) params.yaml)
+	$(BIN)/python -m stages.graph --check
 	PATH=$(abspath $(BIN)):$$PATH $(BIN)/dvc repro
 
 bench: $(STAMP)

@@ -1,21 +1,9 @@
-# The self-supervised loop (thesis sections 4.1, 5.1.3) unrolled into rounds:
-# round 0 collects at random; round N collects with the model exported in round N-1, then
-# converts, labels and retrains on everything collected so far. The last round's model is
-# exported to data/models/grasp and evaluated in closed loop.
-# Shifting (section 5.4) happens in the small bin. First three more grasp rounds there, with the
-# objects arranged against walls and in corners: one with the final grasp model, two with the
-# small-bin model of the round before (on-policy, so the model tries and unlearns its own false
-# positives), each retrained on all grasps so far (data/models/grasp_shift: the thesis trains its grasp
-# model in the shifting setup, on 25 000 grasps, and asks for >= 15 000 for reliable rho). Then two
-# shift rounds: random shifts, then shifts chosen by the combined model with the exploration
-# of section 5.4.1. Every shift is labelled with that grasp model (eq. 5.10), so retraining
-# it relabels the shifts; the shift network is combined with it into data/models/shift and
-# evaluated with Fig. 5.29.
-# Semantic grasping (section 5.5) builds on the final grasp model: a collection round in which
-# every grasped object is imaged on the object table (no retraining in between, as in the
-# thesis), contrastive labels (eq. 5.12), the object network and the semantic grasp network
-# (data/models/semantic, with data/models/semantic/object), evaluated with Table 5.11.
+# Written by `python -m stages.graph` from stages/graph.py: edit that, not this file.
 stages:
+  # The self-supervised loop (thesis sections 4.1, 5.1.3) unrolled into rounds:
+  # round 0 collects at random; round N collects with the model exported in round N-1, then
+  # converts, labels and retrains on everything collected so far. The last round's model is
+  # exported to data/models/grasp and evaluated in closed loop.
   collect_r0:
     cmd: python -m stages.collect --params params.yaml --section collect_r0 --out data/raw/r0 --metrics data/metrics/collect_r0.json
     deps: [pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
@@ -44,7 +32,6 @@ stages:
     cmd: python -m stages.export --model data/train/grasp_r0 --out data/models/grasp_r0
     deps: [data/train/grasp_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r0]
-
   collect_r1:
     cmd: python -m stages.collect --params params.yaml --section collect_r1 --out data/raw/r1 --metrics data/metrics/collect_r1.json
     deps: [data/models/grasp_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
@@ -73,7 +60,6 @@ stages:
     cmd: python -m stages.export --model data/train/grasp_r1 --out data/models/grasp_r1
     deps: [data/train/grasp_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r1]
-
   collect_r2:
     cmd: python -m stages.collect --params params.yaml --section collect_r2 --out data/raw/r2 --metrics data/metrics/collect_r2.json
     deps: [data/models/grasp_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
@@ -102,7 +88,6 @@ stages:
     cmd: python -m stages.export --model data/train/grasp_r2 --out data/models/grasp_r2
     deps: [data/train/grasp_r2, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r2]
-
   collect_r3:
     cmd: python -m stages.collect --params params.yaml --section collect_r3 --out data/raw/r3 --metrics data/metrics/collect_r3.json
     deps: [data/models/grasp_r2, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
@@ -131,15 +116,8 @@ stages:
     cmd: python -m stages.export --model data/train/grasp_r3 --out data/models/grasp
     deps: [data/train/grasp_r3, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp]
-
   evaluate_grasp:
-    cmd: >-
-      python -m stages.evaluate_grasp --params params.yaml --model data/models/grasp --out data/reports/grasp
-      --rounds data/metrics/collect_r0.json:data/train/grasp_r0
-      data/metrics/collect_r1.json:data/train/grasp_r1
-      data/metrics/collect_r2.json:data/train/grasp_r2
-      data/metrics/collect_r3.json:data/train/grasp_r3
-      --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet
+    cmd: python -m stages.evaluate_grasp --params params.yaml --model data/models/grasp --out data/reports/grasp --rounds data/metrics/collect_r0.json:data/train/grasp_r0 data/metrics/collect_r1.json:data/train/grasp_r1 data/metrics/collect_r2.json:data/train/grasp_r2 data/metrics/collect_r3.json:data/train/grasp_r3 --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet
     deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, data/models/grasp, data/train/grasp_r0, data/train/grasp_r1, data/train/grasp_r2, data/train/grasp_r3, data/metrics/collect_r0.json, data/metrics/collect_r1.json, data/metrics/collect_r2.json, data/metrics/collect_r3.json, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_grasp.py, stages/params.py]
     params: [evaluate_grasp]
     outs:
@@ -151,6 +129,15 @@ stages:
     metrics:
       - data/reports/grasp/metrics.json: {cache: false}
 
+  # Shifting (section 5.4) happens in the small bin. First three more grasp rounds there, with the
+  # objects arranged against walls and in corners: one with the final grasp model, two with the
+  # small-bin model of the round before (on-policy, so the model tries and unlearns its own false
+  # positives), each retrained on all grasps so far (data/models/grasp_shift: the thesis trains its grasp
+  # model in the shifting setup, on 25 000 grasps, and asks for >= 15 000 for reliable rho). Then two
+  # shift rounds: random shifts, then shifts chosen by the combined model with the exploration
+  # of section 5.4.1. Every shift is labelled with that grasp model (eq. 5.10), so retraining
+  # it relabels the shifts; the shift network is combined with it into data/models/shift and
+  # evaluated with Fig. 5.29.
   collect_grasp_shift_r0:
     cmd: python -m stages.collect --params params.yaml --section collect_grasp_shift_r0 --out data/raw/grasp_shift_r0 --metrics data/metrics/collect_grasp_shift_r0.json
     deps: [data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
@@ -179,7 +166,6 @@ stages:
     cmd: python -m stages.export --model data/train/grasp_shift_r0 --out data/models/grasp_shift_r0
     deps: [data/train/grasp_shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift_r0]
-
   collect_grasp_shift_r1:
     cmd: python -m stages.collect --params params.yaml --section collect_grasp_shift_r1 --out data/raw/grasp_shift_r1 --metrics data/metrics/collect_grasp_shift_r1.json
     deps: [data/models/grasp_shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
@@ -236,7 +222,6 @@ stages:
     cmd: python -m stages.export --model data/train/grasp_shift --out data/models/grasp_shift
     deps: [data/train/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift]
-
   collect_shift_r0:
     cmd: python -m stages.collect --params params.yaml --section collect_shift_r0 --out data/raw/shift_r0 --metrics data/metrics/collect_shift_r0.json
     deps: [pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
@@ -265,7 +250,6 @@ stages:
     cmd: python -m stages.export --model data/train/shift_r0 --out data/models/shift_r0
     deps: [data/train/shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/shift_r0]
-
   collect_shift_r1:
     cmd: python -m stages.collect --params params.yaml --section collect_shift_r1 --out data/raw/shift_r1 --metrics data/metrics/collect_shift_r1.json
     deps: [data/models/shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
@@ -294,7 +278,6 @@ stages:
     cmd: python -m stages.export --model data/train/shift_r1 --out data/models/shift
     deps: [data/train/shift_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/shift]
-
   evaluate_shift:
     cmd: python -m stages.evaluate_shift --params params.yaml --model data/models/shift --out data/reports/shift --labels data/labels/shift_r1.parquet
     deps: [data/models/shift, data/labels/shift_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_shift.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/oracle_shift.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_shift.py, stages/params.py]
@@ -307,6 +290,10 @@ stages:
     metrics:
       - data/reports/shift/metrics.json: {cache: false}
 
+  # Semantic grasping (section 5.5) builds on the final grasp model: a collection round in which
+  # every grasped object is imaged on the object table (no retraining in between, as in the
+  # thesis), contrastive labels (eq. 5.12), the object network and the semantic grasp network
+  # (data/models/semantic, with data/models/semantic/object), evaluated with Table 5.11.
   collect_semantic:
     cmd: python -m stages.collect --params params.yaml --section collect_semantic --out data/raw/semantic --metrics data/metrics/collect_semantic.json
     deps: [data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
