@@ -23,11 +23,13 @@ lint: $(STAMP)
 test: $(STAMP) lint
 	$(BIN)/pytest -q
 
-# PROFILE=profiles/thesis.yaml runs another params profile (copied over params.yaml).
+# PROFILE=profiles/thesis.yaml runs a params profile: an overlay merged over params.yaml into
+# the run folder runs/<name> (a worktree of HEAD sharing the DVC cache); params.yaml stays.
+RUN_DIR = $(if $(PROFILE),runs/$(basename $(notdir $(PROFILE))),.)
 repro: $(STAMP)
-	$(if $(PROFILE),cp $(PROFILE) params.yaml)
 	$(BIN)/python -m stages.graph --check
-	PATH=$(abspath $(BIN)):$$PATH $(BIN)/dvc repro
+	$(if $(PROFILE),$(BIN)/python -m stages.profile $(PROFILE) --run-dir $(RUN_DIR))
+	cd $(RUN_DIR) && PATH=$(abspath $(BIN)):$$PATH $(abspath $(BIN))/dvc repro
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/collect_throughput.py

@@ -5,6 +5,7 @@ from pathlib import Path
 import yaml
 
 from stages.graph import ROOT, code_dependencies, main, render
+from stages.profile import merged_params
 
 
 def _params() -> dict:
@@ -46,4 +47,4 @@ def test_check_reports_an_out_of_date_file(tmp_path: Path, capsys):
 def test_every_profile_has_the_same_graph():
     # make repro PROFILE=... copies a profile over params.yaml and checks dvc.yaml first.
     for profile in sorted((ROOT / "profiles").glob("*.yaml")):
-        assert render(yaml.safe_load(profile.read_text())) == render(_params()), profile.name
+        assert render(merged_params(profile)) == render(_params()), profile.name

@@ -12,6 +12,7 @@ from pipeline.training.place import TrainPlaceConfig
 from sim_collect.config import CellConfig
 from stages.evaluate_place import load_config as load_evaluate_place_config
 from stages.evaluate_semantic import EvaluateSemanticConfig
+from stages.profile import merged_params
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS_FILES = [ROOT / "params.yaml", *sorted((ROOT / "profiles").glob("*.yaml"))]
@@ -22,9 +23,16 @@ def _stage_sections() -> set[str]:
     return {name for stage in stages.values() for name in stage.get("params", [])}
 
 
+def _params(path: Path) -> dict:
+    """params.yaml, or a profile merged over it."""
+    if path == ROOT / "params.yaml":
+        return yaml.safe_load(path.read_text())
+    return merged_params(path)
+
+
 @pytest.mark.parametrize("path", PARAMS_FILES, ids=lambda p: p.name)
 def test_every_stage_section_is_there_and_parses(path: Path) -> None:
-    params = yaml.safe_load(path.read_text())
+    params = _params(path)
     assert _stage_sections() <= set(params), sorted(_stage_sections() - set(params))
     for name, section in params.items():
         if name.startswith("collect_"):
