@@ -1,12 +1,21 @@
-"""Typed stage configs: one frozen dataclass per params section, unknown keys fail loudly."""
+"""Typed stage configs: one frozen dataclass per params section, unknown keys fail loudly.
+
+:func:`load_config` builds such a dataclass from a params section, strictly, from the fields'
+type annotations; ranges and cross-field checks belong in the dataclass's ``__post_init__``.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable
+import types
+import typing
+from collections.abc import Iterable, Mapping
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 
-def check_keys(values: dict, known: Iterable[str], section: str) -> None:
+def check_keys(values: Mapping, known: Iterable[str], section: str) -> None:
     """Raise ValueError naming ``section`` if ``values`` has keys outside ``known``."""
     known = set(known)
     unknown = sorted(set(values) - known)
@@ -17,6 +26,130 @@ def check_keys(values: dict, known: Iterable[str], section: str) -> None:
         )
 
 
-def check_fields(cls: type, values: dict, section: str) -> None:
+def check_fields(cls: type, values: Mapping, section: str) -> None:
     """:func:`check_keys` against the fields of the dataclass ``cls``."""
     check_keys(values, (f.name for f in dataclasses.fields(cls)), section)
+
+
+def load_config(cls: type[T], values: Mapping, section: str) -> T:
+    """The dataclass ``cls`` from the params section ``values``, checked against the fields'
+    annotations; a missing key takes the field's default.
+
+    ``int``: an int; ``float``: an int, a float, or a string that parses as one (PyYAML reads
+    ``1e-3``, without a dot, as a string); ``bool``: true or false only; ``str``: a string;
+    ``tuple[X, ...]`` and ``tuple[X, Y]``: a list (of that length) of such items; ``dict``: a
+    mapping, passed through; ``Literal[...]``: one of its values; ``X | Y``: the first that
+    fits (``None`` for ``None``); a dataclass: a mapping, loaded alike. ValueError naming
+    ``section`` and the field on an unknown key or a value that fits no annotation.
+    """
+    if not isinstance(values, Mapping):
+        raise ValueError(f"params '{section}' must be a mapping, got {values!r}")
+    check_fields(cls, values, section)
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.init and f.name in values:
+            try:
+                kwargs[f.name] = _convert(hints[f.name], values[f.name], f"{section} {f.name}")
+            except _MismatchError as error:
+                raise ValueError(str(error)) from None
+    return cls(**kwargs)
+
+
+class _MismatchError(Exception):
+    """A value does not fit an annotation: ``"<where> must be <expected>, got <value>"``."""
+
+
+def _convert(annotation: Any, value: Any, where: str) -> Any:
+    """``value`` as ``annotation``; :class:`_MismatchError` where it does not fit."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        for option in args:
+            try:
+                return _convert(option, value, where)
+            except _MismatchError:
+                continue
+        raise _MismatchError(f"{where} must be {_expected(annotation)}, got {value!r}")
+    if origin is tuple:
+        return _tuple(args, value, where)
+    if dataclasses.is_dataclass(annotation):
+        if not isinstance(value, Mapping):
+            raise _MismatchError(f"{where} must be {_expected(annotation)}, got {value!r}")
+        return load_config(annotation, value, where.replace(" ", "."))
+    if not _fits(annotation, value):
+        raise _MismatchError(f"{where} must be {_expected(annotation)}, got {value!r}")
+    if annotation is float:
+        return float(value)
+    return value
+
+
+def _tuple(args: tuple, value: Any, where: str) -> tuple:
+    """A list or tuple -> a tuple of items converted by ``args`` (``(X, ...)`` or fixed)."""
+    variadic = len(args) == 2 and args[1] is Ellipsis
+    if not isinstance(value, list | tuple) or not (variadic or len(value) == len(args)):
+        raise _MismatchError(f"{where} must be {_expected(tuple[args])}, got {value!r}")
+    items = [args[0]] * len(value) if variadic else args
+    return tuple(
+        _convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(items, value, strict=True))
+    )
+
+
+def _fits(annotation: Any, value: Any) -> bool:
+    """Whether ``value`` is a params value of the plain (not union or tuple) ``annotation``."""
+    if annotation is Any:
+        return True
+    if annotation is type(None):
+        return value is None
+    if annotation is bool:
+        return isinstance(value, bool)
+    if annotation is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if annotation is float:
+        if isinstance(value, str):
+            return _parses_as_float(value)
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if annotation is str:
+        return isinstance(value, str)
+    if annotation is dict or typing.get_origin(annotation) is dict:
+        return isinstance(value, dict)
+    if typing.get_origin(annotation) is typing.Literal:
+        return any(type(value) is type(v) and value == v for v in typing.get_args(annotation))
+    raise TypeError(f"load_config does not support the annotation {annotation!r}")
+
+
+def _parses_as_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+_EXPECTED = {
+    bool: "true or false",
+    int: "an integer",
+    float: "a number",
+    str: "a string",
+    dict: "a mapping",
+    type(None): "null",
+}
+_PLURAL = {int: "integers", float: "numbers", str: "strings", bool: "booleans"}
+
+
+def _expected(annotation: Any) -> str:
+    """What ``annotation`` asks of a params value, in words ("a number or null")."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_expected(a) for a in args)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_PLURAL.get(args[0], 'items')}"
+        same = len(set(args)) == 1
+        return f"a list of {len(args)} {_PLURAL.get(args[0], 'items') if same else 'items'}"
+    if origin is typing.Literal:
+        return f"one of {args!r}"
+    if origin is dict or dataclasses.is_dataclass(annotation):
+        return "a mapping"
+    return _EXPECTED.get(annotation, repr(annotation))

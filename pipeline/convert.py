@@ -40,7 +40,7 @@ import numpy as np
 import pyarrow as pa
 from tqdm import tqdm
 
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.geometry import NETWORK_PIXEL_SIZE_M, OrthographicCamera, Pose, PoseError
 from pipeline.messages import (
     ACTION_TOPIC,
@@ -96,9 +96,8 @@ class ConvertConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> ConvertConfig:
-        """The config from a params section; unknown keys raise ValueError."""
-        check_fields(cls, values, "convert")
-        return cls(**{key: float(value) for key, value in values.items()})
+        """The config from a params section (:func:`pipeline.config.load_config`)."""
+        return load_config(cls, values, "convert")
 
 
 @dataclass(frozen=True)

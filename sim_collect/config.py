@@ -10,7 +10,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.geometry import DEFAULT_BIN_INNER_M, GRASP_WIDTHS_M, BinGeometry
 
 FRANKA_CARTESIAN_LIMITS = {
@@ -126,7 +126,6 @@ class CellConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> CellConfig:
-        """Build from a mapping (e.g. a ``params.yaml`` section); unknown keys raise."""
-        check_fields(cls, values, "cell")
-        converted = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-        return cls(**converted)
+        """Build from a mapping (e.g. a ``params.yaml`` section):
+        :func:`pipeline.config.load_config`."""
+        return load_config(cls, values, "cell")

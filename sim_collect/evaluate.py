@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pipeline.controller import GraspController
-from pipeline.reports.grasp import HeatmapSample
+from pipeline.evaluation.grasp import HeatmapSample
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import sample_objects

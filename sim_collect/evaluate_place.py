@@ -56,7 +56,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.geometry import Pose
 from pipeline.grasp_height import place_height
 from pipeline.place import PickPlaceController
@@ -908,12 +908,7 @@ class EvaluatePlaceConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> EvaluatePlaceConfig:
-        check_fields(cls, values, "evaluate_place")
-        values = dict(values)
-        for key in ("object_sets", "insertion_shapes"):
-            if key in values:
-                values[key] = tuple(values[key])
-        return cls(**values)
+        return load_config(cls, values, "evaluate_place")
 
 
 @dataclass

@@ -28,14 +28,14 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pipeline.controller import GraspController, Inference
-from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_SCENE
-from pipeline.reports.semantic import (
+from pipeline.evaluation.semantic import (
     ObjectHeatmap,
     SemanticHeatmapSample,
     SemanticScenarioResult,
     SemanticSweep,
     TimingRow,
 )
+from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_SCENE
 from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, SemanticController, table_5_12_timings
 from pipeline.windows import output_poses
 from sim_collect.cell import Cell
@@ -54,7 +54,7 @@ from sim_collect.evaluate import (
 )
 from sim_collect.objects import SEMANTIC_CLASSES, sample_of_class
 from sim_collect.oracle import LOOKAHEAD_TRIES
-from sim_collect.primitives import grasp
+from sim_collect.primitives import PrimitiveResult, grasp
 
 TIMING_VARIANTS = {
     "planar": "planar grasping",
@@ -136,7 +136,7 @@ class _SemanticBin:
         cell_config = replace(config, object_set=scenario.object_set, num_objects=len(objects))
         self.config = cell_config
         self.cell = Cell(cell_config, objects)
-        self.m = scenario.m
+        self.m, self.n = scenario.m, scenario.n
         self._shown = {c: scenario.m + k for k, c in enumerate(shown)}
         self.cell.drop_objects(range(scenario.m), EVAL_SCENE, rng)
         for scene in (EVAL_SCENE, OBJECT_SCENE):  # create the renderers before timing them
@@ -157,6 +157,21 @@ class _SemanticBin:
     def draw_target(self, rng: np.random.Generator) -> str:
         remaining = self.remaining()
         return self.cell.objects[remaining[rng.integers(len(remaining))]].object_class
+
+    def took(self, outcome: PrimitiveResult, target: str) -> bool:
+        """After a successful grasp: whether it held an object of class ``target``. The bin
+        settles before the next image."""
+        grasped = {self.cell.objects[i].object_class for i in outcome.held_object_ids}
+        self.cell.settle()
+        return target in grasped
+
+    def close(self, counts: SemanticScenarioCounts, attempts: int, taken: int) -> None:
+        """Count the trial (n targets wanted, ``taken`` grasped in ``attempts``) and close."""
+        counts.trials += 1
+        counts.attempts += attempts
+        counts.grasps += taken
+        counts.incomplete_trials += int(taken < self.n)
+        self.cell.close()
 
 
 def _timed(call: Callable[[], object]) -> tuple[object, float]:
@@ -246,18 +261,12 @@ def run_semantic_trial(
         last_success, new_target = outcome.grasp_success, False
         if outcome.grasp_success:
             taken += 1
-            grasped = {cell.objects[i].object_class for i in outcome.held_object_ids}
-            counts.correct += int(target in grasped)
-            cell.settle()
+            counts.correct += int(bin_.took(outcome, target))
             if taken < scenario.n and bin_.remaining():
                 target = bin_.draw_target(rng)
                 image, target_ms = bin_.target_image(target, rng)
                 new_target = True
-    counts.trials += 1
-    counts.attempts += attempts
-    counts.grasps += taken
-    counts.incomplete_trials += int(taken < scenario.n)
-    cell.close()
+    bin_.close(counts, attempts, taken)
 
 
 def run_semantic_oracle_trial(
@@ -289,17 +298,11 @@ def run_semantic_oracle_trial(
         last_success = outcome.grasp_success
         if outcome.grasp_success:
             taken += 1
-            grasped = {cell.objects[i].object_class for i in outcome.held_object_ids}
-            counts.correct += int(target in grasped)
-            cell.settle()
+            counts.correct += int(bin_.took(outcome, target))
             if taken < scenario.n and bin_.remaining():
                 target = bin_.draw_target(rng)
                 bin_.target_image(target, rng)
-    counts.trials += 1
-    counts.attempts += attempts
-    counts.grasps += taken
-    counts.incomplete_trials += int(taken < scenario.n)
-    cell.close()
+    bin_.close(counts, attempts, taken)
 
 
 def warm_up(

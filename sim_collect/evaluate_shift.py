@@ -24,9 +24,9 @@ from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
+from pipeline.evaluation.shift import ShiftHeatmapSample, best_grasp_threshold
 from pipeline.geometry import rot_z, shift_offset_local
 from pipeline.repeat_guard import RepeatGuard
-from pipeline.reports.shift import ShiftHeatmapSample, best_grasp_threshold
 from pipeline.shifting import EMPTY, GRASP, SHIFT, CombinedController, CombinedDecision
 from pipeline.windows import output_poses
 from sim_collect.cell import Cell

@@ -21,17 +21,19 @@ import torch
 from tqdm import tqdm
 
 from pipeline.artifacts import load_torch_model
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController
-from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, HEIGHT_RULES
-from pipeline.reports.grasp import (
+from pipeline.evaluation.grasp import (
     HeatmapSample,
-    dataset_size_figure,
-    heatmap_figure,
     max_reward_vs_resolution,
     percentile_summary,
-    resolution_figure,
     score_on_final_validation,
+)
+from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, HEIGHT_RULES
+from pipeline.reports.grasp import (
+    dataset_size_figure,
+    heatmap_figure,
+    resolution_figure,
     write_report,
 )
 from sim_collect.config import CellConfig
@@ -67,25 +69,24 @@ class EvaluateGraspConfig:
     (:data:`sim_collect.evaluate.ORACLE_MODES`): ``"lookahead"`` (tries its top candidates
     from a snapshot), ``"heuristic"`` (its best-ranked grasp) or ``"none"``."""
 
-    @classmethod
-    def from_dict(cls, values: dict) -> EvaluateGraspConfig:
-        check_fields(cls, values, "evaluate_grasp")
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-        config = cls(**values)
-        if config.backend not in BACKEND_CHOICES:
-            raise ValueError(f"unknown backend {config.backend!r}; known: {list(BACKEND_CHOICES)}")
-        if config.trials < 1 or any(n < 1 for n in config.trials_of.values()):
+    def __post_init__(self) -> None:
+        if self.backend not in BACKEND_CHOICES:
+            raise ValueError(f"unknown backend {self.backend!r}; known: {list(BACKEND_CHOICES)}")
+        if self.trials < 1 or any(n < 1 for n in self.trials_of.values()):
             raise ValueError("trials must be >= 1")
-        unknown = sorted(set(config.trials_of) - set(config.scenarios))
+        unknown = sorted(set(self.trials_of) - set(self.scenarios))
         if unknown:
             raise ValueError(f"scenario_trials names scenarios not in scenarios: {unknown}")
-        if config.oracle not in ORACLE_MODES:
-            raise ValueError(f"unknown oracle {config.oracle!r}; known: {list(ORACLE_MODES)}")
-        if config.height_rule not in HEIGHT_RULES:
-            raise ValueError(f"unknown height_rule {config.height_rule!r}; known: {HEIGHT_RULES}")
-        for key in (*config.scenarios, *config.compare_height_rule):
+        if self.oracle not in ORACLE_MODES:
+            raise ValueError(f"unknown oracle {self.oracle!r}; known: {list(ORACLE_MODES)}")
+        if self.height_rule not in HEIGHT_RULES:
+            raise ValueError(f"unknown height_rule {self.height_rule!r}; known: {HEIGHT_RULES}")
+        for key in (*self.scenarios, *self.compare_height_rule):
             Scenario.parse(key)
-        return config
+
+    @classmethod
+    def from_dict(cls, values: dict) -> EvaluateGraspConfig:
+        return load_config(cls, values, "evaluate_grasp")
 
     @property
     def trials_of(self) -> dict[str, int]:

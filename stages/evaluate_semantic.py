@@ -16,9 +16,10 @@ from pathlib import Path
 from tqdm import tqdm
 
 from pipeline.artifacts import ArtifactError
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController
-from pipeline.reports.semantic import TimingRow, write_report
+from pipeline.evaluation.semantic import TimingRow
+from pipeline.reports.semantic import write_report
 from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, SemanticController
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import ORACLE_MODES, Scenario
@@ -64,28 +65,27 @@ class EvaluateSemanticConfig:
     cell: dict | None = None
     """CellConfig fields (object set and count come per scenario)."""
 
-    @classmethod
-    def from_dict(cls, values: dict) -> EvaluateSemanticConfig:
-        check_fields(cls, values, "evaluate_semantic")
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-        config = cls(**values)
-        if config.backend not in BACKEND_CHOICES:
-            raise ValueError(f"unknown backend {config.backend!r}; known: {list(BACKEND_CHOICES)}")
-        if config.trials < 1 or config.sweep_trials < 0:
+    def __post_init__(self) -> None:
+        if self.backend not in BACKEND_CHOICES:
+            raise ValueError(f"unknown backend {self.backend!r}; known: {list(BACKEND_CHOICES)}")
+        if self.trials < 1 or self.sweep_trials < 0:
             raise ValueError("trials must be >= 1 and sweep_trials >= 0")
-        if config.oracle not in ORACLE_MODES:
-            raise ValueError(f"unknown oracle {config.oracle!r}; known: {list(ORACLE_MODES)}")
-        weights = (config.object_weight, *config.sweep_weights)
+        if self.oracle not in ORACLE_MODES:
+            raise ValueError(f"unknown oracle {self.oracle!r}; known: {list(ORACLE_MODES)}")
+        weights = (self.object_weight, *self.sweep_weights)
         if not all(0.0 <= w <= 1.0 for w in weights):
             raise ValueError(f"object weights must be in [0, 1], got {weights}")
-        for key in (*config.scenarios, config.sweep_scenario):
+        for key in (*self.scenarios, self.sweep_scenario):
             scenario = Scenario.parse(key)
             if scenario.object_set not in SEMANTIC_CLASSES:
                 raise ValueError(
                     f"scenario {key!r}: {scenario.object_set!r} is not a semantic object set "
                     f"({', '.join(sorted(SEMANTIC_CLASSES))})"
                 )
-        return config
+
+    @classmethod
+    def from_dict(cls, values: dict) -> EvaluateSemanticConfig:
+        return load_config(cls, values, "evaluate_semantic")
 
 
 def main(argv: list[str] | None = None) -> None:

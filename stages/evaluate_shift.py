@@ -17,13 +17,13 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES
+from pipeline.evaluation.grasp import percentile_summary
+from pipeline.evaluation.shift import ShiftHeatmapSample
 from pipeline.labels.shift import read_shift_labels
 from pipeline.repeat_guard import RADIUS_M
-from pipeline.reports.grasp import percentile_summary
 from pipeline.reports.shift import (
-    ShiftHeatmapSample,
     shift_heatmap_figure,
     threshold_sweep_figure,
     write_report,
@@ -74,31 +74,30 @@ class EvaluateShiftConfig:
     cell: dict | None = None
     """CellConfig fields of the shifting cell (object set and count come per scenario)."""
 
+    def __post_init__(self) -> None:
+        if self.backend not in BACKEND_CHOICES:
+            raise ValueError(f"unknown backend {self.backend!r}; known: {list(BACKEND_CHOICES)}")
+        if self.trials < 1 or self.sweep_trials < 0:
+            raise ValueError("trials must be >= 1 and sweep_trials >= 0")
+        if self.grasp_threshold == "sweep":
+            if not (self.sweep_trials and self.sweep_thresholds):
+                raise ValueError("grasp_threshold 'sweep' needs sweep_trials and sweep_thresholds")
+        elif not isinstance(self.grasp_threshold, int | float):
+            raise ValueError(
+                f"grasp_threshold must be a number or 'sweep', got {self.grasp_threshold!r}"
+            )
+        if self.oracle not in ORACLE_MODES:
+            raise ValueError(f"unknown oracle {self.oracle!r}; known: {list(ORACLE_MODES)}")
+        if self.repeat_guard_m < 0:
+            raise ValueError(f"repeat_guard_m must be >= 0, got {self.repeat_guard_m}")
+        if self.compare_without_guard and not self.repeat_guard_m:
+            raise ValueError("compare_without_guard needs repeat_guard_m > 0")
+        for key in (*self.scenarios, self.sweep_scenario, *self.compare_without_guard):
+            Scenario.parse(key)
+
     @classmethod
     def from_dict(cls, values: dict) -> EvaluateShiftConfig:
-        check_fields(cls, values, "evaluate_shift")
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-        config = cls(**values)
-        if config.backend not in BACKEND_CHOICES:
-            raise ValueError(f"unknown backend {config.backend!r}; known: {list(BACKEND_CHOICES)}")
-        if config.trials < 1 or config.sweep_trials < 0:
-            raise ValueError("trials must be >= 1 and sweep_trials >= 0")
-        if config.grasp_threshold == "sweep":
-            if not (config.sweep_trials and config.sweep_thresholds):
-                raise ValueError("grasp_threshold 'sweep' needs sweep_trials and sweep_thresholds")
-        elif not isinstance(config.grasp_threshold, int | float):
-            raise ValueError(
-                f"grasp_threshold must be a number or 'sweep', got {config.grasp_threshold!r}"
-            )
-        if config.oracle not in ORACLE_MODES:
-            raise ValueError(f"unknown oracle {config.oracle!r}; known: {list(ORACLE_MODES)}")
-        if config.repeat_guard_m < 0:
-            raise ValueError(f"repeat_guard_m must be >= 0, got {config.repeat_guard_m}")
-        if config.compare_without_guard and not config.repeat_guard_m:
-            raise ValueError("compare_without_guard needs repeat_guard_m > 0")
-        for key in (*config.scenarios, config.sweep_scenario, *config.compare_without_guard):
-            Scenario.parse(key)
-        return config
+        return load_config(cls, values, "evaluate_shift")
 
 
 def _dataset(labels: Path | None) -> dict:

@@ -24,7 +24,7 @@ import numpy as np
 import polars as pl
 import pyarrow as pa
 
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.labels import flagged, read_labels, write_labels
 from pipeline.schema import read_tuples
 
@@ -82,8 +82,7 @@ class ContrastiveLabelConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> ContrastiveLabelConfig:
-        check_fields(cls, d, "label_contrastive")
-        return cls(**d)
+        return load_config(cls, d, "label_contrastive")
 
 
 def _grasps_with_object_images(tuples: pa.Table) -> pl.DataFrame:

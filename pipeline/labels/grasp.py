@@ -21,7 +21,7 @@ from pathlib import Path
 import polars as pl
 import pyarrow as pa
 
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.labels import flagged, read_labels, write_labels
 from pipeline.schema import read_tuples
 
@@ -67,8 +67,7 @@ class GraspLabelConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> GraspLabelConfig:
-        check_fields(cls, d, "label_grasp")
-        return cls(**d)
+        return load_config(cls, d, "label_grasp")
 
 
 def grasp_labels(tuples: pa.Table, config: GraspLabelConfig) -> pa.Table:

@@ -61,7 +61,7 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.labels import flagged, read_labels, write_labels
 from pipeline.schema import read_tuples
 
@@ -196,8 +196,7 @@ class HindsightLabelConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> HindsightLabelConfig:
-        check_fields(cls, d, "label_hindsight")
-        return cls(**d)
+        return load_config(cls, d, "label_hindsight")
 
 
 def _as_frame(rows: pl.DataFrame | pa.Table) -> pl.DataFrame:

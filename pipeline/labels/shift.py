@@ -27,7 +27,7 @@ import polars as pl
 import pyarrow as pa
 from tqdm import tqdm
 
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController, Inference
 from pipeline.geometry import (
     SHIFT_BIN_INNER_M,
@@ -107,11 +107,7 @@ class ShiftLabelConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> ShiftLabelConfig:
-        check_fields(cls, d, "label_shift")
-        d = dict(d)
-        if "bin_inner_m" in d:
-            d["bin_inner_m"] = tuple(float(v) for v in d["bin_inner_m"])
-        return cls(**d)
+        return load_config(cls, d, "label_shift")
 
 
 def window_max(

@@ -17,13 +17,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pipeline.atomic import write_json_atomic, write_text_atomic
-from pipeline.geometry import OrthographicCamera
+from pipeline.evaluation.shift import ShiftHeatmapSample, best_grasp_threshold
 from pipeline.reports.common import plt, save_figure
 
 THESIS_TABLE_5_9 = {
@@ -50,29 +49,6 @@ HEAT_MIN = 0.5
 
 BLOCKS = "blocks"
 """Object set of the Table 5.9 scenarios; other sets get the Table 5.10 per-shape table."""
-
-
-@dataclass(frozen=True)
-class ShiftHeatmapSample:
-    """One observation and the controller's shift rewards for the Fig. 5.28-style figure."""
-
-    title: str
-    depth: np.ndarray
-    """(H, W) float32 metres."""
-    camera: OrthographicCamera
-    heat: np.ndarray
-    """(n, n) maximum shift reward (over rotations and shift primitives) per output cell of
-    the unrotated output grid, in [0, 1]; 0 or NaN where there is
-    none (drawn transparent, like every value below 0.5)."""
-    x: np.ndarray
-    """(n, n) bin-frame metres of each cell."""
-    y: np.ndarray
-    """(n, n) bin-frame metres of each cell."""
-    arrows: tuple[tuple[float, float, float, float, float], ...] = ()
-    """The ten best shifts as (x, y, dx, dy, reward): start in bin-frame metres, world push
-    direction (dx, dy) in metres, predicted shift reward."""
-    color: np.ndarray | None = None
-    """(H, W, 3) uint8 RGB of the same view, if rendered; shown instead of the depth."""
 
 
 def _check_sample(sample: ShiftHeatmapSample) -> None:
@@ -137,20 +113,6 @@ def shift_heatmap_figure(samples: Sequence[ShiftHeatmapSample], path: Path) -> N
         ax.set_ylabel("v (px), -y")
     fig.colorbar(mesh, ax=axes[0].tolist(), label="max shift reward ρ")
     save_figure(fig, path)
-
-
-def best_grasp_threshold(points: Sequence[dict]) -> float:
-    """The swept psi_g with the most picks per hour (ties: the lowest psi_g).
-
-    Points are compared on ``motion_picks_per_hour`` (simulated motion only) where they
-    have it, so that the choice does not move with the measured controller time of a run;
-    else on ``picks_per_hour``.
-    """
-    if not points:
-        raise ValueError("no sweep points")
-    ordered = sorted(points, key=lambda p: p["grasp_threshold"])
-    best = max(ordered, key=lambda p: p.get("motion_picks_per_hour", p["picks_per_hour"]))
-    return float(best["grasp_threshold"])
 
 
 def threshold_sweep_figure(sweep: dict, path: Path) -> None:

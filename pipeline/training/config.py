@@ -3,10 +3,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import ClassVar
 
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.geometry import DEFAULT_BIN_INNER_M
 from pipeline.networks import EMBEDDING_DIM
 
@@ -15,7 +15,6 @@ CHANGED_REWARD = 0.02
 """A shift whose reward is further than this from 0.5 changed the grasp probability."""
 CHANNEL_MODES = ("rgbd", "depth")
 LR_SCHEDULES = ("constant", "cosine")
-_SCALARS = {"int": int, "float": float, "str": str}
 
 
 @dataclass(frozen=True)
@@ -108,20 +107,8 @@ class TrainGraspConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> TrainGraspConfig:
-        """The config of a params section; unknown keys raise ``ValueError``."""
-        check_fields(cls, d, cls.SECTION)
-        d = dict(d)
-        for f in fields(cls):
-            if f.name not in d:
-                continue
-            if f.type == "bool" and not isinstance(d[f.name], bool):
-                raise ValueError(f"{cls.SECTION} {f.name} must be true or false, got {d[f.name]!r}")
-            if f.type in _SCALARS:
-                # PyYAML reads 1e-3 (no dot) as a string.
-                d[f.name] = _SCALARS[f.type](d[f.name])
-        if "bin_size_m" in d:
-            d["bin_size_m"] = tuple(float(v) for v in d["bin_size_m"])
-        return cls(**d)
+        """The config of a params section (:func:`pipeline.config.load_config`)."""
+        return load_config(cls, d, cls.SECTION)
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import ClassVar
 
@@ -56,7 +56,7 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 from pipeline.artifacts import ModelManifest
-from pipeline.config import check_fields
+from pipeline.config import load_config
 from pipeline.geometry import (
     DEFAULT_BIN_INNER_M,
     GRASP_WIDTHS_M,
@@ -259,19 +259,8 @@ class TrainPlaceConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> TrainPlaceConfig:
-        """The config of a params section; unknown keys raise ``ValueError``."""
-        check_fields(cls, d, cls.SECTION)
-        d = dict(d)
-        casts = {"int": int, "float": float, "str": str, "int | None": int, "float | None": float}
-        for f in fields(cls):
-            if f.name in d and f.type in casts and d[f.name] is not None:
-                try:
-                    d[f.name] = casts[f.type](d[f.name])  # PyYAML reads 2e-4 as a string
-                except (TypeError, ValueError) as error:
-                    raise ValueError(f"{cls.SECTION} {f.name}: {error}") from error
-        if "bin_size_m" in d:
-            d["bin_size_m"] = tuple(float(v) for v in d["bin_size_m"])
-        return cls(**d)
+        """The config of a params section (:func:`pipeline.config.load_config`)."""
+        return load_config(cls, d, cls.SECTION)
 
 
 def read_hindsight_labels(path: Path) -> pa.Table:

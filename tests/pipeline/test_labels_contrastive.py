@@ -156,9 +156,9 @@ def test_errors_without_enough_grasps_with_object_images() -> None:
     [
         ({"negatives": 3}, "unknown keys in params 'label_contrastive': negatives"),
         ({"negatives_per_positive": -1}, "negatives_per_positive must be an integer >= 0"),
-        ({"negatives_per_positive": 2.5}, "negatives_per_positive must be an integer >= 0"),
-        ({"negatives_per_positive": True}, "negatives_per_positive must be an integer >= 0"),
-        ({"seed": "1"}, "seed must be an integer >= 0"),
+        ({"negatives_per_positive": 2.5}, "negatives_per_positive must be an integer, got 2.5"),
+        ({"negatives_per_positive": True}, "negatives_per_positive must be an integer, got True"),
+        ({"seed": "1"}, "seed must be an integer, got '1'"),
     ],
 )
 def test_config_fails_loudly(values: dict, message: str) -> None:

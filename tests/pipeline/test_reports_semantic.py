@@ -6,18 +6,16 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.geometry import OrthographicCamera
-from pipeline.reports.semantic import (
-    THESIS_TABLE_5_11,
+from pipeline.evaluation.semantic import (
     ObjectHeatmap,
     SemanticHeatmapSample,
     SemanticScenarioResult,
     SemanticSweep,
     TimingRow,
     random_selection_rate,
-    render_markdown,
-    write_report,
 )
+from pipeline.geometry import OrthographicCamera
+from pipeline.reports.semantic import THESIS_TABLE_5_11, render_markdown, write_report
 from sim_collect.objects import SEMANTIC_CLASSES
 
 CAMERA = OrthographicCamera(96, 64, 0.003125, 0.4)

@@ -5,11 +5,10 @@ import json
 import numpy as np
 import pytest
 
+from pipeline.evaluation.shift import ShiftHeatmapSample, best_grasp_threshold
 from pipeline.geometry import OrthographicCamera
 from pipeline.reports.shift import (
     THESIS_TABLE_5_9,
-    ShiftHeatmapSample,
-    best_grasp_threshold,
     render_markdown,
     shift_heatmap_figure,
     threshold_sweep_figure,
