@@ -10,11 +10,11 @@ land on:
 * ``"jaw_side"``: never below the highest surface under either finger pad, so the fingertips
   end on top of a neighbour rather than push into it.
 
-``centre`` is the default because it grasps more in clutter: the same grasp model, evaluated
-with each rule on the same trials, grasped 89.3 % of 5 of 20 and 84.0 % of 10 of 20 with
-``centre`` against 68.5 % and 77.5 % with ``jaw_side`` (docs/results.md). Lifted to the top of
-a neighbour, the fingertips close above the target; pushed down beside it, they slide a
-neighbour aside or stop on it, and the grasp still closes around the target.
+``centre`` is the default: it is the thesis' rule, and no measurement found it clearly
+worse. With a model collected under ``jaw_side`` it grasped far more (89.3 % against
+68.5 % on 5 of 20, 84.0 % against 77.5 % on 10 of 20: lifted onto a neighbour, the
+fingertips close above the target); with a model collected under ``centre`` the two differ
+within their standard errors (80.6 % against 77.5 %, 84.0 % against 88.5 %; docs/results.md).
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ from pipeline.geometry import (
     shift_offset_local,
     shift_primitive_name,
 )
-from pipeline.grasp_height import action_height
+from pipeline.grasp_height import action_height, jaws_inside_bin
 from pipeline.selection import parse_strategy
 from pipeline.shifting import EXPLORE_HIGH, EXPLORE_LOW, ShiftExploration
 from sim_collect.oracle import LOOKAHEAD_TRIES, GraspCandidate, Oracle, OracleChoice
@@ -92,7 +92,12 @@ def grasp_primitives(widths_m: tuple[float, ...]) -> list[tuple[str, float]]:
 
 
 class RandomPolicy:
-    """Uniform over rotation indices x pixels inside the bin mask x grasp primitives."""
+    """Uniform over rotation indices x grasp primitives, then over the pixels inside the bin
+    mask where both finger pads clear the walls (:func:`pipeline.grasp_height.jaws_inside_bin`,
+    as the controller masks its actions). A grasp with a pad over a wall cannot succeed: its
+    pad lands on the wall's rim and the hand is pushed aside, so the executed pose is not the
+    commanded one (flagged ``pose_error`` by convert: 11 of 200 random grasps before this
+    rule). Where no pixel lets the pads clear the walls the whole bin mask is used."""
 
     name = "random"
 
@@ -105,13 +110,19 @@ class RandomPolicy:
         rows, cols = np.nonzero(mask)
         if len(rows) == 0:
             raise ValueError("the bin mask is empty: is the camera looking at the bin?")
-        k = int(rng.integers(len(rows)))
         rotation = int(rng.integers(self.num_rotations))
         primitive_index = int(rng.integers(len(self.primitives)))
-        name, width = self.primitives[primitive_index]
-        u, v = float(cols[k]), float(rows[k])
-        x, y = observation.camera.pixel_to_xy(u, v)
         angle = rotation_index_to_angle(rotation, self.num_rotations)
+        xs, ys = observation.camera.pixel_to_xy(cols.astype(float), rows.astype(float))
+        width = self.primitives[primitive_index][1]
+        inside = np.flatnonzero(
+            jaws_inside_bin(xs, ys, np.full(len(xs), angle), width, observation.bin)
+        )
+        candidates = inside if len(inside) else np.arange(len(rows))
+        k = int(candidates[rng.integers(len(candidates))])
+        name = self.primitives[primitive_index][0]
+        u, v = float(cols[k]), float(rows[k])
+        x, y = float(xs[k]), float(ys[k])
         z = action_height(observation.depth, observation.camera, float(x), float(y), angle, width)
         return Action(
             primitive=name,

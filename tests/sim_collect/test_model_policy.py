@@ -4,16 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from pipeline import messages as msg
 from pipeline.artifacts import ModelManifest
+from pipeline.geometry import BinGeometry, OrthographicCamera
+from pipeline.grasp_height import jaws_inside_bin
 from sim_collect.cli import app
 from sim_collect.collect import CollectJob, validate
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, run_shard
-from sim_collect.policies import POLICIES, ModelPolicy, RandomPolicy, make_policy
+from sim_collect.policies import POLICIES, ModelPolicy, Observation, RandomPolicy, make_policy
 from tests.models import write_model_folder
 
 TINY = CellConfig(num_objects=3, render_color=True)
@@ -102,3 +105,19 @@ def test_cli_passes_model_and_strategy(model, tmp_path):
         if m.topic == msg.ACTION_TOPIC
     ]
     assert [a["policy"] for a in actions] == ["model:top:3"] * 2
+
+
+def test_random_grasps_keep_both_pads_inside_the_walls():
+    # A pad over a wall lands on its rim and the hand is pushed aside (pose_error): 11 of 200
+    # random grasps were, before the policy kept to the pixels where the pads clear the walls.
+    camera = OrthographicCamera(96, 64, 0.003125, 0.4)
+    geometry = BinGeometry()
+    depth = np.full((64, 96), 0.4, np.float32)
+    observation = Observation("bin_a", depth, None, camera, geometry, 0)
+    policy = RandomPolicy(TINY.grasp_widths_m)
+    rng = np.random.default_rng(0)
+    actions = [policy.select(observation, rng) for _ in range(300)]
+    for a in actions:
+        assert jaws_inside_bin(a.pose.x, a.pose.y, a.pose.a, a.gripper_width_m, geometry), a
+    assert len({a.rotation_index for a in actions}) == 20
+    assert len({a.primitive_index for a in actions}) == len(TINY.grasp_widths_m)
