@@ -12,6 +12,7 @@ from pipeline.training.place import TrainPlaceConfig
 from sim_collect.config import CellConfig
 from stages.evaluate_place import load_config as load_evaluate_place_config
 from stages.evaluate_semantic import EvaluateSemanticConfig
+from stages.graph import params_data_paths
 from stages.profile import merged_params
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,15 +56,6 @@ def test_every_stage_section_is_there_and_parses(path: Path) -> None:
             load_evaluate_place_config(section)
 
 
-def _data_paths(value) -> list[str]:
-    """Every string under ``value`` (a params section) that names something in data/."""
-    if isinstance(value, dict):
-        return [p for v in value.values() for p in _data_paths(v)]
-    if isinstance(value, list):
-        return [p for v in value for p in _data_paths(v)]
-    return [value] if isinstance(value, str) and value.startswith("data/") else []
-
-
 def test_every_model_or_dataset_a_stage_reads_from_its_params_is_a_dependency() -> None:
     # collect_grasp_shift_r2 once collected with grasp_shift_r1 (params) while dvc.yaml
     # listed grasp_shift_r0: retraining r1 re-collected nothing.
@@ -73,7 +65,7 @@ def test_every_model_or_dataset_a_stage_reads_from_its_params_is_a_dependency() 
     for name, stage in stages.items():
         deps = [str(d) for d in stage.get("deps", [])]
         for section in stage.get("params", []):
-            for path in _data_paths(params[section]):
+            for path in params_data_paths(params[section]):
                 if not any(path == d or path.startswith(f"{d}/") for d in deps):
                     missing.append(f"{name}: {path}")
     assert not missing, missing
