@@ -488,7 +488,7 @@ def test_the_pick_and_place_chain_at_a_tiny_size(tmp_path):
             "confident_learning_epoch": 1,
             "num_threads": 2,
             "validation_fraction": 0.5,
-            "seed": 2,  # of the 3 episodes with places, one validates and two train
+            "seed": 6,  # of the 5 episodes with places, two validate and three train
         },
         "evaluate_place": {
             "trials": 1,
