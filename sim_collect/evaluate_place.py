@@ -593,7 +593,7 @@ def placement_trial(
                 controller, rng, 1 if separated else proposals, separated
             )
             trial.controller_ms.append(ms)
-            if held and 0 not in held:
+            if held and bench.targets[0] not in held:
                 trial.wrong_object_grasps += 1
                 # The wrong object went into the place bin: put it back among the clutter.
                 bench.cell.drop_objects(held, GRASP_SCENE, rng)
@@ -850,7 +850,7 @@ def insertion_trial(
             trial.grasp_attempts += 1
             n = 1 if separated else proposals
             held, _ = bench.pick_and_place(controller, rng, n, separated)
-            if held and 0 not in held:
+            if held and bench.targets[0] not in held:
                 cell.drop_objects(held, GRASP_SCENE, rng)
             elif held:
                 trial.inserted = is_inserted(cell, rim_z)
