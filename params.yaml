@@ -236,6 +236,8 @@ train_semantic:
 evaluate_semantic:
   seed: 0
   trials: 20
+  scenario_trials:            # the headline scenario rests on >= 100 attempts (issue 15)
+    semantic/1_of_6: 50
   backend: auto
   object_weight: 0.5          # omega_o of Fig. 5.35 (eq. 5.11 with omega = 1 - omega_o)
   scenarios:                  # Table 5.11
@@ -304,6 +306,7 @@ train_place:                  # section 6.7.1
 evaluate_place:               # Figs. 6.8, 6.10, 6.11
   seed: 0
   trials: 5
+  isolated_trials: 100        # isolated objects: the headline error rests on 100 trials per mode
   clutter: 5
   object_sets: [place_blocks, unknown_shapes]
   selection_trials: 10

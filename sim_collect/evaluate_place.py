@@ -873,6 +873,9 @@ class EvaluatePlaceConfig:
     seed: int = 0
     trials: int = 10
     """Trials per placement scenario and mode (Fig. 6.8)."""
+    isolated_trials: int | None = None
+    """``trials`` of the isolated scenarios (clutter 0) instead, where the headline error must
+    rest on >= 100 trials (issue 15); ``None``: ``trials``."""
     clutter: int = 5
     """Other objects in the grasp bin of the clutter scenarios."""
     object_sets: tuple[str, ...] = (TRAINED_SET, UNKNOWN_SET)
@@ -895,6 +898,10 @@ class EvaluatePlaceConfig:
         for name in ("trials", "proposals", "max_grasp_attempts", "multi_step_objects"):
             if getattr(self, name) < 1:
                 raise ValueError(f"evaluate_place.{name} must be >= 1, got {getattr(self, name)}")
+        if self.isolated_trials is not None and self.isolated_trials < 1:
+            raise ValueError(
+                f"evaluate_place.isolated_trials must be >= 1, got {self.isolated_trials}"
+            )
         for name in ("clutter", "selection_trials", "multi_step_trials", "insertion_trials"):
             if getattr(self, name) < 0:
                 raise ValueError(f"evaluate_place.{name} must be >= 0, got {getattr(self, name)}")
@@ -934,7 +941,8 @@ def evaluate_place(
     for s, object_set in enumerate(config.object_sets):
         for clutter in settings:
             for separated in (False, True):
-                for t in range(config.trials):
+                trials = config.trials if clutter else config.isolated_trials or config.trials
+                for t in range(trials):
                     jobs.append(("placement", t, (s, object_set, clutter, separated)))
     jobs += [("selection", t, None) for t in range(config.selection_trials)]
     jobs += [("multi_step", t, None) for t in range(config.multi_step_trials)]

@@ -51,6 +51,9 @@ class EvaluateSemanticConfig:
     """Scenario keys ``<semantic object set>/<n>_of_<m>`` (Table 5.11)."""
     trials: int = 20
     """Trials of a 1-of-m scenario; an n-of-m scenario runs trials / n of them."""
+    scenario_trials: dict[str, int] | None = None
+    """``trials`` of named scenarios instead of the default (a headline scenario that must
+    rest on >= 100 attempts: issue 15), e.g. ``{semantic/1_of_6: 50}``."""
     seed: int = 0
     backend: str = AUTO_BACKEND
     object_weight: float = DEFAULT_OBJECT_WEIGHT
@@ -70,6 +73,11 @@ class EvaluateSemanticConfig:
             raise ValueError(f"unknown backend {self.backend!r}; known: {list(BACKEND_CHOICES)}")
         if self.trials < 1 or self.sweep_trials < 0:
             raise ValueError("trials must be >= 1 and sweep_trials >= 0")
+        for key, n in (self.scenario_trials or {}).items():
+            if key not in self.scenarios:
+                raise ValueError(f"scenario_trials names {key!r}, not one of the scenarios")
+            if not isinstance(n, int) or n < 1:
+                raise ValueError(f"scenario_trials[{key!r}] must be an integer >= 1, got {n!r}")
         if self.oracle not in ORACLE_MODES:
             raise ValueError(f"unknown oracle {self.oracle!r}; known: {list(ORACLE_MODES)}")
         weights = (self.object_weight, *self.sweep_weights)
@@ -82,6 +90,10 @@ class EvaluateSemanticConfig:
                     f"scenario {key!r}: {scenario.object_set!r} is not a semantic object set "
                     f"({', '.join(sorted(SEMANTIC_CLASSES))})"
                 )
+
+    def trials_of(self, scenario: str) -> int:
+        """The ``trials`` of ``scenario``: its ``scenario_trials`` entry or the default."""
+        return (self.scenario_trials or {}).get(scenario, self.trials)
 
     @classmethod
     def from_dict(cls, values: dict) -> EvaluateSemanticConfig:
@@ -114,7 +126,7 @@ def main(argv: list[str] | None = None) -> None:
             controller,
             cell_config,
             Scenario.parse(key),
-            config.trials,
+            config.trials_of(key),
             config.seed,
             config.object_weight,
             planar,

@@ -69,3 +69,19 @@ def test_every_model_or_dataset_a_stage_reads_from_its_params_is_a_dependency() 
                 if not any(path == d or path.startswith(f"{d}/") for d in deps):
                     missing.append(f"{name}: {path}")
     assert not missing, missing
+
+
+def test_semantic_scenario_trials_override_only_named_scenarios() -> None:
+    config = EvaluateSemanticConfig.from_dict(
+        {
+            "scenarios": ["semantic/1_of_6", "semantic/1_of_15"],
+            "trials": 20,
+            "scenario_trials": {"semantic/1_of_6": 50},
+        }
+    )
+    assert config.trials_of("semantic/1_of_6") == 50
+    assert config.trials_of("semantic/1_of_15") == 20
+    with pytest.raises(ValueError, match="not one of the scenarios"):
+        EvaluateSemanticConfig.from_dict({"scenario_trials": {"semantic/1_of_3": 50}})
+    with pytest.raises(ValueError, match=">= 1"):
+        EvaluateSemanticConfig.from_dict({"scenario_trials": {"semantic/1_of_6": 0}})

@@ -114,6 +114,8 @@ def test_bad_evaluation_params_raise():
         EvaluatePlaceConfig(trials=0)
     with pytest.raises(ValueError):
         EvaluatePlaceConfig.from_dict({"trails": 3})
+    with pytest.raises(ValueError, match="isolated_trials"):
+        EvaluatePlaceConfig(isolated_trials=0)
 
 
 @pytest.mark.parametrize("shape", sorted(INSERTION_SHAPES))
