@@ -32,13 +32,7 @@ from pipeline.artifacts import (
     load_torch_model,
     save_artifact,
 )
-from pipeline.controller import (
-    BACKENDS,
-    DEFAULT_BACKEND,
-    GraspController,
-    Inference,
-    resolve_backend,
-)
+from pipeline.controller import GraspController, Inference
 from pipeline.convert import resample_color, resample_depth
 from pipeline.export import export_onnx
 from pipeline.geometry import (
@@ -51,6 +45,7 @@ from pipeline.geometry import (
     BinGeometry,
     OrthographicCamera,
 )
+from pipeline.inference.backends import BACKENDS, DEFAULT_BACKEND, resolve_backend
 from pipeline.networks import STRIDE, GraspFCN
 from pipeline.windows import (
     CHANNELS_RGBD,

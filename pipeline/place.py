@@ -9,7 +9,7 @@ evaluation and a real cell call:
 
 1. :meth:`PickPlaceController.infer` -- Fig. 6.7 steps 1-4: the grasp image is rotated once per
    rotation index, the place and goal images are stacked and rotated identically, and each
-   FCN runs on its canvases (the reduced rectangles of :func:`pipeline.controller.
+   FCN runs on its canvases (the reduced rectangles of :func:`pipeline.inference.plan.
    evaluation_plan`, as in :class:`pipeline.controller.GraspController`), giving psi_g
    (R, P, H', W'), z_g (R, H', W', E), psi_p1 (R, H'', W'') and z_p (R, H'', W'', E).
 2. :meth:`PickPlaceController.select` -- steps 5-11: N grasp proposals among the valid grasp
@@ -29,9 +29,10 @@ the place height z is the top of the place scene around the place point
 (:func:`pipeline.grasp_height.place_height`), from which the cell's guarded approach
 descends until contact.
 
-Backends: ``"torch"`` (fp32 PyTorch, the network exactly as trained, from ``weights.pt``
-loaded with ``weights_only``, or an in-memory network via :meth:`PickPlaceController.
-from_model`) and ``"onnx"`` (fp32 ONNX Runtime on the exported folder's
+The plans, the checked network images and the ONNX sessions are the shared engines of
+:mod:`pipeline.inference`. Backends: ``"torch"`` (fp32 PyTorch, the network exactly as
+trained, from ``weights.pt`` loaded with ``weights_only``, or an in-memory network via
+:meth:`PickPlaceController.from_model`) and ``"onnx"`` (fp32 ONNX Runtime on the exported folder's
 :data:`~pipeline.artifacts.GRASP_ONNX_FILE`, :data:`~pipeline.artifacts.PLACE_ONNX_FILE` and
 :data:`~pipeline.artifacts.MERGE_ONNX_FILE`).
 """
@@ -41,7 +42,6 @@ from __future__ import annotations
 import copy
 import math
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -58,26 +58,23 @@ from pipeline.artifacts import (
     load_manifest,
     load_torch_model,
 )
-from pipeline.controller import (
+from pipeline.controller import _ms
+from pipeline.geometry import BinGeometry, OrthographicCamera, Pose, rotation_angles
+from pipeline.grasp_height import action_height, place_height
+from pipeline.inference.backends import onnx_session
+from pipeline.inference.plan import (
     MASK_MARGIN_M,
     ControllerError,
     EvaluationPlan,
-    _check_images,
-    _ms,
-    evaluation_plan,
+    PlanCache,
+    SeenImage,
+    check_geometry,
+    check_images,
+    network_image,
+    usable_depth,
 )
-from pipeline.convert import resample_color, resample_depth
-from pipeline.geometry import (
-    ROTATION_LIMIT_RAD,
-    WINDOW_PX,
-    BinGeometry,
-    OrthographicCamera,
-    Pose,
-    rotation_angles,
-)
-from pipeline.grasp_height import action_height, place_height
-from pipeline.networks import PLACE_EMBEDDING_DIM, STRIDE, PickPlaceNet
-from pipeline.windows import CHANNELS_RGBD, HEIGHT_SCALE_M, _sample, network_input
+from pipeline.networks import PLACE_EMBEDDING_DIM, PickPlaceNet
+from pipeline.windows import CHANNELS_RGBD, _sample
 
 PLACE_NETWORK = "pick_and_place"
 """Manifest ``network`` of a pick-and-place model."""
@@ -87,8 +84,6 @@ NUM_PROPOSALS = 200
 PROPOSAL_EXPONENT = 6.0
 """alpha of p(a) = psi^alpha / sum psi^alpha (section 6.5: alpha = 6)."""
 STRATEGIES = ("top", "prob")
-PLAN_CACHE_SIZE = 8
-"""Evaluation plans kept per controller, one per (camera, bin, grasp or place)."""
 
 
 # --- backends -------------------------------------------------------------------------
@@ -129,9 +124,6 @@ class OnnxPlaceBackend:
             PLACE_ONNX_FILE: (1, 2 * c, 1 + e),
             MERGE_ONNX_FILE: (1, e, 0),
         }
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = num_threads or 0
-        options.inter_op_num_threads = 1
         self.sessions: dict[str, tuple[ort.InferenceSession, str]] = {}
         for name, (axis, size, outputs) in expected.items():
             path = Path(folder) / name
@@ -140,7 +132,7 @@ class OnnxPlaceBackend:
                     f"{folder} has no {name}: export it first (stages/export_place.py), or use "
                     "the torch backend"
                 )
-            session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+            session = onnx_session(path, num_threads)
             inputs = session.get_inputs()
             if len(inputs) != 1:
                 raise ArtifactError(f"{path} takes {len(inputs)} inputs, expected 1")
@@ -199,15 +191,7 @@ def _check_manifest(manifest: ModelManifest) -> None:
             raise ArtifactError(f"a pick-and-place model lists grasp primitives, got {primitive}")
     if not manifest.primitives:
         raise ArtifactError("the model has no grasp primitive")
-    if manifest.window_px != WINDOW_PX or manifest.stride != STRIDE:
-        raise ArtifactError(
-            f"the controller's geometry is a {WINDOW_PX} px window at stride {STRIDE}, the "
-            f"model has {manifest.window_px} px at stride {manifest.stride}"
-        )
-    if not math.isclose(manifest.rotation_limit_rad, ROTATION_LIMIT_RAD):
-        raise ArtifactError(
-            f"rotation limit {manifest.rotation_limit_rad} rad differs from {ROTATION_LIMIT_RAD}"
-        )
+    check_geometry(manifest)
 
 
 def _check_model(model: PickPlaceNet, manifest: ModelManifest) -> None:
@@ -219,14 +203,6 @@ def _check_model(model: PickPlaceNet, manifest: ModelManifest) -> None:
         raise ArtifactError(
             f"the network takes {given[0]} channels per image, has {given[1]} grasp outputs and "
             f"{given[2]}-d embeddings; the manifest says {listed}"
-        )
-
-
-def _check_depth(depth: np.ndarray, camera: OrthographicCamera, what: str) -> None:
-    if not isinstance(depth, np.ndarray) or depth.shape != (camera.height_px, camera.width_px):
-        raise ControllerError(
-            f"{what} depth of shape {np.shape(depth)} does not match its camera "
-            f"({camera.height_px}, {camera.width_px})"
         )
 
 
@@ -283,6 +259,9 @@ class PickPlaceInference:
     place_bin: BinGeometry
     timings_ms: dict[str, float]
     """preprocess, rotate, grasp_network, place_network, postprocess, total."""
+    seen: tuple[SeenImage, SeenImage] | None = None
+    """The grasp and place images and cameras :meth:`PickPlaceController.infer` saw;
+    :meth:`PickPlaceController.select` refuses others (None: not checked)."""
 
 
 @dataclass(frozen=True)
@@ -372,7 +351,7 @@ class PickPlaceController:
         self.backend_name = backend_name
         self.mask_margin_m = mask_margin_m
         self.angles = rotation_angles(manifest.num_rotations)
-        self._plans: dict[tuple[OrthographicCamera, BinGeometry, bool], EvaluationPlan] = {}
+        self._plans = PlanCache(manifest, self.angles, mask_margin_m)
 
     @classmethod
     def from_model(
@@ -416,61 +395,10 @@ class PickPlaceController:
         self, camera: OrthographicCamera, bin_geometry: BinGeometry, grasp: bool
     ) -> EvaluationPlan:
         """The (cached) evaluation plan of a grasp (``valid`` per primitive width) or place
-        (``valid`` = ``mask``) scene seen by ``camera``; as :meth:`pipeline.controller.
-        GraspController.plan` (the camera at the model's pixel size or an integer multiple
-        finer)."""
-        key = (camera, bin_geometry, grasp)
-        if key not in self._plans:
-            trained = self.manifest.bin_size_m
-            given = (bin_geometry.length_m, bin_geometry.width_m, bin_geometry.depth_m)
-            if not np.allclose(trained, given, atol=1e-4):
-                warnings.warn(
-                    f"the model was trained for a {trained} m bin, used on a {given} m bin",
-                    stacklevel=3,
-                )
-            factor = self.manifest.pixel_size_m / camera.pixel_size_m
-            k = round(factor)
-            if k < 1 or not math.isclose(factor, k, rel_tol=1e-6):
-                raise ControllerError(
-                    f"camera pixel size {camera.pixel_size_m * 1e3:.4g} mm does not match the "
-                    f"model's {self.manifest.pixel_size_m * 1e3:.4g} mm and the ratio "
-                    f"{factor:.4g} is not an integer >= 1 to downsample by"
-                )
-            if camera.width_px % k or camera.height_px % k:
-                raise ControllerError(
-                    f"a {camera.width_px} x {camera.height_px} image cannot be downsampled by "
-                    f"{k} exactly"
-                )
-            network_camera = camera.resized(self.manifest.pixel_size_m) if k > 1 else camera
-            widths = (
-                tuple(p.gripper_width_m for p in self.manifest.primitives) if grasp else (None,)
-            )
-            if len(self._plans) >= PLAN_CACHE_SIZE:
-                self._plans.pop(next(iter(self._plans)))
-            self._plans[key] = evaluation_plan(
-                network_camera, bin_geometry, self.angles, widths, k, self.mask_margin_m
-            )
-        return self._plans[key]
-
-    def _network_image(
-        self,
-        depth: np.ndarray,
-        color: np.ndarray | None,
-        camera: OrthographicCamera,
-        plan: EvaluationPlan,
-    ) -> torch.Tensor:
-        """The checked, resampled (C, H, W) network input of one image (as
-        :meth:`pipeline.controller.GraspController.network_image`)."""
-        _check_images(depth, color, camera, self.needs_color)
-        color = color if self.needs_color else None
-        if plan.resample_factor > 1:
-            size = (plan.camera.width_px, plan.camera.height_px)
-            depth = resample_depth(depth, size)
-            color = resample_color(color, size) if color is not None else None
-        image = network_input(depth, color, plan.camera)  # (C, H, W)
-        if self.manifest.height_scale_m != HEIGHT_SCALE_M:
-            image[0] *= HEIGHT_SCALE_M / self.manifest.height_scale_m
-        return torch.from_numpy(image)
+        (``valid`` = ``mask``) scene seen by ``camera`` (:class:`pipeline.inference.plan.
+        PlanCache`: at the model's pixel size or an integer multiple finer)."""
+        widths = tuple(p.gripper_width_m for p in self.manifest.primitives) if grasp else (None,)
+        return self._plans.get(camera, bin_geometry, widths)
 
     def infer(
         self,
@@ -500,11 +428,13 @@ class PickPlaceController:
             )
         grasp_plan = self.plan(grasp_camera, grasp_bin, grasp=True)
         place_plan = self.plan(place_camera, place_bin, grasp=False)
-        grasp_image = self._network_image(grasp_depth, grasp_color, grasp_camera, grasp_plan)
+        grasp_image = network_image(
+            grasp_depth, grasp_color, grasp_camera, grasp_plan, self.manifest
+        )
         place_image = torch.cat(
             [
-                self._network_image(place_depth, place_color, place_camera, place_plan),
-                self._network_image(goal_depth, goal_color, place_camera, place_plan),
+                network_image(place_depth, place_color, place_camera, place_plan, self.manifest),
+                network_image(goal_depth, goal_color, place_camera, place_plan, self.manifest),
             ]
         )  # (2C, H, W): place scene, then goal, rotated together (Fig. 6.7 step 2)
         timings = {"preprocess": _ms(start)}
@@ -533,8 +463,18 @@ class PickPlaceController:
         psi_p1, z_p = _scatter(place_plan, place_out, 1)
         timings["postprocess"] = _ms(step)
         timings["total"] = _ms(start)
+        seen = (SeenImage.of(grasp_depth, grasp_camera), SeenImage.of(place_depth, place_camera))
         return PickPlaceInference(
-            psi_g, z_g, psi_p1[:, 0], z_p, grasp_plan, place_plan, grasp_bin, place_bin, timings
+            psi_g,
+            z_g,
+            psi_p1[:, 0],
+            z_p,
+            grasp_plan,
+            place_plan,
+            grasp_bin,
+            place_bin,
+            timings,
+            seen,
         )
 
     def decide(
@@ -618,8 +558,12 @@ class PickPlaceController:
             raise ControllerError(f"the proposal exponent alpha must be > 0, got {alpha!r}")
         if strategy not in STRATEGIES:
             raise ControllerError(f"unknown strategy {strategy!r}; known: {', '.join(STRATEGIES)}")
-        _check_depth(grasp_depth, grasp_camera, "grasp")
-        _check_depth(place_depth, place_camera, "place")
+        if inference.seen is not None:
+            inference.seen[0].check(grasp_depth, grasp_camera, "grasp")
+            inference.seen[1].check(place_depth, place_camera, "place")
+        else:
+            check_images(grasp_depth, None, grasp_camera, needs_color=False)
+            check_images(place_depth, None, place_camera, needs_color=False)
         grasp_valid = np.flatnonzero(inference.grasp_plan.valid)
         place_valid = np.flatnonzero(inference.place_plan.mask)
         if grasp_valid.size == 0:
@@ -683,9 +627,14 @@ class PickPlaceController:
         width = float(primitive.gripper_width_m)
         gx, gy = float(grasp_plan.x[rg, ig, jg]), float(grasp_plan.y[rg, ig, jg])
         ga = float(grasp_plan.angles[rg])
-        grasp_pose = Pose(gx, gy, action_height(grasp_depth, grasp_camera, gx, gy, ga, width), ga)
+        gz = action_height(usable_depth(grasp_depth, grasp_camera), grasp_camera, gx, gy, ga, width)
+        grasp_pose = Pose(gx, gy, min(gz, inference.grasp_bin.depth_m), ga)
         px, py = float(place_plan.x[rp, ip, jp]), float(place_plan.y[rp, ip, jp])
-        pz = place_height(place_depth, place_camera, px, py, inference.place_bin)
+        heights = usable_depth(place_depth, place_camera)
+        pz = min(
+            place_height(heights, place_camera, px, py, inference.place_bin),
+            inference.place_bin.depth_m,
+        )
         place_pose = Pose(px, py, pz, float(place_plan.angles[rp]))
         timings["height"] = _ms(step)
 

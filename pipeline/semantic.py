@@ -41,20 +41,10 @@ import numpy as np
 import torch
 
 from pipeline.artifacts import ArtifactError, ModelManifest, PrimitiveInfo, load_manifest
-from pipeline.controller import (
-    BACKENDS,
-    DEFAULT_BACKEND,
-    MASK_MARGIN_M,
-    Backend,
-    ControllerError,
-    Decision,
-    GraspController,
-    Inference,
-    _check_manifest,
-    _ms,
-    resolve_backend,
-)
+from pipeline.controller import Decision, GraspController, Inference, _check_manifest, _ms
 from pipeline.geometry import BinGeometry, OrthographicCamera
+from pipeline.inference.backends import BACKENDS, DEFAULT_BACKEND, Backend, resolve_backend
+from pipeline.inference.plan import MASK_MARGIN_M, ControllerError
 from pipeline.object_image import (
     OBJECT_FOLDER,
     OBJECT_IMAGE_PX,
@@ -298,7 +288,7 @@ class SemanticController(GraspController):
             "combine": combine,
             "total": inference.timings_ms["total"] + combine,
         }
-        return Inference(rewards, inference.plan, timings)
+        return Inference(rewards, inference.plan, timings, seen=inference.seen)
 
     def select(
         self,

@@ -21,14 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.controller import (
-    DEFAULT_BACKEND,
-    ControllerError,
-    Decision,
-    GraspController,
-    Inference,
-)
+from pipeline.controller import Decision, GraspController, Inference
 from pipeline.geometry import BIN_MARGIN_M, BinGeometry, OrthographicCamera
+from pipeline.inference.backends import DEFAULT_BACKEND
+from pipeline.inference.plan import ControllerError
 from pipeline.repeat_guard import RepeatGuard
 from pipeline.selection import Strategy
 

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from pipeline.controller import DEFAULT_BACKEND, GraspController
+from pipeline.controller import GraspController
 from pipeline.geometry import (
     BIN_MARGIN_M,
     NUM_ROTATIONS,
@@ -40,6 +40,7 @@ from pipeline.geometry import (
     shift_primitive_name,
 )
 from pipeline.grasp_height import action_height, jaws_inside_bin
+from pipeline.inference.backends import DEFAULT_BACKEND
 from pipeline.selection import parse_strategy
 from pipeline.shifting import EXPLORE_HIGH, EXPLORE_LOW, ShiftExploration
 from sim_collect.oracle import LOOKAHEAD_TRIES, GraspCandidate, Oracle, OracleChoice

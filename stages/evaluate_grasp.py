@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from pipeline.artifacts import load_torch_model
 from pipeline.config import load_config
-from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController
+from pipeline.controller import GraspController
 from pipeline.evaluation.grasp import (
     HeatmapSample,
     max_reward_vs_resolution,
@@ -30,6 +30,7 @@ from pipeline.evaluation.grasp import (
     score_on_final_validation,
 )
 from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, HEIGHT_RULES
+from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.reports.grasp import (
     dataset_size_figure,
     heatmap_figure,
@@ -56,7 +57,8 @@ class EvaluateGraspConfig:
     scenarios get enough for >= 100 attempts."""
     seed: int = 0
     backend: str = AUTO_BACKEND
-    """Controller backend (``pipeline.controller.BACKEND_CHOICES``; ``auto`` picks by CPU)."""
+    """Controller backend (``pipeline.inference.backends.BACKEND_CHOICES``; ``auto`` picks by
+    CPU)."""
     cell: dict | None = None
     """CellConfig fields for the evaluation cell (object set and count come per scenario)."""
     height_rule: str = DEFAULT_HEIGHT_RULE

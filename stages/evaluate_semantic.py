@@ -17,8 +17,9 @@ from tqdm import tqdm
 
 from pipeline.artifacts import ArtifactError
 from pipeline.config import load_config
-from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController
+from pipeline.controller import GraspController
 from pipeline.evaluation.semantic import TimingRow
+from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.reports.semantic import write_report
 from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, SemanticController
 from sim_collect.config import CellConfig

@@ -18,9 +18,9 @@ from pathlib import Path
 from tqdm import tqdm
 
 from pipeline.config import load_config
-from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.evaluation.grasp import percentile_summary
 from pipeline.evaluation.shift import ShiftHeatmapSample
+from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.labels.shift import read_shift_labels
 from pipeline.repeat_guard import RADIUS_M
 from pipeline.reports.shift import (

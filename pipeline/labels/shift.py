@@ -28,7 +28,7 @@ import pyarrow as pa
 from tqdm import tqdm
 
 from pipeline.config import load_config
-from pipeline.controller import AUTO_BACKEND, BACKEND_CHOICES, GraspController, Inference
+from pipeline.controller import GraspController, Inference
 from pipeline.geometry import (
     SHIFT_BIN_INNER_M,
     SHIFT_DIRECTIONS,
@@ -36,6 +36,7 @@ from pipeline.geometry import (
     BinGeometry,
     shift_primitive_name,
 )
+from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.labels import flagged, read_labels, write_labels
 from pipeline.messages import EXCLUDED_FLAGS as UNTRUSTED_FLAGS
 from pipeline.messages import FLAG_OBJECTS_RESET
@@ -92,7 +93,8 @@ class ShiftLabelConfig:
     bin_inner_m: tuple[float, float, float] = SHIFT_BIN_INNER_M
     """Inner size of the bin the shifts were made in (the grasp mask keeps clear of its walls)."""
     backend: str = AUTO_BACKEND
-    """Backend of the grasp model (``pipeline.controller.BACKEND_CHOICES``; auto: by CPU)."""
+    """Backend of the grasp model (``pipeline.inference.backends.BACKEND_CHOICES``; auto: by
+    CPU)."""
     num_threads: int = 0
     """CPU threads of the grasp model; 0 keeps the default."""
 

@@ -11,18 +11,12 @@ import pytest
 import torch
 
 from pipeline.artifacts import ONNX_FILE, ArtifactError, load_torch_model
-from pipeline.controller import (
-    BACKENDS,
-    MASK_MARGIN_M,
-    ControllerError,
-    GraspController,
-    Inference,
-    fold_batch_norm,
-    native_bf16,
-)
+from pipeline.controller import GraspController, Inference
 from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, jaws_inside_bin
+from pipeline.inference.backends import BACKENDS, fold_batch_norm, native_bf16
+from pipeline.inference.plan import MASK_MARGIN_M, ControllerError
 from pipeline.windows import crop_windows, network_input, output_poses, rotated_canvases
 from tests.models import poison_weights, write_model_folder
 
@@ -217,8 +211,13 @@ def test_a_depth_only_model_ignores_colour(folders, images):
         ({"depth": "small"}, "does not match the camera"),
         ({"color": None}, "no colour was given"),
         ({"color": "float"}, "colour must be"),
-        ({"depth": "nan"}, "no valid pixel"),
-        ({"depth": "holes"}, r"only \d+% of the depth image is valid"),
+        ({"depth": "nan"}, r"only 0% of the depth image is usable.*NaN or infinite 100%"),
+        ({"depth": "holes"}, r"only \d+% of the depth image is usable"),
+        ({"depth": "zero"}, r"zero \(no data\) 100%"),
+        ({"depth": "negative"}, r"negative 9\d%"),
+        ({"depth": "far"}, r"beyond the floor \(0.4 m away\) 100%"),
+        ({"camera": OrthographicCamera(192, 128, 0.0015625, 0.05)}, "not above the bin's"),
+        ({"camera": OrthographicCamera(128, 128, 0.0015625, 0.4)}, "must see the whole bin"),
         (
             {"camera": OrthographicCamera(192, 128, 0.002, 0.4)},
             "ratio 1.562 is not an integer",
@@ -233,6 +232,9 @@ def test_bad_inputs_are_rejected_with_a_clear_message(controller, images, change
         "3d": depth[..., None],
         "small": depth[:-2],
         "nan": np.full_like(depth, np.nan),
+        "zero": np.zeros_like(depth),
+        "negative": -depth,
+        "far": np.full_like(depth, 1e9),
         "holes": np.where(np.random.default_rng(0).random(depth.shape) < 0.3, depth, np.nan),
         "float": color.astype(np.float32),
     }
@@ -240,6 +242,34 @@ def test_bad_inputs_are_rejected_with_a_clear_message(controller, images, change
     values.update({k: variants.get(v, v) if isinstance(v, str) else v for k, v in change.items()})
     with pytest.raises(ControllerError, match=message):
         controller.infer(values["depth"], values["color"], values["camera"], BIN)
+
+
+def test_select_refuses_an_image_or_camera_that_infer_did_not_see(controller, images, inference):
+    depth, _ = images
+    rng = np.random.default_rng(0)
+    with pytest.raises(ControllerError, match="camera given to select"):
+        controller.select(
+            inference, "top:1", rng, depth, OrthographicCamera(192, 128, 0.0015625, 0.5)
+        )
+    other = depth.copy()
+    other[60, 90] -= 0.01
+    with pytest.raises(ControllerError, match="depth image given to select is not the one"):
+        controller.select(inference, "top:1", rng, other, CELL_CAMERA)
+    assert controller.select(inference, "top:1", rng, depth.copy(), CELL_CAMERA).pose
+
+
+@pytest.mark.parametrize("fault", ["negative", "zero", "far"])
+def test_selected_poses_stay_inside_the_bin_whatever_the_faulty_pixels(controller, images, fault):
+    depth, color = images
+    rng = np.random.default_rng(1)
+    faulty = depth.copy()
+    patch = rng.random(depth.shape) < 0.3  # under the rejection threshold
+    faulty[patch] = {"negative": -0.3, "zero": 0.0, "far": 50.0}[fault]
+    inference = controller.infer(faulty, color, CELL_CAMERA, BIN)
+    for spec in ("top:1", "prob:5", "random"):
+        pose = controller.select(inference, spec, rng, faulty, CELL_CAMERA).pose
+        assert abs(pose.x) <= BIN.length_m / 2 and abs(pose.y) <= BIN.width_m / 2
+        assert 0.0 <= pose.z <= BIN.depth_m, (fault, spec, pose)
 
 
 def test_an_image_that_does_not_downsample_exactly_is_rejected(controller):

@@ -18,10 +18,10 @@ from pipeline.artifacts import (
     ArtifactError,
     save_artifact,
 )
-from pipeline.controller import ControllerError
 from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, place_height
+from pipeline.inference.plan import ControllerError
 from pipeline.networks import PickPlaceNet
 from pipeline.place import PickPlaceController, PickPlaceInference, sample_proposals
 from pipeline.windows import crop_windows, network_input, output_poses
@@ -433,7 +433,8 @@ def test_bad_models_are_rejected(model, folder, tmp_path):
         ({"goal_depth": "short"}, "goal image .* differs in shape from the place image"),
         ({"goal_color": None}, "no colour was given"),
         ({"grasp_color": None}, "no colour was given"),
-        ({"grasp_camera": OrthographicCamera(96, 64, 0.002, 0.4)}, "is not an integer"),
+        ({"grasp_camera": OrthographicCamera(192, 128, 0.002, 0.4)}, "is not an integer"),
+        ({"grasp_camera": OrthographicCamera(96, 64, 0.002, 0.4)}, "must see the whole bin"),
     ],
 )
 def test_bad_images_are_rejected(controller, images, change, message):
@@ -455,7 +456,7 @@ def test_bad_images_are_rejected(controller, images, change, message):
 def test_bad_selection_arguments_are_rejected(controller, images, inference, kwargs, message):
     with pytest.raises(ControllerError, match=message):
         run_select(controller, inference, images, **kwargs)
-    with pytest.raises(ControllerError, match="does not match its camera"):
+    with pytest.raises(ControllerError, match="grasp depth image given to select is not the one"):
         controller.select(
             inference,
             np.random.default_rng(0),
@@ -463,4 +464,15 @@ def test_bad_selection_arguments_are_rejected(controller, images, inference, kwa
             grasp_camera=GRASP_CAMERA,
             place_depth=images["place_depth"],
             place_camera=PLACE_CAMERA,
+        )
+    with pytest.raises(ControllerError, match="place camera given to select"):
+        controller.select(
+            inference,
+            np.random.default_rng(0),
+            grasp_depth=images["grasp_depth"],
+            grasp_camera=GRASP_CAMERA,
+            place_depth=images["place_depth"],
+            place_camera=OrthographicCamera(
+                PLACE_CAMERA.width_px, PLACE_CAMERA.height_px, PLACE_CAMERA.pixel_size_m, 0.5
+            ),
         )

@@ -10,7 +10,9 @@ import pytest
 import torch
 
 from pipeline.artifacts import ArtifactError, load_torch_model
-from pipeline.controller import ControllerError, GraspController, Inference, fold_batch_norm
+from pipeline.controller import GraspController, Inference
+from pipeline.inference.backends import fold_batch_norm
+from pipeline.inference.plan import ControllerError
 from pipeline.object_image import object_network_input
 from pipeline.semantic import (
     OBJECT_FOLDER,

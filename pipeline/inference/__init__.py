@@ -1,0 +1,1 @@
+"""The inference engines every controller shares: backends and evaluation plans."""

@@ -1,0 +1,208 @@
+"""Inference backends every controller shares: one network call on float32 canvases.
+
+All backends are fed the same float32 canvases (:data:`Backend`); ``"auto"`` (the default,
+:func:`resolve_backend`) picks ``"torch-bf16"`` on a CPU with native bf16, else ``"onnx"``
+where the folder has ``model.onnx``, else ``"torch"``:
+
+* ``"onnx"`` -- ONNX Runtime, fp32, the exported ``model.onnx`` (sessions from
+  :func:`onnx_session`, also used by the pick-and-place graphs of :mod:`pipeline.place`).
+* ``"torch"`` -- the PyTorch network in eval mode, fp32, exactly as trained.
+* ``"torch-bf16"`` -- batch norm folded into the convolutions (:func:`fold_batch_norm`),
+  weights and activations in bfloat16, channels-last, ``torch.jit`` trace + freeze per input
+  shape, run under the oneDNN Graph fuser. ~10-14 ms end to end on 2 cores with
+  AVX512-BF16/AMX (fp32: ~50-60 ms); on a CPU without native bf16 it is emulated and about 9x
+  slower than fp32 (735 against 82 ms measured on an AVX2-only EPYC). bf16 keeps ~3
+  significant digits: rewards differ from fp32 by up to ~1e-2 when the logits spread like a
+  trained network's, so Top(1) may pick another of near-equal candidates
+  (``benchmarks/controller_latency.py`` prints the difference for a given model).
+
+A semantic grasping model (section 5.5) takes the object embedding as a second input: every
+backend passes inputs after the canvases through to the network.
+"""
+
+from __future__ import annotations
+
+import copy
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import onnxruntime as ort
+import torch
+from torch import nn
+
+from pipeline.artifacts import ONNX_FILE, ArtifactError, ModelManifest, load_torch_model
+from pipeline.networks import SemanticGraspFCN
+from pipeline.object_image import SEMANTIC_NETWORK
+
+AUTO_BACKEND = "auto"
+DEFAULT_BACKEND = AUTO_BACKEND
+
+
+def onnx_session(path: Path, num_threads: int | None) -> ort.InferenceSession:
+    """A CPU ONNX Runtime session on ``path`` with ``num_threads`` intra-op threads (``None``:
+    ONNX Runtime's default) and one inter-op thread: how every controller runs a graph."""
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = num_threads or 0
+    options.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+class ConcatOutputs(nn.Module):
+    """Runs each branch on the same input and concatenates their outputs along channels."""
+
+    def __init__(self, branches: list[nn.Module]) -> None:
+        super().__init__()
+        self.branches = nn.ModuleList(branches)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        return torch.cat([branch(image) for branch in self.branches], dim=1)
+
+
+def fold_batch_norm(model: nn.Module) -> nn.Module:
+    """GraspFCN in eval mode -> an equivalent Sequential with each BatchNorm folded into its conv.
+
+    BN(conv(x)) = conv'(x) with w' = w * g / sqrt(v + eps), b' = (b - m) * g / sqrt(v + eps) + beta.
+    Dropout is the identity at inference and is dropped. A network of branches
+    (:class:`~pipeline.networks.GraspShiftFCN`) is folded branch by branch; in a
+    :class:`~pipeline.networks.SemanticGraspFCN` the grasp trunk is folded and the 1 x 1 object
+    head (no batch norm) kept, so the result still takes (image, embedding).
+    """
+    if hasattr(model, "branches"):
+        return ConcatOutputs([fold_batch_norm(b) for b in model.branches]).eval()
+    if isinstance(model, SemanticGraspFCN):
+        folded = copy.deepcopy(model)
+        folded.grasp.features = fold_batch_norm(model.grasp)[:-1]  # without the grasp head
+        return folded.eval().requires_grad_(False)
+    layers: list[nn.Module] = []
+    modules = list(model.features)
+    k = 0
+    while k < len(modules):
+        conv = modules[k]
+        bn = modules[k + 1] if k + 1 < len(modules) else None
+        if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d):
+            scale = bn.weight.detach() / torch.sqrt(bn.running_var + bn.eps)
+            bias = conv.bias.detach() if conv.bias is not None else torch.zeros_like(scale)
+            fused = nn.Conv2d(
+                conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, bias=True
+            )
+            with torch.no_grad():
+                fused.weight.copy_(conv.weight * scale[:, None, None, None])
+                fused.bias.copy_((bias - bn.running_mean) * scale + bn.bias)
+            layers.append(fused)
+            k += 2
+        else:
+            layers.append(modules[k])
+            k += 1
+    layers.append(model.head)
+    return nn.Sequential(*layers).eval().requires_grad_(False)
+
+
+class TorchBackend:
+    """fp32 PyTorch, the network exactly as trained (the reference)."""
+
+    def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
+        self.model, _ = load_torch_model(folder)
+
+    def __call__(self, canvases: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
+        with torch.inference_mode():
+            return self.model(canvases, *inputs)
+
+
+class TorchBf16Backend:
+    """bfloat16, folded batch norm, channels-last, traced and frozen per shape, oneDNN Graph."""
+
+    def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
+        model, _ = load_torch_model(folder)
+        self.module = fold_batch_norm(model).to(torch.bfloat16)
+        self.module = self.module.to(memory_format=torch.channels_last)
+        self._traced: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
+        # Once, not per call: the fuser context manager logs a deprecation line on every use.
+        torch.jit.enable_onednn_fusion(True)
+
+    def __call__(self, canvases: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
+        batch = canvases.to(torch.bfloat16).contiguous(memory_format=torch.channels_last)
+        args = (batch, *(x.to(torch.bfloat16) for x in inputs))
+        shape = tuple(tuple(a.shape) for a in args)
+        with torch.no_grad():
+            if shape not in self._traced:
+                with warnings.catch_warnings():
+                    # TorchScript is deprecated in torch 2.13, yet it is the way to the oneDNN
+                    # Graph fuser without a compile step (torch.compile: ~25 s per shape here).
+                    warnings.simplefilter("ignore", DeprecationWarning)
+                    # Input checks read shapes; the trace is per shape, so they hold for it.
+                    warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                    self._traced[shape] = torch.jit.freeze(torch.jit.trace(self.module, args))
+            return self._traced[shape](*args).float()
+
+
+class OnnxBackend:
+    """fp32 ONNX Runtime on ``model.onnx``."""
+
+    def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
+        path = Path(folder) / ONNX_FILE
+        if not path.is_file():
+            raise ArtifactError(
+                f"{folder} has no {ONNX_FILE}: export it first (stages/export.py), or use a "
+                "torch backend"
+            )
+        self.session = onnx_session(path, num_threads)
+        inputs = self.session.get_inputs()
+        expected = 2 if manifest.network == SEMANTIC_NETWORK else 1
+        if len(inputs) != expected:
+            raise ArtifactError(
+                f"{path} takes {len(inputs)} inputs, a {manifest.network!r} network {expected}"
+            )
+        self.input_names = [i.name for i in inputs]
+        model_input = inputs[0]
+        if model_input.shape[1] != len(manifest.input_channels):
+            raise ArtifactError(
+                f"{path} takes {model_input.shape[1]} channels but the manifest names "
+                f"{len(manifest.input_channels)}"
+            )
+
+    def __call__(self, canvases: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
+        arrays = [x.numpy() for x in (canvases, *inputs)]
+        (logits,) = self.session.run(None, dict(zip(self.input_names, arrays, strict=True)))
+        return torch.from_numpy(logits)
+
+
+Backend = Callable[..., torch.Tensor]
+"""(B, C, H, W) float32 canvases (then any further network inputs, e.g. a (B, E) embedding)
+-> (B, P, H', W') float32 logits."""
+
+BACKENDS: dict[str, Callable[[Path, ModelManifest, int | None], Backend]] = {
+    "onnx": OnnxBackend,
+    "torch": TorchBackend,
+    "torch-bf16": TorchBf16Backend,
+}
+"""Backend name (``backend=``) -> constructor taking (folder, manifest, num_threads)."""
+BACKEND_CHOICES = (AUTO_BACKEND, *BACKENDS)
+"""What ``backend=`` accepts: a name of :data:`BACKENDS` or ``"auto"``."""
+
+
+def native_bf16() -> bool:
+    """Whether this CPU computes bfloat16 natively: AVX512-BF16 or AMX, as PyTorch's CPU
+    feature detection sees them. oneDNN's own bf16 check is not enough: it also says yes on
+    plain AVX512, where bf16 is emulated (4 s against 1.3 s for ONNX per decision, measured on
+    an AVX512 Xeon without AVX512-BF16)."""
+    cpu = torch.cpu
+    return any(
+        bool(getattr(cpu, check, lambda: False)())
+        for check in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+    )
+
+
+def resolve_backend(backend: str, folder: Path) -> str:
+    """The backend name ``backend`` stands for on this machine for the model in ``folder``.
+
+    ``"auto"``: ``"torch-bf16"`` with native bf16, else ``"onnx"`` if ``folder`` has
+    ``model.onnx`` (fastest in fp32), else ``"torch"``. Any other name is checked and returned.
+    """
+    if backend == AUTO_BACKEND:
+        if native_bf16():
+            return "torch-bf16"
+        return "onnx" if (Path(folder) / ONNX_FILE).is_file() else "torch"
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKEND_CHOICES)}")
+    return backend
