@@ -30,6 +30,7 @@ repro: $(STAMP)
 	$(BIN)/python -m stages.graph --check
 	$(if $(PROFILE),$(BIN)/python -m stages.profile $(PROFILE) --run-dir $(RUN_DIR))
 	cd $(RUN_DIR) && PATH=$(abspath $(BIN)):$$PATH $(abspath $(BIN))/dvc repro
+	cd $(RUN_DIR) && $(abspath $(BIN))/python -m stages.times
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/collect_throughput.py

@@ -5,119 +5,151 @@ stages:
   # converts, labels and retrains on everything collected so far. The last round's model is
   # exported to data/models/grasp and evaluated in closed loop.
   collect_r0:
-    cmd: python -m stages.collect --params params.yaml --section collect_r0 --out data/raw/r0 --metrics data/metrics/collect_r0.json
+    cmd: python -m stages.timed collect_r0 collect --params params.yaml --section collect_r0 --out data/raw/r0 --metrics data/metrics/collect_r0.json
     deps: [pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_r0]
     outs: [data/raw/r0]
     metrics:
       - data/metrics/collect_r0.json: {cache: false}
+      - data/metrics/times/collect_r0.json: {cache: false}
   convert_r0:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 --out data/tuples/r0.parquet --report data/metrics/convert_r0.json -q
+    cmd: python -m stages.timed convert_r0 convert --params params.yaml --raw data/raw/r0 --out data/tuples/r0.parquet --report data/metrics/convert_r0.json -q
     deps: [data/raw/r0, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/r0.parquet]
     metrics:
       - data/metrics/convert_r0.json: {cache: false}
+      - data/metrics/times/convert_r0.json: {cache: false}
   label_grasp_r0:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/r0.parquet --out data/labels/grasp_r0.parquet
+    cmd: python -m stages.timed label_grasp_r0 label_grasp --params params.yaml --tuples data/tuples/r0.parquet --out data/labels/grasp_r0.parquet
     deps: [data/tuples/r0.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r0.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_r0.json: {cache: false}
   train_grasp_r0:
-    cmd: python -m stages.train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r0.parquet --labels data/labels/grasp_r0.parquet --out data/train/grasp_r0
+    cmd: python -m stages.timed train_grasp_r0 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r0.parquet --labels data/labels/grasp_r0.parquet --out data/train/grasp_r0
     deps: [data/tuples/r0.parquet, data/labels/grasp_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r0]
+    metrics:
+      - data/metrics/times/train_grasp_r0.json: {cache: false}
   export_r0:
-    cmd: python -m stages.export --model data/train/grasp_r0 --out data/models/grasp_r0
+    cmd: python -m stages.timed export_r0 export --model data/train/grasp_r0 --out data/models/grasp_r0
     deps: [data/train/grasp_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r0]
+    metrics:
+      - data/metrics/times/export_r0.json: {cache: false}
   collect_r1:
-    cmd: python -m stages.collect --params params.yaml --section collect_r1 --out data/raw/r1 --metrics data/metrics/collect_r1.json
+    cmd: python -m stages.timed collect_r1 collect --params params.yaml --section collect_r1 --out data/raw/r1 --metrics data/metrics/collect_r1.json
     deps: [data/models/grasp_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_r1]
     outs: [data/raw/r1]
     metrics:
       - data/metrics/collect_r1.json: {cache: false}
+      - data/metrics/times/collect_r1.json: {cache: false}
   convert_r1:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 --out data/tuples/r1.parquet --report data/metrics/convert_r1.json -q
+    cmd: python -m stages.timed convert_r1 convert --params params.yaml --raw data/raw/r0 data/raw/r1 --out data/tuples/r1.parquet --report data/metrics/convert_r1.json -q
     deps: [data/raw/r0, data/raw/r1, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/r1.parquet]
     metrics:
       - data/metrics/convert_r1.json: {cache: false}
+      - data/metrics/times/convert_r1.json: {cache: false}
   label_grasp_r1:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/r1.parquet --out data/labels/grasp_r1.parquet
+    cmd: python -m stages.timed label_grasp_r1 label_grasp --params params.yaml --tuples data/tuples/r1.parquet --out data/labels/grasp_r1.parquet
     deps: [data/tuples/r1.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r1.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_r1.json: {cache: false}
   train_grasp_r1:
-    cmd: python -m stages.train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r1.parquet --labels data/labels/grasp_r1.parquet --out data/train/grasp_r1
+    cmd: python -m stages.timed train_grasp_r1 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r1.parquet --labels data/labels/grasp_r1.parquet --out data/train/grasp_r1
     deps: [data/tuples/r1.parquet, data/labels/grasp_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r1]
+    metrics:
+      - data/metrics/times/train_grasp_r1.json: {cache: false}
   export_r1:
-    cmd: python -m stages.export --model data/train/grasp_r1 --out data/models/grasp_r1
+    cmd: python -m stages.timed export_r1 export --model data/train/grasp_r1 --out data/models/grasp_r1
     deps: [data/train/grasp_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r1]
+    metrics:
+      - data/metrics/times/export_r1.json: {cache: false}
   collect_r2:
-    cmd: python -m stages.collect --params params.yaml --section collect_r2 --out data/raw/r2 --metrics data/metrics/collect_r2.json
+    cmd: python -m stages.timed collect_r2 collect --params params.yaml --section collect_r2 --out data/raw/r2 --metrics data/metrics/collect_r2.json
     deps: [data/models/grasp_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_r2]
     outs: [data/raw/r2]
     metrics:
       - data/metrics/collect_r2.json: {cache: false}
+      - data/metrics/times/collect_r2.json: {cache: false}
   convert_r2:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 --out data/tuples/r2.parquet --report data/metrics/convert_r2.json -q
+    cmd: python -m stages.timed convert_r2 convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 --out data/tuples/r2.parquet --report data/metrics/convert_r2.json -q
     deps: [data/raw/r0, data/raw/r1, data/raw/r2, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/r2.parquet]
     metrics:
       - data/metrics/convert_r2.json: {cache: false}
+      - data/metrics/times/convert_r2.json: {cache: false}
   label_grasp_r2:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/r2.parquet --out data/labels/grasp_r2.parquet
+    cmd: python -m stages.timed label_grasp_r2 label_grasp --params params.yaml --tuples data/tuples/r2.parquet --out data/labels/grasp_r2.parquet
     deps: [data/tuples/r2.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r2.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_r2.json: {cache: false}
   train_grasp_r2:
-    cmd: python -m stages.train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r2.parquet --labels data/labels/grasp_r2.parquet --out data/train/grasp_r2
+    cmd: python -m stages.timed train_grasp_r2 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r2.parquet --labels data/labels/grasp_r2.parquet --out data/train/grasp_r2
     deps: [data/tuples/r2.parquet, data/labels/grasp_r2.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r2]
+    metrics:
+      - data/metrics/times/train_grasp_r2.json: {cache: false}
   export_r2:
-    cmd: python -m stages.export --model data/train/grasp_r2 --out data/models/grasp_r2
+    cmd: python -m stages.timed export_r2 export --model data/train/grasp_r2 --out data/models/grasp_r2
     deps: [data/train/grasp_r2, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r2]
+    metrics:
+      - data/metrics/times/export_r2.json: {cache: false}
   collect_r3:
-    cmd: python -m stages.collect --params params.yaml --section collect_r3 --out data/raw/r3 --metrics data/metrics/collect_r3.json
+    cmd: python -m stages.timed collect_r3 collect --params params.yaml --section collect_r3 --out data/raw/r3 --metrics data/metrics/collect_r3.json
     deps: [data/models/grasp_r2, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_r3]
     outs: [data/raw/r3]
     metrics:
       - data/metrics/collect_r3.json: {cache: false}
+      - data/metrics/times/collect_r3.json: {cache: false}
   convert_r3:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 --out data/tuples/r3.parquet --report data/metrics/convert_r3.json -q
+    cmd: python -m stages.timed convert_r3 convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 --out data/tuples/r3.parquet --report data/metrics/convert_r3.json -q
     deps: [data/raw/r0, data/raw/r1, data/raw/r2, data/raw/r3, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/r3.parquet]
     metrics:
       - data/metrics/convert_r3.json: {cache: false}
+      - data/metrics/times/convert_r3.json: {cache: false}
   label_grasp_r3:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/r3.parquet --out data/labels/grasp_r3.parquet
+    cmd: python -m stages.timed label_grasp_r3 label_grasp --params params.yaml --tuples data/tuples/r3.parquet --out data/labels/grasp_r3.parquet
     deps: [data/tuples/r3.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r3.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_r3.json: {cache: false}
   train_grasp_r3:
-    cmd: python -m stages.train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet --out data/train/grasp_r3
+    cmd: python -m stages.timed train_grasp_r3 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet --out data/train/grasp_r3
     deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r3]
+    metrics:
+      - data/metrics/times/train_grasp_r3.json: {cache: false}
   export:
-    cmd: python -m stages.export --model data/train/grasp_r3 --out data/models/grasp
+    cmd: python -m stages.timed export export --model data/train/grasp_r3 --out data/models/grasp
     deps: [data/train/grasp_r3, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp]
+    metrics:
+      - data/metrics/times/export.json: {cache: false}
   evaluate_grasp:
-    cmd: python -m stages.evaluate_grasp --params params.yaml --model data/models/grasp --out data/reports/grasp --rounds data/metrics/collect_r0.json:data/train/grasp_r0 data/metrics/collect_r1.json:data/train/grasp_r1 data/metrics/collect_r2.json:data/train/grasp_r2 data/metrics/collect_r3.json:data/train/grasp_r3 --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet
+    cmd: python -m stages.timed evaluate_grasp evaluate_grasp --params params.yaml --model data/models/grasp --out data/reports/grasp --rounds data/metrics/collect_r0.json:data/train/grasp_r0 data/metrics/collect_r1.json:data/train/grasp_r1 data/metrics/collect_r2.json:data/train/grasp_r2 data/metrics/collect_r3.json:data/train/grasp_r3 --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet
     deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, data/models/grasp, data/train/grasp_r0, data/train/grasp_r1, data/train/grasp_r2, data/train/grasp_r3, data/metrics/collect_r0.json, data/metrics/collect_r1.json, data/metrics/collect_r2.json, data/metrics/collect_r3.json, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_grasp.py, stages/params.py]
     params: [evaluate_grasp]
     outs:
@@ -128,6 +160,7 @@ stages:
       - data/reports/grasp/dataset_size.png: {cache: false}
     metrics:
       - data/reports/grasp/metrics.json: {cache: false}
+      - data/metrics/times/evaluate_grasp.json: {cache: false}
 
   # Shifting (section 5.4) happens in the small bin. First three more grasp rounds there, with the
   # objects arranged against walls and in corners: one with the final grasp model, two with the
@@ -139,147 +172,187 @@ stages:
   # it relabels the shifts; the shift network is combined with it into data/models/shift and
   # evaluated with Fig. 5.29.
   collect_grasp_shift_r0:
-    cmd: python -m stages.collect --params params.yaml --section collect_grasp_shift_r0 --out data/raw/grasp_shift_r0 --metrics data/metrics/collect_grasp_shift_r0.json
+    cmd: python -m stages.timed collect_grasp_shift_r0 collect --params params.yaml --section collect_grasp_shift_r0 --out data/raw/grasp_shift_r0 --metrics data/metrics/collect_grasp_shift_r0.json
     deps: [data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_grasp_shift_r0]
     outs: [data/raw/grasp_shift_r0]
     metrics:
       - data/metrics/collect_grasp_shift_r0.json: {cache: false}
+      - data/metrics/times/collect_grasp_shift_r0.json: {cache: false}
   convert_grasp_shift_r0:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift_r0 --out data/tuples/grasp_shift_r0.parquet --report data/metrics/convert_grasp_shift_r0.json -q
+    cmd: python -m stages.timed convert_grasp_shift_r0 convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift_r0 --out data/tuples/grasp_shift_r0.parquet --report data/metrics/convert_grasp_shift_r0.json -q
     deps: [data/raw/r0, data/raw/r1, data/raw/r2, data/raw/r3, data/raw/grasp_shift_r0, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/grasp_shift_r0.parquet]
     metrics:
       - data/metrics/convert_grasp_shift_r0.json: {cache: false}
+      - data/metrics/times/convert_grasp_shift_r0.json: {cache: false}
   label_grasp_shift_r0:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/grasp_shift_r0.parquet --out data/labels/grasp_shift_r0.parquet
+    cmd: python -m stages.timed label_grasp_shift_r0 label_grasp --params params.yaml --tuples data/tuples/grasp_shift_r0.parquet --out data/labels/grasp_shift_r0.parquet
     deps: [data/tuples/grasp_shift_r0.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_shift_r0.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_shift_r0.json: {cache: false}
   train_grasp_shift_r0:
-    cmd: python -m stages.train_grasp --params params.yaml --section train_grasp_shift --tuples data/tuples/grasp_shift_r0.parquet --labels data/labels/grasp_shift_r0.parquet --out data/train/grasp_shift_r0
+    cmd: python -m stages.timed train_grasp_shift_r0 train_grasp --params params.yaml --section train_grasp_shift --tuples data/tuples/grasp_shift_r0.parquet --labels data/labels/grasp_shift_r0.parquet --out data/train/grasp_shift_r0
     deps: [data/tuples/grasp_shift_r0.parquet, data/labels/grasp_shift_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp_shift]
     outs: [data/train/grasp_shift_r0]
+    metrics:
+      - data/metrics/times/train_grasp_shift_r0.json: {cache: false}
   export_grasp_shift_r0:
-    cmd: python -m stages.export --model data/train/grasp_shift_r0 --out data/models/grasp_shift_r0
+    cmd: python -m stages.timed export_grasp_shift_r0 export --model data/train/grasp_shift_r0 --out data/models/grasp_shift_r0
     deps: [data/train/grasp_shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift_r0]
+    metrics:
+      - data/metrics/times/export_grasp_shift_r0.json: {cache: false}
   collect_grasp_shift_r1:
-    cmd: python -m stages.collect --params params.yaml --section collect_grasp_shift_r1 --out data/raw/grasp_shift_r1 --metrics data/metrics/collect_grasp_shift_r1.json
+    cmd: python -m stages.timed collect_grasp_shift_r1 collect --params params.yaml --section collect_grasp_shift_r1 --out data/raw/grasp_shift_r1 --metrics data/metrics/collect_grasp_shift_r1.json
     deps: [data/models/grasp_shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_grasp_shift_r1]
     outs: [data/raw/grasp_shift_r1]
     metrics:
       - data/metrics/collect_grasp_shift_r1.json: {cache: false}
+      - data/metrics/times/collect_grasp_shift_r1.json: {cache: false}
   convert_grasp_shift_r1:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift_r0 data/raw/grasp_shift_r1 --out data/tuples/grasp_shift_r1.parquet --report data/metrics/convert_grasp_shift_r1.json -q
+    cmd: python -m stages.timed convert_grasp_shift_r1 convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift_r0 data/raw/grasp_shift_r1 --out data/tuples/grasp_shift_r1.parquet --report data/metrics/convert_grasp_shift_r1.json -q
     deps: [data/raw/r0, data/raw/r1, data/raw/r2, data/raw/r3, data/raw/grasp_shift_r0, data/raw/grasp_shift_r1, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/grasp_shift_r1.parquet]
     metrics:
       - data/metrics/convert_grasp_shift_r1.json: {cache: false}
+      - data/metrics/times/convert_grasp_shift_r1.json: {cache: false}
   label_grasp_shift_r1:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/grasp_shift_r1.parquet --out data/labels/grasp_shift_r1.parquet
+    cmd: python -m stages.timed label_grasp_shift_r1 label_grasp --params params.yaml --tuples data/tuples/grasp_shift_r1.parquet --out data/labels/grasp_shift_r1.parquet
     deps: [data/tuples/grasp_shift_r1.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_shift_r1.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_shift_r1.json: {cache: false}
   train_grasp_shift_r1:
-    cmd: python -m stages.train_grasp --params params.yaml --section train_grasp_shift --tuples data/tuples/grasp_shift_r1.parquet --labels data/labels/grasp_shift_r1.parquet --out data/train/grasp_shift_r1
+    cmd: python -m stages.timed train_grasp_shift_r1 train_grasp --params params.yaml --section train_grasp_shift --tuples data/tuples/grasp_shift_r1.parquet --labels data/labels/grasp_shift_r1.parquet --out data/train/grasp_shift_r1
     deps: [data/tuples/grasp_shift_r1.parquet, data/labels/grasp_shift_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp_shift]
     outs: [data/train/grasp_shift_r1]
+    metrics:
+      - data/metrics/times/train_grasp_shift_r1.json: {cache: false}
   export_grasp_shift_r1:
-    cmd: python -m stages.export --model data/train/grasp_shift_r1 --out data/models/grasp_shift_r1
+    cmd: python -m stages.timed export_grasp_shift_r1 export --model data/train/grasp_shift_r1 --out data/models/grasp_shift_r1
     deps: [data/train/grasp_shift_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift_r1]
+    metrics:
+      - data/metrics/times/export_grasp_shift_r1.json: {cache: false}
   collect_grasp_shift_r2:
-    cmd: python -m stages.collect --params params.yaml --section collect_grasp_shift_r2 --out data/raw/grasp_shift_r2 --metrics data/metrics/collect_grasp_shift_r2.json
+    cmd: python -m stages.timed collect_grasp_shift_r2 collect --params params.yaml --section collect_grasp_shift_r2 --out data/raw/grasp_shift_r2 --metrics data/metrics/collect_grasp_shift_r2.json
     deps: [data/models/grasp_shift_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_grasp_shift_r2]
     outs: [data/raw/grasp_shift_r2]
     metrics:
       - data/metrics/collect_grasp_shift_r2.json: {cache: false}
+      - data/metrics/times/collect_grasp_shift_r2.json: {cache: false}
   convert_grasp_shift:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift_r0 data/raw/grasp_shift_r1 data/raw/grasp_shift_r2 --out data/tuples/grasp_shift.parquet --report data/metrics/convert_grasp_shift.json -q
+    cmd: python -m stages.timed convert_grasp_shift convert --params params.yaml --raw data/raw/r0 data/raw/r1 data/raw/r2 data/raw/r3 data/raw/grasp_shift_r0 data/raw/grasp_shift_r1 data/raw/grasp_shift_r2 --out data/tuples/grasp_shift.parquet --report data/metrics/convert_grasp_shift.json -q
     deps: [data/raw/r0, data/raw/r1, data/raw/r2, data/raw/r3, data/raw/grasp_shift_r0, data/raw/grasp_shift_r1, data/raw/grasp_shift_r2, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/grasp_shift.parquet]
     metrics:
       - data/metrics/convert_grasp_shift.json: {cache: false}
+      - data/metrics/times/convert_grasp_shift.json: {cache: false}
   label_grasp_shift:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/grasp_shift.parquet --out data/labels/grasp_shift.parquet
+    cmd: python -m stages.timed label_grasp_shift label_grasp --params params.yaml --tuples data/tuples/grasp_shift.parquet --out data/labels/grasp_shift.parquet
     deps: [data/tuples/grasp_shift.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_shift.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_shift.json: {cache: false}
   train_grasp_shift:
-    cmd: python -m stages.train_grasp --params params.yaml --section train_grasp_shift_final --tuples data/tuples/grasp_shift.parquet --labels data/labels/grasp_shift.parquet --out data/train/grasp_shift
+    cmd: python -m stages.timed train_grasp_shift train_grasp --params params.yaml --section train_grasp_shift_final --tuples data/tuples/grasp_shift.parquet --labels data/labels/grasp_shift.parquet --out data/train/grasp_shift
     deps: [data/tuples/grasp_shift.parquet, data/labels/grasp_shift.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp_shift_final]
     outs: [data/train/grasp_shift]
+    metrics:
+      - data/metrics/times/train_grasp_shift.json: {cache: false}
   export_grasp_shift:
-    cmd: python -m stages.export --model data/train/grasp_shift --out data/models/grasp_shift
+    cmd: python -m stages.timed export_grasp_shift export --model data/train/grasp_shift --out data/models/grasp_shift
     deps: [data/train/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift]
+    metrics:
+      - data/metrics/times/export_grasp_shift.json: {cache: false}
   collect_shift_r0:
-    cmd: python -m stages.collect --params params.yaml --section collect_shift_r0 --out data/raw/shift_r0 --metrics data/metrics/collect_shift_r0.json
+    cmd: python -m stages.timed collect_shift_r0 collect --params params.yaml --section collect_shift_r0 --out data/raw/shift_r0 --metrics data/metrics/collect_shift_r0.json
     deps: [pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_shift_r0]
     outs: [data/raw/shift_r0]
     metrics:
       - data/metrics/collect_shift_r0.json: {cache: false}
+      - data/metrics/times/collect_shift_r0.json: {cache: false}
   convert_shift_r0:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/shift_r0 --out data/tuples/shift_r0.parquet --report data/metrics/convert_shift_r0.json -q
+    cmd: python -m stages.timed convert_shift_r0 convert --params params.yaml --raw data/raw/shift_r0 --out data/tuples/shift_r0.parquet --report data/metrics/convert_shift_r0.json -q
     deps: [data/raw/shift_r0, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/shift_r0.parquet]
     metrics:
       - data/metrics/convert_shift_r0.json: {cache: false}
+      - data/metrics/times/convert_shift_r0.json: {cache: false}
   label_shift_r0:
-    cmd: python -m stages.label_shift --params params.yaml --tuples data/tuples/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r0.parquet
-    deps: [data/tuples/shift_r0.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/schema.py, pipeline/selection.py, pipeline/windows.py, stages/__init__.py, stages/label_shift.py, stages/params.py]
+    cmd: python -m stages.timed label_shift_r0 label_shift --params params.yaml --tuples data/tuples/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r0.parquet
+    deps: [data/tuples/shift_r0.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/schema.py, pipeline/selection.py, pipeline/windows.py, stages/__init__.py, stages/label_shift.py, stages/params.py]
     params: [label_shift]
     outs: [data/labels/shift_r0.parquet]
+    metrics:
+      - data/metrics/times/label_shift_r0.json: {cache: false}
   train_shift_r0:
-    cmd: python -m stages.train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r0.parquet --labels data/labels/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r0
-    deps: [data/tuples/shift_r0.parquet, data/labels/shift_r0.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/shift.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_shift.py]
+    cmd: python -m stages.timed train_shift_r0 train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r0.parquet --labels data/labels/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r0
+    deps: [data/tuples/shift_r0.parquet, data/labels/shift_r0.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/shift.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_shift.py]
     params: [train_shift]
     outs: [data/train/shift_r0]
+    metrics:
+      - data/metrics/times/train_shift_r0.json: {cache: false}
   export_shift_r0:
-    cmd: python -m stages.export --model data/train/shift_r0 --out data/models/shift_r0
+    cmd: python -m stages.timed export_shift_r0 export --model data/train/shift_r0 --out data/models/shift_r0
     deps: [data/train/shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/shift_r0]
+    metrics:
+      - data/metrics/times/export_shift_r0.json: {cache: false}
   collect_shift_r1:
-    cmd: python -m stages.collect --params params.yaml --section collect_shift_r1 --out data/raw/shift_r1 --metrics data/metrics/collect_shift_r1.json
+    cmd: python -m stages.timed collect_shift_r1 collect --params params.yaml --section collect_shift_r1 --out data/raw/shift_r1 --metrics data/metrics/collect_shift_r1.json
     deps: [data/models/shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_shift_r1]
     outs: [data/raw/shift_r1]
     metrics:
       - data/metrics/collect_shift_r1.json: {cache: false}
+      - data/metrics/times/collect_shift_r1.json: {cache: false}
   convert_shift_r1:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/shift_r0 data/raw/shift_r1 --out data/tuples/shift_r1.parquet --report data/metrics/convert_shift_r1.json -q
+    cmd: python -m stages.timed convert_shift_r1 convert --params params.yaml --raw data/raw/shift_r0 data/raw/shift_r1 --out data/tuples/shift_r1.parquet --report data/metrics/convert_shift_r1.json -q
     deps: [data/raw/shift_r0, data/raw/shift_r1, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/shift_r1.parquet]
     metrics:
       - data/metrics/convert_shift_r1.json: {cache: false}
+      - data/metrics/times/convert_shift_r1.json: {cache: false}
   label_shift_r1:
-    cmd: python -m stages.label_shift --params params.yaml --tuples data/tuples/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r1.parquet
-    deps: [data/tuples/shift_r1.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/schema.py, pipeline/selection.py, pipeline/windows.py, stages/__init__.py, stages/label_shift.py, stages/params.py]
+    cmd: python -m stages.timed label_shift_r1 label_shift --params params.yaml --tuples data/tuples/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r1.parquet
+    deps: [data/tuples/shift_r1.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/schema.py, pipeline/selection.py, pipeline/windows.py, stages/__init__.py, stages/label_shift.py, stages/params.py]
     params: [label_shift]
     outs: [data/labels/shift_r1.parquet]
+    metrics:
+      - data/metrics/times/label_shift_r1.json: {cache: false}
   train_shift_r1:
-    cmd: python -m stages.train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r1.parquet --labels data/labels/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r1
-    deps: [data/tuples/shift_r1.parquet, data/labels/shift_r1.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/shift.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_shift.py]
+    cmd: python -m stages.timed train_shift_r1 train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r1.parquet --labels data/labels/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r1
+    deps: [data/tuples/shift_r1.parquet, data/labels/shift_r1.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/shift.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_shift.py]
     params: [train_shift]
     outs: [data/train/shift_r1]
+    metrics:
+      - data/metrics/times/train_shift_r1.json: {cache: false}
   export_shift:
-    cmd: python -m stages.export --model data/train/shift_r1 --out data/models/shift
+    cmd: python -m stages.timed export_shift export --model data/train/shift_r1 --out data/models/shift
     deps: [data/train/shift_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/shift]
+    metrics:
+      - data/metrics/times/export_shift.json: {cache: false}
   evaluate_shift:
-    cmd: python -m stages.evaluate_shift --params params.yaml --model data/models/shift --out data/reports/shift --labels data/labels/shift_r1.parquet
+    cmd: python -m stages.timed evaluate_shift evaluate_shift --params params.yaml --model data/models/shift --out data/reports/shift --labels data/labels/shift_r1.parquet
     deps: [data/models/shift, data/labels/shift_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/evaluation/shift.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_shift.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/oracle_shift.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_shift.py, stages/params.py]
     params: [evaluate_shift]
     outs:
@@ -289,128 +362,161 @@ stages:
       - data/reports/shift/threshold_sweep.png: {cache: false}
     metrics:
       - data/reports/shift/metrics.json: {cache: false}
+      - data/metrics/times/evaluate_shift.json: {cache: false}
 
   # Semantic grasping (section 5.5) builds on the final grasp model: a collection round in which
   # every grasped object is imaged on the object table (no retraining in between, as in the
   # thesis), contrastive labels (eq. 5.12), the object network and the semantic grasp network
   # (data/models/semantic, with data/models/semantic/object), evaluated with Table 5.11.
   collect_semantic:
-    cmd: python -m stages.collect --params params.yaml --section collect_semantic --out data/raw/semantic --metrics data/metrics/collect_semantic.json
+    cmd: python -m stages.timed collect_semantic collect --params params.yaml --section collect_semantic --out data/raw/semantic --metrics data/metrics/collect_semantic.json
     deps: [data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_semantic]
     outs: [data/raw/semantic]
     metrics:
       - data/metrics/collect_semantic.json: {cache: false}
+      - data/metrics/times/collect_semantic.json: {cache: false}
   convert_semantic:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/semantic --out data/tuples/semantic.parquet --report data/metrics/convert_semantic.json -q
+    cmd: python -m stages.timed convert_semantic convert --params params.yaml --raw data/raw/semantic --out data/tuples/semantic.parquet --report data/metrics/convert_semantic.json -q
     deps: [data/raw/semantic, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/semantic.parquet]
     metrics:
       - data/metrics/convert_semantic.json: {cache: false}
+      - data/metrics/times/convert_semantic.json: {cache: false}
   label_grasp_semantic:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/grasp_semantic.parquet
+    cmd: python -m stages.timed label_grasp_semantic label_grasp --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/grasp_semantic.parquet
     deps: [data/tuples/semantic.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_semantic.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_semantic.json: {cache: false}
   label_contrastive:
-    cmd: python -m stages.label_contrastive --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/contrastive.parquet
+    cmd: python -m stages.timed label_contrastive label_contrastive --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/contrastive.parquet
     deps: [data/tuples/semantic.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_contrastive.py, stages/params.py]
     params: [label_contrastive]
     outs: [data/labels/contrastive.parquet]
+    metrics:
+      - data/metrics/times/label_contrastive.json: {cache: false}
   train_semantic:
-    cmd: python -m stages.train_semantic --params params.yaml --tuples data/tuples/semantic.parquet --grasp-labels data/labels/grasp_semantic.parquet --contrastive-labels data/labels/contrastive.parquet --grasp-model data/models/grasp --out data/train/semantic
+    cmd: python -m stages.timed train_semantic train_semantic --params params.yaml --tuples data/tuples/semantic.parquet --grasp-labels data/labels/grasp_semantic.parquet --contrastive-labels data/labels/contrastive.parquet --grasp-model data/models/grasp --out data/train/semantic
     deps: [data/tuples/semantic.parquet, data/labels/grasp_semantic.parquet, data/labels/contrastive.parquet, data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_semantic.py]
     params: [train_semantic]
     outs: [data/train/semantic]
+    metrics:
+      - data/metrics/times/train_semantic.json: {cache: false}
   export_semantic:
-    cmd: python -m stages.export --model data/train/semantic --out data/models/semantic
+    cmd: python -m stages.timed export_semantic export --model data/train/semantic --out data/models/semantic
     deps: [data/train/semantic, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
     outs: [data/models/semantic]
+    metrics:
+      - data/metrics/times/export_semantic.json: {cache: false}
   evaluate_semantic:
-    cmd: python -m stages.evaluate_semantic --params params.yaml --model data/models/semantic --grasp-model data/models/grasp --out data/reports/semantic
+    cmd: python -m stages.timed evaluate_semantic evaluate_semantic --params params.yaml --model data/models/semantic --grasp-model data/models/grasp --out data/reports/semantic
     deps: [data/models/semantic, data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/evaluation/semantic.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/semantic.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_semantic.py, stages/params.py]
     params: [evaluate_semantic]
     outs:
       - data/reports/semantic/report.md: {cache: false}
     metrics:
       - data/reports/semantic/metrics.json: {cache: false}
+      - data/metrics/times/evaluate_semantic.json: {cache: false}
 
   # Pick-and-place (chapter 6): a round of grasps by the final grasp model with random places
   # into the other bin, goals drawn from the goal database; labels (section 6.4) and the three
   # networks (Fig. 6.4); then a round with the pick-and-place model (Prob(N), section 6.6),
   # retrained on both rounds into data/models/place and evaluated (Figs. 6.8, 6.10, 6.11).
   collect_place_r0:
-    cmd: python -m stages.collect --params params.yaml --section collect_place_r0 --out data/raw/place_r0 --metrics data/metrics/collect_place_r0.json
+    cmd: python -m stages.timed collect_place_r0 collect --params params.yaml --section collect_place_r0 --out data/raw/place_r0 --metrics data/metrics/collect_place_r0.json
     deps: [data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_place_r0]
     outs: [data/raw/place_r0]
     metrics:
       - data/metrics/collect_place_r0.json: {cache: false}
+      - data/metrics/times/collect_place_r0.json: {cache: false}
   convert_place_r0:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/place_r0 --out data/tuples/place_r0.parquet --report data/metrics/convert_place_r0.json -q
+    cmd: python -m stages.timed convert_place_r0 convert --params params.yaml --raw data/raw/place_r0 --out data/tuples/place_r0.parquet --report data/metrics/convert_place_r0.json -q
     deps: [data/raw/place_r0, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/place_r0.parquet]
     metrics:
       - data/metrics/convert_place_r0.json: {cache: false}
+      - data/metrics/times/convert_place_r0.json: {cache: false}
   label_grasp_place_r0:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/place_r0.parquet --out data/labels/grasp_place_r0.parquet
+    cmd: python -m stages.timed label_grasp_place_r0 label_grasp --params params.yaml --tuples data/tuples/place_r0.parquet --out data/labels/grasp_place_r0.parquet
     deps: [data/tuples/place_r0.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_place_r0.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_place_r0.json: {cache: false}
   label_hindsight_r0:
-    cmd: python -m stages.label_hindsight --params params.yaml --tuples data/tuples/place_r0.parquet --out data/labels/hindsight_r0.parquet
+    cmd: python -m stages.timed label_hindsight_r0 label_hindsight --params params.yaml --tuples data/tuples/place_r0.parquet --out data/labels/hindsight_r0.parquet
     deps: [data/tuples/place_r0.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_hindsight.py, stages/params.py]
     params: [label_hindsight]
     outs: [data/labels/hindsight_r0.parquet]
+    metrics:
+      - data/metrics/times/label_hindsight_r0.json: {cache: false}
   train_place_r0:
-    cmd: python -m stages.train_place --params params.yaml --tuples data/tuples/place_r0.parquet --grasp-labels data/labels/grasp_place_r0.parquet --labels data/labels/hindsight_r0.parquet --out data/train/place_r0
+    cmd: python -m stages.timed train_place_r0 train_place --params params.yaml --tuples data/tuples/place_r0.parquet --grasp-labels data/labels/grasp_place_r0.parquet --labels data/labels/hindsight_r0.parquet --out data/train/place_r0
     deps: [data/tuples/place_r0.parquet, data/labels/grasp_place_r0.parquet, data/labels/hindsight_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/place.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_place.py]
     params: [train_place]
     outs: [data/train/place_r0]
+    metrics:
+      - data/metrics/times/train_place_r0.json: {cache: false}
   export_place_r0:
-    cmd: python -m stages.export_place --model data/train/place_r0 --out data/models/place_r0
+    cmd: python -m stages.timed export_place_r0 export_place --model data/train/place_r0 --out data/models/place_r0
     deps: [data/train/place_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export_place.py]
     outs: [data/models/place_r0]
+    metrics:
+      - data/metrics/times/export_place_r0.json: {cache: false}
   collect_place_r1:
-    cmd: python -m stages.collect --params params.yaml --section collect_place_r1 --out data/raw/place_r1 --metrics data/metrics/collect_place_r1.json
+    cmd: python -m stages.timed collect_place_r1 collect --params params.yaml --section collect_place_r1 --out data/raw/place_r1 --metrics data/metrics/collect_place_r1.json
     deps: [data/models/place_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
     params: [collect_place_r1]
     outs: [data/raw/place_r1]
     metrics:
       - data/metrics/collect_place_r1.json: {cache: false}
+      - data/metrics/times/collect_place_r1.json: {cache: false}
   convert_place_r1:
-    cmd: python -m stages.convert --params params.yaml --raw data/raw/place_r0 data/raw/place_r1 --out data/tuples/place_r1.parquet --report data/metrics/convert_place_r1.json -q
+    cmd: python -m stages.timed convert_place_r1 convert --params params.yaml --raw data/raw/place_r0 data/raw/place_r1 --out data/tuples/place_r1.parquet --report data/metrics/convert_place_r1.json -q
     deps: [data/raw/place_r0, data/raw/place_r1, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert.py, pipeline/geometry.py, pipeline/messages.py, pipeline/object_image.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
     params: [convert]
     outs: [data/tuples/place_r1.parquet]
     metrics:
       - data/metrics/convert_place_r1.json: {cache: false}
+      - data/metrics/times/convert_place_r1.json: {cache: false}
   label_grasp_place_r1:
-    cmd: python -m stages.label_grasp --params params.yaml --tuples data/tuples/place_r1.parquet --out data/labels/grasp_place_r1.parquet
+    cmd: python -m stages.timed label_grasp_place_r1 label_grasp --params params.yaml --tuples data/tuples/place_r1.parquet --out data/labels/grasp_place_r1.parquet
     deps: [data/tuples/place_r1.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_place_r1.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_place_r1.json: {cache: false}
   label_hindsight_r1:
-    cmd: python -m stages.label_hindsight --params params.yaml --tuples data/tuples/place_r1.parquet --out data/labels/hindsight_r1.parquet
+    cmd: python -m stages.timed label_hindsight_r1 label_hindsight --params params.yaml --tuples data/tuples/place_r1.parquet --out data/labels/hindsight_r1.parquet
     deps: [data/tuples/place_r1.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_hindsight.py, stages/params.py]
     params: [label_hindsight]
     outs: [data/labels/hindsight_r1.parquet]
+    metrics:
+      - data/metrics/times/label_hindsight_r1.json: {cache: false}
   train_place_r1:
-    cmd: python -m stages.train_place --params params.yaml --tuples data/tuples/place_r1.parquet --grasp-labels data/labels/grasp_place_r1.parquet --labels data/labels/hindsight_r1.parquet --out data/train/place_r1
+    cmd: python -m stages.timed train_place_r1 train_place --params params.yaml --tuples data/tuples/place_r1.parquet --grasp-labels data/labels/grasp_place_r1.parquet --labels data/labels/hindsight_r1.parquet --out data/train/place_r1
     deps: [data/tuples/place_r1.parquet, data/labels/grasp_place_r1.parquet, data/labels/hindsight_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/place.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_place.py]
     params: [train_place]
     outs: [data/train/place_r1]
+    metrics:
+      - data/metrics/times/train_place_r1.json: {cache: false}
   export_place_r1:
-    cmd: python -m stages.export_place --model data/train/place_r1 --out data/models/place
+    cmd: python -m stages.timed export_place_r1 export_place --model data/train/place_r1 --out data/models/place
     deps: [data/train/place_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export_place.py]
     outs: [data/models/place]
+    metrics:
+      - data/metrics/times/export_place_r1.json: {cache: false}
   evaluate_place:
-    cmd: python -m stages.evaluate_place --params params.yaml --model data/models/place --out data/reports/place
+    cmd: python -m stages.timed evaluate_place evaluate_place --params params.yaml --model data/models/place --out data/reports/place
     deps: [data/models/place, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/place.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate_place.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_place.py, stages/params.py]
     params: [evaluate_place]
     outs:
       - data/reports/place/report.md: {cache: false}
     metrics:
       - data/reports/place/metrics.json: {cache: false}
+      - data/metrics/times/evaluate_place.json: {cache: false}

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import yaml
 
+from stages.timed import time_file
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("pipeline", "sim_collect", "stages")
 """The project's packages: the code dependencies are their modules."""
@@ -122,7 +124,8 @@ class Stage:
 
     @property
     def cmd(self) -> str:
-        return f"python -m stages.{self.entry} {self.args}"
+        """Through :mod:`stages.timed`, which writes the stage's time file."""
+        return f"python -m stages.timed {self.name} {self.entry} {self.args}"
 
     def deps(self, params: dict) -> list[str]:
         """Data inputs, the data its params name, then its code, without repeats."""
@@ -459,8 +462,7 @@ def _stage_lines(stage: Stage, params: dict) -> list[str]:
         lines += _uncached("outs", stage.reports)
     if stage.plots:
         lines += _uncached("plots", stage.plots)
-    if stage.metrics:
-        lines += _uncached("metrics", stage.metrics)
+    lines += _uncached("metrics", [*stage.metrics, time_file(stage.name).as_posix()])
     return lines
 
 
