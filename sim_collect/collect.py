@@ -20,8 +20,8 @@ from tqdm import tqdm
 
 from pipeline.atomic import write_json_atomic
 from sim_collect.config import CellConfig
-from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_objects
-from sim_collect.objects import OBJECT_SETS
+from sim_collect.loop import ShardSpec, ShardSummary, run_shard
+from sim_collect.objects import OBJECT_SETS, mean_volume_m3
 from sim_collect.place_loop import run_place_shard
 from sim_collect.place_policies import PLACE_POLICIES
 from sim_collect.policies import POLICIES
@@ -111,6 +111,23 @@ def _validate_policy(job: CollectJob) -> None:
         raise ValueError(f"the model at {job.model_dir} needs colour images: set render_color")
 
 
+def _validate_objects(cfg: CellConfig) -> None:
+    """Refuse more objects than fit the bin on average. Any count that fits on average is
+    accepted: each shard draws its objects again until they fit
+    (:func:`sim_collect.loop.shard_objects`), so no shard's unlucky draw refuses a job."""
+    if cfg.num_objects < 1:
+        raise ValueError(f"the cell needs at least one object, got {cfg.num_objects}")
+    mean_m3 = mean_volume_m3(cfg.object_set)
+    capacity_m3 = cfg.max_fill_fraction * cfg.bin.volume_m3
+    if cfg.num_objects * mean_m3 > capacity_m3:
+        raise ValueError(
+            f"too many objects for the bin: {cfg.num_objects} {cfg.object_set} objects fill "
+            f"{cfg.num_objects * mean_m3 * 1e6:.0f} cm^3 on average, more than "
+            f"{cfg.max_fill_fraction:.0%} of the bin's {cfg.bin.volume_m3 * 1e6:.0f} cm^3 "
+            f"(at most {math.floor(capacity_m3 / mean_m3)} fit)"
+        )
+
+
 def validate(job: CollectJob, force: bool) -> None:
     """Raise ValueError (or FileExistsError) with a clear message before any work starts."""
     cfg = job.config
@@ -125,18 +142,7 @@ def validate(job: CollectJob, force: bool) -> None:
         raise ValueError(f"workers must be >= 1, got {job.workers}")
     if job.shard_attempts < 1:
         raise ValueError(f"shard_attempts must be >= 1, got {job.shard_attempts}")
-    if cfg.num_objects < 1:
-        raise ValueError(f"the cell needs at least one object, got {cfg.num_objects}")
-    capacity = cfg.max_fill_fraction * cfg.bin.volume_m3
-    for shard in job.shards():
-        objects, _ = shard_objects(cfg, shard)
-        volume = sum(o.volume_m3 for o in objects)
-        if volume > capacity:
-            raise ValueError(
-                f"too many objects for the bin: {cfg.num_objects} {cfg.object_set} objects of "
-                f"shard {shard.index} fill {volume * 1e6:.0f} cm^3, more than "
-                f"{cfg.max_fill_fraction:.0%} of the bin's {cfg.bin.volume_m3 * 1e6:.0f} cm^3"
-            )
+    _validate_objects(cfg)
     out = job.out_dir
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"output path {out} exists and is not a directory")

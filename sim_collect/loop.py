@@ -89,10 +89,29 @@ class ShardSummary:
     log_bytes: int = 0
 
 
+MAX_OBJECT_DRAWS = 100
+"""Draws of a shard's objects before it gives up finding a set that fits the bin. A count
+that :func:`sim_collect.collect.validate` accepts fits on average (its mean volume fits), so
+about half of all draws or more fit."""
+
+
 def shard_objects(config: CellConfig, shard: ShardSpec) -> tuple[list[ObjectSpec], object]:
-    """The objects of a shard and the shard's generator (seeded by ``[seed, shard index]``)."""
+    """The objects of a shard and the shard's generator (seeded by ``[seed, shard index]``).
+
+    A draw whose solid volume fills more than ``config.max_fill_fraction`` of the bin is
+    replaced by the generator's next draw, so the objects still depend only on the seed and
+    the shard index. ValueError if :data:`MAX_OBJECT_DRAWS` draws all overfill it.
+    """
     rng = np.random.default_rng([shard.seed, shard.index])
-    return sample_objects(config.object_set, config.num_objects, rng), rng
+    capacity_m3 = config.max_fill_fraction * config.bin.volume_m3
+    for _ in range(MAX_OBJECT_DRAWS):
+        objects = sample_objects(config.object_set, config.num_objects, rng)
+        if sum(o.volume_m3 for o in objects) <= capacity_m3:
+            return objects, rng
+    raise ValueError(
+        f"no draw of {config.num_objects} {config.object_set} objects for shard {shard.index} "
+        f"in {MAX_OBJECT_DRAWS} fits {config.max_fill_fraction:.0%} of the bin"
+    )
 
 
 def _versions() -> dict[str, str]:

@@ -367,3 +367,14 @@ def sample_objects(object_set: str, count: int, rng: np.random.Generator) -> lis
         raise ValueError(f"unknown object set {object_set!r}; known sets: {known}")
     sampler = OBJECT_SETS[object_set]
     return [sampler(rng) for _ in range(count)]
+
+
+MEAN_VOLUME_SAMPLES = 1000
+"""Objects that :func:`mean_volume_m3` averages over."""
+
+
+def mean_volume_m3(object_set: str) -> float:
+    """Mean solid volume (m^3) of an object of the set, over :data:`MEAN_VOLUME_SAMPLES`
+    objects of a fixed seed (so the same for every call)."""
+    objects = sample_objects(object_set, MEAN_VOLUME_SAMPLES, np.random.default_rng(0))
+    return float(np.mean([o.volume_m3 for o in objects]))

@@ -5,12 +5,14 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pipeline import messages as msg
 from sim_collect.collect import SUMMARY_FILE, CollectJob, collect, validate
 from sim_collect.config import CellConfig
-from sim_collect.loop import ShardSpec, run_shard
+from sim_collect.loop import ShardSpec, run_shard, shard_objects
+from sim_collect.objects import sample_objects
 
 TINY = CellConfig(num_objects=4, render_color=True)
 
@@ -130,6 +132,22 @@ def test_bad_jobs_are_rejected_before_any_work(tmp_path, change, message):
     with pytest.raises(ValueError, match=message):
         validate(CollectJob(**values), force=False)
     assert not (tmp_path / "out").exists()
+
+
+def test_a_count_that_fits_on_average_is_never_refused_for_one_shards_draw(tmp_path):
+    """Shard 21 of seed 0 first draws 20 primitives of 1718 cm^3, more than half the bin: it
+    draws again from its own generator instead of refusing the job."""
+    config = CellConfig(num_objects=20)
+    job = CollectJob(config, 100_000, 0, tmp_path / "out")
+    validate(job, force=False)
+    capacity_m3 = config.max_fill_fraction * config.bin.volume_m3
+    first = sample_objects("primitives", 20, np.random.default_rng([0, 21]))
+    assert sum(o.volume_m3 for o in first) > capacity_m3
+    objects, _ = shard_objects(config, job.shards()[21])
+    assert sum(o.volume_m3 for o in objects) <= capacity_m3
+    assert shard_objects(config, job.shards()[21])[0] == objects
+    unchanged = sample_objects("primitives", 20, np.random.default_rng([0, 0]))
+    assert shard_objects(config, job.shards()[0])[0] == unchanged
 
 
 def test_existing_output_needs_force(tmp_path):
