@@ -63,7 +63,18 @@ def main(
     config: Path | None = typer.Option(
         None, "--config", help="YAML file of further cell settings (CellConfig fields)."
     ),
-    force: bool = typer.Option(False, "--force", help="Replace a non-empty output directory."),
+    force: bool = typer.Option(
+        False,
+        "--force",
+        help="Delete the shards and summaries in the output directory first (a directory "
+        "with any other file is refused).",
+    ),
+    resume: bool = typer.Option(
+        False,
+        "--resume",
+        help="Complete a killed run: keep its complete shards, run its missing and partial "
+        "ones (pass the killed run's arguments).",
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
 ) -> None:
     """Collect self-supervised attempts of a task (grasp, shift, semantic, place) in the
@@ -89,8 +100,8 @@ def main(
             strategy=strategy,
             task=task,
         )
-        summary = collect(job, force=force, progress=not quiet)
-    except (ValueError, FileExistsError) as error:
+        summary = collect(job, force=force, resume=resume, progress=not quiet)
+    except (ValueError, OSError) as error:
         typer.secho(f"error: {error}", fg=typer.colors.RED, err=True)
         raise typer.Exit(2) from error
     for line in summary.lines():

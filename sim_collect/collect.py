@@ -1,26 +1,40 @@
 """Collection jobs: validate the request, split it into shards, run them in parallel processes.
 
-A shard is the unit of work and of output (one MCAP file, seeded by ``[seed, shard index]``),
-so the logs do not depend on how many worker processes ran them. The same
+A shard is the unit of work and of output (one MCAP file, seeded by ``[seed, shard index]``,
+and its summary beside it), so the logs do not depend on how many worker processes ran them
+and a killed run can be completed shard by shard (``resume``). The same
 :func:`sim_collect.loop.run_shard` is what a cluster engine (e.g. Ray tasks) would call.
+
+The output directory holds the collector's own files only (:func:`is_own_file`): ``force``
+removes those and nothing else, and a directory with any other file is refused. Worker
+processes end with the process that started them, however it ends.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing as mp
+import os
 import pickle
-import shutil
+import re
+import struct
+import threading
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, replace
+from multiprocessing.connection import wait as wait_ready
 from pathlib import Path
+from queue import Empty
 
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
 from tqdm import tqdm
 
 from pipeline.atomic import write_json_atomic
 from sim_collect.config import CellConfig
-from sim_collect.loop import ShardSpec, ShardSummary, run_shard
+from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_metadata
 from sim_collect.objects import OBJECT_SETS, mean_volume_m3
 from sim_collect.place_loop import run_place_shard
 from sim_collect.place_policies import PLACE_POLICIES
@@ -29,6 +43,11 @@ from sim_collect.semantic_loop import run_semantic_shard
 from sim_collect.shift_loop import run_shift_shard
 
 SUMMARY_FILE = "collect_summary.json"
+OWN_FILE = re.compile(
+    r"shard-(?P<index>\d{4,})\.(?:mcap|mcap\.partial|summary\.json)|collect_summary\.json"
+)
+"""Names of the files the collector writes: shard logs (``.partial`` while being written),
+shard summaries and the run summary (:data:`SUMMARY_FILE`)."""
 RUNNERS = {
     "grasp": run_shard,
     "shift": run_shift_shard,
@@ -44,6 +63,25 @@ MODEL_POLICIES = ("model", "grasp_model")
 
 def shard_path(out_dir: Path, index: int) -> Path:
     return out_dir / f"shard-{index:04d}.mcap"
+
+
+def shard_summary_path(log: Path) -> Path:
+    """Where a shard's :class:`ShardSummary` is written once its log is complete."""
+    return log.with_suffix(".summary.json")
+
+
+def _own_name(path: Path) -> re.Match | None:
+    """The :data:`OWN_FILE` match of a file's name, or of the name whose atomic write left
+    the temporary file ``.NAME.tmp`` (:mod:`pipeline.atomic`)."""
+    name = path.name
+    if name.startswith(".") and name.endswith(".tmp"):
+        name = name[1:-4]
+    return OWN_FILE.fullmatch(name)
+
+
+def is_own_file(path: Path) -> bool:
+    """Whether ``path`` is a plain file (no link, no directory) of a name the collector writes."""
+    return _own_name(path) is not None and path.is_file() and not path.is_symlink()
 
 
 @dataclass(frozen=True)
@@ -128,8 +166,40 @@ def _validate_objects(cfg: CellConfig) -> None:
         )
 
 
-def validate(job: CollectJob, force: bool) -> None:
-    """Raise ValueError (or FileExistsError) with a clear message before any work starts."""
+def _check_writable(out: Path) -> None:
+    """Refuse an output path that is not a directory, or cannot be made one, that this
+    process may write into."""
+    existing = next(p for p in (out, *out.parents) if p.exists())
+    if not existing.is_dir():
+        raise FileExistsError(f"output path {out} cannot be a directory: {existing} is a file")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise PermissionError(f"output path {out} is not writable: {existing} is read-only")
+
+
+def _validate_out_dir(out: Path, force: bool, resume: bool) -> None:
+    """The output directory must hold nothing but the collector's files, and those only with
+    ``force`` (replace them) or ``resume`` (complete them)."""
+    if force and resume:
+        raise ValueError("--force starts over and --resume completes a run: pass one of them")
+    _check_writable(out)
+    entries = sorted(out.iterdir()) if out.exists() else []
+    foreign = [p.name for p in entries if not is_own_file(p)]
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if foreign[3:] else "")
+        raise FileExistsError(
+            f"output directory {out} holds files the collector did not write ({shown}); "
+            "choose another --out (--force removes only shard logs and summaries)"
+        )
+    if entries and not (force or resume):
+        raise FileExistsError(
+            f"output directory {out} is not empty; pass --force to replace its shards "
+            "or --resume to complete them"
+        )
+
+
+def validate(job: CollectJob, force: bool, resume: bool = False) -> None:
+    """Raise ValueError (or an OSError: FileExistsError, PermissionError) with a clear
+    message before any work starts."""
     cfg = job.config
     if cfg.object_set not in OBJECT_SETS:
         raise ValueError(
@@ -143,20 +213,163 @@ def validate(job: CollectJob, force: bool) -> None:
     if job.shard_attempts < 1:
         raise ValueError(f"shard_attempts must be >= 1, got {job.shard_attempts}")
     _validate_objects(cfg)
-    out = job.out_dir
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"output path {out} exists and is not a directory")
-    if out.exists() and any(out.iterdir()) and not force:
-        raise FileExistsError(f"output directory {out} is not empty; pass --force to replace it")
+    _validate_out_dir(job.out_dir, force, resume)
 
 
-def _run_with_queue(config: CellConfig, shard: ShardSpec, queue) -> ShardSummary:
-    return RUNNERS[shard.task](config, shard, progress=queue.put)
+def _log_metadata(path: Path) -> dict[str, dict[str, str]] | None:
+    """The metadata records of a complete log (read through its MCAP summary), or None if
+    it has no readable summary."""
+    try:
+        with path.open("rb") as stream:
+            reader = make_reader(stream)
+            if reader.get_summary() is None:
+                return None
+            return {record.name: dict(record.metadata) for record in reader.iter_metadata()}
+    except (OSError, McapError, struct.error, ValueError):
+        return None
+
+
+def _metadata_fields(metadata: dict[str, dict[str, str]]) -> dict[str, str]:
+    """Metadata as ``record.key`` -> value, the cell config's JSON field by field."""
+    fields = {
+        f"{name}.{key}": value
+        for name, record in metadata.items()
+        if name != "cell_config"
+        for key, value in record.items()
+    }
+    config = json.loads(metadata.get("cell_config", {}).get("json", "{}"))
+    return fields | {f"cell_config.{key}": json.dumps(value) for key, value in config.items()}
+
+
+def _check_same_job(config: CellConfig, shard: ShardSpec, written: dict) -> None:
+    """ValueError unless a complete log's metadata is what this job writes for the shard
+    (config, seed, policy, round, code revision, versions)."""
+    expected = shard_metadata(config, shard)
+    want = _metadata_fields(expected)
+    got = _metadata_fields({name: written.get(name, {}) for name in expected})
+    for key in sorted(want.keys() | got.keys()):
+        if want.get(key) != got.get(key):
+            raise ValueError(
+                f"{shard.path} is not a shard of this job: it has {key} {got.get(key)}, this "
+                f"job writes {want.get(key)}; resume with the arguments and code of the run "
+                "that wrote it, or pass --force to start over"
+            )
+
+
+def _complete_summary(config: CellConfig, shard: ShardSpec) -> ShardSummary | None:
+    """The summary of a shard an earlier run completed, None if it is missing or partial.
+
+    Complete: its summary was written (after the log), the log has the size the summary
+    gives and a readable MCAP summary. ValueError if that log is not this job's shard.
+    """
+    try:
+        summary = ShardSummary(**json.loads(shard_summary_path(shard.path).read_text()))
+        if shard.path.stat().st_size != summary.log_bytes:
+            return None
+    except (OSError, ValueError, TypeError):
+        return None
+    metadata = _log_metadata(shard.path)
+    if metadata is None:
+        return None
+    _check_same_job(config, shard, metadata)
+    return replace(summary, path=str(shard.path))
+
+
+def completed_shards(job: CollectJob) -> dict[int, ShardSummary]:
+    """Shard index -> summary of the job's shards that an earlier run completed in its
+    output directory; the others (missing, partial, truncated) are to be run again.
+
+    ValueError if the directory holds a shard beyond the job's shards or a complete shard
+    that the job would not write (another seed, config, policy, code revision, ...).
+    """
+    shards = job.shards()
+    for path in sorted(job.out_dir.iterdir()) if job.out_dir.is_dir() else []:
+        match = _own_name(path)
+        if match and match["index"] and int(match["index"]) >= len(shards):
+            raise ValueError(
+                f"{path} is not a shard of this job (it has {len(shards)}); resume with the "
+                "arguments of the run that wrote it, or pass --force to start over"
+            )
+    found = {s.index: _complete_summary(job.config, s) for s in shards}
+    return {index: summary for index, summary in found.items() if summary is not None}
+
+
+def run_and_record(
+    config: CellConfig, shard: ShardSpec, progress: Callable[[int], None]
+) -> ShardSummary:
+    """Run a shard and write its summary beside its log once the log is complete (the
+    summary marks the shard complete for ``resume``)."""
+    summary_path = shard_summary_path(shard.path)
+    summary_path.unlink(missing_ok=True)
+    summary = RUNNERS[shard.task](config, shard, progress=progress)
+    write_json_atomic(summary_path, asdict(summary))
+    return summary
+
+
+_progress_queue = None
+"""A worker process's queue to its parent's progress bar (set by :func:`_start_worker`)."""
+
+
+def _start_worker(queue) -> None:
+    """Initializer of a worker process: keep the progress queue, end with the parent."""
+    global _progress_queue
+    _progress_queue = queue
+    threading.Thread(target=_exit_with_parent, name="exit-with-parent", daemon=True).start()
+
+
+def _exit_with_parent() -> None:
+    """Wait until the parent process ends, however it ends (SIGKILL, OOM killer), then end
+    this worker at once: nobody would collect the shards it went on writing.
+
+    ``multiprocessing`` gives every child the parent's sentinel, a pipe end that becomes
+    ready when the parent is gone.
+    """
+    wait_ready([mp.parent_process().sentinel])
+    os._exit(1)
+
+
+def _run_in_worker(config: CellConfig, shard: ShardSpec) -> ShardSummary:
+    return run_and_record(config, shard, _progress_queue.put)
+
+
+def _drain(queue, bar: tqdm) -> None:
+    """Move the workers' progress counts from the queue to the bar."""
+    while True:
+        try:
+            bar.update(queue.get_nowait())
+        except Empty:
+            return
+
+
+def _run_parallel(job: CollectJob, shards: list[ShardSpec], bar: tqdm) -> list[ShardSummary]:
+    """Run the shards in ``job.workers`` spawned processes that end with this one; on an
+    error the shards not yet started are dropped."""
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    results: list[ShardSummary] = []
+    with ProcessPoolExecutor(
+        job.workers, mp_context=ctx, initializer=_start_worker, initargs=(queue,)
+    ) as pool:
+        pending = {pool.submit(_run_in_worker, job.config, s) for s in shards}
+        try:
+            while pending:
+                done, pending = wait(pending, timeout=0.05, return_when=FIRST_COMPLETED)
+                results += [future.result() for future in done]
+                _drain(queue, bar)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+    _drain(queue, bar)
+    return results
 
 
 @dataclass
 class CollectSummary:
-    """Totals over all shards; ``sim_time_s`` is simulated, ``wall_time_s`` real seconds."""
+    """Totals over all shards; ``sim_time_s`` is simulated, ``wall_time_s`` real seconds.
+
+    ``wall_time_s`` and ``attempts_per_second`` are this run's: they leave out the
+    ``resumed_shards`` that an earlier, killed run completed.
+    """
 
     attempts: int
     successes: int
@@ -172,6 +385,7 @@ class CollectSummary:
     max_penetration_m: float
     max_held_slip_m: float
     log_megabytes: float
+    resumed_shards: int
     shards: list[dict]
 
     def lines(self) -> list[str]:
@@ -187,11 +401,21 @@ class CollectSummary:
             f"flagged unstable   {self.flagged_unstable}",
             f"objects reset      {self.objects_reset}",
             f"log size           {self.log_megabytes:.1f} MB",
+            *([f"resumed shards     {self.resumed_shards}"] if self.resumed_shards else []),
         ]
 
 
-def summarise(shards: list[ShardSummary], wall_time_s: float, workers: int) -> CollectSummary:
+def summarise(
+    ran: list[ShardSummary],
+    wall_time_s: float,
+    workers: int,
+    resumed: Sequence[ShardSummary] = (),
+) -> CollectSummary:
+    """Totals of the shards this run ran (in ``wall_time_s`` on ``workers`` processes) and of
+    those an earlier run completed (``resumed``)."""
+    shards = [*resumed, *ran]
     attempts = sum(s.attempts for s in shards)
+    ran_attempts = sum(s.attempts for s in ran)
     successes = sum(s.successes for s in shards)
     sim = sum(s.sim_time_s for s in shards)
     return CollectSummary(
@@ -202,50 +426,53 @@ def summarise(shards: list[ShardSummary], wall_time_s: float, workers: int) -> C
         sim_time_s=sim,
         picks_per_hour=successes / sim * 3600 if sim else 0.0,
         wall_time_s=wall_time_s,
-        attempts_per_second=attempts / wall_time_s if wall_time_s else 0.0,
+        attempts_per_second=ran_attempts / wall_time_s if wall_time_s else 0.0,
         workers=workers,
         flagged_unstable=sum(s.flagged_unstable for s in shards),
         objects_reset=sum(s.objects_reset for s in shards),
         max_penetration_m=max((s.max_penetration_m for s in shards), default=0.0),
         max_held_slip_m=max((s.max_held_slip_m for s in shards), default=0.0),
         log_megabytes=sum(s.log_bytes for s in shards) / 1e6,
+        resumed_shards=len(resumed),
         shards=[asdict(s) for s in sorted(shards, key=lambda s: s.index)],
     )
 
 
-def collect(job: CollectJob, *, force: bool = False, progress: bool = True) -> CollectSummary:
-    """Validate, run every shard (in ``job.workers`` processes) and write the summary JSON."""
-    validate(job, force)
-    if job.out_dir.exists() and force:
-        shutil.rmtree(job.out_dir)
-    job.out_dir.mkdir(parents=True, exist_ok=True)
-    shards = job.shards()
+def _make_out_dir(out: Path, force: bool) -> None:
+    """Create the output directory; with ``force`` delete the collector's files in it
+    (:func:`validate` refused a directory with any other file)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise OSError(f"cannot create the output directory {out}: {error.strerror}") from error
+    if not force:
+        return
+    for path in out.iterdir():
+        if is_own_file(path):
+            path.unlink()
+
+
+def collect(
+    job: CollectJob, *, force: bool = False, resume: bool = False, progress: bool = True
+) -> CollectSummary:
+    """Validate, run every shard (in ``job.workers`` processes) and write the summary JSON.
+
+    ``force`` first deletes the collector's files in the output directory; ``resume`` keeps
+    the shards an earlier run of the same job completed there and runs the others.
+    """
+    validate(job, force, resume)
+    resumed = completed_shards(job) if resume else {}
+    _make_out_dir(job.out_dir, force)
+    shards = [s for s in job.shards() if s.index not in resumed]
     start = time.perf_counter()
-    bar = tqdm(total=job.attempts, desc=f"{job.task} attempts", unit="att", disable=not progress)
-    results: list[ShardSummary] = []
+    total = sum(s.attempts for s in shards)
+    bar = tqdm(total=total, desc=f"{job.task} attempts", unit="att", disable=not progress)
     if job.workers == 1:
-        for shard in shards:
-            results.append(RUNNERS[job.task](job.config, shard, progress=bar.update))
+        results = [run_and_record(job.config, s, bar.update) for s in shards]
     else:
-        ctx = mp.get_context("spawn")
-        with (
-            mp.Manager() as manager,
-            ProcessPoolExecutor(job.workers, mp_context=ctx) as pool,
-        ):
-            queue = manager.Queue()
-            futures = [pool.submit(_run_with_queue, job.config, s, queue) for s in shards]
-            pending = set(futures)
-            while pending:
-                while not queue.empty():
-                    bar.update(queue.get())
-                done = {f for f in pending if f.done()}
-                for future in as_completed(done):
-                    results.append(future.result())
-                pending -= done
-                time.sleep(0.05)
-            while not queue.empty():
-                bar.update(queue.get())
+        results = _run_parallel(job, shards, bar)
     bar.close()
-    summary = summarise(results, time.perf_counter() - start, job.workers)
+    elapsed = time.perf_counter() - start
+    summary = summarise(results, elapsed, job.workers, list(resumed.values()))
     write_json_atomic(job.out_dir / SUMMARY_FILE, asdict(summary))
     return summary

@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     try:
         summary = collect(job, force=True)
-    except ValueError as error:
+    except (ValueError, OSError) as error:
         parser.error(str(error))
     for line in summary.lines():
         print(line)

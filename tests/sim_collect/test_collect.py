@@ -153,7 +153,7 @@ def test_a_count_that_fits_on_average_is_never_refused_for_one_shards_draw(tmp_p
 def test_existing_output_needs_force(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
-    (out / "old.mcap").write_bytes(b"x")
+    (out / "shard-0000.mcap").write_bytes(b"x")
     with pytest.raises(FileExistsError, match="--force"):
         validate(CollectJob(TINY, 5, 0, out), force=False)
     validate(CollectJob(TINY, 5, 0, out), force=True)
