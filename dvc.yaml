@@ -36,7 +36,7 @@ stages:
       - data/metrics/times/train_grasp_r0.json: {cache: false}
   export_r0:
     cmd: python -m stages.timed export_r0 export --model data/train/grasp_r0 --out data/models/grasp_r0
-    deps: [data/train/grasp_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r0]
     metrics:
       - data/metrics/times/export_r0.json: {cache: false}
@@ -72,7 +72,7 @@ stages:
       - data/metrics/times/train_grasp_r1.json: {cache: false}
   export_r1:
     cmd: python -m stages.timed export_r1 export --model data/train/grasp_r1 --out data/models/grasp_r1
-    deps: [data/train/grasp_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r1]
     metrics:
       - data/metrics/times/export_r1.json: {cache: false}
@@ -108,7 +108,7 @@ stages:
       - data/metrics/times/train_grasp_r2.json: {cache: false}
   export_r2:
     cmd: python -m stages.timed export_r2 export --model data/train/grasp_r2 --out data/models/grasp_r2
-    deps: [data/train/grasp_r2, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_r2, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r2]
     metrics:
       - data/metrics/times/export_r2.json: {cache: false}
@@ -144,7 +144,7 @@ stages:
       - data/metrics/times/train_grasp_r3.json: {cache: false}
   export:
     cmd: python -m stages.timed export export --model data/train/grasp_r3 --out data/models/grasp
-    deps: [data/train/grasp_r3, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_r3, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp]
     metrics:
       - data/metrics/times/export.json: {cache: false}
@@ -203,7 +203,7 @@ stages:
       - data/metrics/times/train_grasp_shift_r0.json: {cache: false}
   export_grasp_shift_r0:
     cmd: python -m stages.timed export_grasp_shift_r0 export --model data/train/grasp_shift_r0 --out data/models/grasp_shift_r0
-    deps: [data/train/grasp_shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift_r0]
     metrics:
       - data/metrics/times/export_grasp_shift_r0.json: {cache: false}
@@ -239,7 +239,7 @@ stages:
       - data/metrics/times/train_grasp_shift_r1.json: {cache: false}
   export_grasp_shift_r1:
     cmd: python -m stages.timed export_grasp_shift_r1 export --model data/train/grasp_shift_r1 --out data/models/grasp_shift_r1
-    deps: [data/train/grasp_shift_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_shift_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift_r1]
     metrics:
       - data/metrics/times/export_grasp_shift_r1.json: {cache: false}
@@ -275,7 +275,7 @@ stages:
       - data/metrics/times/train_grasp_shift.json: {cache: false}
   export_grasp_shift:
     cmd: python -m stages.timed export_grasp_shift export --model data/train/grasp_shift --out data/models/grasp_shift
-    deps: [data/train/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift]
     metrics:
       - data/metrics/times/export_grasp_shift.json: {cache: false}
@@ -311,7 +311,7 @@ stages:
       - data/metrics/times/train_shift_r0.json: {cache: false}
   export_shift_r0:
     cmd: python -m stages.timed export_shift_r0 export --model data/train/shift_r0 --out data/models/shift_r0
-    deps: [data/train/shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/shift_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/shift_r0]
     metrics:
       - data/metrics/times/export_shift_r0.json: {cache: false}
@@ -347,7 +347,7 @@ stages:
       - data/metrics/times/train_shift_r1.json: {cache: false}
   export_shift:
     cmd: python -m stages.timed export_shift export --model data/train/shift_r1 --out data/models/shift
-    deps: [data/train/shift_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/shift_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/shift]
     metrics:
       - data/metrics/times/export_shift.json: {cache: false}
@@ -407,7 +407,7 @@ stages:
       - data/metrics/times/train_semantic.json: {cache: false}
   export_semantic:
     cmd: python -m stages.timed export_semantic export --model data/train/semantic --out data/models/semantic
-    deps: [data/train/semantic, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/semantic, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/semantic]
     metrics:
       - data/metrics/times/export_semantic.json: {cache: false}
@@ -464,7 +464,7 @@ stages:
       - data/metrics/times/train_place_r0.json: {cache: false}
   export_place_r0:
     cmd: python -m stages.timed export_place_r0 export_place --model data/train/place_r0 --out data/models/place_r0
-    deps: [data/train/place_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export_place.py]
+    deps: [data/train/place_r0, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export_place.py]
     outs: [data/models/place_r0]
     metrics:
       - data/metrics/times/export_place_r0.json: {cache: false}
@@ -507,13 +507,13 @@ stages:
       - data/metrics/times/train_place_r1.json: {cache: false}
   export_place_r1:
     cmd: python -m stages.timed export_place_r1 export_place --model data/train/place_r1 --out data/models/place
-    deps: [data/train/place_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, stages/__init__.py, stages/export_place.py]
+    deps: [data/train/place_r1, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/export.py, pipeline/geometry.py, pipeline/networks.py, pipeline/object_image.py, pipeline/windows.py, stages/__init__.py, stages/export_place.py]
     outs: [data/models/place]
     metrics:
       - data/metrics/times/export_place_r1.json: {cache: false}
   evaluate_place:
     cmd: python -m stages.timed evaluate_place evaluate_place --params params.yaml --model data/models/place --out data/reports/place
-    deps: [data/models/place, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/place.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate_place.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_place.py, stages/params.py]
+    deps: [data/models/place, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/place.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/place.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate_place.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_place.py, stages/params.py]
     params: [evaluate_place]
     outs:
       - data/reports/place/report.md: {cache: false}

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -57,6 +57,14 @@ import numpy as np
 from tqdm import tqdm
 
 from pipeline.config import load_config
+from pipeline.evaluation.place import (
+    InsertionTrial,
+    MultiStepTrial,
+    OracleTrial,
+    PlaceEvaluation,
+    PlaceTrial,
+    SelectionTrial,
+)
 from pipeline.geometry import Pose
 from pipeline.grasp_height import place_height
 from pipeline.place import PickPlaceController
@@ -323,62 +331,6 @@ def _quat_product(a, b) -> np.ndarray:
 def translation_error_mm(goal_position, final_position) -> float:
     """Planar distance (x, y) between two positions, millimetres."""
     return 1e3 * float(np.hypot(*(np.asarray(final_position)[:2] - np.asarray(goal_position)[:2])))
-
-
-# --- results ------------------------------------------------------------------------------
-
-
-@dataclass
-class PlaceTrial:
-    """One pick-and-place towards one demonstrated object."""
-
-    scenario: str
-    mode: str
-    """``"default"`` (N proposals, merge NN) or ``"separated"`` (N = 1)."""
-    grasp_attempts: int
-    placed: bool
-    """The demonstrated object was grasped and placed."""
-    translation_error_mm: float | None = None
-    rotation_error_deg: float | None = None
-    same_face: bool | None = None
-    """The object rests on the demonstrated face (:func:`resting_face_error`)."""
-    yaw_error_deg: float | None = None
-    """The yaw error of an object on the demonstrated face, else NaN."""
-    wrong_object_grasps: int = 0
-    controller_ms: list[float] = field(default_factory=list)
-    oracle: OracleTrial | None = None
-    """The ground truth's pick-and-place on the same scene (the cell's ceiling), or None."""
-
-
-@dataclass
-class OracleTrial:
-    """The oracle's pick-and-place towards the same goal from the same scene
-    (:meth:`PlaceCell.oracle_pick_and_place`), with the fields of :class:`PlaceTrial`."""
-
-    grasp_attempts: int = 0
-    placed: bool = False
-    translation_error_mm: float | None = None
-    rotation_error_deg: float | None = None
-    same_face: bool | None = None
-    yaw_error_deg: float | None = None
-    wrong_object_grasps: int = 0
-
-
-@dataclass
-class SelectionTrial:
-    mode: str
-    """``"default"``, or ``"template_matching"`` (baseline)."""
-    correct: bool
-    grasp_attempts: int = 0
-
-
-@dataclass
-class MultiStepTrial:
-    objects: int
-    attempts: int
-    placed: int
-    translation_errors_mm: list[float]
-    rotation_errors_deg: list[float]
 
 
 # --- the evaluation cell ------------------------------------------------------------------
@@ -811,16 +763,6 @@ def is_inserted(cell: Cell, rim_z: float) -> bool:
     return bool(centred and positions[0][2] + lo[2] < rim_z - INSERTED_BELOW_TOP_M)
 
 
-@dataclass
-class InsertionTrial:
-    shape: str
-    mode: str
-    clutter: int
-    inserted: bool
-    grasp_attempts: int
-    translation_error_mm: float | None = None
-
-
 def insertion_trial(
     controller: PickPlaceController,
     config: CellConfig,
@@ -916,15 +858,6 @@ class EvaluatePlaceConfig:
     @classmethod
     def from_dict(cls, values: dict) -> EvaluatePlaceConfig:
         return load_config(cls, values, "evaluate_place")
-
-
-@dataclass
-class PlaceEvaluation:
-    placements: list[PlaceTrial]
-    selections: list[SelectionTrial]
-    multi_step: list[MultiStepTrial]
-    insertions: list[InsertionTrial]
-    example: dict
 
 
 def evaluate_place(

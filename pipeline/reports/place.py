@@ -1,17 +1,10 @@
 """The pick-and-place report (thesis section 6.7): Figs. 6.6, 6.8, 6.10, 6.11 and the targets.
 
-Pure functions over a measured evaluation; the closed-loop trials of
-:class:`pipeline.place.PickPlaceController` run in the simulated cell elsewhere
-(``sim_collect.evaluate_place``; ``pipeline`` never imports the simulator, so the evaluation
-is read by its fields: ``placements`` (PlaceTrial: scenario, mode, grasp_attempts, placed,
-translation_error_mm, rotation_error_deg, wrong_object_grasps, controller_ms and optionally
-same_face, yaw_error_deg and ``oracle``: the ground truth's trial on the same scene, with
-grasp_attempts, placed, translation_error_mm, rotation_error_deg, same_face),
-``selections`` (SelectionTrial: mode, correct, grasp_attempts), ``multi_step``
-(MultiStepTrial: objects, attempts, placed, translation_errors_mm, rotation_errors_deg),
-``insertions`` (InsertionTrial: shape, mode, clutter, inserted, grasp_attempts,
-translation_error_mm) and ``example`` (``{"grasp", "place", "goal"}`` observations and the
-``"decision"``, a :class:`pipeline.place.PickPlaceDecision`; may be empty)).
+Pure functions over a measured evaluation, a :class:`pipeline.evaluation.place.PlaceEvaluation`
+that the closed-loop trials of :class:`pipeline.place.PickPlaceController` in the simulated
+cell (``sim_collect.evaluate_place``) write: placements, selections, multi-step trials,
+insertions and one example decision (``{"grasp", "place", "goal"}`` observations and the
+``"decision"``, a :class:`pipeline.place.PickPlaceDecision`; may be empty).
 
 Statistics: a placement error is "mean ± standard error of the mean" over the placed trials
 (sample std / sqrt(n), undefined below two values) and its median; a rotation error that is
@@ -50,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.atomic import write_json_atomic, write_text_atomic
+from pipeline.evaluation.place import PlaceEvaluation
 from pipeline.geometry import WINDOW_PX, OrthographicCamera
 from pipeline.networks import STRIDE
 from pipeline.reports.common import plt, save_figure
@@ -373,7 +367,7 @@ def _scalars(values: Mapping) -> dict:
 
 
 def place_metrics(
-    evaluation: object,
+    evaluation: PlaceEvaluation,
     training_metrics: Mapping,
     config: object,
     meta: Mapping | None = None,
@@ -1046,7 +1040,7 @@ def render_markdown(metrics: Mapping) -> str:
 
 
 def write_report(
-    evaluation: object,
+    evaluation: PlaceEvaluation,
     training_metrics: Mapping,
     config: object,
     out_dir: Path,
@@ -1055,8 +1049,8 @@ def write_report(
     meta: Mapping | None = None,
 ) -> dict:
     """Write ``metrics.json``, ``report.md`` and the figures into ``out_dir``, each atomically,
-    and return the metrics. ``evaluation`` is a ``sim_collect.evaluate_place.
-    PlaceEvaluation``, ``config`` its ``EvaluatePlaceConfig`` (a dataclass), ``training_metrics``
+    and return the metrics. ``config`` is the evaluation's ``EvaluatePlaceConfig`` (a
+    dataclass), ``training_metrics``
     the model manifest's metrics to show, ``model_pixel_size_m`` the model's input pixel size
     (the heatmaps' grid), ``meta`` (model id, backend, ...) top-level extras. Figures without
     data are left out: Fig. 6.8 without placement trials, Fig. 6.10 without selection trials,

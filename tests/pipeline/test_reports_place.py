@@ -15,6 +15,14 @@ import yaml
 
 import stages.evaluate_place as stage
 from pipeline.artifacts import save_artifact
+from pipeline.evaluation.place import (
+    InsertionTrial,
+    MultiStepTrial,
+    OracleTrial,
+    PlaceEvaluation,
+    PlaceTrial,
+    SelectionTrial,
+)
 from pipeline.geometry import BinGeometry, OrthographicCamera, Pose
 from pipeline.networks import PickPlaceNet
 from pipeline.place import PickPlaceDecision, Proposals
@@ -33,17 +41,9 @@ from pipeline.reports.place import (
     write_report,
 )
 from pipeline.windows import canvas_size_px, output_poses
-from sim_collect.evaluate_place import (
-    EvaluatePlaceConfig,
-    InsertionTrial,
-    MultiStepTrial,
-    OracleTrial,
-    PlaceEvaluation,
-    PlaceTrial,
-    SelectionTrial,
-)
+from sim_collect.evaluate_place import EvaluatePlaceConfig
 from sim_collect.policies import Observation
-from tests.models import grasp_manifest
+from tests.models import grasp_manifest, write_model_folder
 
 PIXEL_M = 0.003125
 CAMERA = OrthographicCamera(96, 64, PIXEL_M, 0.4)
@@ -426,11 +426,17 @@ def _params(tmp_path: Path, section: dict) -> Path:
     return path
 
 
-def _model_folder(tmp_path: Path, network: str = "pick_and_place") -> Path:
+def _grasp_folder(tmp_path: Path) -> Path:
+    """A planar grasp model folder: not a pick-and-place one."""
+    write_model_folder(tmp_path / "grasp", in_channels=1)
+    return tmp_path / "grasp"
+
+
+def _model_folder(tmp_path: Path) -> Path:
     args = {"image_channels": 1, "num_grasp_primitives": 4, "embedding_dim": 48}
     manifest = replace(
         grasp_manifest(1),
-        network=network,
+        network="pick_and_place",
         network_args=args,
         metrics={"val_rp_accuracy": 0.9, "val_rp_accuracy_goal": 0.8, "onnx_parity": {"grasp": 0}},
     )
@@ -484,7 +490,7 @@ def test_stage_rejects_bad_params_and_models(tmp_path, capsys, section, model, m
     folder = {
         "ok": lambda: _model_folder(tmp_path),
         "missing": lambda: tmp_path / "nothing",
-        "grasp": lambda: _model_folder(tmp_path, network="fcn"),
+        "grasp": lambda: _grasp_folder(tmp_path),
     }[model]()
     params = _params(tmp_path, section)
     with pytest.raises(SystemExit) as exit_info:
