@@ -1,5 +1,6 @@
-"""What every training stage shares: the episode split, CPU threads, the output folder, and
-loading the exported grasp model that the shift and semantic networks build on.
+"""What every training stage shares: the episode split, CPU threads, the manifest of a planar
+model, the output folder, and loading the exported grasp model that the shift and semantic
+networks build on.
 
 The output folder of a training stage holds the model folder of :mod:`pipeline.artifacts`
 (``weights.pt``, ``manifest.json``; the export stage adds ``model.onnx``), ``metrics.json``
@@ -14,21 +15,76 @@ import json
 import os
 import shutil
 from collections.abc import Iterator
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from pipeline.artifacts import ArtifactError, ModelManifest, load_torch_model, save_artifact
-from pipeline.networks import GraspFCN
+from pipeline.artifacts import (
+    ArtifactError,
+    ModelManifest,
+    PrimitiveInfo,
+    load_torch_model,
+    save_artifact,
+)
+from pipeline.geometry import (
+    GRASP_WIDTHS_M,
+    NUM_ROTATIONS,
+    ROTATION_LIMIT_RAD,
+    WINDOW_PX,
+    grasp_primitive_name,
+)
+from pipeline.networks import STRIDE, GraspFCN
+from pipeline.provenance import code_revision
 from pipeline.training.config import TrainGraspConfig
 from pipeline.training.dataset import INPUT_CHANNELS, ActionWindows, validation_mask
 from pipeline.training.loop import FitResult
 from pipeline.training.plots import plot_curves, write_curves_csv
+from pipeline.windows import HEIGHT_SCALE_M
 
 METRICS_FILE = "metrics.json"
 CURVES_CSV = "curves.csv"
 CURVES_PNG = "curves.png"
+
+
+def grasp_primitives() -> tuple[PrimitiveInfo, ...]:
+    """A grasp network's output channels: one grasp primitive per pre-shaped width (5.1.1)."""
+    return tuple(
+        PrimitiveInfo(grasp_primitive_name(i), "grasp", width)
+        for i, width in enumerate(GRASP_WIDTHS_M)
+    )
+
+
+def planar_manifest(
+    network: str,
+    network_args: dict,
+    config: TrainGraspConfig,
+    pixel_size_m: float,
+    data_hash: str,
+    metrics: dict,
+) -> ModelManifest:
+    """The manifest of a planar model trained here on grasp outputs: the controllers'
+    geometry (window, stride, rotations of section 5.1.2), the grasp primitives, the input
+    channels of ``config.channels``, and what it was trained from (``config`` is the
+    training's dataclass config, with ``channels`` and ``bin_size_m``)."""
+    return ModelManifest(
+        network=network,
+        network_args=network_args,
+        input_channels=INPUT_CHANNELS[config.channels],
+        pixel_size_m=pixel_size_m,
+        height_scale_m=HEIGHT_SCALE_M,
+        window_px=WINDOW_PX,
+        stride=STRIDE,
+        num_rotations=NUM_ROTATIONS,
+        rotation_limit_rad=ROTATION_LIMIT_RAD,
+        primitives=grasp_primitives(),
+        bin_size_m=config.bin_size_m,
+        training_data_hash=data_hash,
+        code_revision=code_revision(),
+        metrics=metrics,
+        training=asdict(config),
+    )
 
 
 @contextlib.contextmanager

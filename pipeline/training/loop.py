@@ -74,7 +74,7 @@ def changed_count(data: ActionWindows) -> int:
     return int(np.sum(np.abs(data.reward.numpy() - 0.5) > CHANGED_REWARD))
 
 
-def _optimizer(
+def make_optimizer(
     model: nn.Module,
     config: TrainGraspConfig,
     step_sizes: tuple[tuple[nn.Module, float], ...] | None = None,
@@ -93,7 +93,7 @@ def _optimizer(
     return torch.optim.Adam(groups, lr=config.learning_rate)
 
 
-def _lr_scheduler(
+def make_lr_scheduler(
     optimizer: torch.optim.Optimizer, config: TrainGraspConfig
 ) -> torch.optim.lr_scheduler.LRScheduler | None:
     """The per-epoch step-size schedule of ``config.lr_schedule``; None for "constant"."""
@@ -172,8 +172,8 @@ def fit(
     task: Task = GRASP_TASK,
 ) -> FitResult:
     """Train ``model`` in place until ``config.epochs`` or early stopping; keeps the best one."""
-    optimizer = _optimizer(model, config)
-    scheduler = _lr_scheduler(optimizer, config)
+    optimizer = make_optimizer(model, config)
+    scheduler = make_lr_scheduler(optimizer, config)
     history: list[dict[str, float]] = []
     best_loss, best_epoch, best_state = float("inf"), 0, None
     train_seconds, windows_seen = 0.0, 0

@@ -43,7 +43,7 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
@@ -60,17 +60,16 @@ from pipeline.config import load_config
 from pipeline.geometry import (
     DEFAULT_BIN_INNER_M,
     GRASP_WIDTHS_M,
-    NUM_ROTATIONS,
-    ROTATION_LIMIT_RAD,
     WINDOW_PX,
 )
 from pipeline.labels.grasp import read_grasp_labels
 from pipeline.labels.hindsight import AUGMENTED_HINDSIGHT, GOAL, HINDSIGHT, OTHER_HINDSIGHT
-from pipeline.networks import PLACE_EMBEDDING_DIM, STRIDE, PickPlaceNet
-from pipeline.provenance import DataHasher, code_revision
+from pipeline.networks import PLACE_EMBEDDING_DIM, PickPlaceNet
+from pipeline.provenance import DataHasher
 from pipeline.schema import camera_of, decode_color_png, decode_depth_png, read_tuples
 from pipeline.training.common import (
     final_metrics,
+    planar_manifest,
     split_by_episode,
     torch_threads,
     write_training_folder,
@@ -83,10 +82,9 @@ from pipeline.training.dataset import (
     load_grasp_windows,
     validation_mask,
 )
-from pipeline.training.grasp import grasp_primitives
 from pipeline.training.loop import EVAL_BATCH, FitResult, masked_bce
 from pipeline.training.metrics import grasp_metrics
-from pipeline.windows import HEIGHT_SCALE_M, crop_windows, network_input
+from pipeline.windows import crop_windows, network_input
 
 NETWORK = "pick_and_place"
 PLACE_WEIGHT = 2.0
@@ -873,23 +871,7 @@ def place_manifest(
 ) -> ModelManifest:
     """The manifest of a pick-and-place model: ``input_channels`` are those of one image (the
     place NN takes two images, 2C channels); ``primitives`` the grasp NN's reward outputs."""
-    return ModelManifest(
-        network=NETWORK,
-        network_args=network_args(config),
-        input_channels=INPUT_CHANNELS[config.channels],
-        pixel_size_m=pixel_size_m,
-        height_scale_m=HEIGHT_SCALE_M,
-        window_px=WINDOW_PX,
-        stride=STRIDE,
-        num_rotations=NUM_ROTATIONS,
-        rotation_limit_rad=ROTATION_LIMIT_RAD,
-        primitives=grasp_primitives(),
-        bin_size_m=config.bin_size_m,
-        training_data_hash=data_hash,
-        code_revision=code_revision(),
-        metrics=metrics,
-        training=asdict(config),
-    )
+    return planar_manifest(NETWORK, network_args(config), config, pixel_size_m, data_hash, metrics)
 
 
 def train_place(

@@ -76,7 +76,13 @@ from pipeline.training.dataset import (
     oversampled_order,
     validation_mask,
 )
-from pipeline.training.loop import EVAL_BATCH, FitResult, _lr_scheduler, _optimizer, masked_bce
+from pipeline.training.loop import (
+    EVAL_BATCH,
+    FitResult,
+    make_lr_scheduler,
+    make_optimizer,
+    masked_bce,
+)
 from pipeline.training.metrics import grasp_metrics
 from pipeline.windows import CHANNELS_RGBD
 
@@ -562,8 +568,8 @@ def validation_logits(
 def _semantic_optimizer(model: SemanticGraspFCN, config: TrainSemanticConfig):
     """Adam as for grasping, with the object head at ``head_learning_rate`` where it is set."""
     if config.head_learning_rate is None:
-        return _optimizer(model, config)
-    return _optimizer(
+        return make_optimizer(model, config)
+    return make_optimizer(
         model,
         config,
         ((model.grasp, config.learning_rate), (model.object_head, config.head_learning_rate)),
@@ -590,7 +596,7 @@ def fit_semantic(
         grasp_train.reward.numpy(), config.batch_size, config.balance, rng
     )
     optimizer = _semantic_optimizer(model, config)
-    scheduler = _lr_scheduler(optimizer, config)
+    scheduler = make_lr_scheduler(optimizer, config)
     p = model.grasp.num_primitives
 
     def run_epoch() -> tuple[dict[str, float], int]:

@@ -29,7 +29,7 @@ from pipeline.training.dataset import (
     oversampled_order,
     validation_mask,
 )
-from pipeline.training.loop import _lr_scheduler, _optimizer, executed_logits, masked_bce
+from pipeline.training.loop import executed_logits, make_lr_scheduler, make_optimizer, masked_bce
 from pipeline.training.metrics import grasp_metrics, precision_at_top
 from pipeline.windows import crop_windows, network_input
 from stages import train_grasp as stage
@@ -237,8 +237,8 @@ def test_the_cosine_schedule_anneals_every_step_size_to_zero_over_the_epochs(
 ) -> None:
     model = torch.nn.Sequential(torch.nn.Conv2d(1, 2, 3), torch.nn.BatchNorm2d(2))
     config = replace(TINY, epochs=4, learning_rate=1e-3, lr_schedule="cosine")
-    optimizer = _optimizer(model, config)
-    scheduler = _lr_scheduler(optimizer, config)
+    optimizer = make_optimizer(model, config)
+    scheduler = make_lr_scheduler(optimizer, config)
     rates = []
     for _ in range(config.epochs):
         optimizer.step()
@@ -246,7 +246,7 @@ def test_the_cosine_schedule_anneals_every_step_size_to_zero_over_the_epochs(
         rates.append([group["lr"] for group in optimizer.param_groups])
     assert rates[1] == pytest.approx([5e-4, 5e-4])  # cos(pi / 2): half way
     assert rates[-1] == pytest.approx([0.0, 0.0], abs=1e-12)
-    assert _lr_scheduler(optimizer, replace(config, lr_schedule="constant")) is None
+    assert make_lr_scheduler(optimizer, replace(config, lr_schedule="constant")) is None
     with pytest.raises(ValueError, match="lr_schedule must be one of"):
         replace(config, lr_schedule="step")
     tuples, labels = dataset
