@@ -17,6 +17,7 @@ import operator
 import os
 import struct
 import warnings
+import zlib
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +39,7 @@ from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.well_known import MessageEncoding, SchemaEncoding
-from mcap.writer import CompressionType, Writer
+from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_protobuf.schema import register_schema as register_protobuf_schema
 
@@ -725,7 +726,7 @@ class _Decoder:
             if channel.id not in self._by_channel:
                 self._by_channel[channel.id] = self._decoder_for(schema, channel)
             data = self._by_channel[channel.id](message.data)
-        except (ValueError, KeyError, DecodeError, McapError) as err:
+        except (ValueError, KeyError, TypeError, DecodeError, McapError) as err:
             raise LogFormatError(
                 f"{self._path}: cannot decode {channel.topic} at {message.log_time} ns: {err}"
             ) from err
@@ -788,14 +789,17 @@ def _check_format_metadata(
 def _scan(path: Path, topics: Collection[str] | None, result: LogReadResult) -> Iterator:
     """Yield the messages of ``path`` in file order, filling ``result``'s other fields.
 
-    A file that ends early (inside a record, or before the footer) sets ``truncated``; a
-    broken record before the end of the file raises LogFormatError.
+    A file that ends early (inside a record, or before the footer) sets ``truncated``. A
+    broken record before the end of the file, any broken record of a file that ends with the
+    closing MCAP magic (its writer finished it: nothing is cut), and a summary section whose
+    CRC does not match raise LogFormatError.
     """
     decode = _Decoder(path)
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     with _open_log(path) as stream:
         size = _size(stream)
+        closed = _ends_with_magic(stream, size)
         records = StreamReader(stream, validate_crcs=True, record_size_limit=size).records
         _check_header(path, records)
         good_end = stream.tell()
@@ -807,7 +811,7 @@ def _scan(path: Path, topics: Collection[str] | None, result: LogReadResult) -> 
                 elif isinstance(record, Channel):
                     channels[record.id] = record
                 elif isinstance(record, Message):
-                    channel = channels[record.channel_id]
+                    channel = _channel_of(path, channels, record, good_end)
                     if topics is None or channel.topic in topics:
                         yield decode(schemas.get(channel.schema_id), channel, record)
                 elif isinstance(record, Metadata):
@@ -815,19 +819,67 @@ def _scan(path: Path, topics: Collection[str] | None, result: LogReadResult) -> 
                 elif isinstance(record, Attachment):
                     result.attachments[record.name] = record.data
                 elif isinstance(record, Footer):
-                    return
+                    if _check_end(path, stream, record, size):
+                        return
+                    break
         except LogFormatError:
             raise
-        except RecordLengthLimitExceeded:
-            # A record longer than the whole file: the file was cut inside that record.
-            pass
-        except _BROKEN_RECORD as err:
-            if stream.tell() < size:
+        except (RecordLengthLimitExceeded, *_BROKEN_RECORD) as err:
+            # A record longer than the whole file, or cut off at its end: the file was cut
+            # inside that record, unless the file is complete.
+            cut = isinstance(err, RecordLengthLimitExceeded) or stream.tell() >= size
+            if closed or not cut:
                 raise LogFormatError(
                     f"{path}: corrupt record after byte {good_end}: {err}"
                 ) from err
         result.truncated = True
         result.skipped_bytes_hint = size - good_end
+
+
+def _ends_with_magic(stream: IO[bytes], size: int) -> bool:
+    """Whether the file ends with the closing MCAP magic; leaves ``stream`` at its start."""
+    stream.seek(max(size - len(MCAP0_MAGIC), 0))
+    closed = stream.read() == MCAP0_MAGIC and size > 2 * len(MCAP0_MAGIC)
+    stream.seek(0)
+    return closed
+
+
+def _channel_of(path: Path, channels: dict[int, Channel], message: Message, at: int) -> Channel:
+    """The channel of ``message``; LogFormatError if the file never declared it."""
+    if message.channel_id not in channels:
+        raise LogFormatError(
+            f"{path}: corrupt record before byte {at}: message on undeclared channel "
+            f"{message.channel_id}"
+        )
+    return channels[message.channel_id]
+
+
+_FOOTER_BYTES = 1 + 8 + 8 + 8 + 4
+"""Footer record: opcode, record length, summary start, summary offset start, summary CRC."""
+
+
+def _check_end(path: Path, stream: IO[bytes], footer: Footer, size: int) -> bool:
+    """Check what follows the data section, ``stream`` just past the footer record.
+
+    True when the summary CRC (when written) matches and the closing magic follows; False
+    when the file was cut inside the closing magic (truncated, every message read);
+    LogFormatError for anything else: a summary or magic that is not what was written.
+    """
+    footer_end = stream.tell()
+    tail = stream.read()
+    if len(tail) < len(MCAP0_MAGIC) and MCAP0_MAGIC.startswith(tail):
+        return False
+    if tail != MCAP0_MAGIC:
+        raise LogFormatError(f"{path}: corrupt end of file after byte {footer_end}")
+    if footer.summary_crc != 0:
+        start = footer.summary_start or footer_end - _FOOTER_BYTES
+        stream.seek(start)
+        covered = stream.read(footer_end - 4 - start)  # up to the CRC field
+        if zlib.crc32(covered) != footer.summary_crc:
+            raise LogFormatError(
+                f"{path}: corrupt summary section (CRC mismatch after byte {start})"
+            )
+    return True
 
 
 def _warn_truncated(path: Path, result: LogReadResult, kept: int) -> None:

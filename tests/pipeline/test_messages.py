@@ -345,6 +345,35 @@ def test_corrupt_byte_raises_format_error(tmp_path: Path, fraction: float) -> No
         list(m.iter_log(path))
 
 
+def _summary_start(path: Path) -> int:
+    with path.open("rb") as stream:
+        records = list(StreamReader(stream).records)
+    return next(r for r in records if type(r).__name__ == "Footer").summary_start
+
+
+@pytest.mark.parametrize(
+    "where",
+    ["summary", "footer", "closing magic", "record length"],
+)
+def test_a_finished_file_damaged_anywhere_raises_format_error(tmp_path: Path, where: str) -> None:
+    """Bytes the chunk and data-section CRCs do not cover, and a record whose length runs past
+    the end of a file that was finished: corrupt, not truncated, and not accepted in silence."""
+    path = tmp_path / "damaged.mcap"
+    _write_images(path, 4, chunk_size=8 * 1024)
+    data = bytearray(path.read_bytes())
+    summary = _summary_start(path)
+    at = {
+        "summary": summary + 20,
+        "footer": len(data) - 8 - 6,
+        "closing magic": len(data) - 1,
+        "record length": summary - 5,  # DataEnd (13 bytes): its length's highest byte
+    }[where]
+    data[at] ^= 0x40
+    path.write_bytes(data)
+    with pytest.raises(m.LogFormatError, match="corrupt"):
+        m.read_log(path)
+
+
 def test_missing_file_raises_file_not_found(tmp_path: Path) -> None:
     path = tmp_path / "nothing.mcap"
     with pytest.raises(FileNotFoundError, match=r"nothing\.mcap"):
