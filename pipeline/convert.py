@@ -24,16 +24,24 @@ Pick-and-place (thesis chapter 6): a place action's ``grasp_action_id`` becomes 
 ``grasp_index`` of the grasp's row, and its ``goal_image_time_ns`` names images on the place
 scene's own topics, stored like the before-images in ``goal_depth`` / ``goal_color``; a goal
 the log lacks is counted and left null.
+
+A file that is not a valid log (foreign, corrupt, a payload that breaks its schema, a camera
+that is not orthographic) is refused naming the file, or with ``skip_bad`` left out and
+listed in the report. Two logs of the same shard (the same file copied twice) are refused, or
+with ``skip_duplicates`` all but one (a complete one if there is one) are left out and
+listed.
 """
 
 from __future__ import annotations
 
 import bisect
+import hashlib
 import time
 import warnings
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import NamedTuple, TypeVar
 
 import cv2
 import numpy as np
@@ -43,10 +51,12 @@ from tqdm import tqdm
 from pipeline.config import load_config
 from pipeline.geometry import NETWORK_PIXEL_SIZE_M, OrthographicCamera, Pose, PoseError
 from pipeline.messages import (
+    ACTION_SCHEMA,
     ACTION_TOPIC,
     FLAG_POSE_ERROR,
     FLAG_UNSTABLE,
     ORTHOGRAPHIC,
+    RESULT_SCHEMA,
     RESULT_TOPIC,
     LogFormatError,
     LogMessage,
@@ -56,6 +66,7 @@ from pipeline.messages import (
     depth_topic,
     projection_topic,
     read_log,
+    validate_json,
 )
 from pipeline.object_image import OBJECT_SCENE
 from pipeline.schema import (
@@ -75,12 +86,18 @@ a ``pose_error``."""
 POSE_TOLERANCE_RAD = np.deg2rad(3.0)
 """An executed yaw further than this (3 degrees, modulo pi) from its command is a
 ``pose_error``."""
+T = TypeVar("T")
 RUN_METADATA = "run"
-"""Metadata record with the log's ``seed``, ``object_set`` and ``round``."""
+"""Metadata record with the log's ``seed``, ``object_set`` and ``round``, and for a log of the
+simulated cell its ``task`` and ``shard_index``."""
 
 
 class ConvertWarning(UserWarning):
-    """Convert skipped actions or read truncated logs; the counts are in the message."""
+    """Convert skipped actions or logs, or read truncated logs; the counts are in the message."""
+
+
+class ConvertError(ValueError):
+    """Convert refuses its input: logs it cannot convert, or that must not be converted together."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +122,7 @@ class ConvertReport:
     """What :func:`convert_logs` did. MB are 10^6 bytes of log files read."""
 
     files: int
+    """Logs converted (those left out are in ``bad_files`` and ``duplicate_files``)."""
     truncated_files: int
     actions: int
     rows: int
@@ -123,11 +141,19 @@ class ConvertReport:
     seconds: float
     mb_per_s: float
     actions_per_s: float
+    bad_files: dict[str, str] = field(default_factory=dict)
+    """Logs left out with ``skip_bad``: source name -> why it is not a valid log."""
+    duplicate_files: dict[str, str] = field(default_factory=dict)
+    """Logs left out with ``skip_duplicates``: source name -> the converted log of its shard."""
 
     def lines(self) -> list[str]:
         """The report for people, one fact a line."""
+        left_out = [f"{name}: {why}" for name, why in self.bad_files.items()] + [
+            f"{name}: same shard as {first}" for name, first in self.duplicate_files.items()
+        ]
         return [
             f"logs                {self.files} ({self.truncated_files} truncated)",
+            *[f"left out            {line}" for line in left_out],
             f"actions             {self.actions}",
             f"rows                {self.rows}",
             f"skipped unstable    {self.skipped_unstable}",
@@ -152,6 +178,11 @@ class _Counts:
     pose_errors: int = 0
     without_executed_pose: int = 0
     truncated_names: list[str] = field(default_factory=list)
+
+    def add(self, other: _Counts) -> None:
+        """Add the counts (and truncated names) of another log."""
+        for f in fields(self):
+            setattr(self, f.name, getattr(self, f.name) + getattr(other, f.name))
 
 
 # --- resampling ---------------------------------------------------------------------------
@@ -207,7 +238,7 @@ def find_logs(inputs: Sequence[Path]) -> list[tuple[Path, str]]:
     names = [name for _, name in logs]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
-        raise ValueError(f"several input logs share the names {', '.join(duplicates)}")
+        raise ConvertError(f"several input logs share the names {', '.join(duplicates)}")
     if not logs:
         patterns = " or ".join(LOG_PATTERNS)
         raise FileNotFoundError(f"no logs ({patterns}) in {', '.join(map(str, inputs))}")
@@ -218,13 +249,13 @@ def find_logs(inputs: Sequence[Path]) -> list[tuple[Path, str]]:
 
 
 def _read(path: Path) -> LogReadResult:
-    """The whole log; a non-orthographic camera gives a ValueError that says so."""
+    """The whole log; a non-orthographic camera gives a ConvertError that says so."""
     # read_log rejects a projection it cannot rebuild as a LogFormatError without a subtype.
     try:
         return read_log(path)
     except LogFormatError as error:
         if "unsupported projection" in str(error):
-            raise ValueError(_not_orthographic(path, str(error.__cause__ or error))) from error
+            raise ConvertError(_not_orthographic(path, str(error.__cause__ or error))) from error
         raise
 
 
@@ -243,7 +274,45 @@ def _run_fields(path: Path, log: LogReadResult) -> tuple[int, int, str]:
         raise LogFormatError(
             f"{path}: metadata record {RUN_METADATA!r} lacks {', '.join(missing)} (got {run})"
         )
-    return int(run["seed"]), int(run.get("round", 0)), run["object_set"]
+    try:
+        return int(run["seed"]), int(run.get("round", 0)), run["object_set"]
+    except ValueError as error:
+        raise LogFormatError(
+            f"{path}: metadata record {RUN_METADATA!r}: seed and round must be integers ({run})"
+        ) from error
+
+
+def _shard_identity(path: Path, log: LogReadResult) -> str:
+    """What makes a log one shard of one collection, in words: the task, round, seed and
+    shard index of its "run" record, or for a log without a shard index (a real cell's) the
+    SHA-256 of the file. Two logs of one identity hold the same attempts."""
+    run = log.metadata.get(RUN_METADATA, {})
+    if "shard_index" not in run:
+        with path.open("rb") as stream:
+            return f"SHA-256 {hashlib.file_digest(stream, 'sha256').hexdigest()[:16]}"
+    keys = ("task", "round", "seed", "shard_index")
+    return ", ".join(f"{key} {run.get(key, '-')}" for key in keys)
+
+
+def _checked(path: Path, log: LogReadResult, topic: str, schema: dict) -> list[LogMessage]:
+    """The messages on ``topic``, each checked against ``schema``; LogFormatError naming the
+    file, the message's log time and the field."""
+    messages = [m for m in log.messages if m.topic == topic]
+    for m in messages:
+        try:
+            validate_json(m.data, schema, where=f"{topic} at {m.log_time_ns} ns")
+        except ValueError as error:
+            raise LogFormatError(f"{path}: {error}") from error
+    return messages
+
+
+def _expect(path: Path, message: LogMessage, kind: type, what: str) -> None:
+    """LogFormatError unless ``message.data`` is a ``kind`` (``what`` says which, in words)."""
+    if not isinstance(message.data, kind):
+        raise LogFormatError(
+            f"{path}: {message.topic} at {message.log_time_ns} ns is not {what} "
+            f"(got {type(message.data).__name__})"
+        )
 
 
 class _Scene:
@@ -265,14 +334,17 @@ class _Scene:
         models = []
         for m in log.messages:
             if m.topic in (self.depth_topic, self.color_topic):
+                _expect(path, m, np.ndarray, "an image")
                 self._images[m.topic, m.log_time_ns] = m.data
             elif m.topic == projection_topic(scene):
+                _expect(path, m, OrthographicCamera, "a camera.Projection")
                 self._camera_times.append(m.log_time_ns)
                 self._cameras.append(m.data)
             elif m.topic == calibration_topic(scene):
+                _expect(path, m, dict, "a foxglove.CameraCalibration")
                 models.append(m.data.get("distortion_model", ""))
         if not self._cameras and any(model != ORTHOGRAPHIC for model in models):
-            raise ValueError(_not_orthographic(path, f"{scene}: distortion models {models}"))
+            raise ConvertError(_not_orthographic(path, f"{scene}: distortion models {models}"))
 
     def camera(self, t_ns: int) -> OrthographicCamera:
         """The source camera at log time ``t_ns``: the last projection at or before it."""
@@ -310,6 +382,13 @@ class _Scene:
                 f"{self.path}: {topic} at {t_ns} ns is {image.shape[1]}x{image.shape[0]} px, "
                 f"its projection says {source.width_px}x{source.height_px}"
             )
+        try:
+            return self._resampled_png(topic, image, source)
+        except ValueError as error:  # wrong dtype or channels, depth outside the PNG range
+            raise LogFormatError(f"{self.path}: {topic} at {t_ns} ns: {error}") from error
+
+    def _resampled_png(self, topic: str, image: np.ndarray, source: OrthographicCamera) -> bytes:
+        """PNG of ``image`` (taken by ``source``) at the stored pixel size."""
         target = self._stored(source)
         size = (target.width_px, target.height_px)
         if topic == self.depth_topic:
@@ -339,16 +418,34 @@ _RESULT_COLUMNS = (
 _POSE_KEYS = ("x", "y", "z", "a", "b", "c")
 
 
+_OFFSET_COLUMNS = ("index", "grasp_index")
+"""Columns that hold row numbers: shifted when the rows of one log join those before it."""
+
+
 class _Columns:
-    """Tuple columns as Python lists, filled row by row, turned into one Arrow table."""
+    """Tuple columns as Python lists, filled row by row, turned into one Arrow table.
+
+    The rows of one log are added with :meth:`add` (row and episode numbers from 0), and the
+    logs are put together with :meth:`extend`, which renumbers them.
+    """
 
     def __init__(self) -> None:
         self.data: dict[str, list] = {name: [] for name in TUPLE_SCHEMA.names}
-        self._episodes: dict[tuple[str, int], int] = {}
+        self._episodes: dict[int, int] = {}
         self._frames: dict[int, int] = {}
 
     def __len__(self) -> int:
         return len(self.data["index"])
+
+    def extend(self, other: _Columns) -> None:
+        """Append the rows of ``other``, their row and episode numbers after those here."""
+        rows, episodes = len(self), max(self.data["episode_index"], default=-1) + 1
+        for name, values in other.data.items():
+            if name in _OFFSET_COLUMNS:
+                values = [None if v is None else v + rows for v in values]
+            elif name == "episode_index":
+                values = [v + episodes for v in values]
+            self.data[name].extend(values)
 
     def add(
         self,
@@ -367,7 +464,7 @@ class _Columns:
         ``executed`` the :data:`~pipeline.schema.EXECUTED_POSE_COLUMNS` from
         :func:`_executed_pose` (``result["flags"]`` already holds its ``pose_error``)."""
         a = action.data
-        episode = self._episodes.setdefault((source, a["episode_index"]), len(self._episodes))
+        episode = self._episodes.setdefault(a["episode_index"], len(self._episodes))
         frame = self._frames.get(episode, 0)
         self._frames[episode] = frame + 1
         camera, (depth_before, color_before), (depth_after, color_after) = images
@@ -401,17 +498,25 @@ class _Columns:
         return pa.table(self.data, schema=TUPLE_SCHEMA)
 
 
-def _convert_log(
-    path: Path, source: str, pixel_size_m: float, columns: _Columns, counts: _Counts
-) -> None:
-    """Append the complete actions of one log to ``columns`` and count the others."""
-    log = _read(path)
+class _LogRows(NamedTuple):
+    """One log converted: its rows (numbered from 0) and its counts."""
+
+    columns: _Columns
+    counts: _Counts
+
+
+def _convert_log(path: Path, source: str, log: LogReadResult, pixel_size_m: float) -> _LogRows:
+    """The rows of the complete actions of one log, and the counts of the others."""
+    rows = _LogRows(_Columns(), _Counts())
+    columns, counts = rows
     if log.truncated:
         counts.truncated_files += 1
         counts.truncated_names.append(source)
     run = _run_fields(path, log)
-    actions = [m for m in log.messages if m.topic == ACTION_TOPIC]
-    results = {m.data["action_id"]: m.data for m in log.messages if m.topic == RESULT_TOPIC}
+    actions = _checked(path, log, ACTION_TOPIC, ACTION_SCHEMA)
+    results = {
+        m.data["action_id"]: m.data for m in _checked(path, log, RESULT_TOPIC, RESULT_SCHEMA)
+    }
     names = sorted({m.data["scene"] for m in actions})
     scenes = {name: _Scene(path, name, log, pixel_size_m) for name in names}
     objects = _Scene(path, OBJECT_SCENE, log, pixel_size_m=None)
@@ -433,6 +538,7 @@ def _convert_log(
             obj = _object_image(objects, result, counts)
             result, executed = _executed_pose(action.data, result, counts)
             columns.add(source, run, action, result, images, obj, place, executed)
+    return rows
 
 
 def _has_images(scene: _Scene, before_t: int, after_t: int | None) -> bool:
@@ -516,31 +622,114 @@ def _place_columns(scene: _Scene, action: dict, rows: dict[int, int], counts: _C
 # --- all logs -----------------------------------------------------------------------------
 
 
+class _Kept(NamedTuple):
+    """A converted log: its source name and rows."""
+
+    source: str
+    rows: _LogRows
+
+
+@dataclass
+class _Batch:
+    """The logs converted so far, and those left out: what :func:`convert_logs` gathers."""
+
+    skip_bad: bool
+    skip_duplicates: bool
+    kept: dict[str, _Kept] = field(default_factory=dict)
+    """Shard identity (:func:`_shard_identity`) -> its converted log, in file order."""
+    bad: dict[str, str] = field(default_factory=dict)
+    duplicates: dict[str, str] = field(default_factory=dict)
+
+    def convert(self, path: Path, source: str, pixel_size_m: float) -> None:
+        """Convert one log, or (as the options say) refuse it or leave it out."""
+        log = self._unless_bad(source, lambda: _read(path))
+        if log is None:
+            return
+        identity = _shard_identity(path, log)
+        kept = self.kept.get(identity)
+        if kept is not None and not self._replaces(kept, path, source, log, identity):
+            return
+        rows = self._unless_bad(source, lambda: _convert_log(path, source, log, pixel_size_m))
+        if rows is None:
+            return
+        if kept is not None:
+            del self.kept[identity]
+            self.duplicates[kept.source] = source
+        self.kept[identity] = _Kept(source, rows)
+
+    def _unless_bad(self, source: str, work: Callable[[], T]) -> T | None:
+        """``work()``; None, the error listed in ``bad``, if it finds the log is not valid
+        (LogFormatError or ConvertError) and ``skip_bad`` is set."""
+        try:
+            return work()
+        except (LogFormatError, ConvertError) as error:
+            if not self.skip_bad:
+                raise
+            self.bad[source] = str(error)
+            return None
+
+    def _replaces(
+        self, kept: _Kept, path: Path, source: str, log: LogReadResult, identity: str
+    ) -> bool:
+        """Whether a second log of a kept shard replaces it (with ``skip_duplicates``: a
+        complete log replaces a truncated one; any other is listed in ``duplicates``).
+        ConvertError without ``skip_duplicates``."""
+        if not self.skip_duplicates:
+            raise ConvertError(
+                f"{path}: the same shard as {kept.source} ({identity}): its attempts would be "
+                "converted twice; remove the copy, or leave copies out with skip_duplicates "
+                "(--skip-duplicates)"
+            )
+        if kept.rows.counts.truncated_files and not log.truncated:
+            return True
+        self.duplicates[source] = kept.source
+        return False
+
+    def rows(self) -> _LogRows:
+        """The rows and counts of the converted logs, numbered in file order."""
+        columns, counts = _Columns(), _Counts()
+        for kept in self.kept.values():
+            columns.extend(kept.rows.columns)
+            counts.add(kept.rows.counts)
+        return _LogRows(columns, counts)
+
+
 def convert_logs(
     inputs: Sequence[Path],
     out_path: Path,
     pixel_size_m: float = NETWORK_PIXEL_SIZE_M,
     progress: bool = True,
+    skip_bad: bool = False,
+    skip_duplicates: bool = False,
 ) -> ConvertReport:
     """Convert every log in ``inputs`` (files, or directories searched recursively) into one
     tuple file at ``out_path``, written once, atomically, through
-    :func:`pipeline.schema.write_tuples`.
+    :func:`pipeline.schema.write_tuples`; nothing else is written.
 
     Rows follow the sorted file order, then the actions' log order: ``index`` is the global
     row number, ``episode_index`` numbers (file, episode) in order of first appearance and
     ``frame_index`` counts rows within an episode. Warns (:class:`ConvertWarning`) with the
-    counts of truncated files and skipped actions. Raises FileNotFoundError without logs,
-    LogFormatError (naming the file) for a file that is not a log, ValueError for a camera
-    that is not orthographic.
+    counts of truncated files and skipped actions and logs. Raises FileNotFoundError without
+    logs, LogFormatError (naming the file) for a file that is not a valid log, ConvertError
+    for a camera that is not orthographic, for two logs of the same shard (the same task,
+    round, seed and shard index: a copy) and when no log is left to convert. ``skip_bad``
+    leaves out (and reports) the logs that would raise LogFormatError or ConvertError;
+    ``skip_duplicates`` converts one log of each shard, the first complete one in file order
+    (a truncated one only if none is complete), and reports the others.
     """
     config = ConvertConfig(pixel_size_m=pixel_size_m)
     start = time.perf_counter()
     logs = find_logs(inputs)
-    columns, counts = _Columns(), _Counts()
+    batch = _Batch(skip_bad=skip_bad, skip_duplicates=skip_duplicates)
     for path, source in tqdm(logs, desc="convert", unit="log", disable=not progress):
-        _convert_log(path, source, config.pixel_size_m, columns, counts)
+        batch.convert(path, source, config.pixel_size_m)
+    if not batch.kept:
+        why = "; ".join(batch.bad.values())
+        raise ConvertError(f"none of the {len(logs)} logs could be converted: {why}")
+    columns, counts = batch.rows()
+    sources = [kept.source for kept in batch.kept.values()]
     summary = {
-        "files": len(logs),
+        "files": len(sources),
         "truncated_files": counts.truncated_files,
         "actions": counts.actions,
         "rows": len(columns),
@@ -550,17 +739,20 @@ def convert_logs(
         "missing_goal_images": counts.missing_goal_images,
         "pose_errors": counts.pose_errors,
         "without_executed_pose": counts.without_executed_pose,
+        "bad_files": batch.bad,
+        "duplicate_files": batch.duplicates,
     }
     write_tuples(
         columns.table(),
         out_path,
         extra_metadata={
-            "source_files": [source for _, source in logs],
+            "source_files": sources,
             "pixel_size_m": config.pixel_size_m,
             "convert": summary,
         },
     )
-    _warn(counts, len(logs))
+    _warn(counts, len(sources))
+    _warn_left_out(batch, len(logs))
     seconds = time.perf_counter() - start
     mb_read = sum(path.stat().st_size for path, _ in logs) / 1e6
     return ConvertReport(
@@ -570,6 +762,23 @@ def convert_logs(
         mb_per_s=mb_read / seconds,
         actions_per_s=counts.actions / seconds,
     )
+
+
+def _warn_left_out(batch: _Batch, files: int) -> None:
+    if batch.bad:
+        warnings.warn(
+            f"convert: left out {len(batch.bad)} of {files} logs that are not valid logs: "
+            + "; ".join(f"{name} ({why})" for name, why in batch.bad.items()),
+            ConvertWarning,
+            stacklevel=3,
+        )
+    if batch.duplicates:
+        warnings.warn(
+            f"convert: left out {len(batch.duplicates)} of {files} logs that repeat a shard: "
+            + ", ".join(f"{name} (= {first})" for name, first in batch.duplicates.items()),
+            ConvertWarning,
+            stacklevel=3,
+        )
 
 
 def _warn(counts: _Counts, files: int) -> None:

@@ -196,8 +196,11 @@ def write_tuples(
     table = table.replace_schema_metadata(_metadata(extra_metadata))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
-    pq.write_table(table, tmp, row_group_size=512, compression="zstd")
-    os.replace(tmp, path)
+    try:
+        pq.write_table(table, tmp, row_group_size=512, compression="zstd")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)  # after a failed write: no half-written file stays
 
 
 def read_metadata(path: Path) -> dict:

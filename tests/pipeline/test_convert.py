@@ -31,8 +31,10 @@ from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, other_bin, run_shard
 from sim_collect.primitives import grasp
 from stages.convert import main as stage_main
+from tests.pipeline.test_convert_object_image import action as lab_action
 
 ATTEMPTS = 6
+OTHER_ATTEMPTS = 3
 
 
 @pytest.fixture(scope="module")
@@ -44,6 +46,17 @@ def raw(tmp_path_factory) -> Path:
         ShardSpec(index=0, attempts=ATTEMPTS, seed=1, path=raw / "a.mcap"),
     )
     return raw
+
+
+@pytest.fixture(scope="module")
+def other(tmp_path_factory) -> Path:
+    """Another shard of the same run as ``raw``'s log (shard index 1): 3 attempts."""
+    path = tmp_path_factory.mktemp("other") / "shard-0001.mcap"
+    run_shard(
+        CellConfig(num_objects=3),
+        ShardSpec(index=1, attempts=OTHER_ATTEMPTS, seed=1, path=path),
+    )
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -109,16 +122,16 @@ def test_action_and_result_columns_equal_the_log(tuples, log):
         assert (row["seed"], row["round"], row["object_set"]) == (1, 0, "primitives")
 
 
-def test_episodes_are_global_and_frames_count_within_them(raw, tmp_path):
+def test_episodes_are_global_and_frames_count_within_them(raw, other, tmp_path):
     inputs = tmp_path / "raw"
     (inputs / "sub").mkdir(parents=True)
     shutil.copy(raw / "a.mcap", inputs / "a.mcap")
-    shutil.copy(raw / "a.mcap", inputs / "sub" / msg.partial_path(Path("b.mcap")))
+    shutil.copy(other, inputs / "sub" / msg.partial_path(Path("b.mcap")))
     out = tmp_path / "t.parquet"
     report = convert_logs([inputs], out, progress=False)
-    assert report.files == 2 and report.rows == 2 * ATTEMPTS
+    assert report.files == 2 and report.rows == ATTEMPTS + OTHER_ATTEMPTS
     frame = pl.read_parquet(out).drop("^.*_(before|after)$")
-    assert frame["index"].to_list() == list(range(2 * ATTEMPTS))
+    assert frame["index"].to_list() == list(range(ATTEMPTS + OTHER_ATTEMPTS))
     assert frame["source_file"].unique(maintain_order=True).to_list() == [
         "raw/a.mcap",
         "raw/sub/b.mcap.partial",
@@ -131,10 +144,10 @@ def test_episodes_are_global_and_frames_count_within_them(raw, tmp_path):
         assert episode["timestamp"].is_sorted()
 
 
-def test_logs_of_several_round_directories_keep_distinct_names_and_episodes(raw, tmp_path):
-    for round_dir in ("r0", "r1"):
+def test_logs_of_several_round_directories_keep_distinct_names_and_episodes(raw, other, tmp_path):
+    for round_dir, log in (("r0", raw / "a.mcap"), ("r1", other)):
         (tmp_path / round_dir).mkdir()
-        shutil.copy(raw / "a.mcap", tmp_path / round_dir / "shard-0000.mcap")
+        shutil.copy(log, tmp_path / round_dir / "shard-0000.mcap")
     out = tmp_path / "t.parquet"
     convert_logs([tmp_path / "r0", tmp_path / "r1"], out, progress=False)
     frame = pl.read_parquet(out).drop("^.*_(before|after)$")
@@ -204,8 +217,7 @@ def write_foreign_camera_log(path: Path, camera: str) -> None:
             writer.add_message(channel, 0, calibration.SerializeToString(), 0)
         schema = writer.register_schema(msg.ACTION_SCHEMA["title"], "jsonschema", b"{}")
         channel = writer.register_channel(msg.ACTION_TOPIC, "json", schema)
-        action = {"action_id": 0, "episode_index": 0, "scene": "bin_a", "image_time_ns": 0}
-        writer.add_message(channel, 1, json.dumps(action).encode(), 1)
+        writer.add_message(channel, 1, json.dumps(lab_action(0, 0)).encode(), 1)
         writer.finish()
 
 
