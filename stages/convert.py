@@ -1,17 +1,16 @@
 """DVC stage ``convert``: MCAP logs in ``--raw`` -> the tuple dataset at ``--out``.
 
 Reads the ``convert`` section of the params file (``pipeline.convert.ConvertConfig``), prints
-the conversion report and writes it as JSON (DVC metrics) to ``--report``.
+the conversion report and writes it as JSON (DVC metrics) to ``--report`` (nowhere without
+it). Outside DVC, ``python -m pipeline.convert`` converts logs without a params file.
 """
 
 from __future__ import annotations
 
 import argparse
-from dataclasses import asdict
 from pathlib import Path
 
-from pipeline.atomic import write_json_atomic
-from pipeline.convert import ConvertConfig, convert_logs
+from pipeline.convert import ConvertConfig, run_command
 from stages.params import load_section
 
 
@@ -23,10 +22,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--out", type=Path, required=True, help="tuple Parquet file to write")
     parser.add_argument(
-        "--report",
-        type=Path,
-        default=Path("data/metrics/convert.json"),
-        help="where to write the conversion report as DVC metrics",
+        "--report", type=Path, help="where to write the conversion report as DVC metrics"
     )
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
@@ -34,9 +30,14 @@ def main(argv: list[str] | None = None) -> None:
         config = ConvertConfig.from_dict(load_section(args.params, "convert"))
     except (FileNotFoundError, KeyError, ValueError) as error:
         parser.error(str(error.args[0]))
-    report = convert_logs(args.raw, args.out, config.pixel_size_m, progress=not args.quiet)
-    print("\n".join(report.lines()))
-    write_json_atomic(args.report, asdict(report))
+    run_command(
+        "stages.convert",
+        args.raw,
+        args.out,
+        args.report,
+        progress=not args.quiet,
+        pixel_size_m=config.pixel_size_m,
+    )
 
 
 if __name__ == "__main__":
