@@ -138,3 +138,16 @@ def test_an_unsupported_annotation_is_a_programming_error():
 
     with pytest.raises(TypeError, match="does not support"):
         load_config(Odd, {"values": [1]}, "odd")
+
+
+def test_a_missing_required_key_is_named_and_json_strings_are_not_numbers():
+    @dataclass(frozen=True)
+    class Required:
+        size_m: float
+        count: int = 1
+
+    with pytest.raises(ValueError, match=r"manifest 'm\.json' lacks the key.* size_m"):
+        load_config(Required, {"count": 2}, "m.json", kind="manifest")
+    assert load_config(Required, {"size_m": "1e-3"}, "sec").size_m == 1e-3
+    with pytest.raises(ValueError, match=r"m\.json size_m must be a number, got '1e-3'"):
+        load_config(Required, {"size_m": "1e-3"}, "m.json", numbers_from_strings=False)
