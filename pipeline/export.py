@@ -20,6 +20,10 @@ then z_g), ``place.onnx`` (the place NN, the place-scene and goal images stacked
 -> (B, 1 + E, H', W'): the r_p1 logit, then z_p) and ``merge.onnx`` (the merge NN,
 ``"difference"`` (N, E) = z_g - z_p -> ``"logits"`` (N,) of r_p). Their parity is the largest
 absolute difference of the raw outputs (logits and embeddings), each recorded in the manifest.
+
+Every folder written lists the SHA-256 of its ``weights.pt`` and ONNX files in its manifest
+(``file_sha256``, :func:`pipeline.artifacts.save_artifact`); loading checks them, and the ONNX
+graphs' input and output shapes (:func:`pipeline.inference.backends.check_graph`).
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from pipeline.artifacts import (
     MERGE_ONNX_FILE,
     ONNX_FILE,
     PLACE_ONNX_FILE,
+    PLACE_ONNX_FILES,
     ArtifactError,
     ModelManifest,
     load_manifest,
@@ -436,7 +441,6 @@ def export_place(
     """
     model, manifest = load_place_model(train_folder)
     out_folder = Path(out_folder)
-    files = (GRASP_ONNX_FILE, PLACE_ONNX_FILE, MERGE_ONNX_FILE)
     with tempfile.TemporaryDirectory() as tmp:
         export_place_onnx(model, Path(tmp))
         parity = place_parity(model, Path(tmp))
@@ -458,9 +462,8 @@ def export_place(
             },
         }
         staging = out_folder.with_name(f".{out_folder.name}.export")
-        written = save_artifact(staging, model, replace(manifest, metrics=metrics))
-        for name in files:
-            shutil.copyfile(Path(tmp) / name, staging / name)
+        graphs = {name: _copy_of(Path(tmp) / name) for name in PLACE_ONNX_FILES}
+        written = save_artifact(staging, model, replace(manifest, metrics=metrics), graphs=graphs)
     if out_folder.exists():
         shutil.rmtree(out_folder)
     os.replace(staging, out_folder)

@@ -61,7 +61,7 @@ from pipeline.artifacts import (
 from pipeline.controller import _ms
 from pipeline.geometry import BinGeometry, OrthographicCamera, Pose, rotation_angles
 from pipeline.grasp_height import action_height, place_height
-from pipeline.inference.backends import onnx_session
+from pipeline.inference.backends import check_graph, onnx_session
 from pipeline.inference.plan import (
     MASK_MARGIN_M,
     ControllerError,
@@ -112,37 +112,30 @@ class TorchPlaceBackend:
 
 
 class OnnxPlaceBackend:
-    """fp32 ONNX Runtime on the three exported graphs of a pick-and-place folder."""
+    """fp32 ONNX Runtime on the three exported graphs of a pick-and-place folder, each checked
+    against the manifest: its SHA-256 and its input and output shapes."""
 
     def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
         c = len(manifest.input_channels)
         e = _embedding_dim(manifest)
         p = len(manifest.primitives)
-        # file -> (channel axis of its input, expected input size there, outputs per pose)
+        # file -> (inputs, outputs); None: any size (batch, image height and width)
         expected = {
-            GRASP_ONNX_FILE: (1, c, p + e),
-            PLACE_ONNX_FILE: (1, 2 * c, 1 + e),
-            MERGE_ONNX_FILE: (1, e, 0),
+            GRASP_ONNX_FILE: ([(None, c, None, None)], [(None, p + e, None, None)]),
+            PLACE_ONNX_FILE: ([(None, 2 * c, None, None)], [(None, 1 + e, None, None)]),
+            MERGE_ONNX_FILE: ([(None, e)], [(None,)]),
         }
         self.sessions: dict[str, tuple[ort.InferenceSession, str]] = {}
-        for name, (axis, size, outputs) in expected.items():
+        for name, (inputs, outputs) in expected.items():
             path = Path(folder) / name
             if not path.is_file():
                 raise ArtifactError(
                     f"{folder} has no {name}: export it first (stages/export_place.py), or use "
                     "the torch backend"
                 )
-            session = onnx_session(path, num_threads)
-            inputs = session.get_inputs()
-            if len(inputs) != 1:
-                raise ArtifactError(f"{path} takes {len(inputs)} inputs, expected 1")
-            given = inputs[0].shape[axis]
-            if isinstance(given, int) and given != size:
-                raise ArtifactError(f"{path} takes {given} input channels, the manifest {size}")
-            given = session.get_outputs()[0].shape
-            if outputs and isinstance(given[1], int) and given[1] != outputs:
-                raise ArtifactError(f"{path} gives {given[1]} output channels, expected {outputs}")
-            self.sessions[name] = (session, inputs[0].name)
+            session = onnx_session(path, num_threads, manifest)
+            check_graph(session, path, inputs, outputs)
+            self.sessions[name] = (session, session.get_inputs()[0].name)
 
     def _run(self, name: str, array: torch.Tensor) -> torch.Tensor:
         session, input_name = self.sessions[name]

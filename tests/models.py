@@ -3,6 +3,8 @@ semantic grasping with its object network)."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -10,7 +12,13 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from pipeline.artifacts import WEIGHTS_FILE, ModelManifest, PrimitiveInfo, save_artifact
+from pipeline.artifacts import (
+    MANIFEST_FILE,
+    WEIGHTS_FILE,
+    ModelManifest,
+    PrimitiveInfo,
+    save_artifact,
+)
 from pipeline.export import export_onnx
 from pipeline.geometry import (
     GRASP_WIDTHS_M,
@@ -225,3 +233,21 @@ class _TouchOnLoad:
 
 def poison_weights(folder: Path, marker: Path) -> None:
     torch.save({"head.weight": _TouchOnLoad(marker)}, folder / WEIGHTS_FILE)
+
+
+def edit_manifest(folder: Path, edit) -> None:
+    """Rewrite ``folder``'s manifest.json as ``edit(raw JSON value)`` returns it."""
+    path = Path(folder) / MANIFEST_FILE
+    path.write_text(json.dumps(edit(json.loads(path.read_text()))))
+
+
+def rehash(folder: Path) -> None:
+    """List the SHA-256 of the files now in ``folder`` in its manifest, as someone who swaps a
+    model file and edits the manifest to match would."""
+
+    def hashes(raw: dict) -> dict:
+        listed = raw["file_sha256"]
+        files = {n: hashlib.sha256((Path(folder) / n).read_bytes()).hexdigest() for n in listed}
+        return {**raw, "file_sha256": files}
+
+    edit_manifest(folder, hashes)

@@ -31,21 +31,88 @@ import onnxruntime as ort
 import torch
 from torch import nn
 
-from pipeline.artifacts import ONNX_FILE, ArtifactError, ModelManifest, load_torch_model
+from pipeline.artifacts import (
+    ONNX_FILE,
+    ArtifactError,
+    ModelManifest,
+    load_torch_model,
+    network_arguments,
+    read_model_file,
+)
 from pipeline.networks import SemanticGraspFCN
-from pipeline.object_image import SEMANTIC_NETWORK
+from pipeline.object_image import OBJECT_NETWORK, SEMANTIC_NETWORK
 
 AUTO_BACKEND = "auto"
 DEFAULT_BACKEND = AUTO_BACKEND
 
 
-def onnx_session(path: Path, num_threads: int | None) -> ort.InferenceSession:
+def onnx_session(
+    path: Path, num_threads: int | None, manifest: ModelManifest | None = None
+) -> ort.InferenceSession:
     """A CPU ONNX Runtime session on ``path`` with ``num_threads`` intra-op threads (``None``:
-    ONNX Runtime's default) and one inter-op thread: how every controller runs a graph."""
+    ONNX Runtime's default) and one inter-op thread: how every controller runs a graph.
+
+    With ``manifest`` (that of the folder holding ``path``) the session is built from the bytes
+    checked against the manifest's SHA-256 of the file. :class:`ArtifactError` naming the file
+    where ONNX Runtime cannot load it."""
+    path = Path(path)
     options = ort.SessionOptions()
     options.intra_op_num_threads = num_threads or 0
     options.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    model = str(path) if manifest is None else read_model_file(path.parent, manifest, path.name)
+    try:
+        return ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+    except Exception as error:  # onnxruntime's own classes (InvalidProtobuf, Fail, ...)
+        raise ArtifactError(f"{path} is not an ONNX graph ONNX Runtime can load: {error}") from None
+
+
+Shape = tuple[int | None, ...]
+"""Expected sizes of a graph input or output: an int is fixed, None any (batch, image size)."""
+
+
+def check_graph(
+    session: ort.InferenceSession, path: Path, inputs: list[Shape], outputs: list[Shape]
+) -> None:
+    """Raise :class:`ArtifactError` naming ``path`` unless the graph has exactly ``inputs`` and
+    ``outputs``: float32 tensors of these ranks with these fixed sizes (a fixed size may not be
+    dynamic in the graph)."""
+    for what, given, expected in (
+        ("inputs", session.get_inputs(), inputs),
+        ("outputs", session.get_outputs(), outputs),
+    ):
+        if len(given) != len(expected):
+            raise ArtifactError(
+                f"{path} has {len(given)} {what}, the manifest's network {len(expected)}"
+            )
+        for arg, shape in zip(given, expected, strict=True):
+            sizes = tuple(d if isinstance(d, int) else None for d in arg.shape)
+            fits = len(sizes) == len(shape) and all(
+                e is None or d == e for d, e in zip(sizes, shape, strict=True)
+            )
+            if arg.type != "tensor(float)" or not fits:
+                wanted = tuple("?" if e is None else e for e in shape)
+                raise ArtifactError(
+                    f"{path}: {what[:-1]} {arg.name!r} is {arg.type} {tuple(arg.shape)}, the "
+                    f"manifest's {' x '.join(map(str, wanted))} float32 "
+                    "(network, channels, primitives or embedding size differ)"
+                )
+
+
+def graph_shapes(manifest: ModelManifest) -> tuple[list[Shape], list[Shape]]:
+    """The inputs and outputs ``model.onnx`` of ``manifest``'s network has (see
+    :mod:`pipeline.export`): (B, C, H, W) image [and (B, E) embedding] -> (B, P, H', W')
+    logits, or for the object NN (B, 3, S, S) -> (B, E)."""
+    args = network_arguments(manifest.network, manifest.network_args)
+    c, p = len(manifest.input_channels), len(manifest.primitives)
+    if manifest.network == OBJECT_NETWORK:
+        size = manifest.window_px
+        return [(None, c, size, size)], [(None, args["embedding_dim"])]
+    image, logits = (None, c, None, None), (None, p, None, None)
+    if manifest.network == SEMANTIC_NETWORK:
+        return [image, (None, args["embedding_dim"])], [logits]
+    if manifest.network in ("grasp", "grasp_shift"):
+        return [image], [logits]
+    raise ArtifactError(f"the {manifest.network!r} network has no {ONNX_FILE}")
 
 
 class ConcatOutputs(nn.Module):
@@ -137,7 +204,8 @@ class TorchBf16Backend:
 
 
 class OnnxBackend:
-    """fp32 ONNX Runtime on ``model.onnx``."""
+    """fp32 ONNX Runtime on ``model.onnx``, its hash and input/output shapes checked against
+    the manifest."""
 
     def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
         path = Path(folder) / ONNX_FILE
@@ -146,20 +214,9 @@ class OnnxBackend:
                 f"{folder} has no {ONNX_FILE}: export it first (stages/export.py), or use a "
                 "torch backend"
             )
-        self.session = onnx_session(path, num_threads)
-        inputs = self.session.get_inputs()
-        expected = 2 if manifest.network == SEMANTIC_NETWORK else 1
-        if len(inputs) != expected:
-            raise ArtifactError(
-                f"{path} takes {len(inputs)} inputs, a {manifest.network!r} network {expected}"
-            )
-        self.input_names = [i.name for i in inputs]
-        model_input = inputs[0]
-        if model_input.shape[1] != len(manifest.input_channels):
-            raise ArtifactError(
-                f"{path} takes {model_input.shape[1]} channels but the manifest names "
-                f"{len(manifest.input_channels)}"
-            )
+        self.session = onnx_session(path, num_threads, manifest)
+        check_graph(self.session, path, *graph_shapes(manifest))
+        self.input_names = [i.name for i in self.session.get_inputs()]
 
     def __call__(self, canvases: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         arrays = [x.numpy() for x in (canvases, *inputs)]

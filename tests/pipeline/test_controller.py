@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import pickle
+import re
 import shutil
 from pathlib import Path
 
@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.artifacts import ONNX_FILE, ArtifactError, load_torch_model
+from pipeline.artifacts import ONNX_FILE, WEIGHTS_FILE, ArtifactError, load_torch_model
 from pipeline.controller import GraspController, Inference
 from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, jaws_inside_bin
-from pipeline.inference.backends import BACKENDS, fold_batch_norm, native_bf16
+from pipeline.inference.backends import BACKEND_CHOICES, BACKENDS, fold_batch_norm, native_bf16
 from pipeline.inference.plan import MASK_MARGIN_M, ControllerError
 from pipeline.windows import crop_windows, network_input, output_poses, rotated_canvases
-from tests.models import poison_weights, write_model_folder
+from tests.models import edit_manifest, poison_weights, rehash, write_model_folder
 
 BIN = BinGeometry()
 CELL_CAMERA = OrthographicCamera(width_px=192, height_px=128, pixel_size_m=0.0015625, height_m=0.4)
@@ -289,12 +289,37 @@ def test_loading_needs_the_backend_file_and_never_unpickles(folders, tmp_path):
     shutil.copytree(folders["rgbd"], folder)
     marker = tmp_path / "code_ran"
     poison_weights(folder, marker)
+    rehash(folder)  # the manifest edited to match (else no backend loads it, see below)
     for backend in ("torch", "torch-bf16"):
-        with pytest.raises(pickle.UnpicklingError):
+        with pytest.raises(ArtifactError, match=r"weights\.pt is refused") as error:
             GraspController.from_folder(folder, backend=backend)
+        assert "weights_only" not in str(error.value)
     onnx_only = GraspController.from_folder(folder, backend="onnx")
     assert (folder / ONNX_FILE).is_file() and onnx_only.backend_name == "onnx"
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("name", [WEIGHTS_FILE, ONNX_FILE])
+def test_a_garbage_model_file_is_refused_by_every_backend(folders, tmp_path, name):
+    folder = Path(shutil.copytree(folders["rgbd"], tmp_path / "model"))
+    (folder / name).write_bytes(b"\x00garbage")
+    for backend in BACKEND_CHOICES:
+        with pytest.raises(ArtifactError, match=re.escape(f"{folder / name} is not the file")):
+            GraspController.from_folder(folder, backend=backend)
+
+
+def test_the_onnx_graph_and_the_weights_must_fit_the_manifest(folders, tmp_path):
+    folder = Path(shutil.copytree(folders["rgbd"], tmp_path / "model"))
+
+    def three_primitives(raw: dict) -> dict:  # the network has 4 outputs
+        args = {**raw["network_args"], "num_primitives": 3}
+        return {**raw, "network_args": args, "primitives": raw["primitives"][:3]}
+
+    edit_manifest(folder, three_primitives)
+    with pytest.raises(ArtifactError, match=r"model\.onnx: output .* the manifest's \? x 3 x"):
+        GraspController.from_folder(folder, backend="onnx")
+    with pytest.raises(ArtifactError, match=r"weights\.pt does not fit the manifest's 'grasp'"):
+        GraspController.from_folder(folder, backend="torch")
 
 
 @pytest.mark.skipif(not Path("/proc/cpuinfo").is_file(), reason="reads Linux CPU flags")

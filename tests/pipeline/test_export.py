@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +15,7 @@ from pipeline.artifacts import (
     MANIFEST_FILE,
     ONNX_FILE,
     WEIGHTS_FILE,
+    ArtifactError,
     ModelManifest,
     load_manifest,
     load_torch_model,
@@ -22,7 +23,7 @@ from pipeline.artifacts import (
 from pipeline.export import PARITY_TOLERANCE, onnx_parity
 from pipeline.export import export_model as export_model_folder
 from stages import export as export_stage
-from tests.models import poison_weights, untrained_network, write_model_folder
+from tests.models import poison_weights, rehash, untrained_network, write_model_folder
 
 
 @pytest.fixture(scope="module")
@@ -77,14 +78,26 @@ def test_an_impossible_tolerance_raises_and_writes_nothing(exported, tmp_path):
 
 
 def test_loading_weights_never_unpickles_code(tmp_path):
-    write_model_folder(tmp_path / "model")
+    folder = tmp_path / "model"
+    write_model_folder(folder)
     marker = tmp_path / "code_ran"
-    poison_weights(tmp_path / "model", marker)
-    with pytest.raises(pickle.UnpicklingError):
-        load_torch_model(tmp_path / "model")
-    with pytest.raises(pickle.UnpicklingError):
-        export_model_folder(tmp_path / "model", tmp_path / "out")
-    assert not marker.exists()
+    poison_weights(folder, marker)
+    with pytest.raises(ArtifactError, match=r"weights\.pt is not the file its manifest describes"):
+        load_torch_model(folder)
+    rehash(folder)  # the manifest edited to match the poisoned file
+    for load in (load_torch_model, lambda f: export_model_folder(f, tmp_path / "out")):
+        with pytest.raises(ArtifactError, match=r"weights\.pt is refused") as error:
+            load(folder)
+        assert "weights_only" not in str(error.value)
+    assert not marker.exists() and not (tmp_path / "out").exists()
+
+
+def test_the_export_lists_the_hash_of_each_file_it_writes(exported):
+    _, folder, manifest = exported
+    assert manifest.file_sha256 == {
+        name: hashlib.sha256((folder / name).read_bytes()).hexdigest()
+        for name in (WEIGHTS_FILE, ONNX_FILE)
+    }
 
 
 def test_stage_reports_a_missing_folder(tmp_path, capsys):

@@ -3,6 +3,8 @@ Top / Prob / separated selection, poses, heatmaps, ONNX backend, input checks.""
 
 from __future__ import annotations
 
+import re
+import shutil
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -15,6 +17,7 @@ from pipeline.artifacts import (
     GRASP_ONNX_FILE,
     MERGE_ONNX_FILE,
     PLACE_ONNX_FILE,
+    WEIGHTS_FILE,
     ArtifactError,
     save_artifact,
 )
@@ -25,7 +28,7 @@ from pipeline.inference.plan import ControllerError
 from pipeline.networks import PickPlaceNet
 from pipeline.place import PickPlaceController, PickPlaceInference, sample_proposals
 from pipeline.windows import crop_windows, network_input, output_poses
-from tests.models import grasp_manifest
+from tests.models import grasp_manifest, rehash
 
 pytestmark = pytest.mark.filterwarnings("ignore:the model was trained for a")
 
@@ -388,11 +391,19 @@ def _export_onnx(module: torch.nn.Module, example: torch.Tensor, path: Path, dim
 def folder(model, tmp_path_factory) -> Path:
     """A model folder as the export writes it: weights, manifest and the three ONNX graphs."""
     folder = tmp_path_factory.mktemp("models") / "place"
-    save_artifact(folder, model, pick_place_manifest())
     image_dims = {0: "batch", 2: "height", 3: "width"}
-    _export_onnx(model.grasp, torch.zeros(2, 4, 64, 64), folder / GRASP_ONNX_FILE, image_dims)
-    _export_onnx(model.place, torch.zeros(2, 8, 64, 64), folder / PLACE_ONNX_FILE, image_dims)
-    _export_onnx(model.merge, torch.zeros(3, 48), folder / MERGE_ONNX_FILE, {0: "batch"})
+    graphs = {
+        GRASP_ONNX_FILE: lambda m, path: _export_onnx(
+            m.grasp, torch.zeros(2, 4, 64, 64), path, image_dims
+        ),
+        PLACE_ONNX_FILE: lambda m, path: _export_onnx(
+            m.place, torch.zeros(2, 8, 64, 64), path, image_dims
+        ),
+        MERGE_ONNX_FILE: lambda m, path: _export_onnx(
+            m.merge, torch.zeros(3, 48), path, {0: "batch"}
+        ),
+    }
+    save_artifact(folder, model, pick_place_manifest(), graphs=graphs)
     return folder
 
 
@@ -423,6 +434,35 @@ def test_bad_models_are_rejected(model, folder, tmp_path):
     save_artifact(tmp_path / "no_onnx", model, pick_place_manifest())
     with pytest.raises(ArtifactError, match=r"has no grasp\.onnx"):
         PickPlaceController.from_folder(tmp_path / "no_onnx", backend="onnx")
+
+
+@pytest.mark.parametrize("name", [WEIGHTS_FILE, MERGE_ONNX_FILE])
+def test_a_garbage_model_file_is_refused_by_both_backends(folder, tmp_path, name):
+    copy = Path(shutil.copytree(folder, tmp_path / "place"))
+    (copy / name).write_bytes(b"\x00garbage")
+    for backend in ("torch", "onnx"):
+        with pytest.raises(ArtifactError, match=re.escape(f"{copy / name} is not the file")):
+            PickPlaceController.from_folder(copy, backend=backend)
+
+
+class _ColumnMerge(torch.nn.Module):
+    """The merge NN giving (N, 1) logits instead of (N,)."""
+
+    def __init__(self, merge: torch.nn.Module) -> None:
+        super().__init__()
+        self.merge = merge
+
+    def forward(self, differences: torch.Tensor) -> torch.Tensor:
+        return self.merge(differences)[:, None]
+
+
+def test_a_graph_of_other_outputs_is_refused(model, folder, tmp_path):
+    copy = Path(shutil.copytree(folder, tmp_path / "place"))
+    merge = _ColumnMerge(model.merge).eval()
+    _export_onnx(merge, torch.zeros(3, 48), copy / MERGE_ONNX_FILE, {0: "batch"})
+    rehash(copy)
+    with pytest.raises(ArtifactError, match=r"merge\.onnx: output .* the manifest's \? float32"):
+        PickPlaceController.from_folder(copy, backend="onnx")
 
 
 @pytest.mark.parametrize(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.artifacts import ArtifactError, load_torch_model
+from pipeline.artifacts import WEIGHTS_FILE, ArtifactError, load_torch_model
 from pipeline.controller import GraspController, Inference
 from pipeline.inference.backends import fold_batch_norm
 from pipeline.inference.plan import ControllerError
@@ -22,7 +23,7 @@ from pipeline.semantic import (
     table_5_12_timings,
 )
 from pipeline.windows import crop_windows
-from tests.models import write_model_folder, write_semantic_model_folder
+from tests.models import edit_manifest, write_model_folder, write_semantic_model_folder
 from tests.pipeline.test_controller import (
     BIN,
     CELL_CAMERA,
@@ -296,3 +297,23 @@ def test_folders_it_cannot_run_are_rejected(folders, tmp_path):
     shutil.copytree(tmp_path / "small" / OBJECT_FOLDER, mismatched / OBJECT_FOLDER)
     with pytest.raises(ArtifactError, match="gives 16-d embeddings, the manipulation NN takes 32"):
         SemanticController.from_folder(mismatched, backend="torch")
+
+
+def test_a_garbage_object_nn_file_is_refused_by_every_backend(folders, tmp_path):
+    folder = Path(shutil.copytree(folders["semantic"], tmp_path / "semantic"))
+    weights = folder / OBJECT_FOLDER / WEIGHTS_FILE
+    weights.write_bytes(b"\x00garbage")
+    for backend in ("onnx", "torch"):
+        with pytest.raises(ArtifactError, match=re.escape(f"{weights} is not the file")):
+            SemanticController.from_folder(folder, backend=backend)
+
+
+def test_the_object_graph_must_give_the_manifest_embedding(folders, tmp_path):
+    folder = Path(shutil.copytree(folders["semantic"] / OBJECT_FOLDER, tmp_path / "object"))
+    edit_manifest(
+        folder, lambda r: {**r, "network_args": {**r["network_args"], "embedding_dim": 16}}
+    )
+    with pytest.raises(ArtifactError, match=r"model\.onnx: output .* the manifest's \? x 16 "):
+        ObjectEmbedder.from_folder(folder, "onnx")
+    with pytest.raises(ArtifactError, match=r"weights\.pt does not fit the manifest's"):
+        ObjectEmbedder.from_folder(folder, "torch")

@@ -478,6 +478,7 @@ def test_export_writes_three_graphs_that_match_torch(trained, exported) -> None:
     }
     model, manifest = load_place_model(exported)
     assert manifest.model_id == load_manifest(trained[0]).model_id
+    assert set(manifest.file_sha256) == {p.name for p in exported.iterdir()} - {MANIFEST_FILE}
     assert set(manifest.metrics["onnx_parity"]) == {"grasp", "place", "merge"}
     assert manifest.metrics["onnx_parity_max_abs_diff"] <= PLACE_PARITY_TOLERANCE
     generator = torch.Generator().manual_seed(3)
