@@ -1,11 +1,14 @@
-"""The training loop of the FCNs: a masked loss, Adam, early stopping (sections 3.6, 5.1.2).
+"""The training loop of every network, and the masked loss of the FCNs (sections 3.6, 5.1.2).
 
-The network has one output per primitive, but each window was tried with one primitive only:
+:func:`fit_epochs` is the one loop: epochs, validation, early stopping (section 3.6.5) and
+the best weights restored; each task plugs in its epoch and its validation (grasp and shift
+through :func:`fit`, the semantic and pick-and-place networks in their own modules).
+
+The FCN has one output per primitive, but each window was tried with one primitive only:
 the loss takes the executed primitive's output and no other (the Kronecker delta of eq. 5.2),
 so the other outputs get no gradient from that window. The constant factor 1/|M| of eq. 5.2
 only scales the step size and is left out. A :class:`Task` names the loss (grasp: BCE of eq.
-5.2; shift: MSE of section 5.4.1), the validation metrics and the one early stopping (section
-3.6.5) watches; the best weights are restored.
+5.2; shift: MSE of section 5.4.1), the validation metrics and the one early stopping watches.
 """
 
 from __future__ import annotations
@@ -163,6 +166,64 @@ def _train_epoch(
     return loss_sum / seen, reward_sum / seen, seen
 
 
+def _better(value: float, best: float, higher_is_better: bool) -> bool:
+    """Whether ``value`` beats ``best``: NaN never does, anything else beats a NaN."""
+    if np.isnan(best):
+        return not np.isnan(value)
+    return value > best if higher_is_better else value < best
+
+
+def fit_epochs(
+    model: nn.Module,
+    run_epoch: Callable[[], tuple[dict[str, float], int]],
+    validate: Callable[[], dict[str, float]],
+    *,
+    epochs: int,
+    patience: int | None,
+    monitor: str,
+    name: str,
+    higher_is_better: bool = False,
+    after_epoch: Callable[[int], None] | None = None,
+    shown: tuple[str, ...] | None = None,
+) -> FitResult:
+    """The training loop of every network: epochs with early stopping on a validation metric
+    (section 3.6.5); the best epoch's weights are restored and the model left in eval mode.
+
+    The task plugs in its hooks: ``run_epoch()`` trains one epoch and returns its ``train_*``
+    metrics and the samples it processed; ``validate()`` returns the validation metrics
+    (without prefix, stored as ``val_*``); ``after_epoch(epoch)`` runs after an epoch that did
+    not stop training (e.g. confident learning). ``monitor`` is the record key watched (e.g.
+    ``"val_bce"``), ``patience`` the epochs without a better one before stopping (``None``:
+    run all), ``shown`` the keys on the progress bar (default: ``monitor`` and its ``train_``
+    twin). Training time excludes validation.
+    """
+    shown = shown or (monitor.replace("val_", "train_", 1), monitor)
+    history: list[dict[str, float]] = []
+    best_value, best_epoch, best_state = float("nan"), 0, None
+    train_seconds, seen = 0.0, 0
+    progress = tqdm(range(1, epochs + 1), desc=name, unit="epoch")
+    for epoch in progress:
+        start = time.perf_counter()
+        train_metrics, epoch_seen = run_epoch()
+        train_seconds += time.perf_counter() - start
+        seen += epoch_seen
+        record = {"epoch": epoch, **train_metrics}
+        record |= {f"val_{k}": v for k, v in validate().items()}
+        history.append(record)
+        progress.set_postfix({k: f"{record[k]:.3f}" for k in shown if k in record})
+        if best_state is None or _better(record[monitor], best_value, higher_is_better):
+            best_value, best_epoch = record[monitor], epoch
+            best_state = copy.deepcopy(model.state_dict())
+        elif patience is not None and epoch - best_epoch >= patience:
+            break
+        if after_epoch is not None:
+            after_epoch(epoch)
+    progress.close()
+    model.load_state_dict(best_state)
+    model.eval()
+    return FitResult(history, best_epoch, train_seconds, seen)
+
+
 def fit(
     model: nn.Module,
     train: ActionWindows,
@@ -174,29 +235,19 @@ def fit(
     """Train ``model`` in place until ``config.epochs`` or early stopping; keeps the best one."""
     optimizer = make_optimizer(model, config)
     scheduler = make_lr_scheduler(optimizer, config)
-    history: list[dict[str, float]] = []
-    best_loss, best_epoch, best_state = float("inf"), 0, None
-    train_seconds, windows_seen = 0.0, 0
-    train_key, val_key = f"train_{task.monitor}", f"val_{task.monitor}"
-    progress = tqdm(range(1, config.epochs + 1), desc=task.name, unit="epoch")
-    for epoch in progress:
-        start = time.perf_counter()
-        train_loss, train_rate, seen = _train_epoch(model, optimizer, train, config, rng, task)
+
+    def run_epoch() -> tuple[dict[str, float], int]:
+        loss, rate, seen = _train_epoch(model, optimizer, train, config, rng, task)
         if scheduler is not None:
             scheduler.step()
-        train_seconds += time.perf_counter() - start
-        windows_seen += seen
-        val_metrics = task.metrics(executed_logits(model, val), val.reward.numpy())
-        record = {"epoch": epoch, train_key: train_loss, "train_positive_rate": train_rate}
-        record |= {f"val_{k}": v for k, v in val_metrics.items()}
-        history.append(record)
-        progress.set_postfix({train_key: f"{train_loss:.3f}", val_key: f"{record[val_key]:.3f}"})
-        if record[val_key] < best_loss:
-            best_loss, best_epoch = record[val_key], epoch
-            best_state = copy.deepcopy(model.state_dict())
-        elif epoch - best_epoch >= config.patience:
-            break
-    progress.close()
-    model.load_state_dict(best_state)
-    model.eval()
-    return FitResult(history, best_epoch, train_seconds, windows_seen)
+        return {f"train_{task.monitor}": loss, "train_positive_rate": rate}, seen
+
+    return fit_epochs(
+        model,
+        run_epoch,
+        lambda: task.metrics(executed_logits(model, val), val.reward.numpy()),
+        epochs=config.epochs,
+        patience=config.patience,
+        monitor=f"val_{task.monitor}",
+        name=task.name,
+    )

@@ -40,8 +40,6 @@ network improves, so they are reported apart). The kept epoch is the one with th
 
 from __future__ import annotations
 
-import copy
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,7 +51,6 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import torch
 import torch.nn.functional as F
-from tqdm import tqdm
 
 from pipeline.artifacts import ModelManifest
 from pipeline.config import load_config
@@ -82,7 +79,7 @@ from pipeline.training.dataset import (
     load_grasp_windows,
     validation_mask,
 )
-from pipeline.training.loop import EVAL_BATCH, FitResult, masked_bce
+from pipeline.training.loop import EVAL_BATCH, FitResult, fit_epochs, masked_bce
 from pipeline.training.metrics import grasp_metrics
 from pipeline.windows import crop_windows, network_input
 
@@ -756,13 +753,6 @@ def _positive_weight(samples: PlaceSamples, config: TrainPlaceConfig) -> torch.T
     return None if weight == 1.0 else torch.tensor(float(weight))
 
 
-def _better(value: float, best: float, higher_is_better: bool) -> bool:
-    """Whether ``value`` beats ``best``: NaN never does, anything else beats a NaN."""
-    if np.isnan(best):
-        return not np.isnan(value)
-    return value > best if higher_is_better else value < best
-
-
 @dataclass
 class PlaceFit:
     """The training result and what confident learning removed."""
@@ -786,18 +776,14 @@ def fit_place(
     grasp_batches = _batches(len(grasps), config.batch_size, rng)
     optimizer = _adam(model, config)
     r = model.num_grasp_primitives
-    history: list[dict[str, float]] = []
-    higher_is_better = MONITORS[config.monitor]
-    best_value, best_epoch, best_state = None, 0, None
-    train_seconds, seen, removed = 0.0, 0, 0
-    progress = tqdm(range(1, config.epochs + 1), desc="train_place", unit="epoch")
-    for epoch in progress:
-        start_time = time.perf_counter()
+    removed = 0
+
+    def run_epoch() -> tuple[dict[str, float], int]:
         model.train()
         pos_weight = _positive_weight(samples, config)
         order = rng.permutation(len(samples))
         sums = dict.fromkeys(("loss", "grasp_bce", "place_bce", "rp1_bce", "rp_bce"), 0.0)
-        count = 0
+        count, seen = 0, 0
         for start in range(0, len(order), config.batch_size):
             rows = order[start : start + config.batch_size]
             if len(rows) < 2:  # batch norm of the place NN needs two windows
@@ -830,31 +816,31 @@ def fit_place(
                 sums[key] += value.item() * len(rows)
             count += len(rows)
             seen += len(rows) + len(g_rows)
-        train_seconds += time.perf_counter() - start_time
-        record = {"epoch": epoch, **{f"train_{k}": v / max(count, 1) for k, v in sums.items()}}
+        record = {f"train_{k}": v / max(count, 1) for k, v in sums.items()}
         record["train_goal_samples"] = int(np.sum(samples.kind == GOAL_KIND))
         record["train_positive_weight"] = 1.0 if pos_weight is None else float(pos_weight)
-        record |= {
-            f"val_{k}": v for k, v in validation_metrics(model, grasps_val, samples_val).items()
-        }
-        history.append(record)
-        progress.set_postfix(
-            {k: f"{record[k]:.3f}" for k in ("train_place_bce", "val_place_bce", "val_rp_rank")}
-        )
-        value = record[config.monitor]
-        if best_state is None or _better(value, best_value, higher_is_better):
-            best_value, best_epoch = value, epoch
-            best_state = copy.deepcopy(model.state_dict())
-        elif config.patience is not None and epoch - best_epoch >= config.patience:
-            break
+        return record, seen
+
+    def confident_learning(epoch: int) -> None:
+        nonlocal samples, removed
         if epoch == config.confident_learning_epoch:
             confident = confident_goals(model, samples, config.confident_threshold)
             removed = int(confident.sum())
             samples = samples.subset(~confident)
-    progress.close()
-    model.load_state_dict(best_state)
-    model.eval()
-    return PlaceFit(FitResult(history, best_epoch, train_seconds, seen), removed)
+
+    result = fit_epochs(
+        model,
+        run_epoch,
+        lambda: validation_metrics(model, grasps_val, samples_val),
+        epochs=config.epochs,
+        patience=config.patience,
+        monitor=config.monitor,
+        name="train_place",
+        higher_is_better=MONITORS[config.monitor],
+        after_epoch=confident_learning,
+        shown=("train_place_bce", "val_place_bce", "val_rp_rank"),
+    )
+    return PlaceFit(result, removed)
 
 
 def network_args(config: TrainPlaceConfig) -> dict:

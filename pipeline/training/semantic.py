@@ -30,12 +30,10 @@ same widths) with the object network's own model folder in ``object/`` (network
 
 from __future__ import annotations
 
-import copy
 import math
 import os
 import shutil
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -45,7 +43,6 @@ import pyarrow.compute as pc
 import torch
 import torch.nn.functional as F
 from torch import nn
-from tqdm import tqdm
 
 from pipeline.artifacts import ModelManifest, PrimitiveInfo
 from pipeline.labels.contrastive import read_contrastive_labels
@@ -79,6 +76,7 @@ from pipeline.training.dataset import (
 from pipeline.training.loop import (
     EVAL_BATCH,
     FitResult,
+    fit_epochs,
     make_lr_scheduler,
     make_optimizer,
     masked_bce,
@@ -377,45 +375,6 @@ def embed(object_net: ObjectNet, images: torch.Tensor) -> torch.Tensor:
     )
 
 
-def _fit(
-    model: nn.Module,
-    run_epoch: Callable[[], tuple[dict[str, float], int]],
-    validate: Callable[[], dict[str, float]],
-    epochs: int,
-    patience: int,
-    monitor: str,
-    name: str,
-) -> FitResult:
-    """Early stopping on ``val_<monitor>`` (section 3.6.5); the best weights are restored.
-
-    ``run_epoch()`` trains one epoch and returns its ``train_*`` metrics and the samples seen;
-    ``validate()`` returns the validation metrics (without prefix).
-    """
-    history: list[dict[str, float]] = []
-    best_loss, best_epoch, best_state = float("inf"), 0, None
-    train_seconds, seen = 0.0, 0
-    progress = tqdm(range(1, epochs + 1), desc=name, unit="epoch")
-    for epoch in progress:
-        start = time.perf_counter()
-        train, epoch_seen = run_epoch()
-        train_seconds += time.perf_counter() - start
-        seen += epoch_seen
-        record = {"epoch": epoch, **train} | {f"val_{k}": v for k, v in validate().items()}
-        history.append(record)
-        progress.set_postfix(
-            {k: f"{record[k]:.3f}" for k in (f"train_{monitor}", f"val_{monitor}")}
-        )
-        if record[f"val_{monitor}"] < best_loss:
-            best_loss, best_epoch = record[f"val_{monitor}"], epoch
-            best_state = copy.deepcopy(model.state_dict())
-        elif epoch - best_epoch >= patience:
-            break
-    progress.close()
-    model.load_state_dict(best_state)
-    model.eval()
-    return FitResult(history, best_epoch, train_seconds, seen)
-
-
 def pair_metrics(
     anchor: torch.Tensor, same: torch.Tensor, other: torch.Tensor, margin: float
 ) -> dict[str, float]:
@@ -488,14 +447,14 @@ def pretrain_object_net(
         calibrate_batch_norm(net, train, generator, config.batch_size)
         return pair_metrics(*(embed(net, x) for x in val_pairs), config.margin)
 
-    result = _fit(
+    result = fit_epochs(
         net,
         run_epoch,
         validate,
-        config.pretrain_epochs,
-        config.patience,
-        "contrastive",
-        "pretrain_object",
+        epochs=config.pretrain_epochs,
+        patience=config.patience,
+        monitor="val_contrastive",
+        name="pretrain_object",
     )
     split = {
         "num_train": int((~is_val).sum()),
@@ -654,8 +613,14 @@ def fit_semantic(
             "retrieval_chance": chance,
         }
 
-    return _fit(
-        model, run_epoch, validate, config.epochs, config.patience, config.monitor, "train_semantic"
+    return fit_epochs(
+        model,
+        run_epoch,
+        validate,
+        epochs=config.epochs,
+        patience=config.patience,
+        monitor=f"val_{config.monitor}",
+        name="train_semantic",
     )
 
 
