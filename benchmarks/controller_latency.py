@@ -9,9 +9,13 @@ running the network on each separately (fp32 PyTorch both; the per-window time i
 ``--windows`` windows and extrapolated linearly to all outputs).
 
     MUJOCO_GL=egl python benchmarks/controller_latency.py [--model DIR] [--runs 50]
+        [--tuples data/tuples/r3.parquet]
 
 Without ``--model`` an untrained GraspFCN is exported to a temporary folder (timings do not
-depend on the weights). The last line is ``median_ms=<value>`` of the default backend.
+depend on the weights). With ``--tuples`` the model is re-exported with an int8 graph
+calibrated on that file's logged scenes (:mod:`pipeline.quantize`) and the int8 controller's
+decision agreement with fp32 is printed beside its timing. The last line is
+``median_ms=<value>`` of the default backend.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import numpy as np
 import torch
 
 from pipeline.artifacts import (
+    INT8_ONNX_FILE,
     ONNX_FILE,
     ModelManifest,
     PrimitiveInfo,
@@ -34,7 +39,7 @@ from pipeline.artifacts import (
 )
 from pipeline.controller import GraspController, Inference
 from pipeline.convert import resample_color, resample_depth
-from pipeline.export import export_onnx
+from pipeline.export import export_model, export_onnx
 from pipeline.geometry import (
     DEFAULT_BIN_INNER_M,
     GRASP_WIDTHS_M,
@@ -81,6 +86,19 @@ def untrained_model(folder: Path) -> Path:
     model = GraspFCN(len(CHANNELS_RGBD), len(GRASP_WIDTHS_M)).eval()
     save_artifact(folder, model, manifest, onnx_writer=export_onnx)
     return folder
+
+
+def calibrated(folder: Path, tuples: Path, scenes: int, out: Path) -> Path:
+    """``folder`` re-exported to ``out`` with an int8 graph calibrated on ``tuples``."""
+    start = time.perf_counter()
+    metrics = export_model(folder, out, calibration=tuples, calibration_scenes=scenes).metrics
+    print(
+        f"int8 calibration ({time.perf_counter() - start:.0f} s): decisions agree with fp32 on "
+        f"{metrics['int8_decision_agreement']:.1%} of {metrics['int8_test_scenes']} logged "
+        f"scenes (needs 98 %), max |reward diff| {metrics['int8_max_reward_difference']:.3f}, "
+        + ("kept" if metrics["int8_kept"] else "not kept")
+    )
+    return out
 
 
 def cell_image(num_objects: int, seed: int) -> tuple[np.ndarray, np.ndarray, OrthographicCamera]:
@@ -163,6 +181,10 @@ def main() -> None:
     parser.add_argument(
         "--backends", nargs="+", default=list(BACKENDS), help=f"of {', '.join(BACKENDS)}"
     )
+    parser.add_argument("--tuples", type=Path, help="logged scenes to calibrate an int8 graph")
+    parser.add_argument(
+        "--calibration-scenes", type=int, default=200, help="half calibrate, half check"
+    )
     args = parser.parse_args()
     torch.set_num_threads(min(2, os.cpu_count() or 1))
     images = cell_image(args.objects, seed=0)
@@ -173,11 +195,14 @@ def main() -> None:
     )
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.model or untrained_model(Path(tmp) / "model")
+        if args.tuples is not None:
+            folder = calibrated(folder, args.tuples, args.calibration_scenes, Path(tmp) / "int8")
         default = resolve_backend(DEFAULT_BACKEND, folder)
         backends = sorted(set(args.backends) | {"torch", default}, key=list(BACKENDS).index)
-        if "onnx" in backends and not (folder / ONNX_FILE).is_file():
-            print(f"{folder} has no {ONNX_FILE}: skipping the onnx backend")
-            backends.remove("onnx")
+        for name, file in (("onnx", ONNX_FILE), ("onnx-int8", INT8_ONNX_FILE)):
+            if name in backends and not (folder / file).is_file():
+                print(f"{folder} has no {file}: skipping the {name} backend")
+                backends.remove(name)
         results = {}
         for name in backends:
             controller = GraspController.from_folder(folder, backend=name)
@@ -188,13 +213,14 @@ def main() -> None:
             f"outputs {reference.rewards.shape} (R, P, H', W'), {int(reference.mask.sum())} "
             "poses in the bin"
         )
+        fp32_median = float(np.median(results[backends[0]][0]))
         for name, (totals, steps, inference) in results.items():
             diff = float(np.max(np.abs(inference.rewards - reference.rewards)[valid]))
             step_text = " ".join(f"{k}={v:.2f}" for k, v in steps.items() if k != "total")
             print(
                 f"{name:<11} median {np.median(totals):6.1f} ms  p95 "
-                f"{np.percentile(totals, 95):6.1f} ms  max|diff| vs fp32 {diff:.1e}  "
-                f"[{step_text}]"
+                f"{np.percentile(totals, 95):6.1f} ms  x{np.median(totals) / fp32_median:.2f} "
+                f"of {backends[0]}  max|diff| vs fp32 {diff:.1e}  [{step_text}]"
             )
         speed = fcn_speedup(folder, reference, images, args.windows)
     print(

@@ -41,6 +41,9 @@ FORMAT_VERSION = "1.1"
 """1.1: ``file_sha256`` (the folder's files are hashed); 1.0 folders must be exported again."""
 WEIGHTS_FILE = "weights.pt"
 ONNX_FILE = "model.onnx"
+INT8_ONNX_FILE = "model_int8.onnx"
+"""The int8 twin of ``model.onnx`` (:mod:`pipeline.quantize`), in folders exported with
+calibration scenes where it agrees with fp32."""
 GRASP_ONNX_FILE = "grasp.onnx"
 """Pick-and-place (``network`` "pick_and_place") has three ONNX graphs instead of
 ``model.onnx``. This one: (B, C, H, W) grasp-scene image -> (B, P + E, H', W'): grasp logits,
@@ -50,7 +53,7 @@ PLACE_ONNX_FILE = "place.onnx"
 MERGE_ONNX_FILE = "merge.onnx"
 """(N, E) embedding differences z_g - z_p -> (N,) r_p logits."""
 PLACE_ONNX_FILES = (GRASP_ONNX_FILE, PLACE_ONNX_FILE, MERGE_ONNX_FILE)
-ONNX_FILES = (ONNX_FILE, *PLACE_ONNX_FILES)
+ONNX_FILES = (ONNX_FILE, INT8_ONNX_FILE, *PLACE_ONNX_FILES)
 MODEL_FILES = (WEIGHTS_FILE, *ONNX_FILES)
 """The files of a model folder a backend may load: each is hashed in the manifest."""
 MANIFEST_FILE = "manifest.json"

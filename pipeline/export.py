@@ -42,6 +42,7 @@ import torch
 
 from pipeline.artifacts import (
     GRASP_ONNX_FILE,
+    INT8_ONNX_FILE,
     MERGE_ONNX_FILE,
     ONNX_FILE,
     PLACE_ONNX_FILE,
@@ -55,6 +56,7 @@ from pipeline.artifacts import (
 from pipeline.geometry import WINDOW_PX
 from pipeline.networks import ObjectNet, PickPlaceNet, SemanticGraspFCN
 from pipeline.object_image import OBJECT_FOLDER, OBJECT_IMAGE_PX, SEMANTIC_NETWORK
+from pipeline.quantize import logged_scenes, quantize_folder
 
 PARITY_TOLERANCE = 1e-5
 """Largest accepted |sigmoid(onnx) - sigmoid(torch)|."""
@@ -77,6 +79,8 @@ PLACE_PARITY_TOLERANCE = 1e-4
 embeddings, not squashed by a sigmoid)."""
 MERGE_PARITY_ROWS = (1, 7, 400)
 """Row counts N of the random differences of the merge graph's parity check."""
+CALIBRATION_SCENES = 200
+"""Logged scenes of an int8 export: half calibrate, half measure the decision agreement."""
 
 
 class ExportError(RuntimeError):
@@ -320,7 +324,11 @@ def _copy_of(onnx_path: Path) -> Callable[[torch.nn.Module, Path], None]:
 
 
 def export_model(
-    train_folder: Path, out_folder: Path, tolerance: float | None = None
+    train_folder: Path,
+    out_folder: Path,
+    tolerance: float | None = None,
+    calibration: Path | None = None,
+    calibration_scenes: int = CALIBRATION_SCENES,
 ) -> ModelManifest:
     """Load the trained folder, verify its ONNX export and write the deployable folder.
 
@@ -328,9 +336,14 @@ def export_model(
     a pick-and-place folder into its three graphs (:func:`export_place`). Raises
     :class:`ExportError` (and writes nothing) if ONNX Runtime differs from PyTorch by more
     than ``tolerance`` (``None``: :data:`PARITY_TOLERANCE`, for pick-and-place
-    :data:`PLACE_PARITY_TOLERANCE`). Returns the written manifest.
+    :data:`PLACE_PARITY_TOLERANCE`). With ``calibration`` (a tuples file) a grasp or
+    grasp/shift FCN also gets ``model_int8.onnx``, calibrated on half of
+    ``calibration_scenes`` logged scenes and kept if it agrees with fp32 on the other half
+    (:mod:`pipeline.quantize`; the manifest's metrics say which). Returns the written manifest.
     """
     network = load_manifest(train_folder).network
+    if calibration is not None and network in (PLACE_NETWORK, SEMANTIC_NETWORK):
+        raise ExportError(f"int8 calibration is for grasp and grasp/shift FCNs, not {network!r}")
     if network == PLACE_NETWORK:
         return export_place(
             train_folder, out_folder, PLACE_PARITY_TOLERANCE if tolerance is None else tolerance
@@ -354,8 +367,28 @@ def export_model(
             "onnx_parity_max_abs_diff": parity,
             "onnx_parity_input_shapes": [[b, in_channels, h, w] for b, h, w in PARITY_SHAPES],
         }
-        return save_artifact(
+        written = save_artifact(
             out_folder, model, replace(manifest, metrics=metrics), onnx_writer=_copy_of(onnx_path)
+        )
+        if calibration is None:
+            return written
+        int8_path = Path(tmp) / INT8_ONNX_FILE
+        scenes = logged_scenes(calibration, calibration_scenes)
+        report = quantize_folder(out_folder, scenes, int8_path)
+        metrics |= {
+            "int8_kept": report.kept,
+            "int8_decision_agreement": report.agreement,
+            "int8_calibration_scenes": report.calibration_scenes,
+            "int8_test_scenes": report.test_scenes,
+            "int8_max_reward_difference": report.max_reward_difference,
+        }
+        graphs = {INT8_ONNX_FILE: _copy_of(int8_path)} if report.kept else {}
+        return save_artifact(
+            out_folder,
+            model,
+            replace(manifest, metrics=metrics),
+            onnx_writer=_copy_of(onnx_path),
+            graphs=graphs,
         )
 
 

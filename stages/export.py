@@ -4,7 +4,9 @@ Reads ``--model`` (weights + manifest, as written by a training stage), exports 
 dynamic batch and image size, checks ONNX Runtime against PyTorch at two image sizes and
 writes weights, ``model.onnx`` and the manifest (with the measured parity) to ``--out``. A
 semantic grasping model (``train_semantic``) is written with its object network in
-``--out``/object, verified the same way.
+``--out``/object, verified the same way. With ``--calibration TUPLES`` a grasp or grasp/shift
+FCN also gets ``model_int8.onnx`` for CPUs without native bf16, calibrated on logged scenes and
+kept only if the int8 controller's decisions agree with fp32's on >= 98 % of other scenes.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import argparse
 from pathlib import Path
 
 from pipeline.artifacts import ArtifactError, load_manifest
-from pipeline.export import ExportError, export_model
+from pipeline.export import CALIBRATION_SCENES, ExportError, export_model
 from pipeline.object_image import OBJECT_FOLDER, SEMANTIC_NETWORK
 
 
@@ -21,13 +23,40 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--model", type=Path, required=True, help="trained model folder to read")
     parser.add_argument("--out", type=Path, required=True, help="deployable model folder to write")
+    parser.add_argument(
+        "--calibration",
+        type=Path,
+        help="tuples file whose logged scenes calibrate and check an int8 graph "
+        "(model_int8.onnx; grasp and grasp/shift FCNs)",
+    )
+    parser.add_argument(
+        "--calibration-scenes",
+        type=int,
+        default=CALIBRATION_SCENES,
+        help=f"logged scenes used, half to calibrate, half to check (default {CALIBRATION_SCENES})",
+    )
     args = parser.parse_args(argv)
+    if args.calibration is not None and not args.calibration.is_file():
+        parser.exit(2, f"error: --calibration {args.calibration} is not a file\n")
     try:
-        manifest = export_model(args.model, args.out)
-    except (ArtifactError, ExportError) as error:
+        manifest = export_model(
+            args.model,
+            args.out,
+            calibration=args.calibration,
+            calibration_scenes=args.calibration_scenes,
+        )
+    except (ArtifactError, ExportError, ValueError) as error:
         parser.exit(2, f"error: {error}\n")
     print(f"model_id                 {manifest.model_id}")
     print(f"onnx parity (max |diff|) {manifest.metrics['onnx_parity_max_abs_diff']:.2e}")
+    if "int8_kept" in manifest.metrics:
+        m = manifest.metrics
+        print(
+            f"int8 decision agreement  {m['int8_decision_agreement']:.1%} on "
+            f"{m['int8_test_scenes']} logged scenes (max reward diff "
+            f"{m['int8_max_reward_difference']:.3f}): "
+            + ("model_int8.onnx written" if m["int8_kept"] else "below 98 %, not kept")
+        )
     if manifest.network == SEMANTIC_NETWORK:
         embedder = load_manifest(args.out / OBJECT_FOLDER)
         print(f"object model_id          {embedder.model_id}")

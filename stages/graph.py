@@ -197,8 +197,19 @@ def train_grasp(name: str, section: str, tuples: str, labels: str, out: str) -> 
     )
 
 
-def export(name: str, train: str, model: str, entry: str = "export") -> Stage:
-    return Stage(name, entry, f"--model {train} --out {model}", inputs=(train,), outs=(model,))
+def export(
+    name: str, train: str, model: str, entry: str = "export", calibration: str | None = None
+) -> Stage:
+    """``calibration``: a tuples file whose logged scenes calibrate the int8 graph."""
+    if calibration is None:
+        return Stage(name, entry, f"--model {train} --out {model}", inputs=(train,), outs=(model,))
+    return Stage(
+        name,
+        entry,
+        f"--model {train} --out {model} --calibration {calibration}",
+        inputs=(train, calibration),
+        outs=(model,),
+    )
 
 
 def _report(folder: str, plots: Iterable[str] = ()) -> dict:
@@ -233,6 +244,7 @@ def grasp_chain() -> Chain:
                 "export" if last else f"export_r{r}",
                 train,
                 "data/models/grasp" if last else f"data/models/grasp_r{r}",
+                calibration=tuples,
             ),
         ]
     rounds = " ".join(
@@ -287,7 +299,7 @@ def shift_chain() -> Chain:
             convert(f"convert_grasp_shift{suffix}", raws, tuples),
             label(f"label_grasp_shift{suffix}", "grasp", tuples, labels),
             train_grasp(f"train_grasp_shift{suffix}", section, tuples, labels, train),
-            export(f"export_grasp_shift{suffix}", train, model),
+            export(f"export_grasp_shift{suffix}", train, model, calibration=tuples),
         ]
     grasp_model = "data/models/grasp_shift"
     raws = []
@@ -313,6 +325,7 @@ def shift_chain() -> Chain:
                 "export_shift" if last else f"export_shift_r{r}",
                 train,
                 "data/models/shift" if last else f"data/models/shift_r{r}",
+                calibration=tuples,
             ),
         ]
     stages.append(

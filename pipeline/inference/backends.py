@@ -1,11 +1,15 @@
 """Inference backends every controller shares: one network call on float32 canvases.
 
 All backends are fed the same float32 canvases (:data:`Backend`); ``"auto"`` (the default,
-:func:`resolve_backend`) picks ``"torch-bf16"`` on a CPU with native bf16, else ``"onnx"``
-where the folder has ``model.onnx``, else ``"torch"``:
+:func:`resolve_backend`) picks ``"torch-bf16"`` on a CPU with native bf16, else ``"onnx-int8"``
+where the folder has ``model_int8.onnx``, else ``"onnx"`` where it has ``model.onnx``, else
+``"torch"``:
 
 * ``"onnx"`` -- ONNX Runtime, fp32, the exported ``model.onnx`` (sessions from
   :func:`onnx_session`, also used by the pick-and-place graphs of :mod:`pipeline.place`).
+* ``"onnx-int8"`` -- ONNX Runtime on ``model_int8.onnx``: int8 weights and activations,
+  calibrated on logged scenes and kept only where its decisions agree with fp32's
+  (:mod:`pipeline.quantize`; grasp and grasp/shift FCNs exported with ``--calibration``).
 * ``"torch"`` -- the PyTorch network in eval mode, fp32, exactly as trained.
 * ``"torch-bf16"`` -- batch norm folded into the convolutions (:func:`fold_batch_norm`),
   weights and activations in bfloat16, channels-last, ``torch.jit`` trace + freeze per input
@@ -23,6 +27,7 @@ backend passes inputs after the canvases through to the network.
 from __future__ import annotations
 
 import copy
+import functools
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -32,6 +37,7 @@ import torch
 from torch import nn
 
 from pipeline.artifacts import (
+    INT8_ONNX_FILE,
     ONNX_FILE,
     ArtifactError,
     ModelManifest,
@@ -204,19 +210,32 @@ class TorchBf16Backend:
 
 
 class OnnxBackend:
-    """fp32 ONNX Runtime on ``model.onnx``, its hash and input/output shapes checked against
-    the manifest."""
+    """ONNX Runtime on one graph of a model folder: fp32 ``model.onnx`` or the int8
+    ``model_int8.onnx`` (:mod:`pipeline.quantize`), its hash and input/output shapes checked
+    against the manifest (:meth:`from_folder`)."""
 
-    def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
-        path = Path(folder) / ONNX_FILE
+    def __init__(self, session: ort.InferenceSession) -> None:
+        self.session = session
+        self.input_names = [i.name for i in session.get_inputs()]
+
+    @classmethod
+    def from_folder(
+        cls,
+        folder: Path,
+        manifest: ModelManifest,
+        num_threads: int | None,
+        file: str = ONNX_FILE,
+    ) -> OnnxBackend:
+        path = Path(folder) / file
         if not path.is_file():
             raise ArtifactError(
-                f"{folder} has no {ONNX_FILE}: export it first (stages/export.py), or use a "
-                "torch backend"
+                f"{folder} has no {file}: export it first (stages/export.py"
+                + (", with --calibration" if file == INT8_ONNX_FILE else "")
+                + "), or use another backend"
             )
-        self.session = onnx_session(path, num_threads, manifest)
-        check_graph(self.session, path, *graph_shapes(manifest))
-        self.input_names = [i.name for i in self.session.get_inputs()]
+        session = onnx_session(path, num_threads, manifest)
+        check_graph(session, path, *graph_shapes(manifest))
+        return cls(session)
 
     def __call__(self, canvases: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         arrays = [x.numpy() for x in (canvases, *inputs)]
@@ -229,7 +248,8 @@ Backend = Callable[..., torch.Tensor]
 -> (B, P, H', W') float32 logits."""
 
 BACKENDS: dict[str, Callable[[Path, ModelManifest, int | None], Backend]] = {
-    "onnx": OnnxBackend,
+    "onnx": OnnxBackend.from_folder,
+    "onnx-int8": functools.partial(OnnxBackend.from_folder, file=INT8_ONNX_FILE),
     "torch": TorchBackend,
     "torch-bf16": TorchBf16Backend,
 }
@@ -253,13 +273,17 @@ def native_bf16() -> bool:
 def resolve_backend(backend: str, folder: Path) -> str:
     """The backend name ``backend`` stands for on this machine for the model in ``folder``.
 
-    ``"auto"``: ``"torch-bf16"`` with native bf16, else ``"onnx"`` if ``folder`` has
+    ``"auto"``: ``"torch-bf16"`` with native bf16, else ``"onnx-int8"`` if ``folder`` has
+    ``model_int8.onnx`` (written only where it agrees with fp32), else ``"onnx"`` if it has
     ``model.onnx`` (fastest in fp32), else ``"torch"``. Any other name is checked and returned.
     """
     if backend == AUTO_BACKEND:
         if native_bf16():
             return "torch-bf16"
-        return "onnx" if (Path(folder) / ONNX_FILE).is_file() else "torch"
+        for name, file in (("onnx-int8", INT8_ONNX_FILE), ("onnx", ONNX_FILE)):
+            if (Path(folder) / file).is_file():
+                return name
+        return "torch"
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; known: {', '.join(BACKEND_CHOICES)}")
     return backend

@@ -303,7 +303,7 @@ def test_loading_needs_the_backend_file_and_never_unpickles(folders, tmp_path):
 def test_a_garbage_model_file_is_refused_by_every_backend(folders, tmp_path, name):
     folder = Path(shutil.copytree(folders["rgbd"], tmp_path / "model"))
     (folder / name).write_bytes(b"\x00garbage")
-    for backend in BACKEND_CHOICES:
+    for backend in set(BACKEND_CHOICES) - {"onnx-int8"}:  # int8: tests/pipeline/test_quantize.py
         with pytest.raises(ArtifactError, match=re.escape(f"{folder / name} is not the file")):
             GraspController.from_folder(folder, backend=backend)
 
