@@ -6,6 +6,8 @@ cell: &cell                  # sim_collect.config.CellConfig fields shared by th
   object_set: primitives
   num_objects: 20
 
+# Every collect_* section: `executor: ray` (and `address: auto` for a cluster) runs its shards
+# as Ray tasks with the same logs (pip install '.[ray]'; README, "On Ray").
 # Self-supervised rounds (section 5.1.3): random first, then the previous round's model with
 # Prob(n) and rising n (2, 4), then epsilon-greedy: Prob(2) with probability 0.3, else Top(25).
 collect_r0:
@@ -13,6 +15,8 @@ collect_r0:
   attempts: 3000
   seed: 0
   workers: 2
+  executor: local       # local | ray
+  address: null         # a Ray cluster (auto, ray://HEAD:10001); null: local
   shard_attempts: 500
   policy: random
   cell: *cell
@@ -21,6 +25,8 @@ collect_r1:
   attempts: 2500
   seed: 1
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 500
   policy: model
   model: data/models/grasp_r0
@@ -31,6 +37,8 @@ collect_r2:
   attempts: 2500
   seed: 2
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 500
   policy: model
   model: data/models/grasp_r1
@@ -41,6 +49,8 @@ collect_r3:
   attempts: 3000
   seed: 3
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 500
   policy: model
   model: data/models/grasp_r2
@@ -101,6 +111,8 @@ collect_grasp_shift_r0:       # grasping in the small bin, objects in hard posit
   attempts: 3000
   seed: 12
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 500
   policy: model
   model: data/models/grasp
@@ -113,6 +125,8 @@ collect_grasp_shift_r1:       # on-policy: the small-bin model corrects its own 
   attempts: 4000
   seed: 13
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 500
   policy: model
   model: data/models/grasp_shift_r0
@@ -125,6 +139,8 @@ collect_grasp_shift_r2:       # on-policy again, with the model of round 1
   attempts: 4000
   seed: 14
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 500
   policy: model
   model: data/models/grasp_shift_r1
@@ -146,6 +162,8 @@ collect_shift_r0:
   attempts: 4000
   seed: 10
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 500
   policy: random
   cell: *shift_cell
@@ -155,6 +173,8 @@ collect_shift_r1:
   attempts: 4000
   seed: 11
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 500
   policy: model
   model: data/models/shift_r0
@@ -209,6 +229,8 @@ collect_semantic:
   attempts: 2500
   seed: 20
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 250
   policy: model
   model: data/models/grasp
@@ -264,6 +286,8 @@ collect_place_r0:
   attempts: 4000
   seed: 30
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 500
   policy: grasp_model
   model: data/models/grasp
@@ -275,6 +299,8 @@ collect_place_r1:
   attempts: 1000
   seed: 31
   workers: 2
+  executor: local
+  address: null
   shard_attempts: 250
   policy: model
   model: data/models/place_r0

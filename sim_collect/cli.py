@@ -43,7 +43,24 @@ def main(
     seed: int = typer.Option(
         0, "--seed", "-s", help="Base seed; shard i is seeded by the pair (seed, i)."
     ),
-    workers: int = typer.Option(1, "--workers", "-j", help="Parallel worker processes."),
+    workers: int = typer.Option(
+        1,
+        "--workers",
+        "-j",
+        help="Parallel worker processes (with --executor ray: the CPUs of the local Ray instance).",
+    ),
+    executor: str = typer.Option(
+        "local",
+        "--executor",
+        help="local: worker processes of this machine; ray: one Ray task per shard, the same "
+        "logs (pip install '.[ray]').",
+    ),
+    address: str | None = typer.Option(
+        None,
+        "--address",
+        help="Ray cluster for --executor ray (auto, ray://host:10001); default: start a local "
+        "instance.",
+    ),
     shard_attempts: int = typer.Option(
         500, "--shard-attempts", help="Attempts per shard (one MCAP file each)."
     ),
@@ -99,6 +116,8 @@ def main(
             model_dir=model,
             strategy=strategy,
             task=task,
+            executor=executor,
+            address=address,
         )
         summary = collect(job, force=force, resume=resume, progress=not quiet)
     except (ValueError, OSError) as error:

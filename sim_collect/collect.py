@@ -2,8 +2,8 @@
 
 A shard is the unit of work and of output (one MCAP file, seeded by ``[seed, shard index]``,
 and its summary beside it), so the logs do not depend on how many worker processes ran them
-and a killed run can be completed shard by shard (``resume``). The same
-:func:`sim_collect.loop.run_shard` is what a cluster engine (e.g. Ray tasks) would call.
+and a killed run can be completed shard by shard (``resume``). The ``"ray"`` executor runs
+the same shards as Ray tasks, locally or on a cluster (:mod:`sim_collect.ray_executor`).
 
 The output directory holds the collector's own files only (:func:`is_own_file`): ``force``
 removes those and nothing else, and a directory with any other file is refused. Worker
@@ -39,6 +39,7 @@ from sim_collect.objects import OBJECT_SETS, mean_volume_m3
 from sim_collect.place_loop import run_place_shard
 from sim_collect.place_policies import PLACE_POLICIES
 from sim_collect.policies import POLICIES
+from sim_collect.ray_executor import import_ray, run_on_ray
 from sim_collect.semantic_loop import run_semantic_shard
 from sim_collect.shift_loop import run_shift_shard
 
@@ -57,6 +58,8 @@ RUNNERS = {
 """Task -> the loop that runs one of its shards (``(config, shard, progress) -> summary``)."""
 TASK_POLICIES = {**POLICIES, "place": PLACE_POLICIES}
 """Task -> policy name -> constructor (widths, options)."""
+EXECUTORS = ("local", "ray")
+"""How shards run: worker processes of this machine, or Ray tasks (local or a cluster)."""
 MODEL_POLICIES = ("model", "grasp_model")
 """Policies that run a model folder (``model_dir``) with a ``strategy``."""
 
@@ -104,6 +107,11 @@ class CollectJob:
     """``"grasp"`` (bin picking, section 5.1.3), ``"shift"`` (section 5.4.1),
     ``"semantic"`` (bin picking with object images, section 5.5.3) or ``"place"``
     (pick-and-place, section 6.6)."""
+    executor: str = "local"
+    """``"local"``: ``workers`` processes of this machine; ``"ray"``: Ray tasks
+    (:mod:`sim_collect.ray_executor`), the same logs."""
+    address: str | None = None
+    """The Ray cluster of the ``"ray"`` executor (None: a local instance of ``workers`` CPUs)."""
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)
@@ -212,6 +220,12 @@ def validate(job: CollectJob, force: bool, resume: bool = False) -> None:
         raise ValueError(f"workers must be >= 1, got {job.workers}")
     if job.shard_attempts < 1:
         raise ValueError(f"shard_attempts must be >= 1, got {job.shard_attempts}")
+    if job.executor not in EXECUTORS:
+        raise ValueError(f"unknown executor {job.executor!r}; known: {', '.join(EXECUTORS)}")
+    if job.address is not None and job.executor != "ray":
+        raise ValueError("a cluster address applies to --executor ray")
+    if job.executor == "ray":
+        import_ray()
     _validate_objects(cfg)
     _validate_out_dir(job.out_dir, force, resume)
 
@@ -467,7 +481,9 @@ def collect(
     start = time.perf_counter()
     total = sum(s.attempts for s in shards)
     bar = tqdm(total=total, desc=f"{job.task} attempts", unit="att", disable=not progress)
-    if job.workers == 1:
+    if job.executor == "ray":
+        results = run_on_ray(job.config, shards, bar, job.workers, job.address)
+    elif job.workers == 1:
         results = [run_and_record(job.config, s, bar.update) for s in shards]
     else:
         results = _run_parallel(job, shards, bar)

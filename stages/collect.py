@@ -4,7 +4,8 @@ Reads one section of the params file (``--section``, e.g. ``collect_r1`` for rou
 self-supervised loop) and writes a metrics file with the collection summary. Rounds after
 the first name the previous round's exported model (``model``) and a selection strategy
 (``strategy``, section 3.7). ``task: shift`` runs the shifting loop of section 5.4.1 instead
-of bin picking.
+of bin picking. ``executor: ray`` (and ``address``) runs the shards as Ray tasks
+(:mod:`sim_collect.ray_executor`), with the same logs.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ KEYS = {
     "round",
     "task",
     "cell",
+    "executor",
+    "address",
 }
 
 
@@ -62,6 +65,8 @@ def main(argv: list[str] | None = None) -> None:
         model_dir=Path(section["model"]) if section.get("model") else None,
         strategy=section.get("strategy"),
         task=str(section.get("task", "grasp")),
+        executor=str(section.get("executor", "local")),
+        address=section.get("address"),
     )
     try:
         summary = collect(job, force=True)

@@ -54,3 +54,13 @@ def test_a_run_dir_is_a_worktree_of_head_with_the_merged_params(tmp_path):
             prepare_run_dir(run_dir, params)
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(run_dir)], cwd=ROOT)
+
+
+def test_an_overlay_can_send_every_collection_to_a_ray_cluster():
+    """The README's cluster recipe: executor and address are keys of every collect_* section."""
+    default = yaml.safe_load((ROOT / "params.yaml").read_text())
+    collects = [name for name in default if name.startswith("collect_")]
+    overlay = {name: {"executor": "ray", "address": "auto"} for name in collects}
+    merged = merge(default, overlay)
+    assert {merged[n]["executor"] for n in collects} == {"ray"}
+    assert {default[n]["executor"] for n in collects} == {"local"}
