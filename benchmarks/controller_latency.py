@@ -39,7 +39,7 @@ from pipeline.artifacts import (
 )
 from pipeline.controller import GraspController, Inference
 from pipeline.convert import resample_color, resample_depth
-from pipeline.export import export_model, export_onnx
+from pipeline.export import TEST_SCENES, export_model, export_onnx
 from pipeline.geometry import (
     DEFAULT_BIN_INNER_M,
     GRASP_WIDTHS_M,
@@ -88,10 +88,10 @@ def untrained_model(folder: Path) -> Path:
     return folder
 
 
-def calibrated(folder: Path, tuples: Path, scenes: int, out: Path) -> Path:
+def calibrated(folder: Path, tuples: Path, test_scenes: int, out: Path) -> Path:
     """``folder`` re-exported to ``out`` with an int8 graph calibrated on ``tuples``."""
     start = time.perf_counter()
-    metrics = export_model(folder, out, calibration=tuples, calibration_scenes=scenes).metrics
+    metrics = export_model(folder, out, calibration=tuples, test_scenes=test_scenes).metrics
     print(
         f"int8 calibration ({time.perf_counter() - start:.0f} s): decisions agree with fp32 on "
         f"{metrics['int8_decision_agreement']:.1%} of {metrics['int8_test_scenes']} logged "
@@ -183,7 +183,7 @@ def main() -> None:
     )
     parser.add_argument("--tuples", type=Path, help="logged scenes to calibrate an int8 graph")
     parser.add_argument(
-        "--calibration-scenes", type=int, default=200, help="half calibrate, half check"
+        "--test-scenes", type=int, default=TEST_SCENES, help="logged scenes checking int8"
     )
     args = parser.parse_args()
     torch.set_num_threads(min(2, os.cpu_count() or 1))
@@ -196,7 +196,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = args.model or untrained_model(Path(tmp) / "model")
         if args.tuples is not None:
-            folder = calibrated(folder, args.tuples, args.calibration_scenes, Path(tmp) / "int8")
+            folder = calibrated(folder, args.tuples, args.test_scenes, Path(tmp) / "int8")
         default = resolve_backend(DEFAULT_BACKEND, folder)
         backends = sorted(set(args.backends) | {"torch", default}, key=list(BACKENDS).index)
         for name, file in (("onnx", ONNX_FILE), ("onnx-int8", INT8_ONNX_FILE)):

@@ -56,7 +56,7 @@ from pipeline.artifacts import (
 from pipeline.geometry import WINDOW_PX
 from pipeline.networks import ObjectNet, PickPlaceNet, SemanticGraspFCN
 from pipeline.object_image import OBJECT_FOLDER, OBJECT_IMAGE_PX, SEMANTIC_NETWORK
-from pipeline.quantize import logged_scenes, quantize_folder
+from pipeline.quantize import logged_scenes, quantize_folder, split_scenes
 
 PARITY_TOLERANCE = 1e-5
 """Largest accepted |sigmoid(onnx) - sigmoid(torch)|."""
@@ -79,8 +79,10 @@ PLACE_PARITY_TOLERANCE = 1e-4
 embeddings, not squashed by a sigmoid)."""
 MERGE_PARITY_ROWS = (1, 7, 400)
 """Row counts N of the random differences of the merge graph's parity check."""
-CALIBRATION_SCENES = 200
-"""Logged scenes of an int8 export: half calibrate, half measure the decision agreement."""
+CALIBRATION_SCENES = 32
+"""Logged scenes that calibrate an int8 graph (x 20 rotated canvases each)."""
+TEST_SCENES = 100
+"""Other logged scenes on which the int8 controller's decisions must agree with fp32's."""
 
 
 class ExportError(RuntimeError):
@@ -329,6 +331,7 @@ def export_model(
     tolerance: float | None = None,
     calibration: Path | None = None,
     calibration_scenes: int = CALIBRATION_SCENES,
+    test_scenes: int = TEST_SCENES,
 ) -> ModelManifest:
     """Load the trained folder, verify its ONNX export and write the deployable folder.
 
@@ -337,13 +340,17 @@ def export_model(
     :class:`ExportError` (and writes nothing) if ONNX Runtime differs from PyTorch by more
     than ``tolerance`` (``None``: :data:`PARITY_TOLERANCE`, for pick-and-place
     :data:`PLACE_PARITY_TOLERANCE`). With ``calibration`` (a tuples file) a grasp or
-    grasp/shift FCN also gets ``model_int8.onnx``, calibrated on half of
-    ``calibration_scenes`` logged scenes and kept if it agrees with fp32 on the other half
-    (:mod:`pipeline.quantize`; the manifest's metrics say which). Returns the written manifest.
+    grasp/shift FCN also gets ``model_int8.onnx``, calibrated on ``calibration_scenes``
+    logged scenes of it and kept if it agrees with fp32 on ``test_scenes`` others (fewer if
+    the file has fewer rows; :mod:`pipeline.quantize`; the manifest's metrics say which).
+    ``out_folder`` is written once, at the end. Returns the written manifest.
     """
     network = load_manifest(train_folder).network
     if calibration is not None and network in (PLACE_NETWORK, SEMANTIC_NETWORK):
         raise ExportError(f"int8 calibration is for grasp and grasp/shift FCNs, not {network!r}")
+    if calibration is not None:
+        scenes = logged_scenes(calibration, calibration_scenes + test_scenes)
+        split_scenes(scenes, calibration_scenes)  # refuse too few scenes before any work
     if network == PLACE_NETWORK:
         return export_place(
             train_folder, out_folder, PLACE_PARITY_TOLERANCE if tolerance is None else tolerance
@@ -367,14 +374,18 @@ def export_model(
             "onnx_parity_max_abs_diff": parity,
             "onnx_parity_input_shapes": [[b, in_channels, h, w] for b, h, w in PARITY_SHAPES],
         }
-        written = save_artifact(
-            out_folder, model, replace(manifest, metrics=metrics), onnx_writer=_copy_of(onnx_path)
-        )
         if calibration is None:
-            return written
-        int8_path = Path(tmp) / INT8_ONNX_FILE
-        scenes = logged_scenes(calibration, calibration_scenes)
-        report = quantize_folder(out_folder, scenes, int8_path)
+            return save_artifact(
+                out_folder,
+                model,
+                replace(manifest, metrics=metrics),
+                onnx_writer=_copy_of(onnx_path),
+            )
+        fp32_folder, int8_path = Path(tmp) / "fp32", Path(tmp) / INT8_ONNX_FILE
+        save_artifact(
+            fp32_folder, model, replace(manifest, metrics=metrics), onnx_writer=_copy_of(onnx_path)
+        )
+        report = quantize_folder(fp32_folder, scenes, int8_path, calibration_scenes)
         metrics |= {
             "int8_kept": report.kept,
             "int8_decision_agreement": report.agreement,

@@ -110,15 +110,29 @@ class QuantizationReport:
     kept: bool
 
 
-def quantize_folder(folder: Path, scenes: list[Scene], out: Path) -> QuantizationReport:
+def split_scenes(scenes: list[Scene], calibration_count: int) -> tuple[list, list]:
+    """``calibration_count`` of ``scenes`` spread evenly over them, and the others.
+
+    ValueError unless at least one scene calibrates and two are left to check."""
+    if calibration_count < 1 or len(scenes) - calibration_count < 2:
+        raise ValueError(
+            f"int8 calibration needs at least 1 calibrating and 2 checking logged scenes, got "
+            f"{len(scenes)} scenes to calibrate on {calibration_count}"
+        )
+    picked = set(np.linspace(0, len(scenes) - 1, calibration_count).round().astype(int))
+    calibration = [s for i, s in enumerate(scenes) if i in picked]
+    return calibration, [s for i, s in enumerate(scenes) if i not in picked]
+
+
+def quantize_folder(
+    folder: Path, scenes: list[Scene], out: Path, calibration_count: int
+) -> QuantizationReport:
     """Quantize ``folder``'s ``model.onnx`` (a grasp or grasp/shift FCN) into ``out``.
 
-    The first half of ``scenes`` calibrates, the second half measures the agreement; ``out``
-    is written only if the graph is kept. ValueError for fewer than 4 scenes.
+    ``calibration_count`` of ``scenes`` (:func:`split_scenes`) calibrate, the others measure
+    the agreement; ``out`` is written only if the graph is kept.
     """
-    if len(scenes) < 4:
-        raise ValueError(f"int8 calibration needs at least 4 logged scenes, got {len(scenes)}")
-    calibration, test = scenes[: len(scenes) // 2], scenes[len(scenes) // 2 :]
+    calibration, test = split_scenes(scenes, calibration_count)
     fp32 = GraspController.from_folder(folder, backend="onnx")
     canvases: list[np.ndarray] = []
     network = fp32.backend

@@ -15,7 +15,7 @@ import argparse
 from pathlib import Path
 
 from pipeline.artifacts import ArtifactError, load_manifest
-from pipeline.export import CALIBRATION_SCENES, ExportError, export_model
+from pipeline.export import CALIBRATION_SCENES, TEST_SCENES, ExportError, export_model
 from pipeline.object_image import OBJECT_FOLDER, SEMANTIC_NETWORK
 
 
@@ -33,7 +33,13 @@ def main(argv: list[str] | None = None) -> None:
         "--calibration-scenes",
         type=int,
         default=CALIBRATION_SCENES,
-        help=f"logged scenes used, half to calibrate, half to check (default {CALIBRATION_SCENES})",
+        help=f"logged scenes that calibrate the int8 graph (default {CALIBRATION_SCENES})",
+    )
+    parser.add_argument(
+        "--test-scenes",
+        type=int,
+        default=TEST_SCENES,
+        help=f"other logged scenes its decisions must agree on (default {TEST_SCENES})",
     )
     args = parser.parse_args(argv)
     if args.calibration is not None and not args.calibration.is_file():
@@ -44,6 +50,7 @@ def main(argv: list[str] | None = None) -> None:
             args.out,
             calibration=args.calibration,
             calibration_scenes=args.calibration_scenes,
+            test_scenes=args.test_scenes,
         )
     except (ArtifactError, ExportError, ValueError) as error:
         parser.exit(2, f"error: {error}\n")

@@ -44,7 +44,7 @@ def kept(trained, tuples, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("int8") / "model"
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(quantize, "MIN_AGREEMENT", 0.0)
-        export_model(trained, out, calibration=tuples, calibration_scenes=TINY_LOG_ATTEMPTS)
+        export_model(trained, out, calibration=tuples, calibration_scenes=2, test_scenes=2)
     return out
 
 
@@ -82,7 +82,7 @@ def test_the_int8_backend_runs_close_to_fp32_and_auto_prefers_it(kept, tuples):
 def test_a_graph_below_the_agreement_is_not_kept(trained, tuples, tmp_path, monkeypatch):
     monkeypatch.setattr(quantize, "MIN_AGREEMENT", 1.01)
     out = tmp_path / "model"
-    export_model(trained, out, calibration=tuples, calibration_scenes=TINY_LOG_ATTEMPTS)
+    export_model(trained, out, calibration=tuples, calibration_scenes=2, test_scenes=2)
     assert not (out / INT8_ONNX_FILE).exists()
     manifest = load_manifest(out)
     assert manifest.metrics["int8_kept"] is False and INT8_ONNX_FILE not in manifest.file_sha256
@@ -121,8 +121,9 @@ def test_agreement_counts_a_decision_within_the_reward_tolerance(kept, tuples):
 
 
 def test_too_few_scenes_and_non_fcn_folders_are_refused(trained, tuples, tmp_path):
-    with pytest.raises(ValueError, match="at least 4 logged scenes"):
-        quantize_folder(trained, logged_scenes(tuples, 3), tmp_path / "x.onnx")
+    for count in (0, 2):  # none calibrating; only 1 left to check
+        with pytest.raises(ValueError, match="at least 1 calibrating and 2 checking"):
+            quantize_folder(trained, logged_scenes(tuples, 3), tmp_path / "x.onnx", count)
     write_semantic_model_folder(tmp_path / "semantic")
     with pytest.raises(ExportError, match="int8 calibration is for grasp"):
         export_model(tmp_path / "semantic", tmp_path / "out", calibration=tuples)
@@ -138,10 +139,25 @@ def test_the_stage_prints_the_agreement_and_refuses_a_missing(trained, tuples, t
             "--calibration",
             str(tuples),
             "--calibration-scenes",
-            str(TINY_LOG_ATTEMPTS),
+            "1",
         ]
     )
-    assert "int8 decision agreement" in capsys.readouterr().out
+    assert f"on {TINY_LOG_ATTEMPTS - 1} logged scenes" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as exit_info:  # every row calibrating: none left to check
+        export_stage.main(
+            [
+                "--model",
+                str(trained),
+                "--out",
+                str(tmp_path / "k"),
+                "--calibration",
+                str(tuples),
+                "--calibration-scenes",
+                str(TINY_LOG_ATTEMPTS),
+            ]
+        )
+    assert exit_info.value.code == 2 and "2 checking" in capsys.readouterr().err
+    assert not (tmp_path / "k").exists()
     with pytest.raises(SystemExit) as exit_info:
         export_stage.main(
             ["--model", str(trained), "--out", str(tmp_path / "n"), "--calibration", "nope.parquet"]
