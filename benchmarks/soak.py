@@ -9,10 +9,13 @@ as ``sim_collect`` runs each shard, and prints:
   MuJoCo's warning counters (which the cell's own check reads): a non-finite state or the
   clock going back (MuJoCo resets the simulation when it meets a non-finite value), an object
   faster than ``--max-speed`` (nothing in the cell moves faster than the arm's 1.7 m/s, a 1 m
-  fall reaches 4.4 m/s), an object whose centre sinks through the table top (z = 0). Every
-  attempt in which it fires must carry the log's ``unstable`` flag; the rest are *unflagged
-  instabilities* (target: 0). Steps between two attempts (refilling a bin, putting lost
-  objects back) count towards the attempt before them;
+  fall reaches 4.4 m/s), an object whose centre sinks through the table top (z = 0 inside
+  the table's footprint). Every attempt in which it fires must carry the log's ``unstable``
+  flag; the rest are *unflagged instabilities* (target: 0). An object flung over the table's
+  edge falls freely below it: that is no instability (its fall is left out of the speeds), but
+  the attempt must carry the log's ``objects_reset`` flag (the loop puts it back), else it
+  counts as an *unflagged loss* (target: 0). Steps between two attempts (refilling a bin,
+  putting lost objects back) count towards the attempt before them;
 - the deepest contact penetration (p99 over attempts, and the maximum): a figure, not a check.
   MuJoCo's contacts are soft, and at the default ``solref`` time constant (0.02 s) an object
   landing at 1-2 m/s, or pressed by the arm, sinks 1-5 cm into what it hits before it is
@@ -22,7 +25,7 @@ as ``sim_collect`` runs each shard, and prints:
 
     MUJOCO_GL=egl python benchmarks/soak.py [--attempts 10000] [--every 1000] [--json OUT]
 
-The last line is ``unflagged_instabilities=<count>``.
+The last lines are ``unflagged_instabilities=<count>`` and ``unflagged_losses=<count>``.
 """
 
 from __future__ import annotations
@@ -44,10 +47,16 @@ from pipeline.convert import convert_logs
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, grasp_into_other_bin, run_shard
+from sim_collect.scene import TABLE_HALF_SIZE_M
 
 TELEPORT_M = 0.05
 """A step that moves an object's centre further than this is the cell setting the object
 somewhere (parking it below the table, dropping it), not the object moving."""
+
+
+EDGE_MARGIN_M = 0.05
+"""An object whose centre crosses the table top this close to its edge, or outside it, is
+tipping over the edge (the largest objects are about 10 cm across), not sinking through."""
 
 
 def memory_mb() -> tuple[float, float]:
@@ -68,6 +77,8 @@ class AttemptPhysics:
     max_penetration_m: float = 0.0
     non_finite: bool = False
     through_table: bool = False
+    left_table: bool = False
+    """An object fell over the table's edge (not an instability; the log must say so)."""
 
     def reasons(self, max_speed_mps: float) -> list[str]:
         """Why this attempt counts as unstable (empty: it does not)."""
@@ -92,7 +103,7 @@ class PhysicsMonitor:
     attempts: list[AttemptPhysics] = field(default_factory=list)
     _cell: Cell | None = None
     _linear_dofs: np.ndarray | None = None
-    _object_z_adr: np.ndarray | None = None
+    _object_qpos_adr: np.ndarray | None = None
     _previous_z: np.ndarray | None = None
     _previous_time_s: float = -np.inf
 
@@ -107,7 +118,7 @@ class PhysicsMonitor:
         model = cell.model
         free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
         self._linear_dofs = np.array([model.jnt_dofadr[j] + k for j in free for k in range(3)])
-        self._object_z_adr = np.array([model.jnt_qposadr[j] + 2 for j in free])
+        self._object_qpos_adr = np.array([model.jnt_qposadr[j] for j in free])
         step = cell.step
 
         def checked_step() -> None:
@@ -123,15 +134,20 @@ class PhysicsMonitor:
         if went_back or not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
             record.non_finite = True
             return
-        speed = float(np.sqrt((velocity**2).sum(axis=1).max()))
-        record.max_object_speed_mps = max(record.max_object_speed_mps, speed)
+        x, y, z = (data.qpos[self._object_qpos_adr + k] for k in range(3))
+        above = z > -2 * TABLE_HALF_SIZE_M[2]  # not (yet) fallen off the table, nor parked
+        if above.any():
+            speed = float(np.sqrt((velocity[above] ** 2).sum(axis=1).max()))
+            record.max_object_speed_mps = max(record.max_object_speed_mps, speed)
         if data.ncon:
             depth = -float(data.contact.dist[: data.ncon].min())
             record.max_penetration_m = max(record.max_penetration_m, depth)
-        z = data.qpos[self._object_z_adr]
         if self._previous_z is not None:
-            through = (self._previous_z >= 0.0) & (z < 0.0) & (self._previous_z - z < TELEPORT_M)
-            record.through_table |= bool(through.any())
+            crossed = (self._previous_z >= 0.0) & (z < 0.0) & (self._previous_z - z < TELEPORT_M)
+            hx, hy = (h - EDGE_MARGIN_M for h in TABLE_HALF_SIZE_M[:2])
+            inside = (np.abs(x) <= hx) & (np.abs(y) <= hy)
+            record.through_table |= bool((crossed & inside).any())
+            record.left_table |= bool((crossed & ~inside).any())
         self._previous_z = z.copy()
 
 
@@ -178,6 +194,8 @@ def main() -> None:
         if (why := attempt.reasons(args.max_speed))
     }
     unflagged = {i: why for i, why in detected.items() if i not in flagged[msg.FLAG_UNSTABLE]}
+    fell_off = {i for i, attempt in enumerate(monitor.attempts) if attempt.left_table}
+    unflagged_losses = sorted(fell_off - flagged[msg.FLAG_OBJECTS_RESET])
     speeds = np.array([a.max_object_speed_mps for a in monitor.attempts])
     depths = np.array([a.max_penetration_m for a in monitor.attempts]) * 1e3
     first = next((s for s in samples if s["attempts"] >= 1000), samples[0])
@@ -195,6 +213,9 @@ def main() -> None:
         "monitor_detected": len(detected),
         "unflagged_instabilities": len(unflagged),
         "unflagged_examples": {str(i): why for i, why in list(unflagged.items())[:10]},
+        "fell_off_the_table": len(fell_off),
+        "unflagged_losses": len(unflagged_losses),
+        "unflagged_loss_examples": unflagged_losses[:10],
         "object_speed_mps_p99_max": [
             round(float(np.percentile(speeds, 99)), 2),
             round(float(speeds.max()), 2),
@@ -224,9 +245,13 @@ def main() -> None:
     print(f"monitor detected              {len(detected)} attempts")
     for i, why in list(unflagged.items())[:10]:
         print(f"  unflagged attempt {i}: {', '.join(why)}")
+    print(
+        f"fell off the table            {len(fell_off)} attempts, {len(unflagged_losses)} not reset"
+    )
     if args.json is not None:
         args.json.write_text(json.dumps(figures, indent=2) + "\n")
     print(f"unflagged_instabilities={len(unflagged)}")
+    print(f"unflagged_losses={len(unflagged_losses)}")
 
 
 if __name__ == "__main__":

@@ -71,6 +71,20 @@ def test_monitor_catches_an_object_sinking_through_the_table(watched_cell):
     assert "object through the table" in monitor.attempts[-1].reasons(10.0)
 
 
+def test_an_object_over_the_tables_edge_falls_off_it_and_not_through_it(watched_cell, soak):
+    cell, monitor = watched_cell
+    adr, dof = cell._object_qpos[0], cell._object_dof[0]
+    edge_x = soak.TABLE_HALF_SIZE_M[0] + 0.08
+    cell.data.qpos[adr : adr + 3] = [edge_x, 0.0, 0.03]  # past the edge, about to drop
+    cell.data.qvel[dof : dof + 3] = [0.5, 0.0, -0.5]
+    cell.step()
+    for _ in range(1000):  # 2 s of free fall below the table: faster than --max-speed
+        cell.step()
+    attempt = monitor.attempts[-1]
+    assert attempt.left_table and not attempt.through_table
+    assert attempt.reasons(10.0) == []
+
+
 def test_monitor_catches_a_non_finite_state(watched_cell):
     cell, monitor = watched_cell
     cell.step()
@@ -88,5 +102,8 @@ def test_tiny_soak_reports_memory_and_no_unflagged_instability(tmp_path):
     assert figures["attempts"] == 4
     assert [s["attempts"] for s in figures["memory"]] == [2, 4]
     assert all(s["peak_rss_mb"] >= s["rss_mb"] > 0 for s in figures["memory"])
-    assert figures["unflagged_instabilities"] == 0
-    assert run.stdout.strip().splitlines()[-1] == "unflagged_instabilities=0"
+    assert figures["unflagged_instabilities"] == figures["unflagged_losses"] == 0
+    assert run.stdout.strip().splitlines()[-2:] == [
+        "unflagged_instabilities=0",
+        "unflagged_losses=0",
+    ]
