@@ -174,7 +174,8 @@ def test_onnx_and_bf16_backends_agree_with_torch(folders, images, inference):
         other = GraspController.from_folder(folders["rgbd"], backend=backend)
         rewards = other.infer(depth, color, CELL_CAMERA, BIN).rewards
         assert np.max(np.abs(rewards - inference.rewards)[valid]) <= tolerance, backend
-    assert set(BACKENDS) == set(tolerances) | {"torch"}
+    # onnx-int8 needs a calibrated export: tests/pipeline/test_quantize.py
+    assert set(BACKENDS) == set(tolerances) | {"torch", "onnx-int8"}
 
 
 def test_folded_batch_norm_is_the_same_function(folders):

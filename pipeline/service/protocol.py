@@ -1,0 +1,139 @@
+"""What the controller service and its client send: JSON bodies, images as base64 raw arrays.
+
+A decision request holds the depth image ((H, W) float32 metres), the colour image ((H, W, 3)
+uint8) or null, the camera and the bin (as :class:`~pipeline.geometry.OrthographicCamera` and
+:class:`~pipeline.geometry.BinGeometry`), the selection strategy (section 3.7), the primitive
+kind and the seed of the selection's generator, so a request decides as an in-process call with
+``np.random.default_rng(seed)`` does. Arrays travel as raw little-endian bytes in base64
+(``{"shape", "dtype", "data"}``): no lossy or slow image codec on the path.
+"""
+
+from __future__ import annotations
+
+import base64
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from pipeline.geometry import BinGeometry, OrthographicCamera, Pose
+
+API_PREFIX = "/v1"
+DTYPES = ("float32", "uint8")
+"""Array dtypes a request may carry (depth: float32, colour: uint8)."""
+
+
+class ArrayField(BaseModel):
+    shape: list[int] = Field(min_length=1, max_length=3)
+    dtype: str
+    data: str
+    """base64 of the array's raw little-endian bytes, C order."""
+
+
+class CameraField(BaseModel):
+    width_px: int
+    height_px: int
+    pixel_size_m: float
+    height_m: float
+
+
+class BinField(BaseModel):
+    length_m: float
+    width_m: float
+    depth_m: float
+
+
+class DecideRequest(BaseModel):
+    depth: ArrayField
+    color: ArrayField | None = None
+    camera: CameraField
+    bin: BinField
+    strategy: str = "top:1"
+    kind: str = "grasp"
+    seed: int = 0
+
+
+def encode_array(array: np.ndarray) -> dict:
+    """An array as an :class:`ArrayField` dict (float32 or uint8, any C-contiguous shape)."""
+    array = np.asarray(array)
+    if array.dtype.name not in DTYPES:
+        raise ValueError(f"arrays travel as {' or '.join(DTYPES)}, not {array.dtype}")
+    data = np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<"))
+    return {
+        "shape": list(array.shape),
+        "dtype": array.dtype.name,
+        "data": base64.b64encode(data.tobytes()).decode("ascii"),
+    }
+
+
+def decode_array(field: ArrayField, name: str) -> np.ndarray:
+    """The array of an :class:`ArrayField`; ValueError naming ``name`` if it is malformed."""
+    if field.dtype not in DTYPES:
+        raise ValueError(f"{name}: dtype must be one of {DTYPES}, got {field.dtype!r}")
+    if any(n < 1 for n in field.shape):
+        raise ValueError(f"{name}: shape must be positive, got {field.shape}")
+    try:
+        raw = base64.b64decode(field.data, validate=True)
+    except ValueError as error:
+        raise ValueError(f"{name}: data is not base64: {error}") from error
+    dtype = np.dtype(field.dtype).newbyteorder("<")
+    expected = int(np.prod(field.shape)) * dtype.itemsize
+    if len(raw) != expected:
+        raise ValueError(
+            f"{name}: {len(raw)} bytes for shape {field.shape} of {field.dtype} ({expected})"
+        )
+    return np.frombuffer(raw, dtype=dtype).reshape(field.shape).astype(field.dtype)
+
+
+def decide_request(
+    depth: np.ndarray,
+    color: np.ndarray | None,
+    camera: OrthographicCamera,
+    bin_geometry: BinGeometry,
+    strategy: str,
+    kind: str,
+    seed: int,
+) -> dict:
+    """The JSON body of a decision request."""
+    return {
+        "depth": encode_array(depth),
+        "color": None if color is None else encode_array(color),
+        "camera": asdict(camera),
+        "bin": asdict(bin_geometry),
+        "strategy": strategy,
+        "kind": kind,
+        "seed": seed,
+    }
+
+
+@dataclass(frozen=True)
+class RemoteDecision:
+    """A decision of the service (:class:`pipeline.controller.Decision` without the heatmap)."""
+
+    model_id: str
+    backend: str
+    primitive: str
+    kind: str
+    gripper_width_m: float
+    pose: Pose
+    pixel: tuple[float, float]
+    estimated_reward: float
+    timings_ms: dict[str, float]
+    """The controller's steps as measured in the service."""
+    round_trip_ms: float = 0.0
+    """Request to response as the client measured it."""
+
+    @classmethod
+    def from_json(cls, body: dict, round_trip_ms: float = 0.0) -> RemoteDecision:
+        return cls(
+            model_id=body["model_id"],
+            backend=body["backend"],
+            primitive=body["primitive"],
+            kind=body["kind"],
+            gripper_width_m=float(body["gripper_width_m"]),
+            pose=Pose(**body["pose"]),
+            pixel=tuple(body["pixel"]),
+            estimated_reward=float(body["estimated_reward"]),
+            timings_ms=dict(body["timings_ms"]),
+            round_trip_ms=round_trip_ms,
+        )

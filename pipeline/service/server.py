@@ -1,0 +1,134 @@
+"""The controller service: one model folder's :class:`~pipeline.controller.GraspController`
+(a grasp or a combined grasp/shift model) over HTTP, built on FastAPI.
+
+``POST /v1/decide`` takes a :class:`~pipeline.service.protocol.DecideRequest` and answers the
+decision (pose, primitive, estimated reward, the controller's timings); ``GET /v1/health``
+names the model, its primitives and the backend. The model is loaded once per process; the
+controller runs one request at a time (a lock: its plan cache and the backends are not meant
+for concurrent calls), so concurrent clients are safe and queue. Every input check of the
+controller applies: a request it refuses gets 422 with the controller's message, a body over
+``max_request_bytes`` gets 413 before it is read.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from pipeline.artifacts import ArtifactError
+from pipeline.controller import GraspController
+from pipeline.geometry import BinGeometry, OrthographicCamera
+from pipeline.inference.backends import DEFAULT_BACKEND
+from pipeline.selection import parse_strategy
+from pipeline.service.protocol import API_PREFIX, DecideRequest, decode_array
+
+MAX_REQUEST_BYTES = 32 * 1024 * 1024
+"""Largest request body accepted by default (a 1024 x 1024 RGB-D image is about 19 MB)."""
+
+
+class _BodyLimit:
+    """ASGI middleware: 413 for a body longer than ``limit`` bytes, by its Content-Length or
+    while it streams in."""
+
+    def __init__(self, app, limit: int) -> None:
+        self.app, self.limit = app, limit
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        length = dict(scope["headers"]).get(b"content-length")
+        if length is not None and int(length) > self.limit:
+            return await _too_large(self.limit)(scope, receive, send)
+        received = 0
+
+        async def counted():
+            nonlocal received
+            message = await receive()
+            received += len(message.get("body", b""))
+            if received > self.limit:
+                raise _BodyTooLargeError
+            return message
+
+        try:
+            await self.app(scope, counted, send)
+        except _BodyTooLargeError:
+            await _too_large(self.limit)(scope, receive, send)
+
+
+class _BodyTooLargeError(Exception):
+    pass
+
+
+def _too_large(limit: int) -> JSONResponse:
+    return JSONResponse({"error": f"request body over {limit} bytes"}, status_code=413)
+
+
+def create_app(
+    folder: Path,
+    backend: str = DEFAULT_BACKEND,
+    num_threads: int | None = None,
+    max_request_bytes: int = MAX_REQUEST_BYTES,
+) -> FastAPI:
+    """The service of the model folder ``folder`` (ArtifactError if it cannot be loaded)."""
+    controller = GraspController.from_folder(folder, backend=backend, num_threads=num_threads)
+    manifest = controller.manifest
+    lock = threading.Lock()
+    app = FastAPI(title="pipeline controller service", version="1")
+    app.add_middleware(_BodyLimit, limit=max_request_bytes)
+
+    @app.exception_handler(RequestValidationError)
+    async def malformed(_: Request, error: RequestValidationError) -> JSONResponse:
+        fields = "; ".join(
+            f"{'.'.join(str(p) for p in e['loc'][1:])}: {e['msg']}" for e in error.errors()
+        )
+        return JSONResponse({"error": f"malformed request: {fields}"}, status_code=422)
+
+    @app.get(f"{API_PREFIX}/health")
+    def health() -> dict:
+        return {
+            "model_id": manifest.model_id,
+            "network": manifest.network,
+            "backend": controller.backend_name,
+            "primitives": [asdict(p) for p in manifest.primitives],
+            "needs_color": controller.needs_color,
+        }
+
+    @app.post(f"{API_PREFIX}/decide")
+    def decide(request: DecideRequest):
+        start = time.perf_counter()
+        try:
+            depth = decode_array(request.depth, "depth")
+            color = None if request.color is None else decode_array(request.color, "color")
+            camera = OrthographicCamera(**request.camera.model_dump())
+            bin_geometry = BinGeometry(**request.bin.model_dump())
+            strategy = parse_strategy(request.strategy)
+            rng = np.random.default_rng(request.seed)
+            with lock:
+                inference = controller.infer(depth, color, camera, bin_geometry)
+                decision = controller.select(
+                    inference, strategy, rng, depth, camera, kind=request.kind
+                )
+        except (ValueError, ArtifactError) as error:  # ControllerError is a ValueError
+            return JSONResponse({"error": str(error)}, status_code=422)
+        timings = dict(decision.timings_ms)
+        timings["service"] = (time.perf_counter() - start) * 1e3
+        return {
+            "model_id": manifest.model_id,
+            "backend": controller.backend_name,
+            "primitive": decision.primitive,
+            "kind": decision.kind,
+            "gripper_width_m": float(decision.gripper_width_m),
+            "pose": {k: float(v) for k, v in asdict(decision.pose).items()},
+            "pixel": [float(v) for v in decision.pixel],
+            "estimated_reward": float(decision.estimated_reward),
+            "timings_ms": {k: float(v) for k, v in timings.items()},
+        }
+
+    return app
