@@ -68,6 +68,12 @@ def main(
     model: Path | None = typer.Option(
         None, "--model", help="Model folder for --policy model (data/models/grasp)."
     ),
+    controller_url: str | None = typer.Option(
+        None,
+        "--controller-url",
+        help="For --task grasp --policy model: call this controller service "
+        "(python -m pipeline.serve) instead of loading --model.",
+    ),
     strategy: str | None = typer.Option(
         None,
         "--strategy",
@@ -118,6 +124,7 @@ def main(
             task=task,
             executor=executor,
             address=address,
+            controller_url=controller_url,
         )
         summary = collect(job, force=force, resume=resume, progress=not quiet)
     except (ValueError, OSError) as error:

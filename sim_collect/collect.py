@@ -112,6 +112,9 @@ class CollectJob:
     (:mod:`sim_collect.ray_executor`), the same logs."""
     address: str | None = None
     """The Ray cluster of the ``"ray"`` executor (None: a local instance of ``workers`` CPUs)."""
+    controller_url: str | None = None
+    """A controller service (:mod:`pipeline.serve`) the grasp task's ``"model"`` policy calls
+    instead of loading ``model_dir``."""
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)
@@ -127,6 +130,7 @@ class CollectJob:
                 model_dir=self.model_dir,
                 strategy=self.strategy,
                 task=self.task,
+                controller_url=self.controller_url,
             )
             for i, n in enumerate(sizes)
         ]
@@ -139,22 +143,31 @@ def _validate_policy(job: CollectJob) -> None:
         known = ", ".join(sorted(TASK_POLICIES[job.task]))
         raise ValueError(f"unknown policy {job.policy!r}; known: {known}")
     if job.policy not in MODEL_POLICIES:
-        if job.model_dir is not None or job.strategy is not None:
+        if job.model_dir is not None or job.strategy is not None or job.controller_url:
             raise ValueError(
-                f"a model folder and strategy apply to policy 'model', not {job.policy!r}"
+                f"a model folder, controller URL and strategy apply to policy 'model', not "
+                f"{job.policy!r}"
             )
         return
-    if job.model_dir is None:
+    if job.controller_url is not None:
+        if (job.task, job.policy) != ("grasp", "model"):
+            raise ValueError("--controller-url applies to the grasp task's model policy")
+        if job.model_dir is not None:
+            raise ValueError("pass a model folder or a controller URL, not both")
+    elif job.model_dir is None:
         raise ValueError(f"policy {job.policy!r} needs a model folder (--model)")
-    if not Path(job.model_dir).is_dir():
+    elif not Path(job.model_dir).is_dir():
         raise ValueError(f"no model folder at {job.model_dir}")
     options = job.shards()[0].policy_options()
+    model = job.model_dir or job.controller_url
     try:
         policy = TASK_POLICIES[job.task][job.policy](job.config.grasp_widths_m, **options)
-    except (pickle.UnpicklingError, RuntimeError) as error:
-        raise ValueError(f"cannot load the model at {job.model_dir}: {error}") from error
-    if policy.controller.needs_color and not job.config.render_color:
-        raise ValueError(f"the model at {job.model_dir} needs colour images: set render_color")
+    except (pickle.UnpicklingError, RuntimeError, ConnectionError) as error:
+        raise ValueError(f"cannot load the model at {model}: {error}") from error
+    controller = getattr(policy, "controller", None)
+    needs_color = policy.needs_color if controller is None else controller.needs_color
+    if needs_color and not job.config.render_color:
+        raise ValueError(f"the model at {model} needs colour images: set render_color")
 
 
 def _validate_objects(cfg: CellConfig) -> None:

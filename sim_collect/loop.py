@@ -62,10 +62,17 @@ class ShardSpec:
     """``"grasp"``: the bin-picking loop of this module; ``"shift"``: the shifting loop of
     :mod:`sim_collect.shift_loop` (section 5.4.1); ``"semantic"``: bin picking with object
     images (:mod:`sim_collect.semantic_loop`, section 5.5.3)."""
+    controller_url: str | None = None
+    """The controller service the grasp task's ``"model"`` policy calls instead of loading
+    ``model_dir`` (:mod:`pipeline.serve`)."""
 
     def policy_options(self) -> dict:
         """The keyword arguments of :func:`make_policy` beyond the policy name and widths."""
-        options = {"model_dir": self.model_dir, "strategy": self.strategy}
+        options = {
+            "model_dir": self.model_dir,
+            "strategy": self.strategy,
+            "controller_url": self.controller_url,
+        }
         return {k: v for k, v in options.items() if v is not None}
 
 

@@ -42,6 +42,7 @@ from pipeline.geometry import (
 from pipeline.grasp_height import action_height, jaws_inside_bin
 from pipeline.inference.backends import DEFAULT_BACKEND
 from pipeline.selection import parse_strategy
+from pipeline.service.client import ControllerClient
 from pipeline.shifting import EXPLORE_HIGH, EXPLORE_LOW, ShiftExploration
 from sim_collect.oracle import LOOKAHEAD_TRIES, GraspCandidate, Oracle, OracleChoice
 from sim_collect.primitives import PrimitiveResult, grasp
@@ -141,11 +142,15 @@ DEFAULT_MODEL_STRATEGY = "prob:2"
 
 
 class ModelPolicy:
-    """A model folder run by :class:`pipeline.controller.GraspController`, chosen by a strategy.
+    """A model folder run by :class:`pipeline.controller.GraspController`, chosen by a strategy;
+    or, with ``controller_url``, the controller service of :mod:`pipeline.serve` that runs one
+    (the path a real cell takes).
 
     ``strategy`` is a spec of :func:`pipeline.selection.parse_strategy`, e.g. ``"prob:2"`` or
     ``"egreedy:0.2:prob:2:top:25"``; the actions are logged with policy ``model:<spec>``, the
-    model's id and the estimated reward of the chosen action.
+    model's id and the estimated reward of the chosen action. Through the service each
+    decision's selection draws from a generator seeded by one draw of the shard's, so a shard
+    is reproducible, but not the same as with the model folder in this process.
     """
 
     name = "model"
@@ -153,32 +158,50 @@ class ModelPolicy:
     def __init__(
         self,
         widths_m: tuple[float, ...],
-        model_dir: Path,
+        model_dir: Path | None = None,
         strategy: str = DEFAULT_MODEL_STRATEGY,
         backend: str = DEFAULT_BACKEND,
+        controller_url: str | None = None,
     ) -> None:
-        # One thread per shard, whatever the number of workers: a log must not depend on it.
-        self.controller = GraspController.from_folder(
-            model_dir, backend=backend, num_threads=MODEL_POLICY_THREADS, mask_margin_m=BIN_MARGIN_M
-        )
+        if (model_dir is None) == (controller_url is None):
+            raise ValueError("the model policy needs a model folder or a controller URL (one)")
         self.strategy = parse_strategy(strategy)
-        model_widths = tuple(
-            p.gripper_width_m for p in self.controller.manifest.primitives if p.kind == "grasp"
-        )
+        self.client = None if controller_url is None else ControllerClient(controller_url)
+        if self.client is None:
+            # One thread per shard, whatever the number of workers: a log must not depend on it.
+            self.controller = GraspController.from_folder(
+                model_dir,
+                backend=backend,
+                num_threads=MODEL_POLICY_THREADS,
+                mask_margin_m=BIN_MARGIN_M,
+            )
+            primitives = self.controller.manifest.primitives
+            self.model_id = self.controller.manifest.model_id
+            self.needs_color = self.controller.needs_color
+            widths = [p.gripper_width_m for p in primitives if p.kind == "grasp"]
+        else:
+            health = self.client.health()
+            self.model_id, self.needs_color = health["model_id"], health["needs_color"]
+            widths = [p["gripper_width_m"] for p in health["primitives"] if p["kind"] == "grasp"]
+        model_widths = tuple(widths)
         if len(model_widths) != len(widths_m) or not np.allclose(model_widths, widths_m):
             raise ValueError(
-                f"the model at {model_dir} grasps with widths {model_widths} m but the cell is "
-                f"configured for {tuple(widths_m)} m"
+                f"the model at {model_dir or controller_url} grasps with widths {model_widths} m "
+                f"but the cell is configured for {tuple(widths_m)} m"
             )
         self.policy_name = f"{self.name}:{self.strategy.spec}"
 
+    def _decide(self, observation: Observation, rng: np.random.Generator):
+        depth, color, camera = observation.depth, observation.color, observation.camera
+        if self.client is not None:
+            seed = int(rng.integers(2**63))
+            spec = self.strategy.spec
+            return self.client.decide(depth, color, camera, observation.bin, spec, seed=seed)
+        inference = self.controller.infer(depth, color, camera, observation.bin)
+        return self.controller.select(inference, self.strategy, rng, depth, camera)
+
     def select(self, observation: Observation, rng: np.random.Generator) -> Action:
-        inference = self.controller.infer(
-            observation.depth, observation.color, observation.camera, observation.bin
-        )
-        decision = self.controller.select(
-            inference, self.strategy, rng, observation.depth, observation.camera
-        )
+        decision = self._decide(observation, rng)
         return Action(
             primitive=decision.primitive,
             primitive_index=decision.primitive_index,
@@ -188,7 +211,7 @@ class ModelPolicy:
             gripper_width_m=decision.gripper_width_m,
             policy=self.policy_name,
             estimated_reward=decision.estimated_reward,
-            model_id=self.controller.manifest.model_id,
+            model_id=self.model_id,
         )
 
 

@@ -113,8 +113,11 @@ class RemoteDecision:
     model_id: str
     backend: str
     primitive: str
+    primitive_index: int
+    """Output channel of the network (grasp primitives first, then shifts)."""
     kind: str
     gripper_width_m: float
+    rotation_index: int
     pose: Pose
     pixel: tuple[float, float]
     estimated_reward: float
@@ -129,8 +132,10 @@ class RemoteDecision:
             model_id=body["model_id"],
             backend=body["backend"],
             primitive=body["primitive"],
+            primitive_index=int(body["primitive_index"]),
             kind=body["kind"],
             gripper_width_m=float(body["gripper_width_m"]),
+            rotation_index=int(body["rotation_index"]),
             pose=Pose(**body["pose"]),
             pixel=tuple(body["pixel"]),
             estimated_reward=float(body["estimated_reward"]),

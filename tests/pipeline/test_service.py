@@ -4,18 +4,14 @@ once."""
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
-import threading
-import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import pytest
-import uvicorn
 
 from pipeline.controller import GraspController
 from pipeline.inference.plan import ControllerError
@@ -23,32 +19,7 @@ from pipeline.service.client import ControllerClient
 from pipeline.service.server import create_app
 from tests.models import write_model_folder
 from tests.pipeline.test_controller import BIN, CELL_CAMERA, scene_images
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Served:
-    """A uvicorn server of ``app`` in a thread of this process."""
-
-    def __init__(self, app) -> None:
-        self.url = f"http://127.0.0.1:{(port := free_port())}"
-        self.server = uvicorn.Server(
-            uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning")
-        )
-        self.thread = threading.Thread(target=self.server.run, daemon=True)
-        self.thread.start()
-        deadline = time.monotonic() + 20
-        while not self.server.started:
-            assert time.monotonic() < deadline, "the service did not start"
-            time.sleep(0.02)
-
-    def stop(self) -> None:
-        self.server.should_exit = True
-        self.thread.join(10)
+from tests.serving import Served, free_port
 
 
 @pytest.fixture(scope="module")

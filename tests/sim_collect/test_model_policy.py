@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -121,3 +122,51 @@ def test_random_grasps_keep_both_pads_inside_the_walls():
         assert jaws_inside_bin(a.pose.x, a.pose.y, a.pose.a, a.gripper_width_m, geometry), a
     assert len({a.rotation_index for a in actions}) == 20
     assert len({a.primitive_index for a in actions}) == len(TINY.grasp_widths_m)
+
+
+@pytest.fixture(scope="module")
+def service(model):
+    from pipeline.service.server import create_app
+    from tests.serving import Served
+
+    served = Served(create_app(model[0], backend="torch"))
+    yield served
+    served.stop()
+
+
+def test_the_model_policy_can_call_the_controller_service(model, service, tmp_path):
+    """The path a real cell takes: decisions from `python -m pipeline.serve`, reproducibly."""
+    _, manifest = model
+    runs = []
+    for name in ("a", "b"):
+        path = tmp_path / f"{name}.mcap"
+        shard = ShardSpec(0, 3, 7, path, policy="model", strategy="prob:2")
+        run_shard(TINY, replace(shard, controller_url=service.url))
+        log = msg.read_log(path)
+        runs.append([m.data for m in log.messages if m.topic == msg.ACTION_TOPIC])
+    assert runs[0] == runs[1] and len(runs[0]) == 3
+    for action in runs[0]:
+        assert action["policy"] == "model:prob:2" and action["model_id"] == manifest.model_id
+        assert 0.0 <= action["estimated_reward"] <= 1.0
+    assert log.metadata["run"]["controller_url"] == service.url
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"model_dir": "<model>"}, "a model folder or a controller URL, not both"),
+        ({"policy": "random"}, "apply to policy 'model'"),
+        ({"task": "shift"}, "applies to the grasp task's model policy"),
+        (
+            {"controller_url": "http://127.0.0.1:9"},
+            r"cannot load the model at http://127\.0\.0\.1:9",
+        ),
+    ],
+)
+def test_bad_controller_service_jobs_are_refused(model, service, tmp_path, change, message):
+    values = {"policy": "model", "controller_url": service.url, **change}
+    if values.get("model_dir") == "<model>":
+        values["model_dir"] = model[0]
+    job = CollectJob(TINY, 2, 0, tmp_path / "out", **values)
+    with pytest.raises(ValueError, match=message):
+        validate(job, force=False)
