@@ -21,7 +21,7 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 
 test: $(STAMP) lint
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n auto --durations=15
 
 # PROFILE=profiles/thesis.yaml runs a params profile: an overlay merged over params.yaml into
 # the run folder runs/<name> (a worktree of HEAD sharing the DVC cache); params.yaml stays.
