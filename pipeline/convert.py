@@ -437,6 +437,8 @@ class _Columns:
         self.data: dict[str, list] = {name: [] for name in TUPLE_SCHEMA.names}
         self._episodes: dict[int, int] = {}
         self._frames: dict[int, int] = {}
+        self._starts_ns: dict[int, int] = {}
+        """Log time of each episode's first action."""
 
     def __len__(self) -> int:
         return len(self.data["index"])
@@ -471,13 +473,15 @@ class _Columns:
         episode = self._episodes.setdefault(a["episode_index"], len(self._episodes))
         frame = self._frames.get(episode, 0)
         self._frames[episode] = frame + 1
+        start_ns = self._starts_ns.setdefault(episode, action.log_time_ns)
         camera, (depth_before, color_before), (depth_after, color_after) = images
         seed, round_index, object_set = run
         row = {
             "index": len(self),
             "episode_index": episode,
             "frame_index": frame,
-            "timestamp": action.log_time_ns / 1e9,
+            "timestamp": (action.log_time_ns - start_ns) / 1e9,
+            "log_time_ns": action.log_time_ns,
             "source_file": source,
             "seed": seed,
             "round": round_index,
@@ -499,7 +503,11 @@ class _Columns:
             self.data[name].append(value)
 
     def table(self) -> pa.Table:
-        return pa.table(self.data, schema=TUPLE_SCHEMA)
+        """The rows, ``next.done`` set on the last row of each episode."""
+        episodes = self.data["episode_index"]
+        last = {episode: row for row, episode in enumerate(episodes)}
+        done = [last[episode] == row for row, episode in enumerate(episodes)]
+        return pa.table({**self.data, "next.done": done}, schema=TUPLE_SCHEMA)
 
 
 class _LogRows(NamedTuple):

@@ -1,8 +1,10 @@
 """The tuple dataset contract: one Parquet row per action (s, a, r, s'), in ``data/tuples/``.
 
 Columns follow LeRobot's bookkeeping (``index``, ``episode_index``, ``frame_index``,
-``timestamp``) plus the action, its outcome and the images before and after it, stored as
-lossless PNG bytes at the network's pixel size (:data:`pipeline.geometry.NETWORK_PIXEL_SIZE_M`):
+``timestamp``: seconds since the episode's first action, ``next.done``: the episode's last
+row; the cell clock's log time stays in ``log_time_ns``) plus the action, its outcome and the
+images before and after it, stored as lossless PNG bytes at the network's pixel size
+(:data:`pipeline.geometry.NETWORK_PIXEL_SIZE_M`):
 
 * depth: 16-bit PNG, ``value * DEPTH_PNG_SCALE_M`` metres along the view axis, 0 = no depth;
 * colour: 8-bit RGB PNG (null where the cell logged no colour).
@@ -41,7 +43,7 @@ import pyarrow.parquet as pq
 
 from pipeline.geometry import OrthographicCamera
 
-SCHEMA_VERSION = "1.3"
+SCHEMA_VERSION = "1.4"
 """Tuple schema version; readers accept files of the same major version."""
 DEPTH_PNG_SCALE_M = 1e-4
 """One unit of a 16-bit depth PNG is 0.1 mm; the range is 0.1 mm to 6.5535 m."""
@@ -98,12 +100,15 @@ TUPLE_SCHEMA = pa.schema(
         pa.field("executed_pose_a", pa.float64()),
         pa.field("executed_pose_b", pa.float64()),
         pa.field("executed_pose_c", pa.float64()),
+        pa.field("log_time_ns", pa.int64()),
+        pa.field("next.done", pa.bool_()),
     ]
 )
 """Column names, types and nullability of ``data/tuples/*.parquet``."""
 
 UNITS = {
-    "timestamp": "s (cell clock)",
+    "timestamp": "s since the episode's first action (1.3 and before: the cell clock)",
+    "log_time_ns": "ns, the cell clock's log time of the action",
     "pose_x": "m, bin frame",
     "pose_y": "m, bin frame",
     "pose_z": "m, bin frame",
@@ -148,7 +153,14 @@ IMAGE_COLUMNS = (
 EXECUTED_POSE_COLUMNS = tuple(f"executed_pose_{key}" for key in "xyzabc")
 """The measured pose a primitive acted at (log format 1.3); null where the log has none. A row
 whose executed pose is off its command carries the flag ``pose_error`` (``pipeline.convert``)."""
-ADDED_COLUMNS = {"1.1": OBJECT_COLUMNS, "1.2": PLACE_COLUMNS, "1.3": EXECUTED_POSE_COLUMNS}
+EPISODE_COLUMNS = ("log_time_ns", "next.done")
+"""LeRobot's end-of-episode flag and the log time that ``timestamp`` no longer holds (1.4)."""
+ADDED_COLUMNS = {
+    "1.1": OBJECT_COLUMNS,
+    "1.2": PLACE_COLUMNS,
+    "1.3": EXECUTED_POSE_COLUMNS,
+    "1.4": EPISODE_COLUMNS,
+}
 """Nullable columns each minor version appended to :data:`TUPLE_SCHEMA`: null when reading a
 file of an older minor version."""
 

@@ -118,7 +118,7 @@ def test_action_and_result_columns_equal_the_log(tuples, log):
             assert row[name] == a[name]
         for name in ("reward", "grasp_success", "collision", "duration_s", "flags"):
             assert row[name] == r[name]
-        assert row["timestamp"] == action.log_time_ns / 1e9
+        assert row["log_time_ns"] == action.log_time_ns
         assert (row["seed"], row["round"], row["object_set"]) == (1, 0, "primitives")
 
 
@@ -141,7 +141,11 @@ def test_episodes_are_global_and_frames_count_within_them(raw, other, tmp_path):
     assert second["episode_index"].min() == first["episode_index"].max() + 1
     for episode in frame.partition_by("episode_index"):
         assert episode["frame_index"].to_list() == list(range(episode.height))
-        assert episode["timestamp"].is_sorted()
+        # LeRobot's bookkeeping: seconds since the episode's first action, done on its last row
+        start = episode["log_time_ns"][0]
+        assert episode["timestamp"].to_list() == [(t - start) / 1e9 for t in episode["log_time_ns"]]
+        assert episode["timestamp"][0] == 0.0 and episode["timestamp"].is_sorted()
+        assert episode["next.done"].to_list() == [False] * (episode.height - 1) + [True]
 
 
 def test_logs_of_several_round_directories_keep_distinct_names_and_episodes(raw, other, tmp_path):

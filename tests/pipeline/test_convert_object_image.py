@@ -22,6 +22,7 @@ from pipeline.convert import ConvertWarning, convert_logs
 from pipeline.geometry import NETWORK_PIXEL_SIZE_M, OrthographicCamera
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M, OBJECT_SCENE
 from pipeline.schema import (
+    EPISODE_COLUMNS,
     EXECUTED_POSE_COLUMNS,
     METADATA_KEY,
     OBJECT_COLUMNS,
@@ -210,9 +211,10 @@ def test_results_validate_the_optional_field():
 
 
 def write_version_1_0(table: pa.Table, path: Path) -> None:
-    """``table`` as a tuple file of schema 1.0: no object (1.1), place (1.2) or executed pose
-    (1.3) columns."""
-    old = table.drop_columns([*OBJECT_COLUMNS, *PLACE_COLUMNS, *EXECUTED_POSE_COLUMNS])
+    """``table`` as a tuple file of schema 1.0: no object (1.1), place (1.2), executed pose
+    (1.3) or episode (1.4) columns."""
+    added = [*OBJECT_COLUMNS, *PLACE_COLUMNS, *EXECUTED_POSE_COLUMNS, *EPISODE_COLUMNS]
+    old = table.drop_columns(added)
     info = {"schema_version": "1.0", "units": {}}
     pq.write_table(old.replace_schema_metadata({METADATA_KEY: json.dumps(info)}), path)
 
@@ -226,6 +228,7 @@ def test_tuple_files_of_version_1_0_read_with_null_object_columns(tmp_path):
     assert everything["object_color"].to_pylist() == [None, None, None]
     assert everything["grasp_index"].to_pylist() == [None, None, None]
     assert everything["executed_pose_a"].to_pylist() == [None, None, None]
+    assert everything["next.done"].to_pylist()[:2] == [None, None]
     some = read_tuples(tmp_path / "a.parquet", columns=["object_pixel_size_m", "index"])
     assert some.column_names == ["object_pixel_size_m", "index"]
     assert some.to_pylist() == [
