@@ -68,6 +68,7 @@ from pipeline.messages import (
     calibration_topic,
     color_topic,
     depth_topic,
+    message_count,
     projection_topic,
     read_log,
     validate_json,
@@ -651,12 +652,18 @@ class _Batch:
     """Shard identity (:func:`_shard_identity`) -> its converted log, in file order."""
     bad: dict[str, str] = field(default_factory=dict)
     duplicates: dict[str, str] = field(default_factory=dict)
+    _actions_seen: int = 0
+
+    def actions(self) -> int:
+        """Actions seen so far in the logs converted or left out (for the progress bar)."""
+        return self._actions_seen
 
     def convert(self, path: Path, source: str, pixel_size_m: float) -> None:
         """Convert one log, or (as the options say) refuse it or leave it out."""
         log = self._unless_bad(source, lambda: _read(path))
         if log is None:
             return
+        self._actions_seen += sum(m.topic == ACTION_TOPIC for m in log.messages)
         identity = _shard_identity(path, log)
         kept = self.kept.get(identity)
         if kept is not None and not self._replaces(kept, path, source, log, identity):
@@ -733,8 +740,13 @@ def convert_logs(
     start = time.perf_counter()
     logs = find_logs(inputs)
     batch = _Batch(skip_bad=skip_bad, skip_duplicates=skip_duplicates)
-    for path, source in tqdm(logs, desc="convert", unit="log", disable=not progress):
-        batch.convert(path, source, config.pixel_size_m)
+    counted = [message_count(path, ACTION_TOPIC) for path, _ in logs] if progress else []
+    total = None if None in counted else sum(counted)  # a truncated log: no total, a count
+    with tqdm(total=total, desc="convert", unit="action", disable=not progress) as bar:
+        for (path, source), count in zip(logs, counted or [None] * len(logs), strict=True):
+            before = batch.actions()
+            batch.convert(path, source, config.pixel_size_m)
+            bar.update(batch.actions() - before if total is None else count)
     if not batch.kept:
         why = "; ".join(batch.bad.values())
         raise ConvertError(f"none of the {len(logs)} logs could be converted: {why}")

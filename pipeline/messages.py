@@ -924,6 +924,21 @@ def iter_log(path: Path, topics: Collection[str] | None = None) -> Iterator[LogM
     return _iter_complete(path, topics) if complete else _iter_scanned(path, topics)
 
 
+def message_count(path: Path, topic: str) -> int | None:
+    """How many messages on ``topic`` a complete log holds, from its summary's statistics
+    without reading the messages; None for a file without a readable summary (truncated,
+    foreign or corrupt: :func:`read_log` says which)."""
+    try:
+        with _open_log(path) as stream:
+            summary = SeekingReader(stream, record_size_limit=_size(stream)).get_summary()
+    except (LogFormatError, OSError, *_BROKEN_RECORD):
+        return None
+    if summary is None or summary.statistics is None:
+        return None
+    counts = summary.statistics.channel_message_counts
+    return sum(counts.get(i, 0) for i, c in summary.channels.items() if c.topic == topic)
+
+
 def _has_summary(reader: SeekingReader) -> bool:
     """Whether the file ends with a readable footer and summary (it is complete)."""
     try:

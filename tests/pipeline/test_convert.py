@@ -1,6 +1,7 @@
 """Convert: real MCAP logs of the simulated cell -> tuple Parquet, statistics, the stage CLI."""
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -368,3 +369,22 @@ def test_the_executed_pose_of_a_clean_log_matches_its_command(tuples):
     )
     assert planar.max() < 0.005
     assert not rows["flags"].list.contains(msg.FLAG_POSE_ERROR).any()
+
+
+def test_the_progress_bar_counts_actions_against_the_logs_summaries(raw, other, tmp_path, capsys):
+    inputs = tmp_path / "raw"
+    inputs.mkdir()
+    shutil.copy(raw / "a.mcap", inputs / "a.mcap")
+    shutil.copy(other, inputs / "b.mcap")
+    assert msg.message_count(inputs / "b.mcap", msg.ACTION_TOPIC) == OTHER_ATTEMPTS
+    convert_logs([inputs], tmp_path / "t.parquet", progress=True)
+    bar = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
+    total = ATTEMPTS + OTHER_ATTEMPTS
+    assert f"{total}/{total}" in bar and "action" in bar
+    cut = inputs / "b.mcap"  # a truncated log has no summary: the bar counts without a total
+    cut.write_bytes(other.read_bytes()[: other.stat().st_size // 2])
+    assert msg.message_count(cut, msg.ACTION_TOPIC) is None
+    with pytest.warns(UserWarning):
+        convert_logs([inputs], tmp_path / "u.parquet", progress=True)
+    bar = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
+    assert re.search(r"convert: \d+ ?action \[", bar), bar
