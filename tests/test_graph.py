@@ -1,5 +1,7 @@
 """dvc.yaml is written from stages/graph.py, with dependencies derived from the code."""
 
+import subprocess
+import sys
 from pathlib import Path
 
 import yaml
@@ -48,3 +50,12 @@ def test_every_profile_has_the_same_graph():
     # make repro PROFILE=... copies a profile over params.yaml and checks dvc.yaml first.
     for profile in sorted((ROOT / "profiles").glob("*.yaml")):
         assert render(merged_params(profile)) == render(_params()), profile.name
+
+
+def test_the_documented_dag_is_the_pipelines():
+    """docs/dag.md shows `dvc dag --md` of dvc.yaml as it is."""
+    dvc = Path(sys.executable).with_name("dvc")
+    run = subprocess.run([dvc, "dag", "--md"], cwd=ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    documented = (ROOT / "docs" / "dag.md").read_text()
+    assert documented.endswith(run.stdout), "regenerate docs/dag.md with `dvc dag --md`"
