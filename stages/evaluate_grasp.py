@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,7 +40,7 @@ from pipeline.reports.grasp import (
     write_report,
 )
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import ORACLE_MODES, Scenario, evaluate_scenario
+from sim_collect.evaluate import ORACLE_MODES, Scenario, evaluate_oracle, evaluate_scenario
 from stages.params import load_section
 
 HEATMAP_SAMPLES = 2
@@ -169,28 +171,42 @@ def main(argv: list[str] | None = None) -> None:
 
     results = {}
     start = time.perf_counter()
-    for key in tqdm(config.scenarios, desc="scenarios"):
-        scenario = Scenario.parse(key)
-        results[key] = evaluate_scenario(
-            controller,
-            cell_config,
-            scenario,
-            config.trials_for(key),
-            config.seed,
-            keep,
-            config.oracle,
-        )
-    if config.compare_height_rule:
-        controller.height_rule = config.other_height_rule
-        compared = {
-            key: evaluate_scenario(
-                controller, cell_config, Scenario.parse(key), config.trials_for(key), config.seed
-            ).metrics()
-            for key in tqdm(
-                config.compare_height_rule, desc=f"height rule {controller.height_rule}"
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as oracle_pool:
+        # The oracle's trials run in a process of their own beside the model's: the same
+        # seeds and results as one after the other, in less wall time on 2 cores.
+        oracles = {
+            key: oracle_pool.submit(
+                evaluate_oracle,
+                cell_config,
+                Scenario.parse(key),
+                config.trials_for(key),
+                config.seed,
+                config.oracle,
             )
+            for key in ([] if config.oracle == "none" else config.scenarios)
         }
-        controller.height_rule = config.height_rule
+        for key in tqdm(config.scenarios, desc="scenarios"):
+            scenario = Scenario.parse(key)
+            results[key] = evaluate_scenario(
+                controller, cell_config, scenario, config.trials_for(key), config.seed, keep
+            )
+        if config.compare_height_rule:
+            controller.height_rule = config.other_height_rule
+            compared = {
+                key: evaluate_scenario(
+                    controller,
+                    cell_config,
+                    Scenario.parse(key),
+                    config.trials_for(key),
+                    config.seed,
+                ).metrics()
+                for key in tqdm(
+                    config.compare_height_rule, desc=f"height rule {controller.height_rule}"
+                )
+            }
+            controller.height_rule = config.height_rule
+        for key, oracle in oracles.items():
+            results[key].oracle, results[key].oracle_mode = oracle.result(), config.oracle
     wall_s = time.perf_counter() - start
 
     model, manifest = load_torch_model(args.model)

@@ -30,6 +30,7 @@ from pipeline.messages import ACTION_TOPIC, read_log
 from pipeline.schema import read_tuples
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
+from sim_collect.evaluate import Scenario, evaluate_oracle
 from sim_collect.evaluate_place import observe_scene
 from sim_collect.objects import sample_objects
 from sim_collect.place_policies import ModelPickPlacePolicy
@@ -173,6 +174,14 @@ def test_the_chain_at_a_tiny_size(tmp_path):
     assert {"heatmaps.png", "resolution.png", "dataset_size.png"} <= set(metrics["figures"])
     assert 0.0 <= metrics["rounds"][0]["final_val_positive_rate"] <= 1.0
     assert "final_val_positive_rate" not in metrics["rounds"][1]  # round 1 has no model here
+    # the oracle ran in a process of its own beside the model's trials: the same trials
+    oracle = evaluate_oracle(
+        CellConfig.from_dict(CELL), Scenario.parse("primitives/1_of_3"), 1, 0, "lookahead"
+    )
+    assert (scenario["oracle_attempts"], scenario["oracle_successes"]) == (
+        oracle.attempts,
+        oracle.successes,
+    )
 
     shifting_chain(d, run, d / "models/grasp_r0")
 
