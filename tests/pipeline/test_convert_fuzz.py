@@ -20,8 +20,9 @@ from pipeline.schema import read_tuples
 
 CASES = 100
 BATCH = 25
-NUMBERING = ("index", "episode_index", "frame_index", "grasp_index", "source_file")
-"""Columns that number rows within the output, not facts of the log."""
+NUMBERING = ("index", "episode_index", "frame_index", "grasp_index", "source_file", "next.done")
+"""Columns that number rows within the output, not facts of the log (``next.done`` marks the
+last row of an episode that a truncation may have cut short)."""
 
 
 def rows_of(out: Path) -> list[tuple]:
