@@ -53,7 +53,7 @@ def main(
         "local",
         "--executor",
         help="local: worker processes of this machine; ray: one Ray task per shard, the same "
-        "logs (pip install '.[ray]').",
+        "logs (needs Ray: the project's ray extra).",
     ),
     address: str | None = typer.Option(
         None,

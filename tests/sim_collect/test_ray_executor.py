@@ -75,3 +75,4 @@ def test_the_cli_names_the_executor_options():
 
     result = CliRunner().invoke(app, ["--help"], env={"COLUMNS": "200"})
     assert "--executor" in result.output and "--address" in result.output
+    assert "the project's ray extra" in result.output  # no text lost to rich's markup
