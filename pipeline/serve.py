@@ -19,14 +19,21 @@ from pipeline.service.server import MAX_REQUEST_BYTES, create_app
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m pipeline.serve",
+        description="Serve a model folder's controller (grasp or grasp/shift) over HTTP: "
+        "POST /v1/decide, GET /v1/health, the API at /docs.",
+    )
     parser.add_argument("model", type=Path, help="exported model folder (data/models/grasp)")
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (loopback)")
-    parser.add_argument("--port", type=int, default=8000)
+    parser.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     parser.add_argument("--backend", default=DEFAULT_BACKEND, choices=BACKEND_CHOICES)
     parser.add_argument("--threads", type=int, help="inference threads (default: the runtime's)")
     parser.add_argument(
-        "--max-request-mb", type=float, default=MAX_REQUEST_BYTES / 2**20, help="body limit"
+        "--max-request-mb",
+        type=float,
+        default=MAX_REQUEST_BYTES / 2**20,
+        help=f"largest request body in MiB (default {MAX_REQUEST_BYTES / 2**20:g})",
     )
     args = parser.parse_args(argv)
     if not args.model.is_dir():
