@@ -53,14 +53,29 @@ class Scene:
     camera: OrthographicCamera
 
 
+def _rows(tuples_path: Path, count: int) -> list[dict]:
+    """The :data:`SCENE_COLUMNS` of ``count`` rows spread evenly over a tuples file, reading
+    only the row groups that hold them (a thesis-scale file holds gigabytes of images)."""
+    parquet = pq.ParquetFile(tuples_path)
+    total = parquet.metadata.num_rows
+    if total == 0:
+        raise ValueError(f"{tuples_path} holds no tuples to calibrate on")
+    wanted = np.unique(np.linspace(0, total - 1, min(count, total)).astype(int))
+    rows, start = [], 0
+    for group in range(parquet.num_row_groups):
+        size = parquet.metadata.row_group(group).num_rows
+        inside = wanted[(wanted >= start) & (wanted < start + size)] - start
+        if inside.size:
+            table = parquet.read_row_group(group, columns=SCENE_COLUMNS)
+            rows += table.take(inside).to_pylist()
+        start += size
+    return rows
+
+
 def logged_scenes(tuples_path: Path, count: int) -> list[Scene]:
     """``count`` scenes spread evenly over the rows of a tuples file (all rows if fewer)."""
-    table = pq.read_table(tuples_path, columns=SCENE_COLUMNS)
-    if table.num_rows == 0:
-        raise ValueError(f"{tuples_path} holds no tuples to calibrate on")
-    rows = np.unique(np.linspace(0, table.num_rows - 1, min(count, table.num_rows)).astype(int))
     scenes = []
-    for row in table.take(rows).to_pylist():
+    for row in _rows(tuples_path, count):
         color = row["color_before"]
         scenes.append(
             Scene(

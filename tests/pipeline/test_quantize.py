@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from pipeline import quantize
@@ -55,6 +56,19 @@ def test_logged_scenes_are_the_tuples_images_spread_over_the_rows(tuples):
     for scene in scenes:
         assert scene.depth.ndim == 2 and np.isfinite(scene.depth).all()
         assert scene.color is not None and scene.color.shape == (*scene.depth.shape, 3)
+
+
+def test_logged_scenes_read_one_row_group_at_a_time_and_pick_the_same_rows(tuples, tmp_path):
+    split = tmp_path / "split.parquet"
+    table = pq.read_table(tuples)
+    pq.write_table(table, split, row_group_size=1)
+    assert pq.ParquetFile(split).num_row_groups == TINY_LOG_ATTEMPTS
+    for count in (2, 3, 100):
+        a, b = logged_scenes(tuples, count), logged_scenes(split, count)
+        assert len(a) == len(b) == min(count, TINY_LOG_ATTEMPTS)
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_array_equal(x.depth, y.depth)
+            assert x.camera == y.camera
 
 
 def test_an_agreeing_graph_is_written_hashed_and_measured(kept):
