@@ -56,7 +56,13 @@ from pipeline.artifacts import (
 from pipeline.geometry import WINDOW_PX
 from pipeline.networks import ObjectNet, PickPlaceNet, SemanticGraspFCN
 from pipeline.object_image import OBJECT_FOLDER, OBJECT_IMAGE_PX, SEMANTIC_NETWORK
-from pipeline.quantize import logged_scenes, quantize_folder, split_scenes
+from pipeline.quantize import (
+    QuantizationReport,
+    Scene,
+    logged_scenes,
+    quantize_folder,
+    split_scenes,
+)
 
 PARITY_TOLERANCE = 1e-5
 """Largest accepted |sigmoid(onnx) - sigmoid(torch)|."""
@@ -346,10 +352,12 @@ def export_model(
     ``out_folder`` is written once, at the end. Returns the written manifest.
     """
     network = load_manifest(train_folder).network
-    if calibration is not None and network in (PLACE_NETWORK, SEMANTIC_NETWORK):
-        raise ExportError(f"int8 calibration is for grasp and grasp/shift FCNs, not {network!r}")
+    if calibration is not None and network == PLACE_NETWORK:
+        raise ExportError(f"int8 calibration is for the grasp FCNs, not {network!r}")
+    scenes = None
     if calibration is not None:
-        scenes = logged_scenes(calibration, calibration_scenes + test_scenes)
+        targets = network == SEMANTIC_NETWORK  # the grasps that imaged their object
+        scenes = logged_scenes(calibration, calibration_scenes + test_scenes, targets)
         split_scenes(scenes, calibration_scenes)  # refuse too few scenes before any work
     if network == PLACE_NETWORK:
         return export_place(
@@ -357,7 +365,7 @@ def export_model(
         )
     tolerance = PARITY_TOLERANCE if tolerance is None else tolerance
     if network == SEMANTIC_NETWORK:
-        return export_semantic(train_folder, out_folder, tolerance)
+        return export_semantic(train_folder, out_folder, tolerance, scenes, calibration_scenes)
     model, manifest = load_torch_model(train_folder)
     in_channels = len(manifest.input_channels)
     with tempfile.TemporaryDirectory() as tmp:
@@ -386,13 +394,7 @@ def export_model(
             fp32_folder, model, replace(manifest, metrics=metrics), onnx_writer=_copy_of(onnx_path)
         )
         report = quantize_folder(fp32_folder, scenes, int8_path, calibration_scenes)
-        metrics |= {
-            "int8_kept": report.kept,
-            "int8_decision_agreement": report.agreement,
-            "int8_calibration_scenes": report.calibration_scenes,
-            "int8_test_scenes": report.test_scenes,
-            "int8_max_reward_difference": report.max_reward_difference,
-        }
+        metrics |= _int8_metrics(report)
         graphs = {INT8_ONNX_FILE: _copy_of(int8_path)} if report.kept else {}
         return save_artifact(
             out_folder,
@@ -403,14 +405,32 @@ def export_model(
         )
 
 
+def _int8_metrics(report: QuantizationReport) -> dict:
+    """The manifest metrics of an int8 calibration (:func:`pipeline.quantize.quantize_folder`)."""
+    return {
+        "int8_kept": report.kept,
+        "int8_decision_agreement": report.agreement,
+        "int8_calibration_scenes": report.calibration_scenes,
+        "int8_test_scenes": report.test_scenes,
+        "int8_max_reward_difference": report.max_reward_difference,
+    }
+
+
 def export_semantic(
-    train_folder: Path, out_folder: Path, tolerance: float = PARITY_TOLERANCE
+    train_folder: Path,
+    out_folder: Path,
+    tolerance: float = PARITY_TOLERANCE,
+    calibration: list[Scene] | None = None,
+    calibration_scenes: int = CALIBRATION_SCENES,
 ) -> ModelManifest:
     """Export a semantic grasping folder and its ``object/`` folder, both verified.
 
     Writes ``out_folder`` (manipulation network) and ``out_folder / "object"`` (object
     network), each with weights, ``model.onnx`` and its manifest with the measured parity;
-    assembled beside ``out_folder`` and renamed into place. Returns the manipulation manifest.
+    with ``calibration`` (logged scenes with targets) the manipulation network also gets
+    ``model_int8.onnx`` where it agrees with fp32 (``calibration_scenes`` of them calibrate;
+    :mod:`pipeline.quantize`), the object network stays fp32. Assembled beside ``out_folder``
+    and renamed into place. Returns the manipulation manifest.
     """
     model, manifest = load_torch_model(train_folder)
     object_net, object_manifest = load_torch_model(Path(train_folder) / OBJECT_FOLDER)
@@ -467,6 +487,18 @@ def export_semantic(
             replace(object_manifest, metrics=object_metrics),
             onnx_writer=_copy_of(object_onnx),
         )
+        if calibration is not None:
+            int8_path = Path(tmp) / INT8_ONNX_FILE
+            report = quantize_folder(staging, calibration, int8_path, calibration_scenes)
+            kept_object = shutil.move(staging / OBJECT_FOLDER, Path(tmp) / OBJECT_FOLDER)
+            written = save_artifact(
+                staging,
+                model,
+                replace(manifest, metrics=metrics | _int8_metrics(report)),
+                onnx_writer=_copy_of(onnx_path),
+                graphs={INT8_ONNX_FILE: _copy_of(int8_path)} if report.kept else {},
+            )
+            shutil.move(kept_object, staging / OBJECT_FOLDER)
     if out_folder.exists():
         shutil.rmtree(out_folder)
     os.replace(staging, out_folder)

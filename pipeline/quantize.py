@@ -4,10 +4,14 @@ ONNX Runtime's static quantization (QDQ: int8 weights per output channel, uint8 
 MinMax ranges) of a model folder's fp32 ``model.onnx`` writes ``model_int8.onnx``, run by the
 controllers' ``"onnx-int8"`` backend (:mod:`pipeline.inference.backends`). The activation
 ranges come from the canvases the fp32 controller builds for logged scenes (the ``depth_before``
-and ``color_before`` images of a tuples file), not from random images.
+and ``color_before`` images of a tuples file), not from random images. A semantic grasping
+FCN (section 5.5) is calibrated and checked on the logged grasps that imaged their object: the
+bin before the grasp with that object as the target (its embedding is the graph's second
+input), deciding on the combined reward of eq. 5.11; its object network stays fp32.
 
 The guard is the controller's decision, not the logits: on other logged scenes than those that
-calibrated, the int8 controller's best action (Top(1) over every valid output) must be the
+calibrated, the int8 controller's best action (Top(1) over every valid action output: every
+output of a grasp or grasp/shift FCN, the combined grasp outputs of a semantic one) must be the
 fp32 one, or one whose fp32 reward is within :data:`AGREEMENT_REWARD_TOLERANCE` of the fp32
 best, in at least :data:`MIN_AGREEMENT` of the decisions; below that, the graph is not kept.
 """
@@ -30,11 +34,13 @@ from onnxruntime.quantization import (
 )
 from onnxruntime.quantization.shape_inference import quant_pre_process
 
-from pipeline.artifacts import ONNX_FILE
+from pipeline.artifacts import ONNX_FILE, load_manifest
 from pipeline.controller import GraspController, Inference
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.inference.backends import OnnxBackend, onnx_session
+from pipeline.object_image import SEMANTIC_NETWORK
 from pipeline.schema import camera_of, decode_color_png, decode_depth_png
+from pipeline.semantic import SemanticController
 
 AGREEMENT_REWARD_TOLERANCE = 0.02
 """An int8 decision agrees if its fp32 reward is at most this far below the fp32 best."""
@@ -46,69 +52,107 @@ SCENE_COLUMNS += ["image_width", "image_height"]
 
 @dataclass(frozen=True)
 class Scene:
-    """One logged top-down image: depth (H, W) metres, colour (H, W, 3) uint8 or None."""
+    """One logged top-down image: depth (H, W) metres, colour (H, W, 3) uint8 or None; for
+    semantic grasping the ``target``, the object image (h, w, 3) uint8 of the grasp."""
 
     depth: np.ndarray
     color: np.ndarray | None
     camera: OrthographicCamera
+    target: np.ndarray | None = None
 
 
-def _rows(tuples_path: Path, count: int) -> list[dict]:
-    """The :data:`SCENE_COLUMNS` of ``count`` rows spread evenly over a tuples file, reading
-    only the row groups that hold them (a thesis-scale file holds gigabytes of images)."""
+def _rows(tuples_path: Path, count: int, targets: bool) -> list[dict]:
+    """The :data:`SCENE_COLUMNS` (and ``object_color``) of ``count`` rows spread evenly over
+    a tuples file (over its rows with an object image if ``targets``), reading only the row
+    groups that hold them (a thesis-scale file holds gigabytes of images)."""
     parquet = pq.ParquetFile(tuples_path)
-    total = parquet.metadata.num_rows
-    if total == 0:
-        raise ValueError(f"{tuples_path} holds no tuples to calibrate on")
-    wanted = np.unique(np.linspace(0, total - 1, min(count, total)).astype(int))
+    if targets:  # null together with the object images, and cheap to read
+        sizes = pq.read_table(tuples_path, columns=["object_pixel_size_m"]).column(0)
+        candidates = np.flatnonzero(sizes.is_valid().to_numpy(zero_copy_only=False))
+    else:
+        candidates = np.arange(parquet.metadata.num_rows)
+    if candidates.size == 0:
+        what = "grasps with an object image" if targets else "tuples"
+        raise ValueError(f"{tuples_path} holds no {what} to calibrate on")
+    picks = np.linspace(0, candidates.size - 1, min(count, candidates.size)).astype(int)
+    wanted = candidates[np.unique(picks)]
+    columns = SCENE_COLUMNS + (["object_color"] if targets else [])
     rows, start = [], 0
     for group in range(parquet.num_row_groups):
         size = parquet.metadata.row_group(group).num_rows
         inside = wanted[(wanted >= start) & (wanted < start + size)] - start
         if inside.size:
-            table = parquet.read_row_group(group, columns=SCENE_COLUMNS)
-            rows += table.take(inside).to_pylist()
+            rows += parquet.read_row_group(group, columns=columns).take(inside).to_pylist()
         start += size
     return rows
 
 
-def logged_scenes(tuples_path: Path, count: int) -> list[Scene]:
-    """``count`` scenes spread evenly over the rows of a tuples file (all rows if fewer)."""
+def logged_scenes(tuples_path: Path, count: int, targets: bool = False) -> list[Scene]:
+    """``count`` scenes spread evenly over the rows of a tuples file (all rows if fewer);
+    ``targets``: over the grasps that imaged their object, each with it as its target."""
     scenes = []
-    for row in _rows(tuples_path, count):
+    for row in _rows(tuples_path, count, targets):
         color = row["color_before"]
         scenes.append(
             Scene(
                 decode_depth_png(row["depth_before"]),
                 None if color is None else decode_color_png(color),
                 camera_of(row),
+                decode_color_png(row["object_color"]) if targets else None,
             )
         )
     return scenes
 
 
-class _Canvases(CalibrationDataReader):
-    """The calibration reader: one network input at a time."""
+class _Feeds(CalibrationDataReader):
+    """The calibration reader: the network's inputs of one call at a time."""
 
-    def __init__(self, name: str, canvases: list[np.ndarray]) -> None:
-        self._feeds = iter([{name: c} for c in canvases])
+    def __init__(self, names: list[str], feeds: list[tuple[np.ndarray, ...]]) -> None:
+        self._feeds = iter([dict(zip(names, feed, strict=True)) for feed in feeds])
 
     def get_next(self) -> dict | None:
         return next(self._feeds, None)
 
 
+def _controller(folder: Path) -> GraspController:
+    """The fp32 ONNX controller of a grasp, grasp/shift or semantic grasping folder."""
+    if load_manifest(folder).network == SEMANTIC_NETWORK:
+        return SemanticController.from_folder(folder, backend="onnx")
+    return GraspController.from_folder(folder, backend="onnx")
+
+
 def _infer(controller: GraspController, scenes: list[Scene]) -> list[Inference]:
+    """The inference each scene's decision is taken on (the combined eq. 5.11 for semantic)."""
     geometry = BinGeometry(*controller.manifest.bin_size_m)
-    return [controller.infer(s.depth, s.color, s.camera, geometry) for s in scenes]
+    inferences = []
+    for s in scenes:
+        if isinstance(controller, SemanticController):
+            controller.set_target(s.target)
+            inference = controller.infer(s.depth, s.color, s.camera, geometry)
+            inferences.append(controller.combined(inference))
+        else:
+            inferences.append(controller.infer(s.depth, s.color, s.camera, geometry))
+    return inferences
 
 
-def decision_agreement(reference: list[Inference], candidate: list[Inference]) -> float:
-    """Share of scenes where ``candidate``'s best valid action is ``reference``'s, or one whose
-    reference reward is within :data:`AGREEMENT_REWARD_TOLERANCE` of the reference best."""
+def _action_channels(controller: GraspController) -> np.ndarray | None:
+    """The output channels decisions choose among (None: all; semantic: the grasps)."""
+    if isinstance(controller, SemanticController):
+        return np.arange(controller.num_grasp_primitives)
+    return None
+
+
+def decision_agreement(
+    reference: list[Inference], candidate: list[Inference], channels: np.ndarray | None = None
+) -> float:
+    """Share of scenes where ``candidate``'s best valid action (among ``channels``, None:
+    all) is ``reference``'s, or one whose reference reward is within
+    :data:`AGREEMENT_REWARD_TOLERANCE` of the reference best."""
     agree = 0
     for ref, other in zip(reference, candidate, strict=True):
-        ref_rewards = np.where(ref.valid, ref.rewards, -np.inf)
-        chosen = int(np.argmax(np.where(other.valid, other.rewards, -np.inf)))
+        pick = slice(None) if channels is None else channels
+        ref_rewards = np.where(ref.valid, ref.rewards, -np.inf)[:, pick]
+        chosen = int(np.argmax(np.where(other.valid, other.rewards, -np.inf)[:, pick]))
         agree += bool(ref_rewards.flat[chosen] >= ref_rewards.max() - AGREEMENT_REWARD_TOLERANCE)
     return agree / len(reference)
 
@@ -142,41 +186,43 @@ def split_scenes(scenes: list[Scene], calibration_count: int) -> tuple[list, lis
 def quantize_folder(
     folder: Path, scenes: list[Scene], out: Path, calibration_count: int
 ) -> QuantizationReport:
-    """Quantize ``folder``'s ``model.onnx`` (a grasp or grasp/shift FCN) into ``out``.
+    """Quantize ``folder``'s ``model.onnx`` (a grasp, grasp/shift or semantic grasping FCN;
+    semantic scenes carry targets) into ``out``.
 
     ``calibration_count`` of ``scenes`` (:func:`split_scenes`) calibrate, the others measure
     the agreement; ``out`` is written only if the graph is kept.
     """
     calibration, test = split_scenes(scenes, calibration_count)
-    fp32 = GraspController.from_folder(folder, backend="onnx")
-    canvases: list[np.ndarray] = []
+    fp32 = _controller(folder)
+    feeds: list[tuple[np.ndarray, ...]] = []
     network = fp32.backend
 
     def recording(batch: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
-        canvases.append(batch.numpy().copy())
+        feeds.append(tuple(x.numpy().copy() for x in (batch, *inputs)))
         return network(batch, *inputs)
 
     fp32.backend = recording
     _infer(fp32, calibration)
     fp32.backend = network
     reference = _infer(fp32, test)
+    channels = _action_channels(fp32)
     with tempfile.TemporaryDirectory() as tmp:
         prepared, quantized = Path(tmp) / "prepared.onnx", Path(tmp) / "int8.onnx"
         quant_pre_process(str(Path(folder) / ONNX_FILE), str(prepared))
         quantize_static(
             str(prepared),
             str(quantized),
-            _Canvases(network.input_names[0], canvases),
+            _Feeds(network.input_names, feeds),
             quant_format=QuantFormat.QDQ,
             per_channel=True,
             activation_type=QuantType.QUInt8,
             weight_type=QuantType.QInt8,
             calibrate_method=CalibrationMethod.MinMax,
         )
-        int8 = GraspController.from_folder(folder, backend="onnx")
+        int8 = _controller(folder)
         int8.backend = OnnxBackend(onnx_session(quantized, None))
         candidate = _infer(int8, test)
-        agreement = decision_agreement(reference, candidate)
+        agreement = decision_agreement(reference, candidate, channels)
         kept = bool(agreement >= MIN_AGREEMENT)
         if kept:
             out.write_bytes(quantized.read_bytes())

@@ -200,14 +200,17 @@ class SemanticController(GraspController):
         mask_margin_m: float = MASK_MARGIN_M,
     ) -> SemanticController:
         """Load ``folder`` (manipulation NN, with ``backend``) and ``folder/object`` (object NN:
-        ONNX Runtime for ``"onnx"``, else fp32 PyTorch); ``num_threads`` as in
+        ONNX Runtime for ``"onnx"`` and ``"onnx-int8"``, in fp32; else fp32 PyTorch);
+        ``num_threads`` as in
         :meth:`GraspController.from_folder`."""
         folder = Path(folder)
         backend = resolve_backend(backend, folder)
         manifest = load_manifest(folder)
         _check_manifest(manifest, semantic=True)  # before looking for the object NN
         embedder = ObjectEmbedder.from_folder(
-            folder / OBJECT_FOLDER, "onnx" if backend == "onnx" else "torch", num_threads
+            folder / OBJECT_FOLDER,
+            "onnx" if backend in ("onnx", "onnx-int8") else "torch",
+            num_threads,
         )
         network = BACKENDS[backend](folder, manifest, num_threads)
         return cls(manifest, network, backend, embedder, mask_margin_m)

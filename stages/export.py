@@ -4,9 +4,11 @@ Reads ``--model`` (weights + manifest, as written by a training stage), exports 
 dynamic batch and image size, checks ONNX Runtime against PyTorch at two image sizes and
 writes weights, ``model.onnx`` and the manifest (with the measured parity) to ``--out``. A
 semantic grasping model (``train_semantic``) is written with its object network in
-``--out``/object, verified the same way. With ``--calibration TUPLES`` a grasp or grasp/shift
-FCN also gets ``model_int8.onnx`` for CPUs without native bf16, calibrated on logged scenes and
-kept only if the int8 controller's decisions agree with fp32's on >= 98 % of other scenes.
+``--out``/object, verified the same way. With ``--calibration TUPLES`` a grasp, grasp/shift or
+semantic grasping FCN also gets ``model_int8.onnx`` for CPUs without native bf16, calibrated on
+logged scenes (for semantic grasping: the grasps that imaged their object, with it as the
+target) and kept only if the int8 controller's decisions agree with fp32's on >= 98 % of other
+scenes.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ def main(argv: list[str] | None = None) -> None:
         "--calibration",
         type=Path,
         help="tuples file whose logged scenes calibrate and check an int8 graph "
-        "(model_int8.onnx; grasp and grasp/shift FCNs)",
+        "(model_int8.onnx; grasp, grasp/shift and semantic FCNs)",
     )
     parser.add_argument(
         "--calibration-scenes",

@@ -375,7 +375,9 @@ def semantic_chain() -> Chain:
             params=("train_semantic",),
             outs=("data/train/semantic",),
         ),
-        export("export_semantic", "data/train/semantic", "data/models/semantic"),
+        export(
+            "export_semantic", "data/train/semantic", "data/models/semantic", calibration=tuples
+        ),
         Stage(
             "evaluate_semantic",
             "evaluate_semantic",

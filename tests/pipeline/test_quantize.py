@@ -16,13 +16,16 @@ from pipeline import quantize
 from pipeline.artifacts import INT8_ONNX_FILE, ArtifactError, load_manifest, sha256_of
 from pipeline.controller import GraspController
 from pipeline.convert import convert_logs
-from pipeline.export import ExportError, export_model
+from pipeline.export import export_model
 from pipeline.geometry import BinGeometry
 from pipeline.inference.backends import native_bf16
 from pipeline.quantize import decision_agreement, logged_scenes, quantize_folder
+from pipeline.schema import write_tuples
+from pipeline.semantic import SemanticController
 from stages import export as export_stage
-from tests.models import write_model_folder, write_semantic_model_folder
+from tests.models import edit_manifest, write_model_folder, write_semantic_model_folder
 from tests.pipeline.conftest import TINY_LOG_ATTEMPTS
+from tests.pipeline.test_train_semantic import _tuples as semantic_tuples
 
 
 @pytest.fixture(scope="module")
@@ -134,13 +137,14 @@ def test_agreement_counts_a_decision_within_the_reward_tolerance(kept, tuples):
         assert got == agrees
 
 
-def test_too_few_scenes_and_non_fcn_folders_are_refused(trained, tuples, tmp_path):
+def test_too_few_scenes_and_semantic_folders_without_targets_are_refused(trained, tuples, tmp_path):
     for count in (0, 2):  # none calibrating; only 1 left to check
         with pytest.raises(ValueError, match="at least 1 calibrating and 2 checking"):
             quantize_folder(trained, logged_scenes(tuples, 3), tmp_path / "x.onnx", count)
-    write_semantic_model_folder(tmp_path / "semantic")
-    with pytest.raises(ExportError, match="int8 calibration is for grasp"):
+    write_semantic_model_folder(tmp_path / "semantic")  # these tuples image no object
+    with pytest.raises(ValueError, match="no grasps with an object image"):
         export_model(tmp_path / "semantic", tmp_path / "out", calibration=tuples)
+    assert not (tmp_path / "out").exists()
 
 
 def test_the_stage_prints_the_agreement_and_refuses_a_missing(trained, tuples, tmp_path, capsys):
@@ -178,3 +182,36 @@ def test_the_stage_prints_the_agreement_and_refuses_a_missing(trained, tuples, t
         )
     assert exit_info.value.code == 2
     assert "--calibration nope.parquet is not a file" in capsys.readouterr().err
+
+
+def test_a_semantic_fcn_is_calibrated_on_the_grasps_that_imaged_their_object(tmp_path):
+    """The second input, the target's embedding, is calibrated and checked too: the bin before
+    each grasp with its own object image as the target, decisions on eq. 5.11's reward."""
+    tuples = tmp_path / "semantic.parquet"
+    write_tuples(semantic_tuples(0), tuples)
+    with_object = pq.read_table(tuples, columns=["object_color"]).column(0).is_valid()
+    scenes = logged_scenes(tuples, 100, targets=True)
+    assert len(scenes) == sum(with_object.to_pylist()) >= 6
+    assert all(s.target is not None and s.target.ndim == 3 for s in scenes)
+    write_semantic_model_folder(tmp_path / "train")
+    # the synthetic images show 0.15 x 0.15 m: a bin that fits them
+    edit_manifest(tmp_path / "train", lambda raw: raw | {"bin_size_m": [0.14, 0.14, 0.09]})
+    out = tmp_path / "model"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(quantize, "MIN_AGREEMENT", 0.0)  # untrained: keep it to test it
+        # the embeddings are scaled up 20x (tests/models.py): parity within 1e-4, not 1e-5
+        export_model(tmp_path / "train", out, 1e-4, calibration=tuples, calibration_scenes=3)
+    metrics = load_manifest(out).metrics
+    assert metrics["int8_kept"] is True and metrics["int8_test_scenes"] == len(scenes) - 3
+    assert (out / "object" / "model.onnx").is_file()  # the object NN stays, in fp32
+    assert not (out / "object" / INT8_ONNX_FILE).exists()
+    fp32 = SemanticController.from_folder(out, backend="onnx")
+    int8 = SemanticController.from_folder(out)  # auto
+    assert int8.backend_name == ("torch-bf16" if native_bf16() else "onnx-int8")
+    scene = scenes[0]
+    geometry = BinGeometry(*fp32.manifest.bin_size_m)
+    for controller in (fp32, int8):
+        controller.set_target(scene.target)
+    a, b = (c.infer(scene.depth, scene.color, scene.camera, geometry) for c in (fp32, int8))
+    if not native_bf16():
+        assert 0 < np.abs(a.rewards - b.rewards)[a.valid].max() < 0.5
