@@ -58,10 +58,17 @@ class ControllerClient:
         strategy: str = "top:1",
         kind: str = "grasp",
         seed: int = 0,
+        target: np.ndarray | None = None,
+        object_weight: float | None = None,
     ) -> RemoteDecision:
         """One decision for a top-down image (inputs as :meth:`GraspController.infer`); the
-        selection draws from ``np.random.default_rng(seed)`` in the service."""
-        body = decide_request(depth, color, camera, bin_geometry, strategy, kind, seed)
+        selection draws from ``np.random.default_rng(seed)`` in the service. A semantic
+        grasping model needs ``target``, the object image to grasp (``object_weight``:
+        omega_o of eq. 5.11, None: the model's default), as
+        :meth:`SemanticController.step`."""
+        body = decide_request(
+            depth, color, camera, bin_geometry, strategy, kind, seed, target, object_weight
+        )
         start = time.perf_counter()
         answer = self._call("POST", "/decide", json=body)
         return RemoteDecision.from_json(answer, (time.perf_counter() - start) * 1e3)

@@ -1,7 +1,8 @@
 """What the controller service and its client send: JSON bodies, images as base64 raw arrays.
 
 A decision request holds the depth image ((H, W) float32 metres), the colour image ((H, W, 3)
-uint8) or null, the camera and the bin (as :class:`~pipeline.geometry.OrthographicCamera` and
+uint8) or null, for a semantic grasping model the target's object image and omega_o, the camera
+and the bin (as :class:`~pipeline.geometry.OrthographicCamera` and
 :class:`~pipeline.geometry.BinGeometry`), the selection strategy (section 3.7), the primitive
 kind and the seed of the selection's generator, so a request decides as an in-process call with
 ``np.random.default_rng(seed)`` does. Arrays travel as raw little-endian bytes in base64
@@ -51,6 +52,10 @@ class DecideRequest(BaseModel):
     strategy: str = "top:1"
     kind: str = "grasp"
     seed: int = 0
+    target: ArrayField | None = None
+    """Semantic grasping (section 5.5): the object image (h, w, 3) uint8 of what to grasp."""
+    object_weight: float | None = None
+    """Semantic grasping: omega_o of eq. 5.11 (None: the controller's default)."""
 
 
 def encode_array(array: np.ndarray) -> dict:
@@ -93,8 +98,10 @@ def decide_request(
     strategy: str,
     kind: str,
     seed: int,
+    target: np.ndarray | None = None,
+    object_weight: float | None = None,
 ) -> dict:
-    """The JSON body of a decision request."""
+    """The JSON body of a decision request (``target``, ``object_weight``: semantic only)."""
     return {
         "depth": encode_array(depth),
         "color": None if color is None else encode_array(color),
@@ -103,6 +110,8 @@ def decide_request(
         "strategy": strategy,
         "kind": kind,
         "seed": seed,
+        "target": None if target is None else encode_array(target),
+        "object_weight": object_weight,
     }
 
 

@@ -1,5 +1,7 @@
-"""The controller service: one model folder's :class:`~pipeline.controller.GraspController`
-(a grasp or a combined grasp/shift model) over HTTP, built on FastAPI.
+"""The controller service: one model folder's controller over HTTP, built on FastAPI: a
+:class:`~pipeline.controller.GraspController` for a grasp or combined grasp/shift model, a
+:class:`~pipeline.semantic.SemanticController` for a semantic grasping one (each request then
+names its target by an object image).
 
 ``POST /v1/decide`` takes a :class:`~pipeline.service.protocol.DecideRequest` and answers the
 decision (pose, primitive, estimated reward, the controller's timings); ``GET /v1/health``
@@ -22,11 +24,13 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from pipeline.artifacts import ArtifactError
+from pipeline.artifacts import ArtifactError, load_manifest
 from pipeline.controller import GraspController
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.inference.backends import DEFAULT_BACKEND
+from pipeline.object_image import SEMANTIC_NETWORK
 from pipeline.selection import parse_strategy
+from pipeline.semantic import SemanticController
 from pipeline.service.protocol import API_PREFIX, DecideRequest, decode_array
 
 MAX_REQUEST_BYTES = 32 * 1024 * 1024
@@ -77,7 +81,9 @@ def create_app(
     max_request_bytes: int = MAX_REQUEST_BYTES,
 ) -> FastAPI:
     """The service of the model folder ``folder`` (ArtifactError if it cannot be loaded)."""
-    controller = GraspController.from_folder(folder, backend=backend, num_threads=num_threads)
+    semantic = load_manifest(folder).network == SEMANTIC_NETWORK
+    kind = SemanticController if semantic else GraspController
+    controller = kind.from_folder(folder, backend=backend, num_threads=num_threads)
     manifest = controller.manifest
     lock = threading.Lock()
     app = FastAPI(title="pipeline controller service", version="1")
@@ -98,6 +104,7 @@ def create_app(
             "backend": controller.backend_name,
             "primitives": [asdict(p) for p in manifest.primitives],
             "needs_color": controller.needs_color,
+            "semantic": semantic,
         }
 
     @app.post(f"{API_PREFIX}/decide")
@@ -110,11 +117,28 @@ def create_app(
             bin_geometry = BinGeometry(**request.bin.model_dump())
             strategy = parse_strategy(request.strategy)
             rng = np.random.default_rng(request.seed)
-            with lock:
-                inference = controller.infer(depth, color, camera, bin_geometry)
-                decision = controller.select(
-                    inference, strategy, rng, depth, camera, kind=request.kind
+            if semantic != (request.target is not None):
+                raise ValueError(
+                    "a semantic grasping model needs the target's object image (target)"
+                    if semantic
+                    else "only a semantic grasping model takes a target"
                 )
+            with lock:
+                if semantic:
+                    target = decode_array(request.target, "target")
+                    weight = (
+                        {}
+                        if request.object_weight is None
+                        else {"object_weight": request.object_weight}
+                    )
+                    decision = controller.step(
+                        depth, color, camera, bin_geometry, target, strategy, rng, **weight
+                    )
+                else:
+                    inference = controller.infer(depth, color, camera, bin_geometry)
+                    decision = controller.select(
+                        inference, strategy, rng, depth, camera, kind=request.kind
+                    )
         except (ValueError, ArtifactError) as error:  # ControllerError is a ValueError
             return JSONResponse({"error": str(error)}, status_code=422)
         timings = dict(decision.timings_ms)

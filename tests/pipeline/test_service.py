@@ -15,9 +15,10 @@ import pytest
 
 from pipeline.controller import GraspController
 from pipeline.inference.plan import ControllerError
+from pipeline.semantic import SemanticController
 from pipeline.service.client import ControllerClient
 from pipeline.service.server import create_app
-from tests.models import write_model_folder
+from tests.models import write_model_folder, write_semantic_model_folder
 from tests.pipeline.test_controller import BIN, CELL_CAMERA, scene_images
 from tests.serving import Served, free_port
 
@@ -122,3 +123,50 @@ def test_the_service_benchmark_runs_at_a_tiny_size():
     lines = run.stdout.strip().splitlines()
     assert lines[1].startswith("in-process") and lines[3].startswith("service, 2 clients")
     assert lines[-1].startswith("overhead_p50_ms=")
+
+
+def test_a_semantic_model_is_served_with_the_target_in_the_request(tmp_path):
+    folder = tmp_path / "semantic"
+    write_semantic_model_folder(folder)
+    served = Served(create_app(folder, backend="torch"))
+    try:
+        depth, color = scene_images(CELL_CAMERA)
+        target = np.random.default_rng(0).integers(0, 255, (64, 64, 3), dtype=np.uint8)
+        local = SemanticController.from_folder(folder, backend="torch")
+        client = ControllerClient(served.url)
+        assert client.health()["semantic"] is True
+        for weight in (None, 0.9):
+            remote = client.decide(
+                depth,
+                color,
+                CELL_CAMERA,
+                BIN,
+                "prob:2",
+                seed=5,
+                target=target,
+                object_weight=weight,
+            )
+            options = {} if weight is None else {"object_weight": weight}
+            expected = local.step(
+                depth,
+                color,
+                CELL_CAMERA,
+                BIN,
+                target,
+                "prob:2",
+                np.random.default_rng(5),
+                **options,
+            )
+            assert asdict(remote.pose) == pytest.approx(asdict(expected.pose), abs=1e-9)
+            assert remote.estimated_reward == pytest.approx(expected.estimated_reward, abs=1e-6)
+        with pytest.raises(ControllerError, match="needs the target's object image"):
+            client.decide(depth, color, CELL_CAMERA, BIN)
+    finally:
+        served.stop()
+
+
+def test_a_target_for_a_model_that_is_not_semantic_is_refused(service):
+    depth, color = scene_images(CELL_CAMERA)
+    target = np.zeros((64, 64, 3), dtype=np.uint8)
+    with pytest.raises(ControllerError, match="only a semantic grasping model takes a target"):
+        ControllerClient(service.url).decide(depth, color, CELL_CAMERA, BIN, target=target)
