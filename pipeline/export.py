@@ -489,7 +489,11 @@ def export_semantic(
         )
         if calibration is not None:
             int8_path = Path(tmp) / INT8_ONNX_FILE
-            report = quantize_folder(staging, calibration, int8_path, calibration_scenes)
+            try:
+                report = quantize_folder(staging, calibration, int8_path, calibration_scenes)
+            except BaseException:
+                shutil.rmtree(staging, ignore_errors=True)  # nothing half-written is left
+                raise
             kept_object = shutil.move(staging / OBJECT_FOLDER, Path(tmp) / OBJECT_FOLDER)
             written = save_artifact(
                 staging,
