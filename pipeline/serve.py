@@ -3,9 +3,9 @@
 Loopback only unless ``--host`` says otherwise. ``POST /v1/decide`` with a depth image (and
 colour), camera, bin, strategy and seed answers the decision; ``GET /v1/health`` names the
 model; ``/docs`` shows the API. Clients: :class:`pipeline.service.client.ControllerClient`.
-Grasp, combined grasp/shift and semantic grasping models (``data/models/grasp``,
-``data/models/shift``, ``data/models/semantic``: each request names its target by an object
-image).
+Grasp, combined grasp/shift, semantic grasping and pick-and-place models
+(``data/models/grasp``, ``data/models/shift``, ``data/models/semantic``: each request names its
+target by an object image; ``data/models/place``: ``POST /v1/place``).
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ from pipeline.service.server import MAX_REQUEST_BYTES, create_app
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(
         prog="python -m pipeline.serve",
-        description="Serve a model folder's controller (grasp, grasp/shift or semantic) over HTTP: "
-        "POST /v1/decide, GET /v1/health, the API at /docs.",
+        description="Serve a model folder's controller (grasp, grasp/shift, semantic or "
+        "pick-and-place) over HTTP: POST /v1/decide (/v1/place for pick-and-place), GET "
+        "/v1/health, the API at /docs.",
     )
     parser.add_argument("model", type=Path, help="exported model folder (data/models/grasp)")
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (loopback)")

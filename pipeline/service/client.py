@@ -20,7 +20,13 @@ import requests
 
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.inference.plan import ControllerError
-from pipeline.service.protocol import API_PREFIX, RemoteDecision, decide_request
+from pipeline.service.protocol import (
+    API_PREFIX,
+    RemoteDecision,
+    RemotePlaceDecision,
+    decide_request,
+    place_request,
+)
 
 TIMEOUT_S = 30.0
 
@@ -72,6 +78,25 @@ class ControllerClient:
         start = time.perf_counter()
         answer = self._call("POST", "/decide", json=body)
         return RemoteDecision.from_json(answer, (time.perf_counter() - start) * 1e3)
+
+    def decide_place(
+        self,
+        grasp: tuple,
+        place: tuple,
+        goal: tuple,
+        n: int | None = None,
+        strategy: str = "top",
+        separated: bool = False,
+        seed: int = 0,
+    ) -> RemotePlaceDecision:
+        """One pick-and-place decision (Fig. 6.7) of a pick-and-place model: ``grasp`` and
+        ``place`` are (depth, colour or None, camera, bin), ``goal`` (depth, colour or None)
+        of the place scene; the rest as :meth:`PickPlaceController.select`, its generator
+        ``np.random.default_rng(seed)`` in the service."""
+        body = place_request(grasp, place, goal, n, strategy, separated, seed)
+        start = time.perf_counter()
+        answer = self._call("POST", "/place", json=body)
+        return RemotePlaceDecision.from_json(answer, (time.perf_counter() - start) * 1e3)
 
     def close(self) -> None:
         self._session.close()

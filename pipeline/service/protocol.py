@@ -58,6 +58,35 @@ class DecideRequest(BaseModel):
     """Semantic grasping: omega_o of eq. 5.11 (None: the controller's default)."""
 
 
+class SceneField(BaseModel):
+    """One top-down scene of pick-and-place: its images, camera and bin."""
+
+    depth: ArrayField
+    color: ArrayField | None = None
+    camera: CameraField
+    bin: BinField
+
+
+class GoalField(BaseModel):
+    """The goal image of the place scene (same camera)."""
+
+    depth: ArrayField
+    color: ArrayField | None = None
+
+
+class PlaceRequest(BaseModel):
+    """A pick-and-place decision (Fig. 6.7): the grasp scene, the place scene and its goal."""
+
+    grasp: SceneField
+    place: SceneField
+    goal: GoalField
+    n: int | None = None
+    """Proposals per side (None: the controller's 200)."""
+    strategy: str = "top"
+    separated: bool = False
+    seed: int = 0
+
+
 def encode_array(array: np.ndarray) -> dict:
     """An array as an :class:`ArrayField` dict (float32 or uint8, any C-contiguous shape)."""
     array = np.asarray(array)
@@ -103,16 +132,81 @@ def decide_request(
 ) -> dict:
     """The JSON body of a decision request (``target``, ``object_weight``: semantic only)."""
     return {
-        "depth": encode_array(depth),
-        "color": None if color is None else encode_array(color),
-        "camera": asdict(camera),
-        "bin": asdict(bin_geometry),
+        **_scene(depth, color, camera, bin_geometry),
         "strategy": strategy,
         "kind": kind,
         "seed": seed,
         "target": None if target is None else encode_array(target),
         "object_weight": object_weight,
     }
+
+
+def _scene(depth, color, camera, bin_geometry) -> dict:
+    return {
+        "depth": encode_array(depth),
+        "color": None if color is None else encode_array(color),
+        "camera": asdict(camera),
+        "bin": asdict(bin_geometry),
+    }
+
+
+def place_request(
+    grasp: tuple,
+    place: tuple,
+    goal: tuple,
+    n: int | None,
+    strategy: str,
+    separated: bool,
+    seed: int,
+) -> dict:
+    """The JSON body of a pick-and-place request: ``grasp`` and ``place`` are (depth, colour,
+    camera, bin), ``goal`` (depth, colour) of the place scene."""
+    goal_depth, goal_color = goal
+    return {
+        "grasp": _scene(*grasp),
+        "place": _scene(*place),
+        "goal": {
+            "depth": encode_array(goal_depth),
+            "color": None if goal_color is None else encode_array(goal_color),
+        },
+        "n": n,
+        "strategy": strategy,
+        "separated": separated,
+        "seed": seed,
+    }
+
+
+@dataclass(frozen=True)
+class RemotePlaceDecision:
+    """A pick-and-place decision of the service (:class:`pipeline.place.PickPlaceDecision`
+    without the proposals and heatmaps)."""
+
+    model_id: str
+    backend: str
+    grasp_primitive: str
+    gripper_width_m: float
+    grasp_pose: Pose
+    place_pose: Pose
+    psi_g: float
+    psi_p1: float
+    psi_p: float
+    reward: float
+    timings_ms: dict[str, float]
+    round_trip_ms: float = 0.0
+
+    @classmethod
+    def from_json(cls, body: dict, round_trip_ms: float = 0.0) -> RemotePlaceDecision:
+        floats = ("gripper_width_m", "psi_g", "psi_p1", "psi_p", "reward")
+        return cls(
+            model_id=body["model_id"],
+            backend=body["backend"],
+            grasp_primitive=body["grasp_primitive"],
+            grasp_pose=Pose(**body["grasp_pose"]),
+            place_pose=Pose(**body["place_pose"]),
+            timings_ms=dict(body["timings_ms"]),
+            round_trip_ms=round_trip_ms,
+            **{name: float(body[name]) for name in floats},
+        )
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,9 @@
 """The controller service: one model folder's controller over HTTP, built on FastAPI: a
 :class:`~pipeline.controller.GraspController` for a grasp or combined grasp/shift model, a
 :class:`~pipeline.semantic.SemanticController` for a semantic grasping one (each request then
-names its target by an object image).
+names its target by an object image); a pick-and-place model
+(:class:`~pipeline.place.PickPlaceController`, Fig. 6.7) decides at ``POST /v1/place`` on a
+grasp scene, a place scene and its goal image.
 
 ``POST /v1/decide`` takes a :class:`~pipeline.service.protocol.DecideRequest` and answers the
 decision (pose, primitive, estimated reward, the controller's timings); ``GET /v1/health``
@@ -24,14 +26,22 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from pipeline.artifacts import ArtifactError, load_manifest
+from pipeline.artifacts import GRASP_ONNX_FILE, ArtifactError, load_manifest
 from pipeline.controller import GraspController
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.inference.backends import DEFAULT_BACKEND
 from pipeline.object_image import SEMANTIC_NETWORK
+from pipeline.place import BACKEND_NAMES as PLACE_BACKENDS
+from pipeline.place import PLACE_NETWORK, PickPlaceController
 from pipeline.selection import parse_strategy
 from pipeline.semantic import SemanticController
-from pipeline.service.protocol import API_PREFIX, DecideRequest, decode_array
+from pipeline.service.protocol import (
+    API_PREFIX,
+    DecideRequest,
+    PlaceRequest,
+    SceneField,
+    decode_array,
+)
 
 MAX_REQUEST_BYTES = 32 * 1024 * 1024
 """Largest request body accepted by default (a 1024 x 1024 RGB-D image is about 19 MB)."""
@@ -81,9 +91,15 @@ def create_app(
     max_request_bytes: int = MAX_REQUEST_BYTES,
 ) -> FastAPI:
     """The service of the model folder ``folder`` (ArtifactError if it cannot be loaded)."""
-    semantic = load_manifest(folder).network == SEMANTIC_NETWORK
-    kind = SemanticController if semantic else GraspController
-    controller = kind.from_folder(folder, backend=backend, num_threads=num_threads)
+    network = load_manifest(folder).network
+    semantic, pick_place = network == SEMANTIC_NETWORK, network == PLACE_NETWORK
+    if pick_place:
+        if backend not in PLACE_BACKENDS:  # "auto": the exported graphs where there are some
+            backend = "onnx" if (Path(folder) / GRASP_ONNX_FILE).is_file() else "torch"
+        controller = PickPlaceController.from_folder(folder, backend, num_threads)
+    else:
+        kind = SemanticController if semantic else GraspController
+        controller = kind.from_folder(folder, backend=backend, num_threads=num_threads)
     manifest = controller.manifest
     lock = threading.Lock()
     app = FastAPI(title="pipeline controller service", version="1")
@@ -105,6 +121,7 @@ def create_app(
             "primitives": [asdict(p) for p in manifest.primitives],
             "needs_color": controller.needs_color,
             "semantic": semantic,
+            "pick_and_place": pick_place,
         }
 
     @app.post(f"{API_PREFIX}/decide")
@@ -117,6 +134,8 @@ def create_app(
             bin_geometry = BinGeometry(**request.bin.model_dump())
             strategy = parse_strategy(request.strategy)
             rng = np.random.default_rng(request.seed)
+            if pick_place:
+                raise ValueError(f"a pick-and-place model decides at {API_PREFIX}/place")
             if semantic != (request.target is not None):
                 raise ValueError(
                     "a semantic grasping model needs the target's object image (target)"
@@ -157,4 +176,74 @@ def create_app(
             "timings_ms": {k: float(v) for k, v in timings.items()},
         }
 
+    @app.post(f"{API_PREFIX}/place")
+    def place(request: PlaceRequest):
+        start = time.perf_counter()
+        try:
+            if not pick_place:
+                raise ValueError(
+                    f"only a pick-and-place model decides here; use {API_PREFIX}/decide"
+                )
+            grasp, place_scene = (
+                _scene(s, name) for s, name in ((request.grasp, "grasp"), (request.place, "place"))
+            )
+            goal_depth = decode_array(request.goal.depth, "goal.depth")
+            goal_color = (
+                None
+                if request.goal.color is None
+                else decode_array(request.goal.color, "goal.color")
+            )
+            options = {} if request.n is None else {"n": request.n}
+            rng = np.random.default_rng(request.seed)
+            (
+                (grasp_depth, _, grasp_camera, _),
+                (place_depth, place_color, place_camera, place_bin),
+            ) = grasp, place_scene
+            with lock:
+                inference = controller.infer(
+                    *grasp,
+                    place_depth,
+                    place_color,
+                    goal_depth,
+                    goal_color,
+                    place_camera,
+                    place_bin,
+                )
+                decision = controller.select(
+                    inference,
+                    rng,
+                    strategy=request.strategy,
+                    separated=request.separated,
+                    grasp_depth=grasp_depth,
+                    grasp_camera=grasp_camera,
+                    place_depth=place_depth,
+                    place_camera=place_camera,
+                    **options,
+                )
+        except (ValueError, ArtifactError) as error:
+            return JSONResponse({"error": str(error)}, status_code=422)
+        timings = dict(decision.timings_ms)
+        timings["service"] = (time.perf_counter() - start) * 1e3
+        return {
+            "model_id": manifest.model_id,
+            "backend": controller.backend_name,
+            "grasp_primitive": decision.grasp_primitive,
+            "gripper_width_m": float(decision.gripper_width_m),
+            "grasp_pose": {k: float(v) for k, v in asdict(decision.grasp_pose).items()},
+            "place_pose": {k: float(v) for k, v in asdict(decision.place_pose).items()},
+            **{k: float(getattr(decision, k)) for k in ("psi_g", "psi_p1", "psi_p", "reward")},
+            "timings_ms": {k: float(v) for k, v in timings.items()},
+        }
+
     return app
+
+
+def _scene(scene: SceneField, name: str) -> tuple:
+    """(depth, colour, camera, bin) of a request's scene."""
+    color = None if scene.color is None else decode_array(scene.color, f"{name}.color")
+    return (
+        decode_array(scene.depth, f"{name}.depth"),
+        color,
+        OrthographicCamera(**scene.camera.model_dump()),
+        BinGeometry(**scene.bin.model_dump()),
+    )

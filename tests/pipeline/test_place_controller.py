@@ -6,7 +6,7 @@ from __future__ import annotations
 import re
 import shutil
 import warnings
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +27,11 @@ from pipeline.grasp_height import action_height, place_height
 from pipeline.inference.plan import ControllerError
 from pipeline.networks import PickPlaceNet
 from pipeline.place import PickPlaceController, PickPlaceInference, sample_proposals
+from pipeline.service.client import ControllerClient
+from pipeline.service.server import create_app
 from pipeline.windows import crop_windows, network_input, output_poses
 from tests.models import grasp_manifest, rehash
+from tests.serving import Served
 
 pytestmark = pytest.mark.filterwarnings("ignore:the model was trained for a")
 
@@ -516,3 +519,27 @@ def test_bad_selection_arguments_are_rejected(controller, images, inference, kwa
                 PLACE_CAMERA.width_px, PLACE_CAMERA.height_px, PLACE_CAMERA.pixel_size_m, 0.5
             ),
         )
+
+
+def test_the_service_decides_pick_and_place_as_in_process(folder, images):
+    """`python -m pipeline.serve` on a pick-and-place folder: POST /v1/place gives the
+    in-process decision for the same seed; /v1/decide refuses it with a pointer."""
+    served = Served(create_app(folder))  # auto: the exported graphs
+    try:
+        client = ControllerClient(served.url)
+        assert client.health()["pick_and_place"] is True
+        assert client.health()["backend"] == "onnx"
+        grasp = (images["grasp_depth"], images["grasp_color"], GRASP_CAMERA, GRASP_BIN)
+        place = (images["place_depth"], images["place_color"], PLACE_CAMERA, PLACE_BIN)
+        goal = (images["goal_depth"], images["goal_color"])
+        local = PickPlaceController.from_folder(folder, backend="onnx")
+        expected = run_select(local, run_infer(local, images), images, seed=3, strategy="prob")
+        remote = client.decide_place(grasp, place, goal, strategy="prob", seed=3)
+        for name in ("grasp_pose", "place_pose"):
+            got, want = asdict(getattr(remote, name)), asdict(getattr(expected, name))
+            assert got == pytest.approx(want, abs=1e-9), name
+        assert remote.reward == pytest.approx(expected.reward, abs=1e-6)
+        with pytest.raises(ControllerError, match="decides at /v1/place"):
+            client.decide(images["grasp_depth"], images["grasp_color"], GRASP_CAMERA, GRASP_BIN)
+    finally:
+        served.stop()
