@@ -193,19 +193,18 @@ def quantize_folder(
     the agreement; ``out`` is written only if the graph is kept.
     """
     calibration, test = split_scenes(scenes, calibration_count)
-    fp32 = _controller(folder)
+    controller = _controller(folder)  # fp32, then the int8 graph in its place
     feeds: list[tuple[np.ndarray, ...]] = []
-    network = fp32.backend
+    network = controller.backend
 
     def recording(batch: torch.Tensor, *inputs: torch.Tensor) -> torch.Tensor:
         feeds.append(tuple(x.numpy().copy() for x in (batch, *inputs)))
         return network(batch, *inputs)
 
-    fp32.backend = recording
-    _infer(fp32, calibration)
-    fp32.backend = network
-    reference = _infer(fp32, test)
-    channels = _action_channels(fp32)
+    controller.backend = recording
+    _infer(controller, calibration)
+    controller.backend = network
+    reference = _infer(controller, test)
     with tempfile.TemporaryDirectory() as tmp:
         prepared, quantized = Path(tmp) / "prepared.onnx", Path(tmp) / "int8.onnx"
         quant_pre_process(str(Path(folder) / ONNX_FILE), str(prepared))
@@ -219,10 +218,9 @@ def quantize_folder(
             weight_type=QuantType.QInt8,
             calibrate_method=CalibrationMethod.MinMax,
         )
-        int8 = _controller(folder)
-        int8.backend = OnnxBackend(onnx_session(quantized, None))
-        candidate = _infer(int8, test)
-        agreement = decision_agreement(reference, candidate, channels)
+        controller.backend = OnnxBackend(onnx_session(quantized, None))
+        candidate = _infer(controller, test)
+        agreement = decision_agreement(reference, candidate, _action_channels(controller))
         kept = bool(agreement >= MIN_AGREEMENT)
         if kept:
             out.write_bytes(quantized.read_bytes())

@@ -44,11 +44,18 @@ class BinField(BaseModel):
     depth_m: float
 
 
-class DecideRequest(BaseModel):
+class SceneField(BaseModel):
+    """One top-down scene: its images, camera and bin."""
+
     depth: ArrayField
     color: ArrayField | None = None
     camera: CameraField
     bin: BinField
+
+
+class DecideRequest(SceneField):
+    """A planar decision on one scene (grasp, grasp/shift or semantic grasping model)."""
+
     strategy: str = "top:1"
     kind: str = "grasp"
     seed: int = 0
@@ -56,15 +63,6 @@ class DecideRequest(BaseModel):
     """Semantic grasping (section 5.5): the object image (h, w, 3) uint8 of what to grasp."""
     object_weight: float | None = None
     """Semantic grasping: omega_o of eq. 5.11 (None: the controller's default)."""
-
-
-class SceneField(BaseModel):
-    """One top-down scene of pick-and-place: its images, camera and bin."""
-
-    depth: ArrayField
-    color: ArrayField | None = None
-    camera: CameraField
-    bin: BinField
 
 
 class GoalField(BaseModel):

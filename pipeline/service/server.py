@@ -37,6 +37,7 @@ from pipeline.selection import parse_strategy
 from pipeline.semantic import SemanticController
 from pipeline.service.protocol import (
     API_PREFIX,
+    ArrayField,
     DecideRequest,
     PlaceRequest,
     SceneField,
@@ -124,16 +125,19 @@ def create_app(
             "pick_and_place": pick_place,
         }
 
+    def answer(decision, start: float) -> dict:
+        """What every decision's answer starts with: the model, backend and timings."""
+        timings = decision.timings_ms | {"service": (time.perf_counter() - start) * 1e3}
+        return {
+            "model_id": manifest.model_id,
+            "backend": controller.backend_name,
+            "timings_ms": {k: float(v) for k, v in timings.items()},
+        }
+
     @app.post(f"{API_PREFIX}/decide")
     def decide(request: DecideRequest):
         start = time.perf_counter()
         try:
-            depth = decode_array(request.depth, "depth")
-            color = None if request.color is None else decode_array(request.color, "color")
-            camera = OrthographicCamera(**request.camera.model_dump())
-            bin_geometry = BinGeometry(**request.bin.model_dump())
-            strategy = parse_strategy(request.strategy)
-            rng = np.random.default_rng(request.seed)
             if pick_place:
                 raise ValueError(f"a pick-and-place model decides at {API_PREFIX}/place")
             if semantic != (request.target is not None):
@@ -142,6 +146,9 @@ def create_app(
                     if semantic
                     else "only a semantic grasping model takes a target"
                 )
+            depth, color, camera, bin_geometry = _scene(request)
+            strategy = parse_strategy(request.strategy)
+            rng = np.random.default_rng(request.seed)
             with lock:
                 if semantic:
                     target = decode_array(request.target, "target")
@@ -160,20 +167,15 @@ def create_app(
                     )
         except (ValueError, ArtifactError) as error:  # ControllerError is a ValueError
             return JSONResponse({"error": str(error)}, status_code=422)
-        timings = dict(decision.timings_ms)
-        timings["service"] = (time.perf_counter() - start) * 1e3
-        return {
-            "model_id": manifest.model_id,
-            "backend": controller.backend_name,
+        return answer(decision, start) | {
             "primitive": decision.primitive,
             "primitive_index": int(decision.primitive_index),
             "kind": decision.kind,
             "gripper_width_m": float(decision.gripper_width_m),
             "rotation_index": int(decision.rotation_index),
-            "pose": {k: float(v) for k, v in asdict(decision.pose).items()},
+            "pose": _pose(decision.pose),
             "pixel": [float(v) for v in decision.pixel],
             "estimated_reward": float(decision.estimated_reward),
-            "timings_ms": {k: float(v) for k, v in timings.items()},
         }
 
     @app.post(f"{API_PREFIX}/place")
@@ -184,21 +186,12 @@ def create_app(
                 raise ValueError(
                     f"only a pick-and-place model decides here; use {API_PREFIX}/decide"
                 )
-            grasp, place_scene = (
-                _scene(s, name) for s, name in ((request.grasp, "grasp"), (request.place, "place"))
-            )
+            grasp = _scene(request.grasp, "grasp.")
+            place_depth, place_color, place_camera, place_bin = _scene(request.place, "place.")
             goal_depth = decode_array(request.goal.depth, "goal.depth")
-            goal_color = (
-                None
-                if request.goal.color is None
-                else decode_array(request.goal.color, "goal.color")
-            )
+            goal_color = _optional_array(request.goal.color, "goal.color")
             options = {} if request.n is None else {"n": request.n}
             rng = np.random.default_rng(request.seed)
-            (
-                (grasp_depth, _, grasp_camera, _),
-                (place_depth, place_color, place_camera, place_bin),
-            ) = grasp, place_scene
             with lock:
                 inference = controller.infer(
                     *grasp,
@@ -214,36 +207,38 @@ def create_app(
                     rng,
                     strategy=request.strategy,
                     separated=request.separated,
-                    grasp_depth=grasp_depth,
-                    grasp_camera=grasp_camera,
+                    grasp_depth=grasp[0],
+                    grasp_camera=grasp[2],
                     place_depth=place_depth,
                     place_camera=place_camera,
                     **options,
                 )
         except (ValueError, ArtifactError) as error:
             return JSONResponse({"error": str(error)}, status_code=422)
-        timings = dict(decision.timings_ms)
-        timings["service"] = (time.perf_counter() - start) * 1e3
-        return {
-            "model_id": manifest.model_id,
-            "backend": controller.backend_name,
+        return answer(decision, start) | {
             "grasp_primitive": decision.grasp_primitive,
             "gripper_width_m": float(decision.gripper_width_m),
-            "grasp_pose": {k: float(v) for k, v in asdict(decision.grasp_pose).items()},
-            "place_pose": {k: float(v) for k, v in asdict(decision.place_pose).items()},
+            "grasp_pose": _pose(decision.grasp_pose),
+            "place_pose": _pose(decision.place_pose),
             **{k: float(getattr(decision, k)) for k in ("psi_g", "psi_p1", "psi_p", "reward")},
-            "timings_ms": {k: float(v) for k, v in timings.items()},
         }
 
     return app
 
 
-def _scene(scene: SceneField, name: str) -> tuple:
-    """(depth, colour, camera, bin) of a request's scene."""
-    color = None if scene.color is None else decode_array(scene.color, f"{name}.color")
+def _optional_array(field: ArrayField | None, name: str) -> np.ndarray | None:
+    return None if field is None else decode_array(field, name)
+
+
+def _scene(scene: SceneField, prefix: str = "") -> tuple:
+    """(depth, colour, camera, bin) of a request's scene; ``prefix`` names it in errors."""
     return (
-        decode_array(scene.depth, f"{name}.depth"),
-        color,
+        decode_array(scene.depth, f"{prefix}depth"),
+        _optional_array(scene.color, f"{prefix}color"),
         OrthographicCamera(**scene.camera.model_dump()),
         BinGeometry(**scene.bin.model_dump()),
     )
+
+
+def _pose(pose) -> dict:
+    return {k: float(v) for k, v in asdict(pose).items()}
