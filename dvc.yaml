@@ -21,15 +21,15 @@ stages:
       - data/metrics/convert_r0.json: {cache: false}
       - data/metrics/times/convert_r0.json: {cache: false}
   label_grasp_r0:
-    cmd: python -m stages.timed label_grasp_r0 label_grasp --params params.yaml --tuples data/tuples/r0.parquet --out data/labels/grasp_r0.parquet
-    deps: [data/tuples/r0.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_r0 label_grasp --params params.yaml --tuples data/tuples/r0.parquet --exclusions data/exclusions.json --out data/labels/grasp_r0.parquet
+    deps: [data/tuples/r0.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r0.parquet]
     metrics:
       - data/metrics/times/label_grasp_r0.json: {cache: false}
   train_grasp_r0:
     cmd: python -m stages.timed train_grasp_r0 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r0.parquet --labels data/labels/grasp_r0.parquet --out data/train/grasp_r0
-    deps: [data/tuples/r0.parquet, data/labels/grasp_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/r0.parquet, data/labels/grasp_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r0]
     metrics:
@@ -57,15 +57,15 @@ stages:
       - data/metrics/convert_r1.json: {cache: false}
       - data/metrics/times/convert_r1.json: {cache: false}
   label_grasp_r1:
-    cmd: python -m stages.timed label_grasp_r1 label_grasp --params params.yaml --tuples data/tuples/r1.parquet --out data/labels/grasp_r1.parquet
-    deps: [data/tuples/r1.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_r1 label_grasp --params params.yaml --tuples data/tuples/r1.parquet --exclusions data/exclusions.json --out data/labels/grasp_r1.parquet
+    deps: [data/tuples/r1.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r1.parquet]
     metrics:
       - data/metrics/times/label_grasp_r1.json: {cache: false}
   train_grasp_r1:
     cmd: python -m stages.timed train_grasp_r1 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r1.parquet --labels data/labels/grasp_r1.parquet --out data/train/grasp_r1
-    deps: [data/tuples/r1.parquet, data/labels/grasp_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/r1.parquet, data/labels/grasp_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r1]
     metrics:
@@ -93,15 +93,15 @@ stages:
       - data/metrics/convert_r2.json: {cache: false}
       - data/metrics/times/convert_r2.json: {cache: false}
   label_grasp_r2:
-    cmd: python -m stages.timed label_grasp_r2 label_grasp --params params.yaml --tuples data/tuples/r2.parquet --out data/labels/grasp_r2.parquet
-    deps: [data/tuples/r2.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_r2 label_grasp --params params.yaml --tuples data/tuples/r2.parquet --exclusions data/exclusions.json --out data/labels/grasp_r2.parquet
+    deps: [data/tuples/r2.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r2.parquet]
     metrics:
       - data/metrics/times/label_grasp_r2.json: {cache: false}
   train_grasp_r2:
     cmd: python -m stages.timed train_grasp_r2 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r2.parquet --labels data/labels/grasp_r2.parquet --out data/train/grasp_r2
-    deps: [data/tuples/r2.parquet, data/labels/grasp_r2.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/r2.parquet, data/labels/grasp_r2.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r2]
     metrics:
@@ -129,15 +129,15 @@ stages:
       - data/metrics/convert_r3.json: {cache: false}
       - data/metrics/times/convert_r3.json: {cache: false}
   label_grasp_r3:
-    cmd: python -m stages.timed label_grasp_r3 label_grasp --params params.yaml --tuples data/tuples/r3.parquet --out data/labels/grasp_r3.parquet
-    deps: [data/tuples/r3.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_r3 label_grasp --params params.yaml --tuples data/tuples/r3.parquet --exclusions data/exclusions.json --out data/labels/grasp_r3.parquet
+    deps: [data/tuples/r3.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_r3.parquet]
     metrics:
       - data/metrics/times/label_grasp_r3.json: {cache: false}
   train_grasp_r3:
     cmd: python -m stages.timed train_grasp_r3 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet --out data/train/grasp_r3
-    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_r3]
     metrics:
@@ -150,7 +150,7 @@ stages:
       - data/metrics/times/export.json: {cache: false}
   evaluate_grasp:
     cmd: python -m stages.timed evaluate_grasp evaluate_grasp --params params.yaml --model data/models/grasp --out data/reports/grasp --rounds data/metrics/collect_r0.json:data/train/grasp_r0 data/metrics/collect_r1.json:data/train/grasp_r1 data/metrics/collect_r2.json:data/train/grasp_r2 data/metrics/collect_r3.json:data/train/grasp_r3 --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet
-    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, data/models/grasp, data/train/grasp_r0, data/train/grasp_r1, data/train/grasp_r2, data/train/grasp_r3, data/metrics/collect_r0.json, data/metrics/collect_r1.json, data/metrics/collect_r2.json, data/metrics/collect_r3.json, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_grasp.py, stages/params.py]
+    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, data/models/grasp, data/train/grasp_r0, data/train/grasp_r1, data/train/grasp_r2, data/train/grasp_r3, data/metrics/collect_r0.json, data/metrics/collect_r1.json, data/metrics/collect_r2.json, data/metrics/collect_r3.json, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/grasp.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_grasp.py, stages/params.py]
     params: [evaluate_grasp]
     outs:
       - data/reports/grasp/report.md: {cache: false}
@@ -188,15 +188,15 @@ stages:
       - data/metrics/convert_grasp_shift_r0.json: {cache: false}
       - data/metrics/times/convert_grasp_shift_r0.json: {cache: false}
   label_grasp_shift_r0:
-    cmd: python -m stages.timed label_grasp_shift_r0 label_grasp --params params.yaml --tuples data/tuples/grasp_shift_r0.parquet --out data/labels/grasp_shift_r0.parquet
-    deps: [data/tuples/grasp_shift_r0.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_shift_r0 label_grasp --params params.yaml --tuples data/tuples/grasp_shift_r0.parquet --exclusions data/exclusions.json --out data/labels/grasp_shift_r0.parquet
+    deps: [data/tuples/grasp_shift_r0.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_shift_r0.parquet]
     metrics:
       - data/metrics/times/label_grasp_shift_r0.json: {cache: false}
   train_grasp_shift_r0:
     cmd: python -m stages.timed train_grasp_shift_r0 train_grasp --params params.yaml --section train_grasp_shift --tuples data/tuples/grasp_shift_r0.parquet --labels data/labels/grasp_shift_r0.parquet --out data/train/grasp_shift_r0
-    deps: [data/tuples/grasp_shift_r0.parquet, data/labels/grasp_shift_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/grasp_shift_r0.parquet, data/labels/grasp_shift_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp_shift]
     outs: [data/train/grasp_shift_r0]
     metrics:
@@ -224,15 +224,15 @@ stages:
       - data/metrics/convert_grasp_shift_r1.json: {cache: false}
       - data/metrics/times/convert_grasp_shift_r1.json: {cache: false}
   label_grasp_shift_r1:
-    cmd: python -m stages.timed label_grasp_shift_r1 label_grasp --params params.yaml --tuples data/tuples/grasp_shift_r1.parquet --out data/labels/grasp_shift_r1.parquet
-    deps: [data/tuples/grasp_shift_r1.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_shift_r1 label_grasp --params params.yaml --tuples data/tuples/grasp_shift_r1.parquet --exclusions data/exclusions.json --out data/labels/grasp_shift_r1.parquet
+    deps: [data/tuples/grasp_shift_r1.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_shift_r1.parquet]
     metrics:
       - data/metrics/times/label_grasp_shift_r1.json: {cache: false}
   train_grasp_shift_r1:
     cmd: python -m stages.timed train_grasp_shift_r1 train_grasp --params params.yaml --section train_grasp_shift --tuples data/tuples/grasp_shift_r1.parquet --labels data/labels/grasp_shift_r1.parquet --out data/train/grasp_shift_r1
-    deps: [data/tuples/grasp_shift_r1.parquet, data/labels/grasp_shift_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/grasp_shift_r1.parquet, data/labels/grasp_shift_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp_shift]
     outs: [data/train/grasp_shift_r1]
     metrics:
@@ -260,15 +260,15 @@ stages:
       - data/metrics/convert_grasp_shift.json: {cache: false}
       - data/metrics/times/convert_grasp_shift.json: {cache: false}
   label_grasp_shift:
-    cmd: python -m stages.timed label_grasp_shift label_grasp --params params.yaml --tuples data/tuples/grasp_shift.parquet --out data/labels/grasp_shift.parquet
-    deps: [data/tuples/grasp_shift.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_shift label_grasp --params params.yaml --tuples data/tuples/grasp_shift.parquet --exclusions data/exclusions.json --out data/labels/grasp_shift.parquet
+    deps: [data/tuples/grasp_shift.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_shift.parquet]
     metrics:
       - data/metrics/times/label_grasp_shift.json: {cache: false}
   train_grasp_shift:
     cmd: python -m stages.timed train_grasp_shift train_grasp --params params.yaml --section train_grasp_shift_final --tuples data/tuples/grasp_shift.parquet --labels data/labels/grasp_shift.parquet --out data/train/grasp_shift
-    deps: [data/tuples/grasp_shift.parquet, data/labels/grasp_shift.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    deps: [data/tuples/grasp_shift.parquet, data/labels/grasp_shift.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp_shift_final]
     outs: [data/train/grasp_shift]
     metrics:
@@ -296,15 +296,15 @@ stages:
       - data/metrics/convert_shift_r0.json: {cache: false}
       - data/metrics/times/convert_shift_r0.json: {cache: false}
   label_shift_r0:
-    cmd: python -m stages.timed label_shift_r0 label_shift --params params.yaml --tuples data/tuples/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r0.parquet
-    deps: [data/tuples/shift_r0.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/schema.py, pipeline/selection.py, pipeline/windows.py, stages/__init__.py, stages/label_shift.py, stages/params.py]
+    cmd: python -m stages.timed label_shift_r0 label_shift --params params.yaml --tuples data/tuples/shift_r0.parquet --grasp-model data/models/grasp_shift --exclusions data/exclusions.json --out data/labels/shift_r0.parquet
+    deps: [data/tuples/shift_r0.parquet, data/models/grasp_shift, data/exclusions.json, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/schema.py, pipeline/selection.py, pipeline/windows.py, stages/__init__.py, stages/label_shift.py, stages/params.py]
     params: [label_shift]
     outs: [data/labels/shift_r0.parquet]
     metrics:
       - data/metrics/times/label_shift_r0.json: {cache: false}
   train_shift_r0:
     cmd: python -m stages.timed train_shift_r0 train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r0.parquet --labels data/labels/shift_r0.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r0
-    deps: [data/tuples/shift_r0.parquet, data/labels/shift_r0.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/shift.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_shift.py]
+    deps: [data/tuples/shift_r0.parquet, data/labels/shift_r0.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/shift.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_shift.py]
     params: [train_shift]
     outs: [data/train/shift_r0]
     metrics:
@@ -332,15 +332,15 @@ stages:
       - data/metrics/convert_shift_r1.json: {cache: false}
       - data/metrics/times/convert_shift_r1.json: {cache: false}
   label_shift_r1:
-    cmd: python -m stages.timed label_shift_r1 label_shift --params params.yaml --tuples data/tuples/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/labels/shift_r1.parquet
-    deps: [data/tuples/shift_r1.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/schema.py, pipeline/selection.py, pipeline/windows.py, stages/__init__.py, stages/label_shift.py, stages/params.py]
+    cmd: python -m stages.timed label_shift_r1 label_shift --params params.yaml --tuples data/tuples/shift_r1.parquet --grasp-model data/models/grasp_shift --exclusions data/exclusions.json --out data/labels/shift_r1.parquet
+    deps: [data/tuples/shift_r1.parquet, data/models/grasp_shift, data/exclusions.json, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/schema.py, pipeline/selection.py, pipeline/windows.py, stages/__init__.py, stages/label_shift.py, stages/params.py]
     params: [label_shift]
     outs: [data/labels/shift_r1.parquet]
     metrics:
       - data/metrics/times/label_shift_r1.json: {cache: false}
   train_shift_r1:
     cmd: python -m stages.timed train_shift_r1 train_shift --params params.yaml --section train_shift --tuples data/tuples/shift_r1.parquet --labels data/labels/shift_r1.parquet --grasp-model data/models/grasp_shift --out data/train/shift_r1
-    deps: [data/tuples/shift_r1.parquet, data/labels/shift_r1.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/shift.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_shift.py]
+    deps: [data/tuples/shift_r1.parquet, data/labels/shift_r1.parquet, data/models/grasp_shift, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/shift.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_shift.py]
     params: [train_shift]
     outs: [data/train/shift_r1]
     metrics:
@@ -353,7 +353,7 @@ stages:
       - data/metrics/times/export_shift.json: {cache: false}
   evaluate_shift:
     cmd: python -m stages.timed evaluate_shift evaluate_shift --params params.yaml --model data/models/shift --out data/reports/shift --labels data/labels/shift_r1.parquet
-    deps: [data/models/shift, data/labels/shift_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/evaluation/shift.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_shift.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/oracle_shift.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_shift.py, stages/params.py]
+    deps: [data/models/shift, data/labels/shift_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/evaluation/shift.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/shift.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/shift.py, pipeline/schema.py, pipeline/selection.py, pipeline/shifting.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_shift.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/oracle_shift.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_shift.py, stages/params.py]
     params: [evaluate_shift]
     outs:
       - data/reports/shift/report.md: {cache: false}
@@ -385,22 +385,22 @@ stages:
       - data/metrics/convert_semantic.json: {cache: false}
       - data/metrics/times/convert_semantic.json: {cache: false}
   label_grasp_semantic:
-    cmd: python -m stages.timed label_grasp_semantic label_grasp --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/grasp_semantic.parquet
-    deps: [data/tuples/semantic.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_semantic label_grasp --params params.yaml --tuples data/tuples/semantic.parquet --exclusions data/exclusions.json --out data/labels/grasp_semantic.parquet
+    deps: [data/tuples/semantic.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_semantic.parquet]
     metrics:
       - data/metrics/times/label_grasp_semantic.json: {cache: false}
   label_contrastive:
-    cmd: python -m stages.timed label_contrastive label_contrastive --params params.yaml --tuples data/tuples/semantic.parquet --out data/labels/contrastive.parquet
-    deps: [data/tuples/semantic.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_contrastive.py, stages/params.py]
+    cmd: python -m stages.timed label_contrastive label_contrastive --params params.yaml --tuples data/tuples/semantic.parquet --exclusions data/exclusions.json --out data/labels/contrastive.parquet
+    deps: [data/tuples/semantic.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_contrastive.py, stages/params.py]
     params: [label_contrastive]
     outs: [data/labels/contrastive.parquet]
     metrics:
       - data/metrics/times/label_contrastive.json: {cache: false}
   train_semantic:
     cmd: python -m stages.timed train_semantic train_semantic --params params.yaml --tuples data/tuples/semantic.parquet --grasp-labels data/labels/grasp_semantic.parquet --contrastive-labels data/labels/contrastive.parquet --grasp-model data/models/grasp --out data/train/semantic
-    deps: [data/tuples/semantic.parquet, data/labels/grasp_semantic.parquet, data/labels/contrastive.parquet, data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_semantic.py]
+    deps: [data/tuples/semantic.parquet, data/labels/grasp_semantic.parquet, data/labels/contrastive.parquet, data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/contrastive.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/training/semantic.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_semantic.py]
     params: [train_semantic]
     outs: [data/train/semantic]
     metrics:
@@ -413,7 +413,7 @@ stages:
       - data/metrics/times/export_semantic.json: {cache: false}
   evaluate_semantic:
     cmd: python -m stages.timed evaluate_semantic evaluate_semantic --params params.yaml --model data/models/semantic --grasp-model data/models/grasp --out data/reports/semantic
-    deps: [data/models/semantic, data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/evaluation/semantic.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/semantic.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_semantic.py, stages/params.py]
+    deps: [data/models/semantic, data/models/grasp, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/convert.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/evaluation/semantic.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/semantic.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/evaluate_semantic.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_semantic.py, stages/params.py]
     params: [evaluate_semantic]
     outs:
       - data/reports/semantic/report.md: {cache: false}
@@ -442,22 +442,22 @@ stages:
       - data/metrics/convert_place_r0.json: {cache: false}
       - data/metrics/times/convert_place_r0.json: {cache: false}
   label_grasp_place_r0:
-    cmd: python -m stages.timed label_grasp_place_r0 label_grasp --params params.yaml --tuples data/tuples/place_r0.parquet --out data/labels/grasp_place_r0.parquet
-    deps: [data/tuples/place_r0.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_place_r0 label_grasp --params params.yaml --tuples data/tuples/place_r0.parquet --exclusions data/exclusions.json --out data/labels/grasp_place_r0.parquet
+    deps: [data/tuples/place_r0.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_place_r0.parquet]
     metrics:
       - data/metrics/times/label_grasp_place_r0.json: {cache: false}
   label_hindsight_r0:
-    cmd: python -m stages.timed label_hindsight_r0 label_hindsight --params params.yaml --tuples data/tuples/place_r0.parquet --out data/labels/hindsight_r0.parquet
-    deps: [data/tuples/place_r0.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_hindsight.py, stages/params.py]
+    cmd: python -m stages.timed label_hindsight_r0 label_hindsight --params params.yaml --tuples data/tuples/place_r0.parquet --exclusions data/exclusions.json --out data/labels/hindsight_r0.parquet
+    deps: [data/tuples/place_r0.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_hindsight.py, stages/params.py]
     params: [label_hindsight]
     outs: [data/labels/hindsight_r0.parquet]
     metrics:
       - data/metrics/times/label_hindsight_r0.json: {cache: false}
   train_place_r0:
     cmd: python -m stages.timed train_place_r0 train_place --params params.yaml --tuples data/tuples/place_r0.parquet --grasp-labels data/labels/grasp_place_r0.parquet --labels data/labels/hindsight_r0.parquet --out data/train/place_r0
-    deps: [data/tuples/place_r0.parquet, data/labels/grasp_place_r0.parquet, data/labels/hindsight_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/place.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_place.py]
+    deps: [data/tuples/place_r0.parquet, data/labels/grasp_place_r0.parquet, data/labels/hindsight_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/place.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_place.py]
     params: [train_place]
     outs: [data/train/place_r0]
     metrics:
@@ -485,22 +485,22 @@ stages:
       - data/metrics/convert_place_r1.json: {cache: false}
       - data/metrics/times/convert_place_r1.json: {cache: false}
   label_grasp_place_r1:
-    cmd: python -m stages.timed label_grasp_place_r1 label_grasp --params params.yaml --tuples data/tuples/place_r1.parquet --out data/labels/grasp_place_r1.parquet
-    deps: [data/tuples/place_r1.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    cmd: python -m stages.timed label_grasp_place_r1 label_grasp --params params.yaml --tuples data/tuples/place_r1.parquet --exclusions data/exclusions.json --out data/labels/grasp_place_r1.parquet
+    deps: [data/tuples/place_r1.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
     params: [label_grasp]
     outs: [data/labels/grasp_place_r1.parquet]
     metrics:
       - data/metrics/times/label_grasp_place_r1.json: {cache: false}
   label_hindsight_r1:
-    cmd: python -m stages.timed label_hindsight_r1 label_hindsight --params params.yaml --tuples data/tuples/place_r1.parquet --out data/labels/hindsight_r1.parquet
-    deps: [data/tuples/place_r1.parquet, pipeline/__init__.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_hindsight.py, stages/params.py]
+    cmd: python -m stages.timed label_hindsight_r1 label_hindsight --params params.yaml --tuples data/tuples/place_r1.parquet --exclusions data/exclusions.json --out data/labels/hindsight_r1.parquet
+    deps: [data/tuples/place_r1.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/schema.py, stages/__init__.py, stages/label_hindsight.py, stages/params.py]
     params: [label_hindsight]
     outs: [data/labels/hindsight_r1.parquet]
     metrics:
       - data/metrics/times/label_hindsight_r1.json: {cache: false}
   train_place_r1:
     cmd: python -m stages.timed train_place_r1 train_place --params params.yaml --tuples data/tuples/place_r1.parquet --grasp-labels data/labels/grasp_place_r1.parquet --labels data/labels/hindsight_r1.parquet --out data/train/place_r1
-    deps: [data/tuples/place_r1.parquet, data/labels/grasp_place_r1.parquet, data/labels/hindsight_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/config.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/place.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_place.py]
+    deps: [data/tuples/place_r1.parquet, data/labels/grasp_place_r1.parquet, data/labels/hindsight_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/labels/hindsight.py, pipeline/messages.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/place.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_place.py]
     params: [train_place]
     outs: [data/train/place_r1]
     metrics:

@@ -32,6 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("pipeline", "sim_collect", "stages")
 """The project's packages: the code dependencies are their modules."""
 PARAMS = "params.yaml"
+EXCLUSIONS = "data/exclusions.json"
+"""The dataset viewer's exclusion list (:mod:`pipeline.exclusions`): every label stage reads it."""
 HEADER = "# Written by `python -m stages.graph` from stages/graph.py: edit that, not this file.\n"
 
 
@@ -179,8 +181,8 @@ def label(name: str, kind: str, tuples: str, out: str, grasp_model: str | None =
     return Stage(
         name,
         f"label_{kind}",
-        f"--params {PARAMS} --tuples {tuples}{model} --out {out}",
-        inputs=(tuples, *([grasp_model] if grasp_model else [])),
+        f"--params {PARAMS} --tuples {tuples}{model} --exclusions {EXCLUSIONS} --out {out}",
+        inputs=(tuples, *([grasp_model] if grasp_model else []), EXCLUSIONS),
         params=(f"label_{kind}",),
         outs=(out,),
     )

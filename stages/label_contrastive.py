@@ -11,13 +11,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.exclusions import read_exclusions
 from pipeline.labels.contrastive import (
     ContrastiveLabelConfig,
     contrastive_summary,
     label_contrastive,
     write_contrastive_labels,
 )
-from stages.params import load_section
+from stages.params import add_exclusions_argument, load_section
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -27,10 +28,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--out", type=Path, required=True, help="contrastive label Parquet file to write"
     )
+    add_exclusions_argument(parser)
     args = parser.parse_args(argv)
     try:
         config = ContrastiveLabelConfig.from_dict(load_section(args.params, "label_contrastive"))
-        labels = label_contrastive(args.tuples, config)
+        labels = label_contrastive(args.tuples, config, read_exclusions(args.exclusions))
     except (FileNotFoundError, KeyError, ValueError) as error:
         parser.error(str(error.args[0]))
     write_contrastive_labels(labels, args.out, config)

@@ -9,8 +9,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.exclusions import read_exclusions
 from pipeline.labels.grasp import GraspLabelConfig, label_grasp
-from stages.params import load_section
+from stages.params import add_exclusions_argument, load_section
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -18,12 +19,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--params", type=Path, required=True, help="params.yaml to read")
     parser.add_argument("--tuples", type=Path, required=True, help="tuple Parquet file or folder")
     parser.add_argument("--out", type=Path, required=True, help="grasp label Parquet file to write")
+    add_exclusions_argument(parser)
     args = parser.parse_args(argv)
     try:
         config = GraspLabelConfig.from_dict(load_section(args.params, "label_grasp"))
+        exclusions = read_exclusions(args.exclusions)
     except ValueError as error:
         parser.error(str(error))
-    summary = label_grasp(args.tuples, args.out, config)
+    summary = label_grasp(args.tuples, args.out, config, exclusions)
     for key, value in summary.items():
         print(f"{key:<18} {value:.3f}" if isinstance(value, float) else f"{key:<18} {value}")
 

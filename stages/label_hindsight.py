@@ -13,8 +13,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.exclusions import read_exclusions
 from pipeline.labels.hindsight import HindsightLabelConfig, label_hindsight
-from stages.params import load_section
+from stages.params import add_exclusions_argument, load_section
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -24,10 +25,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--out", type=Path, required=True, help="hindsight label Parquet file to write"
     )
+    add_exclusions_argument(parser)
     args = parser.parse_args(argv)
     try:
         config = HindsightLabelConfig.from_dict(load_section(args.params, "label_hindsight"))
-        summary = label_hindsight(args.tuples, args.out, config)
+        summary = label_hindsight(args.tuples, args.out, config, read_exclusions(args.exclusions))
     except (FileNotFoundError, KeyError, ValueError) as error:
         parser.error(str(error.args[0]))
     for key, value in summary.items():

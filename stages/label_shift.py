@@ -12,8 +12,9 @@ import argparse
 from pathlib import Path
 
 from pipeline.artifacts import ArtifactError
+from pipeline.exclusions import read_exclusions
 from pipeline.labels.shift import ShiftLabelConfig, label_shift
-from stages.params import load_section
+from stages.params import add_exclusions_argument, load_section
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -24,10 +25,13 @@ def main(argv: list[str] | None = None) -> None:
         "--grasp-model", type=Path, required=True, help="exported grasp model folder"
     )
     parser.add_argument("--out", type=Path, required=True, help="shift label Parquet file to write")
+    add_exclusions_argument(parser)
     args = parser.parse_args(argv)
     try:
         config = ShiftLabelConfig.from_dict(load_section(args.params, "label_shift"))
-        summary = label_shift(args.tuples, args.grasp_model, args.out, config)
+        summary = label_shift(
+            args.tuples, args.grasp_model, args.out, config, read_exclusions(args.exclusions)
+        )
     except (ValueError, ArtifactError) as error:
         parser.error(str(error))
     for key, value in summary.items():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import yaml
@@ -15,3 +16,14 @@ def load_section(path: Path, section: str) -> dict:
     if section not in params or not isinstance(params[section], dict):
         raise KeyError(f"{path} has no '{section}' section")
     return params[section]
+
+
+def add_exclusions_argument(parser: argparse.ArgumentParser) -> None:
+    """``--exclusions FILE``: the dataset viewer's exclusion list (:mod:`pipeline.exclusions`)."""
+    parser.add_argument(
+        "--exclusions",
+        type=Path,
+        default=None,
+        help="exclusion list whose episodes are left out (default: none; a missing file "
+        "excludes nothing)",
+    )

@@ -5,6 +5,9 @@ label (grasp, shift, contrastive, hindsight) has its own module with its schema 
 of them are written and read through :func:`write_labels` / :func:`read_labels`, which
 validate the columns and store the kind, its version and the labelling options in the Parquet
 key/value metadata.
+
+Episodes marked bad in the dataset viewer (:mod:`pipeline.exclusions`) are left out of every
+label: each labeller reads its tuples through :func:`read_label_tuples`.
 """
 
 from __future__ import annotations
@@ -17,7 +20,9 @@ import polars as pl
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.exclusions import KEY_COLUMNS, Exclusions, drop_excluded
 from pipeline.messages import EXCLUDED_FLAGS
+from pipeline.schema import read_tuples
 
 LABEL_METADATA_KEY = b"primitive_manipulation_labels"
 
@@ -82,3 +87,14 @@ def read_labels(path: Path, schema: pa.Schema, kind: str, version: str) -> pa.Ta
     if str(info.get("version", "")).split(".")[0] != version.split(".")[0]:
         raise LabelSchemaError(f"{path} has {kind} label version {info.get('version')}")
     return validate_labels(pq.read_table(path), schema, kind)
+
+
+def read_label_tuples(
+    path: Path, columns: list[str], exclusions: Exclusions | None = None
+) -> tuple[pa.Table, int]:
+    """``columns`` of the tuples at ``path`` without the rows of excluded episodes, and the
+    number of rows left out."""
+    keys = [c for c in KEY_COLUMNS if c not in columns]
+    table = read_tuples(path, columns=[*columns, *keys])
+    kept = drop_excluded(table, exclusions or Exclusions())
+    return kept.select(columns), table.num_rows - kept.num_rows

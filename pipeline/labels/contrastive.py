@@ -25,8 +25,8 @@ import polars as pl
 import pyarrow as pa
 
 from pipeline.config import load_config
-from pipeline.labels import flagged, read_labels, write_labels
-from pipeline.schema import read_tuples
+from pipeline.exclusions import Exclusions
+from pipeline.labels import flagged, read_label_tuples, read_labels, write_labels
 
 KIND = "contrastive"
 VERSION = "1.0"
@@ -154,9 +154,13 @@ def contrastive_labels(tuples: pa.Table, config: ContrastiveLabelConfig) -> pa.T
     return pa.table(table, schema=CONTRASTIVE_LABEL_SCHEMA)
 
 
-def label_contrastive(tuples_path: Path, config: ContrastiveLabelConfig) -> pa.Table:
-    """The pairs of eq. 5.12 from the tuple file (or directory) at ``tuples_path``."""
-    return contrastive_labels(read_tuples(tuples_path, columns=TUPLE_COLUMNS), config)
+def label_contrastive(
+    tuples_path: Path, config: ContrastiveLabelConfig, exclusions: Exclusions | None = None
+) -> pa.Table:
+    """The pairs of eq. 5.12 from the tuple file (or directory) at ``tuples_path``, without
+    the episodes of ``exclusions`` (:mod:`pipeline.exclusions`)."""
+    tuples, _ = read_label_tuples(tuples_path, TUPLE_COLUMNS, exclusions)
+    return contrastive_labels(tuples, config)
 
 
 def write_contrastive_labels(table: pa.Table, path: Path, config: ContrastiveLabelConfig) -> None:

@@ -10,7 +10,8 @@ does not take z as an input).
 
 Only grasp primitives (``primitive`` starting with ``"grasp"``) are labelled; attempts flagged
 ``"unstable"`` (the simulator reset its physics during them) are left out, as their outcome
-cannot be trusted. One row per labelled tuple, sorted by ``index``; no images are copied.
+cannot be trusted, and so are the episodes of the exclusion list (:mod:`pipeline.exclusions`).
+One row per labelled tuple, sorted by ``index``; no images are copied.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ import polars as pl
 import pyarrow as pa
 
 from pipeline.config import load_config
-from pipeline.labels import flagged, read_labels, write_labels
-from pipeline.schema import read_tuples
+from pipeline.exclusions import Exclusions
+from pipeline.labels import flagged, read_label_tuples, read_labels, write_labels
 
 KIND = "grasp"
 VERSION = "1.0"
@@ -97,9 +98,15 @@ def read_grasp_labels(path: Path) -> pa.Table:
     return read_labels(path, GRASP_LABEL_SCHEMA, KIND, VERSION)
 
 
-def label_grasp(tuples_path: Path, out_path: Path, config: GraspLabelConfig) -> dict:
-    """Label every grasp tuple of ``tuples_path`` and write ``out_path``; returns a summary."""
-    tuples = read_tuples(tuples_path, columns=TUPLE_COLUMNS)
+def label_grasp(
+    tuples_path: Path,
+    out_path: Path,
+    config: GraspLabelConfig,
+    exclusions: Exclusions | None = None,
+) -> dict:
+    """Label every grasp tuple of ``tuples_path`` outside ``exclusions`` and write
+    ``out_path``; returns a summary."""
+    tuples, excluded = read_label_tuples(tuples_path, TUPLE_COLUMNS, exclusions)
     labels = grasp_labels(tuples, config)
     write_grasp_labels(labels, out_path, config)
     grasps = pl.from_arrow(tuples).filter(pl.col("primitive").str.starts_with("grasp"))
@@ -107,6 +114,7 @@ def label_grasp(tuples_path: Path, out_path: Path, config: GraspLabelConfig) -> 
     rewards = labels.column("reward").to_numpy()
     return {
         "tuples": tuples.num_rows,
+        "excluded_episode_rows": excluded,
         "grasps": grasps.height,
         "excluded_flagged": grasps.height - stable.height,
         "labels": labels.num_rows,

@@ -62,6 +62,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pipeline.config import load_config
+from pipeline.exclusions import KEY_COLUMNS, Exclusions, drop_excluded
 from pipeline.labels import flagged, read_labels, write_labels
 from pipeline.schema import read_tuples
 
@@ -437,20 +438,30 @@ def read_hindsight_labels(path: Path) -> pa.Table:
     return read_labels(path, HINDSIGHT_LABEL_SCHEMA, KIND, VERSION)
 
 
-def label_hindsight(tuples_path: Path, out_path: Path, config: HindsightLabelConfig) -> dict:
-    """The samples of the tuple file (or folder) ``tuples_path``, written to ``out_path``.
+def label_hindsight(
+    tuples_path: Path,
+    out_path: Path,
+    config: HindsightLabelConfig,
+    exclusions: Exclusions | None = None,
+) -> dict:
+    """The samples of the tuple file (or folder) ``tuples_path`` without the episodes of
+    ``exclusions`` (:mod:`pipeline.exclusions`), written to ``out_path``.
 
     Reads no image bytes beyond one image column at a time for its null mask. Returns
     :func:`hindsight_summary` with the tuple, place and eligible place counts first.
     """
-    tuples = read_tuples(tuples_path, columns=TUPLE_COLUMNS)
+    keys = [c for c in KEY_COLUMNS if c not in TUPLE_COLUMNS]
+    tuples = read_tuples(tuples_path, columns=[*TUPLE_COLUMNS, *keys])
     for column in PRESENCE_COLUMNS:
         tuples = tuples.append_column(column, _present(tuples_path, column))
+    read = tuples.num_rows
+    tuples = drop_excluded(tuples, exclusions or Exclusions()).drop_columns(keys)
     labels = hindsight_samples(tuples, config)
     write_hindsight_labels(labels, out_path, config)
     places = _place_rows(_as_frame(tuples))
     return {
         "tuples": tuples.num_rows,
+        "excluded_episode_rows": read - tuples.num_rows,
         "place_rows": places.height,
         "eligible_places": int(places["eligible"].sum()),
         **hindsight_summary(labels),

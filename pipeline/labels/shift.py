@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 from pipeline.config import load_config
 from pipeline.controller import GraspController, Inference
+from pipeline.exclusions import Exclusions
 from pipeline.geometry import (
     SHIFT_BIN_INNER_M,
     SHIFT_DIRECTIONS,
@@ -37,10 +38,10 @@ from pipeline.geometry import (
     shift_primitive_name,
 )
 from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
-from pipeline.labels import flagged, read_labels, write_labels
+from pipeline.labels import flagged, read_label_tuples, read_labels, write_labels
 from pipeline.messages import EXCLUDED_FLAGS as UNTRUSTED_FLAGS
 from pipeline.messages import FLAG_OBJECTS_RESET
-from pipeline.schema import camera_of, decode_color_png, decode_depth_png, read_tuples
+from pipeline.schema import camera_of, decode_color_png, decode_depth_png
 
 KIND = "shift"
 VERSION = "1.0"
@@ -244,13 +245,18 @@ def read_shift_labels(path: Path) -> pa.Table:
 
 
 def label_shift(
-    tuples_path: Path, grasp_model: Path, out_path: Path, config: ShiftLabelConfig
+    tuples_path: Path,
+    grasp_model: Path,
+    out_path: Path,
+    config: ShiftLabelConfig,
+    exclusions: Exclusions | None = None,
 ) -> dict:
-    """Label every shift tuple of ``tuples_path`` with ``grasp_model``; returns a summary."""
+    """Label every shift tuple of ``tuples_path`` outside ``exclusions`` (the viewer's list,
+    :mod:`pipeline.exclusions`) with ``grasp_model``; returns a summary."""
     controller = GraspController.from_folder(
         grasp_model, backend=config.backend, num_threads=config.num_threads or None
     )
-    tuples = read_tuples(tuples_path, columns=TUPLE_COLUMNS)
+    tuples, excluded = read_label_tuples(tuples_path, TUPLE_COLUMNS, exclusions)
     labels = shift_labels(tuples, controller, config)
     options = {**asdict(config), "grasp_model_id": controller.manifest.model_id}
     write_shift_labels(labels, out_path, options)
@@ -260,6 +266,7 @@ def label_shift(
     rewards = labels.column("reward").to_numpy()
     return {
         "tuples": tuples.num_rows,
+        "excluded_episode_rows": excluded,
         "shifts": shifts.height,
         "labels": labels.num_rows,
         "excluded": shifts.height - labels.num_rows,

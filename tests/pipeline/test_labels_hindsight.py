@@ -350,6 +350,7 @@ def test_label_file_round_trip(tmp_path: Path) -> None:
     summary = label_hindsight(tuples, out, config)
     assert summary == {
         "tuples": 26,
+        "excluded_episode_rows": 0,
         "place_rows": 13,
         "eligible_places": 8,
         "samples": 46,
