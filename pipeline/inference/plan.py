@@ -111,6 +111,18 @@ def _crop_px(outputs: int) -> int:
     return (outputs - 1) * STRIDE + WINDOW_PX
 
 
+def heatmap_grid_xy(shape: tuple[int, ...], pixel_size_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bin-frame (x, y) metres, two (n, n) arrays, of the unrotated output grid that the
+    controllers' heatmaps (``GraspController.heatmap``, ``PickPlaceDecision.grasp_heatmap`` /
+    ``place_heatmap``) live on, for a model of ``pixel_size_m``
+    (``output_poses(plan.camera, [0], plan.side_px)``, side from n)."""
+    if len(shape) != 2 or shape[0] != shape[1]:
+        raise ValueError(f"a heatmap is (n, n) on the square output grid, got {shape}")
+    side = (shape[0] - 1) * STRIDE + WINDOW_PX
+    x, y = output_poses(OrthographicCamera(side, side, pixel_size_m, 1.0), np.zeros(1), side)
+    return x[0], y[0]
+
+
 def _heatmap_grid(camera: OrthographicCamera, angles: np.ndarray, side_px: int) -> torch.Tensor:
     """Normalised (R, n, n, 2) positions of the unrotated output grid in each rotation's grid.
 

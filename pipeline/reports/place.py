@@ -44,10 +44,9 @@ import numpy as np
 
 from pipeline.atomic import write_json_atomic, write_text_atomic
 from pipeline.evaluation.place import PlaceEvaluation
-from pipeline.geometry import WINDOW_PX, OrthographicCamera
-from pipeline.networks import STRIDE
+from pipeline.geometry import OrthographicCamera
+from pipeline.inference.plan import heatmap_grid_xy
 from pipeline.reports.common import plt, save_figure
-from pipeline.windows import output_poses
 
 TRAINED_OBJECT_SET = "place_blocks"
 """The object set the model is trained on (``sim_collect.evaluate_place.TRAINED_SET``)."""
@@ -477,17 +476,6 @@ def selection_figure(selection: Mapping, path: Path) -> None:
     ax.set_title("1-out-of-5 selection (Fig. 6.10)", fontsize=10)
     ax.grid(axis="y", alpha=0.3)
     save_figure(fig, path)
-
-
-def heatmap_grid_xy(shape: tuple[int, ...], pixel_size_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Bin-frame (x, y) metres, two (n, n) arrays, of the unrotated output grid that
-    ``PickPlaceDecision.grasp_heatmap`` / ``place_heatmap`` live on, for a model of
-    ``pixel_size_m`` (``output_poses(plan.camera, [0], plan.side_px)``, side from n)."""
-    if len(shape) != 2 or shape[0] != shape[1]:
-        raise ValueError(f"a heatmap is (n, n) on the square output grid, got {shape}")
-    side = (shape[0] - 1) * STRIDE + WINDOW_PX
-    x, y = output_poses(OrthographicCamera(side, side, pixel_size_m, 1.0), np.zeros(1), side)
-    return x[0], y[0]
 
 
 def _scene_panel(ax, observation, title: str, heat=None, pixel_size_m=None, points=None):

@@ -24,6 +24,7 @@ from pipeline.evaluation.place import (
     SelectionTrial,
 )
 from pipeline.geometry import BinGeometry, OrthographicCamera, Pose
+from pipeline.inference.plan import heatmap_grid_xy
 from pipeline.networks import PickPlaceNet
 from pipeline.place import PickPlaceDecision, Proposals
 from pipeline.reports.place import (
@@ -34,7 +35,6 @@ from pipeline.reports.place import (
     comparison_lines,
     error_summary,
     headline_lines,
-    heatmap_grid_xy,
     place_metrics,
     render_markdown,
     wilson_interval,
