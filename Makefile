@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export DVC_NO_ANALYTICS := 1
 
-.PHONY: setup browser test lint repro bench clean
+.PHONY: setup tools test lint repro bench clean
 
 setup: $(STAMP)
 
@@ -16,19 +16,24 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# The viewer's browser test drives Debian's Chromium (tests/pipeline/test_viewer_browser.py):
-# installed here where apt-get may run, else the test is skipped (CI sets REQUIRE_BROWSER=1).
-browser:
+# Outside Python, two tests use: Debian's Chromium (the viewer's browser test) and the MCAP
+# TypeScript reader (tests/foxglove_reader, npm). Installed here where possible, else those
+# tests are skipped; CI sets REQUIRE_TOOLS=1, where they fail instead.
+tools: tests/foxglove_reader/node_modules/.installed
 	@command -v chromium >/dev/null || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null && \
 	  { apt-get install -y -qq chromium >/dev/null 2>&1 || \
 	    { apt-get update -qq && apt-get install -y -qq chromium >/dev/null; }; }; } || \
 	  echo "no chromium and no apt-get as root: the viewer's browser test will be skipped"
 
+tests/foxglove_reader/node_modules/.installed: tests/foxglove_reader/package-lock.json
+	@if command -v npm >/dev/null; then cd tests/foxglove_reader && npm ci --silent && \
+	  touch node_modules/.installed; else echo "no npm: the TypeScript reader test is skipped"; fi
+
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: $(STAMP) lint browser
+test: $(STAMP) lint tools
 	$(BIN)/pytest -q -n auto --durations=15
 
 # PROFILE=profiles/thesis.yaml runs a params profile: an overlay merged over params.yaml into

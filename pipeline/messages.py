@@ -43,15 +43,17 @@ from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_protobuf.schema import register_schema as register_protobuf_schema
 
-from pipeline.geometry import OrthographicCamera
+from pipeline.foxglove import action_scene, point_cloud
+from pipeline.geometry import OrthographicCamera, Pose
 
 FORMAT_NAME = "primitive-manipulation-log"
 """MCAP header profile and ``name`` of the "format" metadata record."""
-FORMAT_VERSION = "1.3"
+FORMAT_VERSION = "1.4"
 """Format version; readers accept every file of the same major version. 1.1 added the optional
 ``object_image_time_ns`` of :data:`RESULT_SCHEMA`, 1.2 the optional ``grasp_action_id`` and
 ``goal_image_time_ns`` of :data:`ACTION_SCHEMA` (pick-and-place), 1.3 the optional
-``executed_pose`` of :data:`RESULT_SCHEMA` (the measured pose the primitive acted at)."""
+``executed_pose`` of :data:`RESULT_SCHEMA` (the measured pose the primitive acted at), 1.4 the
+optional Foxglove 3D topics :func:`points_topic` and :data:`ACTION_SCENE_TOPIC`."""
 FORMAT_METADATA = "format"
 """Name of the metadata record that holds ``{"name": FORMAT_NAME, "version": ...}``."""
 
@@ -72,6 +74,8 @@ RESULT_TOPIC = "/cell/result"
 EPISODE_TOPIC = "/cell/episode"
 GRIPPER_TOPIC = "/gripper/state"
 GROUND_TRUTH_TOPIC = "/sim/ground_truth"
+ACTION_SCENE_TOPIC = "/cell/action_scene"
+"""Each action's jaws at its executed pose, ``foxglove.SceneUpdate`` (:mod:`pipeline.foxglove`)."""
 
 DEPTH_ENCODING = "32FC1"
 """Depth images: one little-endian float32 per pixel, metres along the view axis, NaN = none."""
@@ -99,6 +103,12 @@ def calibration_topic(scene: str) -> str:
 def projection_topic(scene: str) -> str:
     """Topic of the camera projection of ``scene`` (JSON ``camera.Projection``)."""
     return f"/camera/{scene}/projection"
+
+
+def points_topic(scene: str) -> str:
+    """Topic of the point clouds of ``scene``'s depth images (``foxglove.PointCloud``, bin
+    frame; :mod:`pipeline.foxglove`)."""
+    return f"/camera/{scene}/points"
 
 
 def partial_path(path: Path) -> Path:
@@ -527,6 +537,39 @@ class LogWriter:
         self._write_protobuf(calibration_topic(scene), t_ns, calibration)
         projection = {"projection": ORTHOGRAPHIC, **camera.to_dict()}
         self._write_json(projection_topic(scene), PROJECTION_SCHEMA, t_ns, projection)
+
+    def write_point_cloud(
+        self,
+        scene: str,
+        t_ns: int,
+        depth: np.ndarray,
+        color: np.ndarray | None,
+        camera: OrthographicCamera,
+    ) -> None:
+        """The depth image of ``scene`` at ``t_ns`` as a point cloud in the bin frame ``scene``
+        (:func:`pipeline.foxglove.point_cloud`), for Foxglove's 3D panel."""
+        _check_image(depth, "depth image", np.float32, None)
+        self._write_protobuf(
+            points_topic(scene), t_ns, point_cloud(t_ns, depth, color, camera, scene)
+        )
+
+    def write_action_scene(
+        self,
+        scene: str,
+        t_ns: int,
+        action_id: int,
+        primitive: str,
+        pose: Pose,
+        gripper_width_m: float,
+        success: bool,
+        reward: float,
+    ) -> None:
+        """An action's jaws at ``pose`` in the bin frame ``scene``, coloured by its result
+        (:func:`pipeline.foxglove.action_scene`), for Foxglove's 3D panel."""
+        update = action_scene(
+            t_ns, scene, action_id, primitive, pose, gripper_width_m, success, reward
+        )
+        self._write_protobuf(ACTION_SCENE_TOPIC, t_ns, update)
 
     def write_transforms(
         self,

@@ -150,6 +150,8 @@ class ShardRecorder:
         self.scenes = scenes
         """The scenes whose cameras the log has (the bins; semantic grasping adds
         ``OBJECT_SCENE``)."""
+        self._acting: dict[int, tuple[str, Action]] = {}
+        """Scene and action of each logged action until its result (its scene update)."""
 
     def write_static(self) -> None:
         for scene in self.scenes:
@@ -192,12 +194,14 @@ class ShardRecorder:
         cell = self.cell
         t = cell.time_ns
         depth, color = cell.render(scene, color=cell.config.render_color)
+        camera = cell.camera_of(scene)
         self.log.write_depth(scene, t, depth, f"camera_{scene}")
         if color is not None:
             self.log.write_color(scene, t, color, f"camera_{scene}")
+        self.log.write_point_cloud(scene, t, depth, color, camera)
         self.log.write_transforms(t, self._transforms())
         self.log.write_json(msg.GROUND_TRUTH_TOPIC, t, self._ground_truth("observation", None, []))
-        return Observation(scene, depth, color, cell.camera_of(scene), cell.config.bin, t, cell)
+        return Observation(scene, depth, color, camera, cell.config.bin, t, cell)
 
     def action(
         self,
@@ -210,6 +214,7 @@ class ShardRecorder:
     ) -> None:
         """Log an action; ``place`` holds a place's ``grasp_action_id`` and
         ``goal_image_time_ns`` (pick-and-place, format 1.2)."""
+        self._acting[action_id] = (scene, a)
         self.log.write_json(
             msg.ACTION_TOPIC,
             self.cell.time_ns,
@@ -263,6 +268,12 @@ class ShardRecorder:
         )
         self.log.write_json(
             msg.GROUND_TRUTH_TOPIC, t, self._ground_truth("result", action_id, r.held_object_ids)
+        )
+        scene, a = self._acting.pop(action_id)
+        success = r.grasp_success if a.primitive.startswith("grasp") else r.reward >= 0.5
+        pose = a.pose if r.executed_pose is None else r.executed_pose
+        self.log.write_action_scene(
+            scene, t, action_id, a.primitive, pose, a.gripper_width_m, success, r.reward
         )
 
     def episode(self, episode: int, scene: str, event: str, reason: str | None) -> None:

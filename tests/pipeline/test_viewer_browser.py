@@ -3,7 +3,7 @@ Playwright): the page loads, a filter narrows the grid, an image and its overlay
 exclusion is written, and live mode picks up a dataset that grew.
 
 Needs ``chromium`` (``apt-get install chromium``; ``make test`` installs it where it can). Where
-it is missing the test is skipped, except with ``REQUIRE_BROWSER=1`` (CI), where it fails.
+it is missing the test is skipped, except with ``REQUIRE_TOOLS=1`` (CI), where it fails.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from tests.serving import Served
 CHROMIUM = os.environ.get("VIEWER_CHROMIUM") or shutil.which("chromium")
 TIMEOUT_MS = 20_000
 
-if os.environ.get("REQUIRE_BROWSER") == "1":  # CI: a missing browser or driver fails
+if os.environ.get("REQUIRE_TOOLS") == "1":  # CI: a missing browser or driver fails
     if CHROMIUM is None:
-        raise RuntimeError("REQUIRE_BROWSER=1 but no chromium: apt-get install chromium")
+        raise RuntimeError("REQUIRE_TOOLS=1 but no chromium: apt-get install chromium")
     from playwright import sync_api
 else:
     if CHROMIUM is None:
