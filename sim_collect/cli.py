@@ -71,8 +71,8 @@ def main(
     controller_url: str | None = typer.Option(
         None,
         "--controller-url",
-        help="For --task grasp --policy model: call this controller service "
-        "(python -m pipeline.serve) instead of loading --model.",
+        help="For --policy model (every task) and grasp_model (place): call this controller "
+        "service (python -m pipeline.serve) instead of loading --model.",
     ),
     strategy: str | None = typer.Option(
         None,

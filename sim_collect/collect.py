@@ -150,8 +150,6 @@ def _validate_policy(job: CollectJob) -> None:
             )
         return
     if job.controller_url is not None:
-        if (job.task, job.policy) != ("grasp", "model"):
-            raise ValueError("--controller-url applies to the grasp task's model policy")
         if job.model_dir is not None:
             raise ValueError("pass a model folder or a controller URL, not both")
     elif job.model_dir is None:
@@ -164,9 +162,7 @@ def _validate_policy(job: CollectJob) -> None:
         policy = TASK_POLICIES[job.task][job.policy](job.config.grasp_widths_m, **options)
     except (pickle.UnpicklingError, RuntimeError, ConnectionError) as error:
         raise ValueError(f"cannot load the model at {model}: {error}") from error
-    controller = getattr(policy, "controller", None)
-    needs_color = policy.needs_color if controller is None else controller.needs_color
-    if needs_color and not job.config.render_color:
+    if policy.needs_color and not job.config.render_color:
         raise ValueError(f"the model at {model} needs colour images: set render_color")
 
 

@@ -63,8 +63,8 @@ class ShardSpec:
     :mod:`sim_collect.shift_loop` (section 5.4.1); ``"semantic"``: bin picking with object
     images (:mod:`sim_collect.semantic_loop`, section 5.5.3)."""
     controller_url: str | None = None
-    """The controller service the grasp task's ``"model"`` policy calls instead of loading
-    ``model_dir`` (:mod:`pipeline.serve`)."""
+    """The controller service a model policy (every task's ``"model"``, the place task's
+    ``"grasp_model"``) calls instead of loading ``model_dir`` (:mod:`pipeline.serve`)."""
 
     def policy_options(self) -> dict:
         """The keyword arguments of :func:`make_policy` beyond the policy name and widths."""

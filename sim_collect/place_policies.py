@@ -12,6 +12,10 @@ scene, and returns a grasp :class:`~sim_collect.policies.Action` and a place ``A
   towards the goal (Fig. 6.7), with ``strategy`` ``prob`` (sampling ∝ ψ_g·ψ_p, the
   exploration of section 6.6) or ``top`` (greedy), over ``N`` proposals (``prob:200``).
 
+Both model policies take a ``controller_url`` instead of ``model_dir``: the controller service
+(:mod:`pipeline.serve`) that runs the model, as a real cell would call it; each decision's
+selection then draws from a generator seeded by one draw of the shard's.
+
 A random place is uniform over positions at least :data:`PLACE_MARGIN_M` inside the bin and
 over the grasp rotations; its height is :func:`pipeline.grasp_height.place_height`.
 """
@@ -24,6 +28,7 @@ import numpy as np
 
 from pipeline.geometry import NUM_ROTATIONS, Pose, rotation_index_to_angle
 from pipeline.grasp_height import place_height
+from pipeline.service.client import ControllerClient
 from sim_collect.policies import (
     DEFAULT_MODEL_STRATEGY,
     MODEL_POLICY_THREADS,
@@ -91,10 +96,16 @@ class GraspModelPlacePolicy(RandomPlacePolicy):
     name = "grasp_model"
 
     def __init__(
-        self, widths_m: tuple[float, ...], model_dir: Path, strategy: str = DEFAULT_MODEL_STRATEGY
+        self,
+        widths_m: tuple[float, ...],
+        model_dir: Path | None = None,
+        strategy: str = DEFAULT_MODEL_STRATEGY,
+        controller_url: str | None = None,
     ) -> None:
-        self.grasp_policy = ModelPolicy(widths_m, model_dir, strategy)
-        self.controller = self.grasp_policy.controller
+        self.grasp_policy = ModelPolicy(
+            widths_m, model_dir, strategy, controller_url=controller_url
+        )
+        self.needs_color = self.grasp_policy.needs_color
 
 
 def parse_place_strategy(spec: str) -> tuple[str, int]:
@@ -113,24 +124,51 @@ class ModelPickPlacePolicy:
     def __init__(
         self,
         widths_m: tuple[float, ...],
-        model_dir: Path,
+        model_dir: Path | None = None,
         strategy: str = DEFAULT_PLACE_STRATEGY,
         backend: str = "torch",
+        controller_url: str | None = None,
     ) -> None:
         from pipeline.place import PickPlaceController
 
+        if (model_dir is None) == (controller_url is None):
+            raise ValueError("the model policy needs a model folder or a controller URL (one)")
         self.selection, self.proposals = parse_place_strategy(strategy)
-        self.controller = PickPlaceController.from_folder(
-            model_dir, backend=backend, num_threads=MODEL_POLICY_THREADS
-        )
-        model_widths = tuple(p.gripper_width_m for p in self.controller.manifest.primitives)
+        self.client = None if controller_url is None else ControllerClient(controller_url)
+        if self.client is None:
+            self.controller = PickPlaceController.from_folder(
+                model_dir, backend=backend, num_threads=MODEL_POLICY_THREADS
+            )
+            primitives = self.controller.manifest.primitives
+            self.model_id = self.controller.manifest.model_id
+            self.needs_color = self.controller.needs_color
+            model_widths = tuple(p.gripper_width_m for p in primitives)
+        else:
+            health = self.client.health()
+            if not health["pick_and_place"]:
+                raise ValueError(f"the service at {controller_url} does not serve pick-and-place")
+            self.model_id, self.needs_color = health["model_id"], health["needs_color"]
+            model_widths = tuple(p["gripper_width_m"] for p in health["primitives"])
         if len(model_widths) != len(widths_m) or not np.allclose(model_widths, widths_m):
             raise ValueError(
-                f"the model at {model_dir} grasps with widths {model_widths} m but the cell is "
-                f"configured for {tuple(widths_m)} m"
+                f"the model at {model_dir or controller_url} grasps with widths {model_widths} m "
+                f"but the cell is configured for {tuple(widths_m)} m"
             )
         self.policy_name = f"{self.name}:{strategy}"
         self.fallback = RandomPlacePolicy(widths_m)
+
+    def _decide(self, grasp: Observation, place: Observation, goal: Observation, rng):
+        scenes = (
+            (grasp.depth, grasp.color, grasp.camera, grasp.bin),
+            (place.depth, place.color, place.camera, place.bin),
+            (goal.depth, goal.color),
+        )
+        if self.client is not None:
+            seed = int(rng.integers(2**63))
+            return self.client.decide_place(
+                *scenes, n=self.proposals, strategy=self.selection, seed=seed
+            )
+        return self.controller.decide(*scenes, rng, n=self.proposals, strategy=self.selection)
 
     def select(
         self,
@@ -141,16 +179,8 @@ class ModelPickPlacePolicy:
     ) -> tuple[Action, Action]:
         if goal is None:
             return self.fallback.select(grasp, place, goal, rng)
-        c = self.controller
-        d = c.decide(
-            (grasp.depth, grasp.color, grasp.camera, grasp.bin),
-            (place.depth, place.color, place.camera, place.bin),
-            (goal.depth, goal.color),
-            rng,
-            n=self.proposals,
-            strategy=self.selection,
-        )
-        model_id = c.manifest.model_id
+        d = self._decide(grasp, place, goal, rng)
+        model_id = self.model_id
         grasp_action = Action(
             primitive=d.grasp_primitive,
             primitive_index=d.grasp_primitive_index,

@@ -303,11 +303,15 @@ class RandomShiftPolicy:
 
 
 class ModelShiftPolicy:
-    """A combined grasp/shift model with the exploration of section 5.4.1.
+    """A combined grasp/shift model with the exploration of section 5.4.1; or, with
+    ``controller_url``, the controller service that runs one (:mod:`pipeline.serve`).
 
     Each observation updates :class:`pipeline.shifting.ShiftExploration` with the bin's best
     grasp probability; the shift is selected by ``strategy`` on rho ("increase") or on 1 - rho
-    ("decrease"). Logged with policy ``model:<mode>:<strategy>`` and the estimated rho.
+    ("decrease"). Logged with policy ``model:<mode>:<strategy>`` and the estimated rho. Through
+    the service the request carries the exploration's thresholds and mode and the answer its
+    new mode (one inference per decision); the selection draws from a generator seeded by one
+    draw of the shard's, as :class:`ModelPolicy` does.
     """
 
     name = "model"
@@ -315,35 +319,64 @@ class ModelShiftPolicy:
     def __init__(
         self,
         widths_m: tuple[float, ...],
-        model_dir: Path,
+        model_dir: Path | None = None,
         strategy: str = DEFAULT_MODEL_STRATEGY,
         backend: str = DEFAULT_BACKEND,
         low: float = EXPLORE_LOW,
         high: float = EXPLORE_HIGH,
+        controller_url: str | None = None,
     ) -> None:
-        self.controller = GraspController.from_folder(
-            model_dir, backend=backend, num_threads=MODEL_POLICY_THREADS, mask_margin_m=BIN_MARGIN_M
-        )
-        if not self.controller.has_shift:
-            raise ValueError(f"the model at {model_dir} has no shift outputs (train_shift)")
+        if (model_dir is None) == (controller_url is None):
+            raise ValueError("the model policy needs a model folder or a controller URL (one)")
+        self.client = None if controller_url is None else ControllerClient(controller_url)
+        if self.client is None:
+            self.controller = GraspController.from_folder(
+                model_dir,
+                backend=backend,
+                num_threads=MODEL_POLICY_THREADS,
+                mask_margin_m=BIN_MARGIN_M,
+            )
+            self.model_id = self.controller.manifest.model_id
+            self.needs_color = self.controller.needs_color
+            directions = [p.shift_direction for p in self.controller.manifest.primitives]
+        else:
+            health = self.client.health()
+            self.model_id, self.needs_color = health["model_id"], health["needs_color"]
+            directions = [p["shift_direction"] for p in health["primitives"]]
+        if not any(directions):
+            raise ValueError(
+                f"the model at {model_dir or controller_url} has no shift outputs (train_shift)"
+            )
+        self.directions = directions
+        """Shift direction of each output channel of the model (None for a grasp)."""
         self.strategy = parse_strategy(strategy)
         self.exploration = ShiftExploration(low, high)
 
+    def _decide(self, observation: Observation, rng: np.random.Generator):
+        depth, color, camera = observation.depth, observation.color, observation.camera
+        explore = self.exploration
+        if self.client is not None:
+            decision = self.client.decide(
+                depth,
+                color,
+                camera,
+                observation.bin,
+                self.strategy.spec,
+                kind="shift",
+                seed=int(rng.integers(2**63)),
+                exploration={"low": explore.low, "high": explore.high, "mode": explore.mode},
+            )
+            explore.mode = decision.exploration_mode
+            return decision
+        inference = self.controller.infer(depth, color, camera, observation.bin)
+        explore.update(self.controller.max_reward(inference, "grasp"))
+        return self.controller.select(
+            inference, self.strategy, rng, depth, camera, kind="shift", invert=explore.invert
+        )
+
     def select(self, observation: Observation, rng: np.random.Generator) -> Action:
-        inference = self.controller.infer(
-            observation.depth, observation.color, observation.camera, observation.bin
-        )
-        mode = self.exploration.update(self.controller.max_reward(inference, "grasp"))
-        decision = self.controller.select(
-            inference,
-            self.strategy,
-            rng,
-            observation.depth,
-            observation.camera,
-            kind="shift",
-            invert=self.exploration.invert,
-        )
-        direction = self.controller.manifest.primitives[decision.primitive_index].shift_direction
+        decision = self._decide(observation, rng)
+        direction = self.directions[decision.primitive_index]
         return Action(
             primitive=decision.primitive,
             primitive_index=SHIFT_DIRECTIONS.index(direction),
@@ -351,9 +384,9 @@ class ModelShiftPolicy:
             pixel=decision.pixel,
             rotation_index=decision.rotation_index,
             gripper_width_m=0.0,
-            policy=f"{self.name}:{mode}:{self.strategy.spec}",
+            policy=f"{self.name}:{self.exploration.mode}:{self.strategy.spec}",
             estimated_reward=decision.estimated_reward,
-            model_id=self.controller.manifest.model_id,
+            model_id=self.model_id,
         )
 
 

@@ -66,14 +66,25 @@ class ControllerClient:
         seed: int = 0,
         target: np.ndarray | None = None,
         object_weight: float | None = None,
+        exploration: dict | None = None,
     ) -> RemoteDecision:
         """One decision for a top-down image (inputs as :meth:`GraspController.infer`); the
         selection draws from ``np.random.default_rng(seed)`` in the service. A semantic
         grasping model needs ``target``, the object image to grasp (``object_weight``:
         omega_o of eq. 5.11, None: the model's default), as
-        :meth:`SemanticController.step`."""
+        :meth:`SemanticController.step`. A shift may carry the ``exploration`` of section
+        5.4.1, ``{"low", "high", "mode"}``: the answer's ``exploration_mode`` is the new mode."""
         body = decide_request(
-            depth, color, camera, bin_geometry, strategy, kind, seed, target, object_weight
+            depth,
+            color,
+            camera,
+            bin_geometry,
+            strategy,
+            kind,
+            seed,
+            target,
+            object_weight,
+            exploration,
         )
         start = time.perf_counter()
         answer = self._call("POST", "/decide", json=body)

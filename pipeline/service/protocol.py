@@ -5,8 +5,12 @@ uint8) or null, for a semantic grasping model the target's object image and omeg
 and the bin (as :class:`~pipeline.geometry.OrthographicCamera` and
 :class:`~pipeline.geometry.BinGeometry`), the selection strategy (section 3.7), the primitive
 kind and the seed of the selection's generator, so a request decides as an in-process call with
-``np.random.default_rng(seed)`` does. Arrays travel as raw little-endian bytes in base64
-(``{"shape", "dtype", "data"}``): no lossy or slow image codec on the path.
+``np.random.default_rng(seed)`` does. A shift request may carry the exploration of section 5.4.1
+(its thresholds and the mode the caller is in): the service updates the mode with the bin's
+best grasp probability of the same inference and selects on 1 - rho in "decrease", answering
+the new mode, so the state stays with the caller and one request is one inference. Arrays
+travel as raw little-endian bytes in base64 (``{"shape", "dtype", "data"}``): no lossy or slow
+image codec on the path.
 """
 
 from __future__ import annotations
@@ -53,12 +57,23 @@ class SceneField(BaseModel):
     bin: BinField
 
 
+class ExplorationField(BaseModel):
+    """The shift exploration of section 5.4.1 (:class:`pipeline.shifting.ShiftExploration`):
+    its thresholds on the bin's best grasp probability and the caller's current mode."""
+
+    low: float
+    high: float
+    mode: str
+
+
 class DecideRequest(SceneField):
     """A planar decision on one scene (grasp, grasp/shift or semantic grasping model)."""
 
     strategy: str = "top:1"
     kind: str = "grasp"
     seed: int = 0
+    exploration: ExplorationField | None = None
+    """A shift's exploration (kind ``"shift"`` of a grasp/shift model only)."""
     target: ArrayField | None = None
     """Semantic grasping (section 5.5): the object image (h, w, 3) uint8 of what to grasp."""
     object_weight: float | None = None
@@ -127,8 +142,10 @@ def decide_request(
     seed: int,
     target: np.ndarray | None = None,
     object_weight: float | None = None,
+    exploration: dict | None = None,
 ) -> dict:
-    """The JSON body of a decision request (``target``, ``object_weight``: semantic only)."""
+    """The JSON body of a decision request (``target``, ``object_weight``: semantic only;
+    ``exploration``: ``{"low", "high", "mode"}`` of a shift, :class:`ExplorationField`)."""
     return {
         **_scene(depth, color, camera, bin_geometry),
         "strategy": strategy,
@@ -136,6 +153,7 @@ def decide_request(
         "seed": seed,
         "target": None if target is None else encode_array(target),
         "object_weight": object_weight,
+        "exploration": exploration,
     }
 
 
@@ -182,9 +200,12 @@ class RemotePlaceDecision:
     model_id: str
     backend: str
     grasp_primitive: str
+    grasp_primitive_index: int
     gripper_width_m: float
     grasp_pose: Pose
+    grasp_rotation_index: int
     place_pose: Pose
+    place_rotation_index: int
     psi_g: float
     psi_p1: float
     psi_p: float
@@ -195,6 +216,7 @@ class RemotePlaceDecision:
     @classmethod
     def from_json(cls, body: dict, round_trip_ms: float = 0.0) -> RemotePlaceDecision:
         floats = ("gripper_width_m", "psi_g", "psi_p1", "psi_p", "reward")
+        ints = ("grasp_primitive_index", "grasp_rotation_index", "place_rotation_index")
         return cls(
             model_id=body["model_id"],
             backend=body["backend"],
@@ -204,6 +226,7 @@ class RemotePlaceDecision:
             timings_ms=dict(body["timings_ms"]),
             round_trip_ms=round_trip_ms,
             **{name: float(body[name]) for name in floats},
+            **{name: int(body[name]) for name in ints},
         )
 
 
@@ -226,6 +249,8 @@ class RemoteDecision:
     """The controller's steps as measured in the service."""
     round_trip_ms: float = 0.0
     """Request to response as the client measured it."""
+    exploration_mode: str | None = None
+    """The exploration's mode after this bin (a request with ``exploration``), else None."""
 
     @classmethod
     def from_json(cls, body: dict, round_trip_ms: float = 0.0) -> RemoteDecision:
@@ -242,4 +267,5 @@ class RemoteDecision:
             estimated_reward=float(body["estimated_reward"]),
             timings_ms=dict(body["timings_ms"]),
             round_trip_ms=round_trip_ms,
+            exploration_mode=body.get("exploration_mode"),
         )

@@ -43,6 +43,7 @@ from pipeline.service.protocol import (
     SceneField,
     decode_array,
 )
+from pipeline.shifting import ShiftExploration
 
 MAX_REQUEST_BYTES = 32 * 1024 * 1024
 """Largest request body accepted by default (a 1024 x 1024 RGB-D image is about 19 MB)."""
@@ -149,6 +150,7 @@ def create_app(
             depth, color, camera, bin_geometry = _scene(request)
             strategy = parse_strategy(request.strategy)
             rng = np.random.default_rng(request.seed)
+            exploration = _exploration(request, semantic)
             with lock:
                 if semantic:
                     target = decode_array(request.target, "target")
@@ -162,8 +164,11 @@ def create_app(
                     )
                 else:
                     inference = controller.infer(depth, color, camera, bin_geometry)
+                    if exploration is not None:
+                        exploration.update(controller.max_reward(inference, "grasp"))
+                    invert = exploration is not None and exploration.invert
                     decision = controller.select(
-                        inference, strategy, rng, depth, camera, kind=request.kind
+                        inference, strategy, rng, depth, camera, request.kind, invert
                     )
         except (ValueError, ArtifactError) as error:  # ControllerError is a ValueError
             return JSONResponse({"error": str(error)}, status_code=422)
@@ -176,6 +181,7 @@ def create_app(
             "pose": _pose(decision.pose),
             "pixel": [float(v) for v in decision.pixel],
             "estimated_reward": float(decision.estimated_reward),
+            "exploration_mode": None if exploration is None else exploration.mode,
         }
 
     @app.post(f"{API_PREFIX}/place")
@@ -217,13 +223,26 @@ def create_app(
             return JSONResponse({"error": str(error)}, status_code=422)
         return answer(decision, start) | {
             "grasp_primitive": decision.grasp_primitive,
+            "grasp_primitive_index": int(decision.grasp_primitive_index),
             "gripper_width_m": float(decision.gripper_width_m),
             "grasp_pose": _pose(decision.grasp_pose),
+            "grasp_rotation_index": int(decision.grasp_rotation_index),
             "place_pose": _pose(decision.place_pose),
+            "place_rotation_index": int(decision.place_rotation_index),
             **{k: float(getattr(decision, k)) for k in ("psi_g", "psi_p1", "psi_p", "reward")},
         }
 
     return app
+
+
+def _exploration(request: DecideRequest, semantic: bool) -> ShiftExploration | None:
+    """The request's shift exploration (section 5.4.1) in the caller's mode, if it has one."""
+    field = request.exploration
+    if field is None:
+        return None
+    if semantic or request.kind != "shift":
+        raise ValueError("an exploration applies to a shift decision of a grasp/shift model")
+    return ShiftExploration(field.low, field.high, field.mode)
 
 
 def _optional_array(field: ArrayField | None, name: str) -> np.ndarray | None:

@@ -30,7 +30,7 @@ from pipeline.place import PickPlaceController, PickPlaceInference, sample_propo
 from pipeline.service.client import ControllerClient
 from pipeline.service.server import create_app
 from pipeline.windows import crop_windows, network_input, output_poses
-from tests.models import grasp_manifest, rehash
+from tests.models import grasp_manifest, rehash, write_model_folder
 from tests.serving import Served
 
 pytestmark = pytest.mark.filterwarnings("ignore:the model was trained for a")
@@ -543,3 +543,46 @@ def test_the_service_decides_pick_and_place_as_in_process(folder, images):
             client.decide(images["grasp_depth"], images["grasp_color"], GRASP_CAMERA, GRASP_BIN)
     finally:
         served.stop()
+
+
+def test_the_sim_cells_place_policy_through_the_service_decides_as_in_process(
+    folder, images, tmp_path
+):
+    """``--controller-url`` for the place task: the model policy's actions from POST /v1/place
+    equal the in-process controller's with the generator seeded by the same draw."""
+    from sim_collect.place_policies import ModelPickPlacePolicy
+    from sim_collect.policies import Observation
+
+    def observation(name: str, camera, bin_geometry) -> Observation:
+        depth, color = images[f"{name}_depth"], images[f"{name}_color"]
+        return Observation(name, depth, color, camera, bin_geometry, 0)
+
+    grasp = observation("grasp", GRASP_CAMERA, GRASP_BIN)
+    place = observation("place", PLACE_CAMERA, PLACE_BIN)
+    goal = observation("goal", PLACE_CAMERA, PLACE_BIN)
+    widths = tuple(p.gripper_width_m for p in pick_place_manifest().primitives)
+    served = Served(create_app(folder, backend="onnx"))
+    grasp_only = tmp_path / "grasp"
+    write_model_folder(grasp_only)
+    grasp_served = Served(create_app(grasp_only, backend="torch"))
+    try:
+        remote = ModelPickPlacePolicy(widths, controller_url=served.url, strategy="prob:50")
+        local = ModelPickPlacePolicy(widths, folder, strategy="prob:50", backend="onnx")
+        assert remote.model_id == local.model_id and remote.needs_color == local.needs_color
+        seed = int(np.random.default_rng(2).integers(2**63))
+        got = remote.select(grasp, place, goal, np.random.default_rng(2))
+        want = local.select(grasp, place, goal, np.random.default_rng(seed))
+        for a, b in zip(got, want, strict=True):
+            assert (a.primitive, a.primitive_index, a.rotation_index) == (
+                b.primitive,
+                b.primitive_index,
+                b.rotation_index,
+            )
+            assert asdict(a.pose) == pytest.approx(asdict(b.pose), abs=1e-9)
+            assert a.estimated_reward == pytest.approx(b.estimated_reward, abs=1e-6)
+            assert a.policy == "model:prob:50" and a.model_id == local.model_id
+        with pytest.raises(ValueError, match="does not serve pick-and-place"):
+            ModelPickPlacePolicy(widths, controller_url=grasp_served.url)
+    finally:
+        served.stop()
+        grasp_served.stop()

@@ -156,7 +156,7 @@ def test_the_model_policy_can_call_the_controller_service(model, service, tmp_pa
     [
         ({"model_dir": "<model>"}, "a model folder or a controller URL, not both"),
         ({"policy": "random"}, "apply to policy 'model'"),
-        ({"task": "shift"}, "applies to the grasp task's model policy"),
+        ({"task": "shift"}, "has no shift outputs"),
         (
             {"controller_url": "http://127.0.0.1:9"},
             r"cannot load the model at http://127\.0\.0\.1:9",
@@ -170,3 +170,9 @@ def test_bad_controller_service_jobs_are_refused(model, service, tmp_path, chang
     job = CollectJob(TINY, 2, 0, tmp_path / "out", **values)
     with pytest.raises(ValueError, match=message):
         validate(job, force=False)
+
+
+@pytest.mark.parametrize(("task", "policy"), [("semantic", "model"), ("place", "grasp_model")])
+def test_every_model_policy_takes_a_controller_url(model, service, tmp_path, task, policy):
+    job = CollectJob(TINY, 2, 0, tmp_path / "out", task=task, policy=policy)
+    validate(replace(job, controller_url=service.url), force=False)

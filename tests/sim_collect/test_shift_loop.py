@@ -18,7 +18,8 @@ from pipeline.geometry import (
     SHIFT_HEIGHT_M,
     shift_primitive_name,
 )
-from pipeline.shifting import DECREASE, INCREASE
+from pipeline.service.server import create_app
+from pipeline.shifting import DECREASE, INCREASE, ShiftExploration
 from sim_collect.cell import Cell
 from sim_collect.collect import RUNNERS, SUMMARY_FILE, CollectJob, collect
 from sim_collect.config import CellConfig
@@ -35,6 +36,7 @@ from sim_collect.policies import (
 )
 from sim_collect.shift_loop import SHIFT_SCENE, TASK, run_shift_shard
 from tests.models import write_combined_model_folder, write_model_folder
+from tests.serving import Served
 
 TINY = CellConfig(
     object_set="blocks",
@@ -234,3 +236,56 @@ def test_a_shift_collection_writes_its_shards_and_counts_shifts(tmp_path):
         assert log.metadata["run"]["task"] == "shift"
         actions = [m.data for m in log.messages if m.topic == msg.ACTION_TOPIC]
         assert len(actions) == 2 and {a["primitive"] for a in actions} <= SHIFT_NAMES
+
+
+@pytest.mark.parametrize(("low", "high", "mode"), [(0.999, 1.0, INCREASE), (0.0, 1e-6, DECREASE)])
+def test_the_shift_policy_through_the_service_decides_as_in_process(
+    combined_model, low, high, mode
+):
+    """One request carries the exploration's mode; the service updates it on the same
+    inference and selects (inverted in "decrease") as the in-process policy does."""
+    folder, _ = combined_model
+    served = Served(create_app(folder, backend="torch"))
+    rng = np.random.default_rng(1)
+    cell = Cell(TINY, sample_objects("blocks", 3, rng))
+    try:
+        cell.arrange_objects(range(3), SHIFT_SCENE, rng)
+        depth, color = cell.render(SHIFT_SCENE, color=True)
+        observation = Observation(SHIFT_SCENE, depth, color, cell.camera, cell.config.bin, 0)
+        remote = ModelShiftPolicy(GRASP_WIDTHS_M, controller_url=served.url, strategy="prob:2")
+        local = ModelShiftPolicy(GRASP_WIDTHS_M, folder, strategy="prob:2", backend="torch")
+        for policy in (remote, local):  # thresholds that put an untrained model in `mode`
+            policy.exploration = ShiftExploration(
+                low, high, DECREASE if mode == INCREASE else INCREASE
+            )
+        seed = int(np.random.default_rng(5).integers(2**63))
+        got = remote.select(observation, np.random.default_rng(5))
+        want = local.select(observation, np.random.default_rng(seed))
+        assert got.policy == want.policy == f"model:{mode}:prob:2"
+        assert remote.exploration.mode == local.exploration.mode == mode
+        assert (got.primitive, got.rotation_index, got.pixel) == (
+            want.primitive,
+            want.rotation_index,
+            want.pixel,
+        )
+        assert got.estimated_reward == pytest.approx(want.estimated_reward, abs=1e-6)
+    finally:
+        cell.close()
+        served.stop()
+
+
+def test_a_shift_shard_through_the_service_is_reproducible(combined_model, tmp_path):
+    folder, manifest = combined_model
+    served = Served(create_app(folder, backend="torch"))
+    try:
+        runs = []
+        for name in ("a", "b"):
+            path = tiny_shift_shard(
+                tmp_path, name, shifts=3, policy="model", controller_url=served.url
+            )
+            actions = [m.data for m in msg.read_log(path).messages if m.topic == msg.ACTION_TOPIC]
+            runs.append(actions)
+        assert runs[0] == runs[1] and len(runs[0]) == 3
+        assert {a["model_id"] for a in runs[0]} == {manifest.model_id}
+    finally:
+        served.stop()
