@@ -133,8 +133,10 @@ def _train_epoch(
     config: TrainGraspConfig,
     rng: np.random.Generator,
     task: Task,
+    memory_format: torch.memory_format = torch.channels_last,
 ) -> tuple[float, float, int]:
-    """One pass; returns the mean training loss, the mean reward seen and the windows seen."""
+    """One pass; returns the mean training loss, the mean reward seen and the windows seen.
+    The batches are laid out in ``memory_format``, the one of the model's kernels."""
     if config.balance == "oversample":
         order = oversampled_order(data.reward.numpy(), rng)
     elif config.balance == "changed" and 0 < changed_count(data) < len(data):
@@ -156,6 +158,7 @@ def _train_epoch(
                 primitive = torch.where(flipped, mapped, primitive)
         else:
             x = data.centre()[rows]
+        x = x.contiguous(memory_format=memory_format)
         loss = task.loss(model(x).flatten(1), primitive, data.reward[rows])
         optimizer.zero_grad()
         loss.backward()
@@ -232,7 +235,26 @@ def fit(
     rng: np.random.Generator,
     task: Task = GRASP_TASK,
 ) -> FitResult:
-    """Train ``model`` in place until ``config.epochs`` or early stopping; keeps the best one."""
+    """Train ``model`` in place until ``config.epochs`` or early stopping; keeps the best one.
+
+    The kernels and the batches are channels-last while training: the same arithmetic, about
+    1.5x the windows per second on a CPU (``benchmarks/train_throughput.py``); the model is
+    returned in the default memory format."""
+    model.to(memory_format=torch.channels_last)
+    try:
+        return _fit(model, train, val, config, rng, task)
+    finally:
+        model.to(memory_format=torch.contiguous_format)
+
+
+def _fit(
+    model: nn.Module,
+    train: ActionWindows,
+    val: ActionWindows,
+    config: TrainGraspConfig,
+    rng: np.random.Generator,
+    task: Task,
+) -> FitResult:
     optimizer = make_optimizer(model, config)
     scheduler = make_lr_scheduler(optimizer, config)
 
