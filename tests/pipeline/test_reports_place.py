@@ -28,17 +28,19 @@ from pipeline.inference.plan import heatmap_grid_xy
 from pipeline.networks import PickPlaceNet
 from pipeline.place import PickPlaceDecision, Proposals
 from pipeline.reports.place import (
+    comparison_lines,
+    headline_lines,
+    render_markdown,
+    wilson_interval,
+    write_report,
+)
+from pipeline.reports.place_metrics import (
     FIG_6_6,
     FIG_6_8,
     FIG_6_10,
     THESIS_PLACEMENT_ERROR,
-    comparison_lines,
     error_summary,
-    headline_lines,
     place_metrics,
-    render_markdown,
-    wilson_interval,
-    write_report,
 )
 from pipeline.windows import canvas_size_px, output_poses
 from sim_collect.evaluate_place import EvaluatePlaceConfig
