@@ -40,18 +40,15 @@ from pipeline.labels.grasp import GraspLabelConfig, label_grasp
 from pipeline.networks import PickPlaceNet
 from pipeline.schema import decode_depth_png, encode_depth_png, write_tuples
 from pipeline.training.dataset import ActionWindows
-from pipeline.training.place import (
+from pipeline.training.place import TrainPlaceConfig, rank_fraction, rank_pairs, train_place
+from pipeline.training.place_samples import (
     HINDSIGHT_COLUMNS,
     PlaceSamples,
-    TrainPlaceConfig,
     load_place_samples,
     mirror_windows,
     place_window_poses,
-    rank_fraction,
-    rank_pairs,
     read_hindsight_labels,
     step_windows,
-    train_place,
 )
 from pipeline.windows import crop_windows, network_input
 from stages import export_place as export_stage
