@@ -25,7 +25,7 @@ class PlaceTrial:
     rotation_error_deg: float | None = None
     same_face: bool | None = None
     """The object rests on the demonstrated face
-    (:func:`sim_collect.evaluate_place.resting_face_error`)."""
+    (:func:`sim_collect.place_errors.resting_face_error`)."""
     yaw_error_deg: float | None = None
     """The yaw error of an object on the demonstrated face, else NaN."""
     wrong_object_grasps: int = 0

@@ -21,17 +21,19 @@ from sim_collect.evaluate_place import (
     demo_poses,
     insertion_objects,
     is_inserted,
-    nearest_turn,
     observe_scene,
     oracle_trial,
+    template_match_selection,
+)
+from sim_collect.objects import GeomPart, ObjectSpec
+from sim_collect.place_errors import (
+    nearest_turn,
     planar_turn,
     resting_face_error,
     rotation_error_deg,
     shape_symmetries,
-    template_match_selection,
     translation_error_mm,
 )
-from sim_collect.objects import GeomPart, ObjectSpec
 from sim_collect.place_policies import PLACE_MARGIN_M
 from tests.sim_collect.conftest import box_spec
 
