@@ -42,15 +42,17 @@ from pipeline.networks import GraspFCN, ObjectNet, SemanticGraspFCN
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M
 from pipeline.schema import encode_color_png, encode_depth_png, read_tuples, write_tuples
 from pipeline.training.config import TrainSemanticConfig
-from pipeline.training.semantic import (
-    _semantic_optimizer,
+from pipeline.training.object_pretraining import (
     augment_object_images,
     contrastive_loss,
     pair_metrics,
+    warp_object_images,
+)
+from pipeline.training.semantic import (
+    _semantic_optimizer,
     retrieval_accuracy,
     semantic_network,
     train_semantic,
-    warp_object_images,
 )
 from stages import export as export_stage
 from stages import train_semantic as stage
