@@ -21,6 +21,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -424,6 +425,26 @@ def evaluate_shift_oracle(
         run_shift_trial(step, controller, config, scenario, rng, result)
         result.wall_blocked_objects += len(step.wall_blocked)
     return result
+
+
+def evaluate_shift_oracle_of_folder(
+    model_dir: Path,
+    thresholds: tuple[float, float],
+    backend: str,
+    config: CellConfig,
+    scenario: Scenario,
+    trials: int,
+    seed: int,
+    oracle: str,
+) -> ShiftScenarioResult:
+    """:func:`evaluate_shift_oracle` with the combined controller loaded from ``model_dir``
+    (``thresholds``: psi_g and the shift threshold): what a process of its own runs beside the
+    model's trials, with the same seeds and so the same results."""
+    if oracle not in ORACLE_MODES or oracle == "none":
+        raise ValueError(f"oracle must be 'heuristic' or 'lookahead', got {oracle!r}")
+    controller = CombinedController.from_folder(model_dir, *thresholds, backend)
+    tries = LOOKAHEAD_TRIES if oracle == "lookahead" else 1
+    return evaluate_shift_oracle(controller, config, scenario, trials, seed, tries)
 
 
 def threshold_sweep(

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +33,11 @@ from pipeline.reports.shift import (
 from pipeline.shifting import GRASP_THRESHOLD, SHIFT_THRESHOLD, CombinedController
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import ORACLE_MODES, Scenario
-from sim_collect.evaluate_shift import evaluate_shift_scenario, threshold_sweep
+from sim_collect.evaluate_shift import (
+    evaluate_shift_oracle_of_folder,
+    evaluate_shift_scenario,
+    threshold_sweep,
+)
 from stages.params import load_section
 
 HEATMAP_SAMPLES = 2
@@ -151,23 +157,42 @@ def main(argv: list[str] | None = None) -> None:
         )
     samples: list[ShiftHeatmapSample] = []
     results = {}
-    for key in tqdm(config.scenarios, desc="scenarios"):
-        results[key] = evaluate_shift_scenario(
-            controller,
-            cell_config,
-            Scenario.parse(key),
-            config.trials,
-            config.seed,
-            samples.append,
-            config.repeat_guard_m,
-            config.oracle,
-        )
-    unguarded = {
-        key: evaluate_shift_scenario(
-            controller, cell_config, Scenario.parse(key), config.trials, config.seed
-        )
-        for key in tqdm(config.compare_without_guard, desc="without the repeat guard")
-    }
+    thresholds = (controller.grasp_threshold, controller.shift_threshold)
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as oracle_pool:
+        # The oracle's trials run in a process of their own beside the model's: the same
+        # seeds and results as one after the other, in less wall time on 2 cores.
+        oracles = {
+            key: oracle_pool.submit(
+                evaluate_shift_oracle_of_folder,
+                args.model,
+                thresholds,
+                config.backend,
+                cell_config,
+                Scenario.parse(key),
+                config.trials,
+                config.seed,
+                config.oracle,
+            )
+            for key in ([] if config.oracle == "none" else config.scenarios)
+        }
+        for key in tqdm(config.scenarios, desc="scenarios"):
+            results[key] = evaluate_shift_scenario(
+                controller,
+                cell_config,
+                Scenario.parse(key),
+                config.trials,
+                config.seed,
+                samples.append,
+                config.repeat_guard_m,
+            )
+        unguarded = {
+            key: evaluate_shift_scenario(
+                controller, cell_config, Scenario.parse(key), config.trials, config.seed
+            )
+            for key in tqdm(config.compare_without_guard, desc="without the repeat guard")
+        }
+        for key, oracle in oracles.items():
+            results[key].oracle = oracle.result()
     wall_s = time.perf_counter() - start
 
     args.out.mkdir(parents=True, exist_ok=True)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
 from itertools import pairwise
 
 import mujoco
@@ -24,6 +26,7 @@ from sim_collect.evaluate_shift import (
     TAKEN,
     ShapeCounts,
     ShiftScenarioResult,
+    evaluate_shift_oracle_of_folder,
     evaluate_shift_scenario,
     heatmap_sample,
     learned_step,
@@ -327,3 +330,19 @@ def test_the_oracle_shifts_what_it_cannot_grasp_then_empties_the_bin(grasp_shift
     assert metrics["oracle_bin_emptied_rate"] == 1.0 and metrics["wall_blocked_objects"] >= 1
     with pytest.raises(ValueError, match="oracle must be one of"):
         evaluate_shift_scenario(combined, CELL, Scenario.parse("blocks/1_of_1"), 1, 0, oracle="x")
+
+
+def test_the_oracle_in_a_process_of_its_own_gives_the_same_trials(tmp_path):
+    """What ``evaluate_shift`` runs beside the model's trials: the oracle with the controller
+    loaded from the folder in a spawned process, the same metrics as in this process."""
+    folder = tmp_path / "grasp_shift"
+    write_combined_model_folder(folder)
+    scenario = Scenario.parse("blocks/1_of_1/non_graspable")
+    combined = CombinedController(GraspController.from_folder(folder), 0.75, 0.6)
+    here = evaluate_shift_scenario(combined, CELL, scenario, 2, 0, oracle="heuristic").oracle
+    args = (folder, (0.75, 0.6), "auto", CELL, scenario, 2, 0, "heuristic")
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+        there = pool.submit(evaluate_shift_oracle_of_folder, *args).result()
+    assert there.metrics() == here.metrics() and there.trials == 2
+    with pytest.raises(ValueError, match="'heuristic' or 'lookahead'"):
+        evaluate_shift_oracle_of_folder(*args[:-1], "none")
