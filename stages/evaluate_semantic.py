@@ -9,7 +9,9 @@ and without a cached embedding (Table 5.12), draws the heatmaps of Fig. 5.33, an
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,11 +28,13 @@ from sim_collect.config import CellConfig
 from sim_collect.evaluate import ORACLE_MODES, Scenario
 from sim_collect.evaluate_semantic import (
     TIMING_VARIANTS,
+    evaluate_semantic_oracle,
     evaluate_semantic_scenario,
     object_weight_sweep,
     warm_up,
 )
 from sim_collect.objects import SEMANTIC_CLASSES
+from sim_collect.oracle import LOOKAHEAD_TRIES
 from stages.params import load_section
 
 TRAINING_KEYS = (
@@ -122,30 +126,46 @@ def main(argv: list[str] | None = None) -> None:
     warm_up(controller, cell_config, planar)
     heatmaps = []
     results = {}
-    for key in tqdm(config.scenarios, desc="scenarios"):
-        results[key] = evaluate_semantic_scenario(
-            controller,
-            cell_config,
-            Scenario.parse(key),
-            config.trials_of(key),
-            config.seed,
-            config.object_weight,
-            planar,
-            heatmaps.append if not heatmaps else None,
-            config.oracle,
-        )
-    sweeps = []
-    if config.sweep_trials and config.sweep_weights:
-        sweeps.append(
-            object_weight_sweep(
+    tries = LOOKAHEAD_TRIES if config.oracle == "lookahead" else 1
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as oracle_pool:
+        # The oracle's trials run in a process of their own beside the model's: the same
+        # seeds and results as one after the other, in less wall time on 2 cores.
+        oracles = {
+            key: oracle_pool.submit(
+                evaluate_semantic_oracle,
+                cell_config,
+                Scenario.parse(key),
+                config.trials_of(key),
+                config.seed,
+                tries,
+            )
+            for key in ([] if config.oracle == "none" else config.scenarios)
+        }
+        for key in tqdm(config.scenarios, desc="scenarios"):
+            results[key] = evaluate_semantic_scenario(
                 controller,
                 cell_config,
-                Scenario.parse(config.sweep_scenario),
-                config.sweep_weights,
-                config.sweep_trials,
+                Scenario.parse(key),
+                config.trials_of(key),
                 config.seed,
+                config.object_weight,
+                planar,
+                heatmaps.append if not heatmaps else None,
             )
-        )
+        sweeps = []
+        if config.sweep_trials and config.sweep_weights:
+            sweeps.append(
+                object_weight_sweep(
+                    controller,
+                    cell_config,
+                    Scenario.parse(config.sweep_scenario),
+                    config.sweep_weights,
+                    config.sweep_trials,
+                    config.seed,
+                )
+            )
+        for key, oracle in oracles.items():
+            results[key].oracle = oracle.result()
     samples = {
         k: [t for r in results.values() for t in r.timings_ms.get(k, [])] for k in TIMING_VARIANTS
     }

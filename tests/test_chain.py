@@ -32,6 +32,7 @@ from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import Scenario, evaluate_oracle
 from sim_collect.evaluate_place import observe_scene
+from sim_collect.evaluate_semantic import evaluate_semantic_oracle
 from sim_collect.objects import sample_objects
 from sim_collect.place_policies import ModelPickPlacePolicy
 from stages import (
@@ -453,6 +454,12 @@ def test_the_semantic_chain_at_a_tiny_size(tmp_path):
     scenario = metrics["scenarios"]["colored_cubes/1_of_2"]
     assert scenario["attempts"] >= 1
     assert scenario["random_selection_attempt_rate"] == 0.5
+    # the oracle ran in a process of its own beside the model's trials: the same trials
+    oracle = evaluate_semantic_oracle(CellConfig(), Scenario.parse("colored_cubes/1_of_2"), 1, 0)
+    assert (scenario["oracle_attempts"], scenario["oracle_correct"]) == (
+        oracle.attempts,
+        oracle.correct,
+    )
     (sweep,) = metrics["sweep"].values()
     assert [p["object_weight"] for p in sweep["points"]] == [0.0, 1.0]
     assert {"heatmaps.png", "object_weight.png"} <= set(metrics["figures"])
