@@ -48,6 +48,7 @@ repro: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/collect_throughput.py
 	$(BIN)/python benchmarks/controller_latency.py
+	$(BIN)/python benchmarks/train_throughput.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache
