@@ -17,12 +17,15 @@ from pipeline.artifacts import ArtifactError
 from pipeline.exclusions import ExclusionError, read_exclusions
 from pipeline.geometry import OrthographicCamera
 from pipeline.inference.plan import heatmap_grid_xy
+from pipeline.object_image import OBJECT_IMAGE_PX
+from pipeline.schema import write_tuples
 from pipeline.viewer.__main__ import main as viewer_main
 from pipeline.viewer.app import create_app
 from pipeline.viewer.dataset import Filters, ViewerDataset, ViewerError
 from pipeline.viewer.heatmaps import ModelHeatmaps
 from pipeline.viewer.images import ACTION_RGB, draw_action, draw_heatmap
 from tests.models import write_model_folder, write_semantic_model_folder
+from tests.pipeline.test_labels_contrastive import _cases as object_cases
 from tests.pipeline.viewer_data import ATTEMPTS, collect_logs, write_dataset
 from tests.serving import Served
 
@@ -185,3 +188,20 @@ def test_endpoints_answer_images_pages_and_errors(served, tmp_path: Path) -> Non
         "excluded_episodes": []
     }
     assert json.loads((tmp_path / "exclusions.json").read_text())["episodes"] == []
+
+
+def test_an_object_image_renders_at_its_own_resolution(tmp_path: Path) -> None:
+    """A semantic grasp's object image (64 x 64 at its own pixel size, not the scene's)."""
+    tuples = tmp_path / "tuples.parquet"
+    write_tuples(object_cases(), tuples)
+    server = Served(create_app(ViewerDataset(tuples)))
+    try:
+        for column in ("object_depth", "object_color"):
+            response = requests.get(f"{server.url}/api/rows/0/{column}.png", timeout=10)
+            assert response.status_code == 200, response.text
+            image = cv2.imdecode(np.frombuffer(response.content, np.uint8), cv2.IMREAD_COLOR)
+            assert image.shape[:2] == (3 * OBJECT_IMAGE_PX, 3 * OBJECT_IMAGE_PX)
+        missing = requests.get(f"{server.url}/api/rows/3/object_depth.png", timeout=10)
+        assert missing.status_code == 404 and "no object_depth" in missing.json()["detail"]
+    finally:
+        server.stop()

@@ -84,6 +84,14 @@ function actionCard(row) {
   images.append(image(`${base}/depth_before.png?overlay=true`, "before (depth, executed action)"));
   images.append(image(`${base}/depth_after.png?overlay=true`, "after (depth)"));
   if (state.summary.model) images.append(image(`${base}/heatmap.png`, "heatmap of the model"));
+  if (row.object_pixel_size_m !== null) {
+    images.append(image(`${base}/object_color.png`, "object image (semantic grasping)"));
+  }
+  if (row.grasp_index !== null) {  // a place row: its goal image, where it had one
+    const goal = image(`${base}/goal_depth.png`, "goal image (depth)");
+    goal.onerror = () => goal.remove();
+    images.append(goal);
+  }
   card.append(images);
   const pose = row.executed_pose_x === null ? "commanded" : "executed";
   const p = pose === "executed" ? "executed_pose_" : "pose_";
