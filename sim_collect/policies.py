@@ -18,7 +18,7 @@ from the simulator's ground truth (:mod:`sim_collect.oracle`) through the observ
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -141,6 +141,45 @@ DEFAULT_MODEL_STRATEGY = "prob:2"
 """Exploration with a model during training (section 5.1.3: mostly Prob(1) and Prob(2))."""
 
 
+@dataclass(frozen=True)
+class PlanarModel:
+    """The planar model a policy decides with: a :class:`GraspController` in this process, or
+    the controller service (:mod:`pipeline.serve`) that runs one."""
+
+    controller: GraspController | None
+    client: ControllerClient | None
+    model_id: str
+    needs_color: bool
+    primitives: tuple[dict, ...]
+    """Each output channel's primitive: ``kind``, ``gripper_width_m``, ``shift_direction``."""
+    source: str
+    """The model folder or the service's URL, for messages."""
+
+
+def load_planar_model(
+    model_dir: Path | None, controller_url: str | None, backend: str = DEFAULT_BACKEND
+) -> PlanarModel:
+    """The model folder ``model_dir`` loaded here, or the service at ``controller_url`` (one)."""
+    if (model_dir is None) == (controller_url is None):
+        raise ValueError("the model policy needs a model folder or a controller URL (one)")
+    if controller_url is not None:
+        client = ControllerClient(controller_url)
+        health = client.health()
+        primitives = tuple(health["primitives"])
+        return PlanarModel(
+            None, client, health["model_id"], health["needs_color"], primitives, controller_url
+        )
+    # One thread per shard, whatever the number of workers: a log must not depend on it.
+    controller = GraspController.from_folder(
+        model_dir, backend=backend, num_threads=MODEL_POLICY_THREADS, mask_margin_m=BIN_MARGIN_M
+    )
+    manifest = controller.manifest
+    primitives = tuple(asdict(p) for p in manifest.primitives)
+    return PlanarModel(
+        controller, None, manifest.model_id, controller.needs_color, primitives, str(model_dir)
+    )
+
+
 class ModelPolicy:
     """A model folder run by :class:`pipeline.controller.GraspController`, chosen by a strategy;
     or, with ``controller_url``, the controller service of :mod:`pipeline.serve` that runs one
@@ -163,30 +202,15 @@ class ModelPolicy:
         backend: str = DEFAULT_BACKEND,
         controller_url: str | None = None,
     ) -> None:
-        if (model_dir is None) == (controller_url is None):
-            raise ValueError("the model policy needs a model folder or a controller URL (one)")
         self.strategy = parse_strategy(strategy)
-        self.client = None if controller_url is None else ControllerClient(controller_url)
-        if self.client is None:
-            # One thread per shard, whatever the number of workers: a log must not depend on it.
-            self.controller = GraspController.from_folder(
-                model_dir,
-                backend=backend,
-                num_threads=MODEL_POLICY_THREADS,
-                mask_margin_m=BIN_MARGIN_M,
-            )
-            primitives = self.controller.manifest.primitives
-            self.model_id = self.controller.manifest.model_id
-            self.needs_color = self.controller.needs_color
-            widths = [p.gripper_width_m for p in primitives if p.kind == "grasp"]
-        else:
-            health = self.client.health()
-            self.model_id, self.needs_color = health["model_id"], health["needs_color"]
-            widths = [p["gripper_width_m"] for p in health["primitives"] if p["kind"] == "grasp"]
+        model = load_planar_model(model_dir, controller_url, backend)
+        self.controller, self.client = model.controller, model.client
+        self.model_id, self.needs_color = model.model_id, model.needs_color
+        widths = [p["gripper_width_m"] for p in model.primitives if p["kind"] == "grasp"]
         model_widths = tuple(widths)
         if len(model_widths) != len(widths_m) or not np.allclose(model_widths, widths_m):
             raise ValueError(
-                f"the model at {model_dir or controller_url} grasps with widths {model_widths} m "
+                f"the model at {model.source} grasps with widths {model_widths} m "
                 f"but the cell is configured for {tuple(widths_m)} m"
             )
         self.policy_name = f"{self.name}:{self.strategy.spec}"
@@ -326,27 +350,12 @@ class ModelShiftPolicy:
         high: float = EXPLORE_HIGH,
         controller_url: str | None = None,
     ) -> None:
-        if (model_dir is None) == (controller_url is None):
-            raise ValueError("the model policy needs a model folder or a controller URL (one)")
-        self.client = None if controller_url is None else ControllerClient(controller_url)
-        if self.client is None:
-            self.controller = GraspController.from_folder(
-                model_dir,
-                backend=backend,
-                num_threads=MODEL_POLICY_THREADS,
-                mask_margin_m=BIN_MARGIN_M,
-            )
-            self.model_id = self.controller.manifest.model_id
-            self.needs_color = self.controller.needs_color
-            directions = [p.shift_direction for p in self.controller.manifest.primitives]
-        else:
-            health = self.client.health()
-            self.model_id, self.needs_color = health["model_id"], health["needs_color"]
-            directions = [p["shift_direction"] for p in health["primitives"]]
+        model = load_planar_model(model_dir, controller_url, backend)
+        self.controller, self.client = model.controller, model.client
+        self.model_id, self.needs_color = model.model_id, model.needs_color
+        directions = [p["shift_direction"] for p in model.primitives]
         if not any(directions):
-            raise ValueError(
-                f"the model at {model_dir or controller_url} has no shift outputs (train_shift)"
-            )
+            raise ValueError(f"the model at {model.source} has no shift outputs (train_shift)")
         self.directions = directions
         """Shift direction of each output channel of the model (None for a grasp)."""
         self.strategy = parse_strategy(strategy)
