@@ -20,6 +20,7 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import torch
 
 from pipeline.controller import GraspController
 from pipeline.evaluation.grasp import HeatmapSample
@@ -39,6 +40,17 @@ ORACLE_REST_SPEED_MPS, ORACLE_WAIT_S = 0.002, 10.0
 ORACLE_MODES = ("heuristic", "lookahead", "none")
 """How the oracle runs beside the learned model: its best-ranked grasp, the first success of
 its top candidates tried from a snapshot, or not at all."""
+
+
+def share_cores_with_oracle(oracle: str, backend_name: str) -> None:
+    """One torch thread while the oracle's trials run in a process of their own beside the
+    model's (``oracle`` not ``"none"``) and the network runs on ONNX Runtime: torch then only
+    rotates the image and draws the heatmap, small steps whose two threads wait for the core
+    the oracle holds. Measured on 2 AVX2 cores, fp32 ONNX: a decision took 210.8 ms with two
+    torch threads and 163.7 ms with one beside a busy process (heatmap 12.9 against 0.8 ms),
+    and 83.9 against 77.0 ms alone."""
+    if oracle != "none" and backend_name.startswith("onnx"):
+        torch.set_num_threads(1)
 
 
 STARTS = ("drop", "non_graspable")

@@ -40,7 +40,13 @@ from pipeline.reports.grasp import (
     write_report,
 )
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import ORACLE_MODES, Scenario, evaluate_oracle, evaluate_scenario
+from sim_collect.evaluate import (
+    ORACLE_MODES,
+    Scenario,
+    evaluate_oracle,
+    evaluate_scenario,
+    share_cores_with_oracle,
+)
 from stages.params import load_section
 
 HEATMAP_SAMPLES = 2
@@ -161,6 +167,7 @@ def main(argv: list[str] | None = None) -> None:
         controller = GraspController.from_folder(
             args.model, backend=config.backend, height_rule=config.height_rule
         )
+        share_cores_with_oracle(config.oracle, controller.backend_name)
     except (ValueError, KeyError, FileNotFoundError) as error:
         parser.error(str(error))
 

@@ -25,7 +25,7 @@ from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.reports.semantic import write_report
 from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, SemanticController
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import ORACLE_MODES, Scenario
+from sim_collect.evaluate import ORACLE_MODES, Scenario, share_cores_with_oracle
 from sim_collect.evaluate_semantic import (
     TIMING_VARIANTS,
     evaluate_semantic_oracle,
@@ -119,6 +119,7 @@ def main(argv: list[str] | None = None) -> None:
         cell_config = CellConfig.from_dict(config.cell or {})
         controller = SemanticController.from_folder(args.model, config.backend, config.num_threads)
         planar = GraspController.from_folder(args.grasp_model, config.backend, config.num_threads)
+        share_cores_with_oracle(config.oracle, controller.backend_name)
     except (ValueError, KeyError, ArtifactError) as error:
         parser.error(str(error))
 

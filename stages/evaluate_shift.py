@@ -32,7 +32,7 @@ from pipeline.reports.shift import (
 )
 from pipeline.shifting import GRASP_THRESHOLD, SHIFT_THRESHOLD, CombinedController
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import ORACLE_MODES, Scenario
+from sim_collect.evaluate import ORACLE_MODES, Scenario, share_cores_with_oracle
 from sim_collect.evaluate_shift import (
     evaluate_shift_oracle_of_folder,
     evaluate_shift_scenario,
@@ -136,6 +136,7 @@ def main(argv: list[str] | None = None) -> None:
             config.shift_threshold,
             config.backend,
         )
+        share_cores_with_oracle(config.oracle, controller.controller.backend_name)
     except (ValueError, KeyError, FileNotFoundError) as error:
         parser.error(str(error))
 

@@ -2,10 +2,17 @@
 
 import numpy as np
 import pytest
+import torch
 
 from pipeline.controller import GraspController
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import Scenario, ScenarioResult, evaluate_oracle, evaluate_scenario
+from sim_collect.evaluate import (
+    Scenario,
+    ScenarioResult,
+    evaluate_oracle,
+    evaluate_scenario,
+    share_cores_with_oracle,
+)
 from tests.models import write_model_folder
 
 
@@ -113,3 +120,16 @@ def test_headline_scenarios_can_run_more_trials():
         EvaluateGraspConfig.from_dict({"scenario_trials": {"primitives/10_of_20": 5}})
     with pytest.raises(ValueError, match="trials must be >= 1"):
         EvaluateGraspConfig.from_dict({"scenario_trials": {"primitives/5_of_20": 0}})
+
+
+def test_torch_takes_one_thread_while_the_oracle_runs_beside_an_onnx_model():
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        share_cores_with_oracle("none", "onnx")
+        share_cores_with_oracle("lookahead", "torch")
+        assert torch.get_num_threads() == 2
+        share_cores_with_oracle("lookahead", "onnx-int8")
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
