@@ -33,11 +33,12 @@ from mcap.reader import make_reader
 from tqdm import tqdm
 
 from pipeline.atomic import write_json_atomic
+from pipeline.inference.backends import DEFAULT_BACKEND, resolve_backend
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_metadata
 from sim_collect.objects import OBJECT_SETS, mean_volume_m3
 from sim_collect.place_loop import run_place_shard
-from sim_collect.place_policies import PLACE_POLICIES
+from sim_collect.place_policies import PLACE_MODEL_BACKEND, PLACE_POLICIES
 from sim_collect.policies import POLICIES
 from sim_collect.ray_executor import import_ray, run_on_ray
 from sim_collect.semantic_loop import run_semantic_shard
@@ -212,6 +213,18 @@ def _validate_out_dir(out: Path, force: bool, resume: bool) -> None:
             f"output directory {out} is not empty; pass --force to replace its shards "
             "or --resume to complete them"
         )
+
+
+def model_backend(job: CollectJob) -> str | None:
+    """The inference backend a model policy of ``job`` decides with on this machine
+    (``"service"`` through a controller URL); None for a policy without a model."""
+    if job.policy not in MODEL_POLICIES:
+        return None
+    if job.controller_url is not None:
+        return "service"
+    if (job.task, job.policy) == ("place", "model"):
+        return PLACE_MODEL_BACKEND
+    return resolve_backend(DEFAULT_BACKEND, Path(job.model_dir))
 
 
 def validate(job: CollectJob, force: bool, resume: bool = False) -> None:

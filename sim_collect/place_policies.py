@@ -43,6 +43,8 @@ PLACE_MARGIN_M = 0.04
 """A random place's centre stays this far from the bin's inner walls (about an object)."""
 DEFAULT_PLACE_STRATEGY = "prob:200"
 """Exploration of the pick-and-place model (section 6.6: Prob(N))."""
+PLACE_MODEL_BACKEND = "torch"
+"""The backend the pick-and-place model runs on while collecting."""
 
 
 def random_place(
@@ -126,7 +128,7 @@ class ModelPickPlacePolicy:
         widths_m: tuple[float, ...],
         model_dir: Path | None = None,
         strategy: str = DEFAULT_PLACE_STRATEGY,
-        backend: str = "torch",
+        backend: str = PLACE_MODEL_BACKEND,
         controller_url: str | None = None,
     ) -> None:
         from pipeline.place import PickPlaceController

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from pipeline.atomic import write_json_atomic
 from pipeline.config import check_keys
-from sim_collect.collect import CollectJob, collect
+from sim_collect.collect import CollectJob, collect, model_backend
 from sim_collect.config import CellConfig
 from stages.params import load_section
 
@@ -75,6 +75,9 @@ def main(argv: list[str] | None = None) -> None:
     for line in summary.lines():
         print(line)
     metrics = {k: v for k, v in asdict(summary).items() if k != "shards"}
+    backend = model_backend(job)
+    if backend is not None:  # the model policy's, for the stage times (stages/times.py)
+        metrics["backend"] = backend
     write_json_atomic(args.metrics, metrics)
 
 

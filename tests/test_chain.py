@@ -25,6 +25,7 @@ from pipeline.artifacts import (
     load_manifest,
 )
 from pipeline.geometry import SHIFT_BIN_INNER_M, SHIFT_DIRECTIONS
+from pipeline.inference.backends import resolve_backend
 from pipeline.labels.shift import EXCLUDED_FLAGS, read_shift_labels
 from pipeline.messages import ACTION_TOPIC, read_log
 from pipeline.schema import read_tuples
@@ -150,6 +151,11 @@ def test_the_chain_at_a_tiny_size(tmp_path):
             str(d / "m/c1.json"),
         ]
     )
+    # the round's metrics name the backend its model decided with, for the stage times
+    assert json.loads((d / "m/c1.json").read_text())["backend"] == resolve_backend(
+        "auto", d / "models/grasp_r0"
+    )
+    assert "backend" not in json.loads((d / "m/c0.json").read_text())  # random grasps
     evaluate_grasp.main(
         [
             *run,
