@@ -15,8 +15,11 @@ cell's own ceiling beside it: ``"heuristic"`` grasps the oracle's best-ranked ca
 from __future__ import annotations
 
 import math
+import multiprocessing as mp
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -40,6 +43,15 @@ ORACLE_REST_SPEED_MPS, ORACLE_WAIT_S = 0.002, 10.0
 ORACLE_MODES = ("heuristic", "lookahead", "none")
 """How the oracle runs beside the learned model: its best-ranked grasp, the first success of
 its top candidates tried from a snapshot, or not at all."""
+
+
+@contextmanager
+def oracle_process() -> Iterator[ProcessPoolExecutor]:
+    """A spawned process of its own for the oracle's trials beside the model's: the same seeds
+    and results as one after the other, in less wall time on 2 cores (with
+    :func:`share_cores_with_oracle`)."""
+    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+        yield pool
 
 
 def share_cores_with_oracle(oracle: str, backend_name: str) -> None:

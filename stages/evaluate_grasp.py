@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +43,7 @@ from sim_collect.evaluate import (
     Scenario,
     evaluate_oracle,
     evaluate_scenario,
+    oracle_process,
     share_cores_with_oracle,
 )
 from stages.params import load_section
@@ -178,9 +177,7 @@ def main(argv: list[str] | None = None) -> None:
 
     results = {}
     start = time.perf_counter()
-    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as oracle_pool:
-        # The oracle's trials run in a process of their own beside the model's: the same
-        # seeds and results as one after the other, in less wall time on 2 cores.
+    with oracle_process() as oracle_pool:
         oracles = {
             key: oracle_pool.submit(
                 evaluate_oracle,

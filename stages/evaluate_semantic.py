@@ -9,9 +9,7 @@ and without a cached embedding (Table 5.12), draws the heatmaps of Fig. 5.33, an
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +23,7 @@ from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.reports.semantic import write_report
 from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, SemanticController
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import ORACLE_MODES, Scenario, share_cores_with_oracle
+from sim_collect.evaluate import ORACLE_MODES, Scenario, oracle_process, share_cores_with_oracle
 from sim_collect.evaluate_semantic import (
     TIMING_VARIANTS,
     evaluate_semantic_oracle,
@@ -128,9 +126,7 @@ def main(argv: list[str] | None = None) -> None:
     heatmaps = []
     results = {}
     tries = LOOKAHEAD_TRIES if config.oracle == "lookahead" else 1
-    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as oracle_pool:
-        # The oracle's trials run in a process of their own beside the model's: the same
-        # seeds and results as one after the other, in less wall time on 2 cores.
+    with oracle_process() as oracle_pool:
         oracles = {
             key: oracle_pool.submit(
                 evaluate_semantic_oracle,

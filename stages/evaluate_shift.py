@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +30,7 @@ from pipeline.reports.shift import (
 )
 from pipeline.shifting import GRASP_THRESHOLD, SHIFT_THRESHOLD, CombinedController
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import ORACLE_MODES, Scenario, share_cores_with_oracle
+from sim_collect.evaluate import ORACLE_MODES, Scenario, oracle_process, share_cores_with_oracle
 from sim_collect.evaluate_shift import (
     evaluate_shift_oracle_of_folder,
     evaluate_shift_scenario,
@@ -159,9 +157,7 @@ def main(argv: list[str] | None = None) -> None:
     samples: list[ShiftHeatmapSample] = []
     results = {}
     thresholds = (controller.grasp_threshold, controller.shift_threshold)
-    with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as oracle_pool:
-        # The oracle's trials run in a process of their own beside the model's: the same
-        # seeds and results as one after the other, in less wall time on 2 cores.
+    with oracle_process() as oracle_pool:
         oracles = {
             key: oracle_pool.submit(
                 evaluate_shift_oracle_of_folder,
