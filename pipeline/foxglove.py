@@ -37,7 +37,7 @@ from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 
-from pipeline.geometry import SHIFT_DIRECTIONS, SHIFT_DISTANCE_M, OrthographicCamera, Pose
+from pipeline.geometry import SHIFT_DISTANCE_M, OrthographicCamera, Pose, shift_offset_local
 
 POINT_CLOUD_STRIDE_PX = 4
 """Every 4th pixel of every 4th row: 6.25 mm apart at the cell's 1.5625 mm pixels, a sixteenth
@@ -50,11 +50,13 @@ FAILURE_RGBA = (0.85, 0.1, 0.1, 0.9)
 SHIFT_RGBA = (1.0, 0.55, 0.0, 0.9)
 _FLOAT32 = PackedElementField.NumericType.FLOAT32
 _UINT8 = PackedElementField.NumericType.UINT8
-_SHIFT_UNIT = {"+x": (1.0, 0.0), "+y": (0.0, 1.0), "-x": (-1.0, 0.0), "-y": (0.0, -1.0)}
 
 
-def _timestamp(t_ns: int) -> Timestamp:
-    return Timestamp(seconds=t_ns // 1_000_000_000, nanos=t_ns % 1_000_000_000)
+def protobuf_time(t_ns: int) -> Timestamp:
+    """Protobuf timestamp of ``t_ns`` nanoseconds (``pipeline.messages`` checks log times)."""
+    stamp = Timestamp()
+    stamp.FromNanoseconds(t_ns)
+    return stamp
 
 
 def _yaw(a: float) -> Quaternion:
@@ -97,7 +99,7 @@ def point_cloud(
             PackedElementField(name=n, offset=12 + i, type=_UINT8) for i, n in enumerate(names)
         ]
     return PointCloud(
-        timestamp=_timestamp(t_ns),
+        timestamp=protobuf_time(t_ns),
         frame_id=frame_id,
         pose=_identity(),
         point_stride=12 if color is None else 16,
@@ -132,7 +134,7 @@ def action_scene(
     """The ``foxglove.SceneUpdate`` of one action at ``pose`` (the executed pose where measured)
     in the bin frame ``frame_id``; see the module docstring."""
     entity = SceneEntity(
-        timestamp=_timestamp(t_ns),
+        timestamp=protobuf_time(t_ns),
         frame_id=frame_id,
         id=ACTION_ENTITY,
         frame_locked=False,
@@ -144,10 +146,7 @@ def action_scene(
     )
     cos, sin = math.cos(pose.a), math.sin(pose.a)
     if primitive.startswith("shift"):
-        direction = primitive.removeprefix("shift_")
-        if direction not in SHIFT_DIRECTIONS:
-            raise ValueError(f"unknown shift primitive {primitive!r}")
-        gx, gy = _SHIFT_UNIT[direction]
+        gx, gy = shift_offset_local(primitive.removeprefix("shift_"))
         entity.arrows.append(
             ArrowPrimitive(
                 pose=PoseMessage(

@@ -43,7 +43,7 @@ from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 from mcap_protobuf.schema import register_schema as register_protobuf_schema
 
-from pipeline.foxglove import action_scene, point_cloud
+from pipeline.foxglove import action_scene, point_cloud, protobuf_time
 from pipeline.geometry import OrthographicCamera, Pose
 
 FORMAT_NAME = "primitive-manipulation-log"
@@ -381,9 +381,7 @@ def _check_time(t_ns: int) -> int:
 
 def _timestamp(t_ns: int) -> Timestamp:
     """Protobuf timestamp of a checked log time ``t_ns``."""
-    stamp = Timestamp()
-    stamp.FromNanoseconds(_check_time(t_ns))
-    return stamp
+    return protobuf_time(_check_time(t_ns))
 
 
 def _check_image(image: np.ndarray, what: str, dtype: type, channels: int | None) -> None:
@@ -567,7 +565,7 @@ class LogWriter:
         """An action's jaws at ``pose`` in the bin frame ``scene``, coloured by its result
         (:func:`pipeline.foxglove.action_scene`), for Foxglove's 3D panel."""
         update = action_scene(
-            t_ns, scene, action_id, primitive, pose, gripper_width_m, success, reward
+            _check_time(t_ns), scene, action_id, primitive, pose, gripper_width_m, success, reward
         )
         self._write_protobuf(ACTION_SCENE_TOPIC, t_ns, update)
 

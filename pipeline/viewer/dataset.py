@@ -153,10 +153,13 @@ class ViewerDataset:
                 self._checked[f] = stamp
         return files
 
+    def _tuples(self) -> pl.LazyFrame:
+        """The dataset's files now, every column (images included, read only if selected)."""
+        return pl.scan_parquet(self.files(), schema=SCHEMA, missing_columns="insert")
+
     def scan(self) -> pl.LazyFrame:
         """Every row without images, with the label columns and ``excluded`` (bool)."""
-        frame = pl.scan_parquet(self.files(), schema=SCHEMA, missing_columns="insert")
-        frame = frame.select(TABLE_COLUMNS)
+        frame = self._tuples().select(TABLE_COLUMNS)
         for label in self.labels:
             frame = frame.join(label.frame(), on="index", how="left")
         keys = self.exclusions().keys().with_columns(excluded=pl.lit(True)).lazy()
@@ -170,11 +173,13 @@ class ViewerDataset:
 
     def choices(self) -> dict[str, list]:
         """The values each of :data:`FILTER_COLUMNS` takes, sorted."""
-        frame = self.scan().select(FILTER_COLUMNS)
-        return {
-            name: sorted(frame.select(pl.col(name).unique()).collect()[name].drop_nulls())
-            for name in FILTER_COLUMNS
-        }
+        values = (
+            self._tuples()
+            .select(pl.col(name).drop_nulls().unique().sort().implode() for name in FILTER_COLUMNS)
+            .collect()
+            .row(0, named=True)
+        )
+        return {name: list(values[name]) for name in FILTER_COLUMNS}
 
     def actions(self, filters: Filters, offset: int, limit: int) -> tuple[int, list[dict]]:
         """(rows matching ``filters``, the page of them from ``offset``), ordered by index."""
@@ -212,8 +217,7 @@ class ViewerDataset:
         unknown = [c for c in columns if c not in IMAGE_COLUMNS]
         if unknown:
             raise ViewerError(f"not an image column: {', '.join(unknown)}")
-        frame = pl.scan_parquet(self.files(), schema=SCHEMA, missing_columns="insert")
-        found = frame.filter(pl.col("index") == index).select([*TABLE_COLUMNS, *columns])
+        found = self._tuples().filter(pl.col("index") == index).select([*TABLE_COLUMNS, *columns])
         rows = found.collect().to_dicts()
         if not rows:
             raise ViewerError(f"no row with index {index}")

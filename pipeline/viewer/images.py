@@ -13,7 +13,7 @@ import math
 import cv2
 import numpy as np
 
-from pipeline.geometry import SHIFT_DIRECTIONS, SHIFT_DISTANCE_M, OrthographicCamera
+from pipeline.geometry import OrthographicCamera, shift_offset_local
 from pipeline.inference.plan import heatmap_grid_xy
 from pipeline.schema import decode_color_png, decode_depth_png
 
@@ -21,7 +21,6 @@ ACTION_RGB = (255, 0, 255)
 """Colour of the drawn action (magenta: it never occurs in a height map or a heatmap)."""
 SCALE = 3
 """Default enlargement of the stored images."""
-_SHIFT_UNIT = {"+x": (1, 0), "+y": (0, 1), "-x": (-1, 0), "-y": (0, -1)}
 
 
 def height_image(depth_png: bytes, camera: OrthographicCamera, scale: int = SCALE) -> np.ndarray:
@@ -73,11 +72,8 @@ def draw_action(image: np.ndarray, camera: OrthographicCamera, row: dict, scale:
     thick = max(1, scale // 2 + 1)
     primitive = str(row.get("primitive", ""))
     if primitive.startswith("shift"):
-        direction = primitive.removeprefix("shift_")
-        if direction not in SHIFT_DIRECTIONS:
-            raise ValueError(f"unknown shift primitive {primitive!r}")
-        gx, gy = _SHIFT_UNIT[direction]
-        dx, dy = (gx * cos - gy * sin) * SHIFT_DISTANCE_M, (gx * sin + gy * cos) * SHIFT_DISTANCE_M
+        gx, gy = shift_offset_local(primitive.removeprefix("shift_"))
+        dx, dy = gx * cos - gy * sin, gx * sin + gy * cos
         tip = _pixel(camera, x + dx, y + dy, scale)
         cv2.arrowedLine(out, centre, tip, ACTION_RGB, thick, cv2.LINE_AA, tipLength=0.3)
         return out
