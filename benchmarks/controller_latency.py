@@ -38,7 +38,6 @@ from pipeline.artifacts import (
     save_artifact,
 )
 from pipeline.controller import GraspController, Inference
-from pipeline.convert import resample_color, resample_depth
 from pipeline.export import TEST_SCENES, export_model, export_onnx
 from pipeline.geometry import (
     DEFAULT_BIN_INNER_M,
@@ -52,6 +51,7 @@ from pipeline.geometry import (
 )
 from pipeline.inference.backends import BACKENDS, DEFAULT_BACKEND, resolve_backend
 from pipeline.networks import STRIDE, GraspFCN
+from pipeline.resample import resample_color, resample_depth
 from pipeline.windows import (
     CHANNELS_RGBD,
     HEIGHT_SCALE_M,

@@ -261,7 +261,7 @@ class GraspController:
         depth: (H, W) float32 metres along the view axis (NaN = missing); color: (H, W, 3)
         uint8 RGB or None (depth-only models); camera: the image's orthographic camera, at the
         model's pixel size or an integer multiple finer (then area-downsampled like the tuples,
-        :func:`pipeline.convert.resample_depth`). Returns rewards (R, P, H', W').
+        :func:`pipeline.resample.resample_depth`). Returns rewards (R, P, H', W').
         """
         start = time.perf_counter()
         plan = self.plan(camera, bin_geometry)

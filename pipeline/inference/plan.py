@@ -22,7 +22,6 @@ import numpy as np
 import torch
 
 from pipeline.artifacts import ArtifactError, ModelManifest
-from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import (
     BIN_MARGIN_M,
     ROTATION_LIMIT_RAD,
@@ -32,6 +31,7 @@ from pipeline.geometry import (
 )
 from pipeline.grasp_height import jaws_inside_bin
 from pipeline.networks import STRIDE, output_size
+from pipeline.resample import resample_color, resample_depth
 from pipeline.windows import (
     HEIGHT_SCALE_M,
     canvas_size_px,

@@ -12,11 +12,11 @@ import torch
 
 from pipeline.artifacts import ONNX_FILE, WEIGHTS_FILE, ArtifactError, load_torch_model
 from pipeline.controller import GraspController, Inference
-from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, jaws_inside_bin
 from pipeline.inference.backends import BACKEND_CHOICES, BACKENDS, fold_batch_norm, native_bf16
 from pipeline.inference.plan import MASK_MARGIN_M, ControllerError
+from pipeline.resample import resample_color, resample_depth
 from pipeline.windows import crop_windows, network_input, output_poses, rotated_canvases
 from tests.models import edit_manifest, poison_weights, rehash, write_model_folder
 

@@ -16,9 +16,10 @@ from mcap.writer import Writer
 from mcap_protobuf.schema import register_schema as register_protobuf_schema
 
 from pipeline import messages as msg
-from pipeline.convert import ConvertWarning, convert_logs, resample_color, resample_depth
+from pipeline.convert import ConvertWarning, convert_logs
 from pipeline.geometry import NETWORK_PIXEL_SIZE_M, Pose
 from pipeline.labels.grasp import GraspLabelConfig, grasp_labels
+from pipeline.resample import resample_color, resample_depth
 from pipeline.schema import (
     TUPLE_SCHEMA,
     decode_color_png,

@@ -21,12 +21,12 @@ from pipeline.artifacts import (
     ArtifactError,
     save_artifact,
 )
-from pipeline.convert import resample_color, resample_depth
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, place_height
 from pipeline.inference.plan import ControllerError
 from pipeline.networks import PickPlaceNet
 from pipeline.place import PickPlaceController, PickPlaceInference, sample_proposals
+from pipeline.resample import resample_color, resample_depth
 from pipeline.service.client import ControllerClient
 from pipeline.service.server import create_app
 from pipeline.windows import crop_windows, network_input, output_poses
