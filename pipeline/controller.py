@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pipeline.adaptive import LateralAdapter
 from pipeline.artifacts import ArtifactError, ModelManifest, load_manifest
 from pipeline.geometry import (
     SHIFT_DIRECTIONS,
@@ -121,7 +122,8 @@ class Decision:
     """(i, j) in the rotation's output grid."""
     pose: Pose
     """(x, y, z, a) in the bin frame; a grasp's z from the depth image (section 5.1.1), a
-    shift's ``SHIFT_HEIGHT_M`` (its guarded approach stops on whatever is in the way)."""
+    shift's ``SHIFT_HEIGHT_M`` (its guarded approach stops on whatever is in the way); a
+    grasp's b, c from the controller's lateral adapter (section 5.2), else 0."""
     pixel: tuple[float, float]
     """(u, v) of (x, y) in the input camera."""
     estimated_reward: float
@@ -129,7 +131,8 @@ class Decision:
     """(H', W') mean reward over rotations and the chosen kind's primitives (Fig. 5.2) on the
     unrotated output grid (``output_poses(camera, [0], side)``), over valid outputs only."""
     timings_ms: dict[str, float]
-    """The inference steps, then select, height, heatmap and the end-to-end total."""
+    """The inference steps, then select, height, lateral (6-DoF only), heatmap and the
+    end-to-end total."""
 
 
 def _ms(start: float) -> float:
@@ -197,6 +200,9 @@ class GraspController:
         self.mask_margin_m = mask_margin_m
         self.height_rule = height_rule
         """How a grasp's z is read from the depth image (:data:`HEIGHT_RULES`)."""
+        self.lateral: LateralAdapter | None = None
+        """On a 6-DoF cell, what completes a grasp's planar pose with its lateral angles
+        (section 5.2, :mod:`pipeline.adaptive`); None keeps every grasp planar."""
         self.angles = rotation_angles(manifest.num_rotations)
         self._plans = PlanCache(manifest, self.angles, mask_margin_m)
 
@@ -348,7 +354,8 @@ class GraspController:
 
         depth and camera are the images given to :meth:`infer` (any pixel size; others are
         refused): a grasp's z is read from them by :func:`pipeline.grasp_height.action_height`
-        for the chosen width with the controller's ``height_rule``, at most the bin's rim.
+        for the chosen width with the controller's ``height_rule``, at most the bin's rim, and
+        with a :attr:`lateral` adapter its ``b, c`` (the adaptive primitive of section 5.2).
         ``invert`` selects on 1 - reward instead (the shift exploration that lowers the grasp
         probability, section 5.4.1); the decision still reports the estimated reward.
         """
@@ -378,8 +385,13 @@ class GraspController:
             z = min(z, inference.plan.bin_geometry.depth_m)  # inside the bin, never above it
         else:
             width, z = 0.0, SHIFT_HEIGHT_M
+        pose = Pose(x, y, z, angle)
         u, v = camera.xy_to_pixel(x, y)
         timings["height"] = _ms(step)
+        if self.lateral is not None and primitive.kind == "grasp":
+            step = time.perf_counter()
+            pose, _ = self.lateral.adapt(heights, camera, pose, width)
+            timings["lateral"] = _ms(step)
 
         step = time.perf_counter()
         heatmap = self.heatmap(inference, kind)
@@ -392,7 +404,7 @@ class GraspController:
             gripper_width_m=width,
             rotation_index=r,
             output_index=(i, j),
-            pose=Pose(x, y, z, angle),
+            pose=pose,
             pixel=(float(u), float(v)),
             estimated_reward=float(rewards[r, k, i, j]),
             heatmap=heatmap,

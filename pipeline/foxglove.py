@@ -11,7 +11,8 @@ models), so the panel sees a scene through these two messages instead:
   (uint8 at 12-15; ``colorMode: rgba-fields`` in the panel);
 * :func:`action_scene` -- ``foxglove.SceneUpdate`` of one entity ``"action"`` in the bin
   frame: a grasp or place as its two jaws (cubes of :data:`JAW_SIZE_M`, their inner faces
-  ``gripper_width_m`` apart along the yaw ``a``, fingertips at ``z``), a shift as an arrow,
+  ``gripper_width_m`` apart along the yaw ``a``, fingertips at ``z``; a 6-DoF grasp's jaws
+  turned with the hand by ``b, c``), a shift as an arrow,
   coloured by the result (green a success, red a failure, orange a shift, whose reward is
   derived offline), with a label; each update replaces the previous action.
 
@@ -165,15 +166,20 @@ def action_scene(
         colour = SUCCESS_RGBA if success else FAILURE_RGBA
         offset = gripper_width_m / 2 + JAW_SIZE_M[0] / 2  # jaw centre: inner face at width / 2
         for sign in (-1.0, 1.0):
+            if pose.is_planar:
+                centre = (pose.x + sign * offset * cos, pose.y + sign * offset * sin)
+                centre += (pose.z + JAW_SIZE_M[2] / 2,)
+                orientation = _yaw(pose.a)
+            else:  # 6-DoF: the jaws turned about the TCP with the hand (b, c)
+                local = np.array([sign * offset, 0.0, JAW_SIZE_M[2] / 2])
+                centre = tuple(np.array([pose.x, pose.y, pose.z]) + pose.rotation_matrix() @ local)
+                w, x, y, z = pose.quaternion()
+                orientation = Quaternion(w=w, x=x, y=y, z=z)
             entity.cubes.append(
                 CubePrimitive(
                     pose=PoseMessage(
-                        position=Vector3(
-                            x=pose.x + sign * offset * cos,
-                            y=pose.y + sign * offset * sin,
-                            z=pose.z + JAW_SIZE_M[2] / 2,
-                        ),
-                        orientation=_yaw(pose.a),
+                        position=Vector3(x=centre[0], y=centre[1], z=centre[2]),
+                        orientation=orientation,
                     ),
                     size=Vector3(x=JAW_SIZE_M[0], y=JAW_SIZE_M[1], z=JAW_SIZE_M[2]),
                     color=_rgba(colour),

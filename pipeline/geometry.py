@@ -146,6 +146,27 @@ class Pose:
             self.x + offset[0], self.y + offset[1], self.z + offset[2], self.a, self.b, self.c
         )
 
+    def quaternion(self) -> tuple[float, float, float, float]:
+        """Quaternion (w, x, y, z) of :meth:`rotation_matrix`: q_z(a) q_x(b) q_y(c)."""
+        w, x, y, z = yaw_quaternion(self.a)
+        cb, sb = math.cos(self.b / 2), math.sin(self.b / 2)
+        w, x, y, z = w * cb - x * sb, w * sb + x * cb, y * cb + z * sb, z * cb - y * sb
+        cc, sc = math.cos(self.c / 2), math.sin(self.c / 2)
+        return (w * cc - y * sc, x * cc - z * sc, y * cc + w * sc, z * cc + x * sc)
+
+    def jaw_flipped(self) -> Pose:
+        """The same jaws turned by a half turn about their own z: ``(a + pi, -b, -c)``.
+
+        ``rot_z(a + pi) rot_x(-b) rot_y(-c) = rot_z(a) rot_x(b) rot_y(c) rot_z(pi)``; empty
+        parallel jaws are symmetric under it, so either pose grasps alike.
+        """
+        return Pose(self.x, self.y, self.z, self.a + np.pi, -self.b, -self.c)
+
+    @property
+    def is_planar(self) -> bool:
+        """Whether the pose approaches straight down (b = c = 0)."""
+        return self.b == 0.0 and self.c == 0.0
+
     def to_dict(self) -> dict[str, float]:
         return {k: float(v) for k, v in asdict(self).items()}
 
@@ -158,34 +179,50 @@ class Pose:
 class PoseError:
     """How far an executed pose is from its command: metres and radians.
 
-    ``planar_m`` is the distance in x, y; ``rise_m`` is executed z minus commanded z (positive
-    when a guarded approach stopped above its target on contact); ``yaw_rad`` is the yaw
-    difference in [0, pi/2], using the symmetry of the jaws under pi.
+    The position error is split along the commanded finger axis (the gripper's z; the bin's z
+    for a planar pose): ``rise_m`` is how far the executed TCP lies back along it (positive
+    when a guarded approach stopped before its target on contact), ``planar_m`` how far off
+    that axis (for a planar pose: the distance in x, y). ``rotation_rad`` is the angle
+    of the rotation from the commanded to the executed orientation in [0, pi], using the
+    symmetry of the jaws under a half turn about their own z (:meth:`Pose.jaw_flipped`): for
+    planar poses (b = c = 0) it is the yaw difference in [0, pi/2].
     """
 
     planar_m: float
     rise_m: float
-    yaw_rad: float
+    rotation_rad: float
 
     @classmethod
     def between(cls, commanded: Pose, executed: Pose) -> PoseError:
+        rotation = commanded.rotation_matrix()
+        relative = rotation.T @ executed.rotation_matrix()
+        offset = np.array([executed.x - commanded.x, executed.y - commanded.y, executed.z])
+        offset[2] -= commanded.z
+        rise = float(offset @ rotation[:, 2])
         return cls(
-            planar_m=math.hypot(executed.x - commanded.x, executed.y - commanded.y),
-            rise_m=executed.z - commanded.z,
-            yaw_rad=abs(wrap_gripper_angle(executed.a - commanded.a)),
+            planar_m=float(np.linalg.norm(offset - rise * rotation[:, 2])),
+            rise_m=rise,
+            rotation_rad=min(_rotation_angle(relative), _rotation_angle(relative @ rot_z(np.pi))),
         )
 
     def exceeds(self, tolerance_m: float, tolerance_rad: float, stopped_on_contact: bool) -> bool:
-        """Whether the pose is off its command: more than ``tolerance_m`` in x, y or below the
-        target, more than ``tolerance_rad`` in yaw, or more than ``tolerance_m`` above the
-        target unless a force stop (``stopped_on_contact``) explains it."""
+        """Whether the pose is off its command: more than ``tolerance_m`` off the finger axis
+        or beyond the target along it, more than ``tolerance_rad`` in orientation, or more than
+        ``tolerance_m`` back along the axis unless a force stop (``stopped_on_contact``)
+        explains it."""
         too_high = self.rise_m > tolerance_m and not stopped_on_contact
         return (
             self.planar_m > tolerance_m
             or self.rise_m < -tolerance_m
             or too_high
-            or self.yaw_rad > tolerance_rad
+            or self.rotation_rad > tolerance_rad
         )
+
+
+def _rotation_angle(rotation: np.ndarray) -> float:
+    """Angle in [0, pi] of a (3, 3) rotation matrix (axis-angle)."""
+    cos = (np.trace(rotation) - 1.0) / 2.0
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 def rot_x(angle: float) -> np.ndarray:

@@ -22,7 +22,6 @@ from sim_collect.objects import ObjectSpec
 from sim_collect.scene import (
     FINGER_JOINTS,
     GRIPPER_GROUP,
-    GRIPPER_JOINTS,
     HAND_BODY,
     OBJECT_CAMERA_HEIGHT_M,
     PARKING_Z_M,
@@ -31,6 +30,7 @@ from sim_collect.scene import (
     WRIST_SITE,
     SceneLayout,
     build_scene,
+    gripper_joints,
     object_body_name,
 )
 
@@ -99,10 +99,13 @@ class Cell:
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._joint_qpos = np.array([m.joint(j).qposadr[0] for j in GRIPPER_JOINTS])
-        self._joint_dof = np.array([m.joint(j).dofadr[0] for j in GRIPPER_JOINTS])
+        self.joints = gripper_joints(config)
+        """The gripper's joint vector: (x, y, z, yaw) or, with lateral hinges, (x, y, z, yaw,
+        b, c); every target of :meth:`move` has one entry per joint."""
+        self._joint_qpos = np.array([m.joint(j).qposadr[0] for j in self.joints])
+        self._joint_dof = np.array([m.joint(j).dofadr[0] for j in self.joints])
         self._finger_qpos = np.array([m.joint(j).qposadr[0] for j in FINGER_JOINTS])
-        self._act = np.array([m.actuator(j).id for j in GRIPPER_JOINTS])
+        self._act = np.array([m.actuator(j).id for j in self.joints])
         self._finger_act = np.array([m.actuator(j).id for j in FINGER_JOINTS])
         self._kv_over_kp = np.array(
             [-m.actuator_biasprm[i, 2] / m.actuator_gainprm[i, 0] for i in self._act]
@@ -127,12 +130,12 @@ class Cell:
         for i, body in enumerate(self._object_bodies):
             self._geom_object[m.geom_bodyid == body] = i
         self.limits = KinematicLimits.cartesian(
-            ("translation",) * 3 + ("rotation",), config.dynamics_factor
+            ("translation",) * 3 + ("rotation",) * (len(self.joints) - 3), config.dynamics_factor
         )
         self.guarded_limits = self.limits.with_max_velocity(
             config.guarded_speed_mps, TRANSLATION_DOFS
         )
-        home = self.layout.home_pose(SCENES[0])
+        home = self.home_target(SCENES[0])
         self.data.qpos[self._joint_qpos] = home
         self.data.qpos[self._finger_qpos] = max(config.grasp_widths_m) / 2
         self.trajectory = OnlineTrajectory(home, config.timestep_s)
@@ -211,14 +214,21 @@ class Cell:
     # --- gripper sensing ---------------------------------------------------------------
 
     def gripper_position(self) -> np.ndarray:
-        """Measured (x, y, z, yaw) of the TCP in the world frame, shape (4,)."""
+        """Measured joint vector (:attr:`joints`): the TCP's (x, y, z) in the world frame,
+        its yaw and, with lateral hinges, b and c; shape (4,) or (6,)."""
         return self.data.qpos[self._joint_qpos].copy()
+
+    def world_pose(self) -> Pose:
+        """Measured TCP pose in the world frame (metres, radians)."""
+        x, y, z, a, *lateral = map(float, self.gripper_position())
+        return Pose(x, y, z, a, *lateral)
 
     def tcp_pose(self, scene: str) -> Pose:
         """Measured TCP pose in the bin frame of ``scene`` (metres, radians): where the
         primitive actually is, to log beside the commanded pose (``executed_pose``)."""
-        x, y, z, yaw = self.gripper_position() - np.append(self.layout.bin_origin(scene), 0.0)
-        return Pose(float(x), float(y), float(z), float(yaw))
+        world = self.world_pose()
+        x, y, z = np.array([world.x, world.y, world.z]) - self.layout.bin_origin(scene)
+        return Pose(float(x), float(y), float(z), world.a, world.b, world.c)
 
     def gripper_width(self) -> float:
         """Measured opening between the finger pads, metres."""
@@ -243,22 +253,37 @@ class Cell:
     # --- motions -----------------------------------------------------------------------
 
     def world_target(self, scene: str, pose: Pose, exact_yaw: bool = False) -> np.ndarray:
-        """Joint target (x, y, z, yaw) for a bin-frame pose, yaw unwrapped near the current.
+        """Joint target (:attr:`joints`) for a bin-frame pose, yaw unwrapped near the current.
 
-        The empty jaws are symmetric under pi, so by default the yaw is the equivalent of
-        ``pose.a`` in [-pi, pi] nearest the current one. An object in the hand is not: with
+        The empty jaws are symmetric under a half turn about their z, so by default the pose
+        is the one of ``pose`` and :meth:`~pipeline.geometry.Pose.jaw_flipped` whose yaw is in
+        [-pi, pi] and nearest the current one. An object in the hand is not: with
         ``exact_yaw`` the yaw is ``pose.a`` itself, so that a grasp and the place that sets
         its object down turn the object by exactly the difference of their angles (the
-        rotation their image windows imply; pick-and-place, section 6.2).
+        rotation their image windows imply; pick-and-place, section 6.2). ValueError for a
+        tilted pose (b or c not 0) on a cell without lateral hinges.
         """
+        if not pose.is_planar and len(self.joints) == 4:
+            raise ValueError(
+                f"pose {pose} is tilted (b, c not 0) but the cell has no lateral hinges "
+                "(CellConfig.lateral_hinges)"
+            )
         origin = self.layout.bin_origin(scene)
-        if exact_yaw:
-            yaw = float(pose.a)
-        else:
+        if not exact_yaw:
             yaw_now = self.trajectory.position[3]
-            candidates = [c for c in (pose.a - np.pi, pose.a, pose.a + np.pi) if abs(c) <= np.pi]
-            yaw = min(candidates, key=lambda c: abs(c - yaw_now))
-        return np.array([origin[0] + pose.x, origin[1] + pose.y, origin[2] + pose.z, yaw])
+            flipped = pose.jaw_flipped()
+            turned_back = Pose(pose.x, pose.y, pose.z, pose.a - np.pi, flipped.b, flipped.c)
+            candidates = [p for p in (turned_back, pose, flipped) if abs(p.a) <= np.pi]
+            pose = min(candidates, key=lambda p: abs(p.a - yaw_now))
+        xyz = [origin[0] + pose.x, origin[1] + pose.y, origin[2] + pose.z]
+        lateral = [pose.b, pose.c][: len(self.joints) - 4]
+        return np.array([*xyz, float(pose.a), *lateral])
+
+    def home_target(self, scene: str) -> np.ndarray:
+        """Joint target above ``scene``'s bin, fingertips clear of the walls, the hand level
+        (:meth:`~sim_collect.scene.SceneLayout.home_pose`, b = c = 0)."""
+        home = self.layout.home_pose(scene)
+        return np.concatenate([home, np.zeros(len(self.joints) - len(home))])
 
     def move(
         self,
@@ -267,18 +292,25 @@ class Cell:
         guard_force_n: float | None = None,
         max_time_s: float = 10.0,
         retract_m: float | None = None,
+        straight: bool = False,
     ) -> MotionOutcome:
-        """Run a Ruckig motion to ``target`` (x, y, z, yaw); a guarded one stops on force.
+        """Run a Ruckig motion to ``target`` (:attr:`joints`); a guarded one stops on force.
 
         A guarded motion (``guard_force_n`` set) runs at the guarded speed; on a wrist force
         above ``guard_force_n`` the trajectory brakes at once (velocity interface) and the
         gripper goes back to ``retract_m`` (default: the config's) above where the stop
-        triggered along +z (section 5.1.1; 0 keeps the contact).
+        triggered along +z (section 5.1.1; 0 keeps the contact). ``straight`` runs the motion
+        along the straight line to ``target`` (Ruckig's phase synchronization), a guarded one
+        at the guarded speed along that line, and retracts back along it: the approach of a
+        tilted primitive along its finger axis.
         """
         start = self.time_s
         guarded = guard_force_n is not None
         limits = self.guarded_limits if guarded else self.limits
-        self.trajectory.move_to(target, limits)
+        origin = self.trajectory.position
+        if straight and guarded:
+            limits = self._along_line_limits(np.asarray(target, float) - origin)
+        self.trajectory.move_to(target, limits, straight=straight)
         peak = 0.0
         force_stop = False
         while self.time_s - start < max_time_s:
@@ -293,8 +325,24 @@ class Cell:
                 break
         if force_stop:
             back = self.config.retract_m if retract_m is None else retract_m
-            self._brake_and_retract(self.gripper_position()[2], back, max_time_s)
+            contact = self.gripper_position()[:3]
+            if straight:
+                line = np.asarray(origin[:3], float) - np.asarray(target[:3], float)
+                self._brake_and_retract_along(contact, line / np.linalg.norm(line), back, limits)
+            else:
+                self._brake_and_retract(contact[2], back, max_time_s)
         return MotionOutcome(self.time_s - start, force_stop, peak)
+
+    def _along_line_limits(self, delta: np.ndarray) -> KinematicLimits:
+        """Guarded limits for a straight motion by ``delta`` (joint vector): the translation
+        speed along the line at most the guarded speed (each axis capped by its share)."""
+        direction = np.abs(delta[:3]) / max(float(np.linalg.norm(delta[:3])), 1e-12)
+        caps = np.maximum(self.config.guarded_speed_mps * direction, 1e-4)
+        velocity = list(self.guarded_limits.velocity)
+        velocity[:3] = [min(v, float(c)) for v, c in zip(velocity[:3], caps, strict=True)]
+        return KinematicLimits(
+            tuple(velocity), self.guarded_limits.acceleration, self.guarded_limits.jerk
+        )
 
     def _brake_and_retract(self, contact_z: float, retract_m: float, max_time_s: float) -> None:
         """Brake, then go back to ``retract_m`` above where the force stop triggered."""
@@ -306,6 +354,21 @@ class Cell:
         retract[2] = contact_z + retract_m
         self.trajectory.move_to(retract, self.guarded_limits)
         while not self.trajectory.done and self.time_s - start < max_time_s:
+            self.step()
+
+    def _brake_and_retract_along(
+        self, contact: np.ndarray, back: np.ndarray, retract_m: float, limits: KinematicLimits
+    ) -> None:
+        """Brake on the line, then go ``retract_m`` back along it (unit vector ``back``, world
+        frame) from where the force stop triggered: a tilted approach's retraction."""
+        self.trajectory.brake(limits)
+        start = self.time_s
+        while not self.trajectory.done and self.time_s - start < 10.0:
+            self.step()
+        retract = self.trajectory.position.copy()
+        retract[:3] = contact + retract_m * back
+        self.trajectory.move_to(retract, limits, straight=True)
+        while not self.trajectory.done and self.time_s - start < 10.0:
             self.step()
 
     def actuate_fingers(self, width_m: float, max_time_s: float = 2.0) -> float:

@@ -39,7 +39,7 @@ from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_metadata
 from sim_collect.objects import OBJECT_SETS, mean_volume_m3
 from sim_collect.place_loop import run_place_shard
 from sim_collect.place_policies import PLACE_MODEL_BACKEND, PLACE_POLICIES
-from sim_collect.policies import POLICIES
+from sim_collect.policies import POLICIES, lateral_options
 from sim_collect.ray_executor import import_ray, run_on_ray
 from sim_collect.semantic_loop import run_semantic_shard
 from sim_collect.shift_loop import run_shift_shard
@@ -143,6 +143,7 @@ def _validate_policy(job: CollectJob) -> None:
     if job.policy not in TASK_POLICIES[job.task]:
         known = ", ".join(sorted(TASK_POLICIES[job.task]))
         raise ValueError(f"unknown policy {job.policy!r}; known: {known}")
+    lateral = lateral_options(job.config, job.task, job.policy)
     if job.policy not in MODEL_POLICIES:
         if job.model_dir is not None or job.strategy is not None or job.controller_url:
             raise ValueError(
@@ -158,6 +159,7 @@ def _validate_policy(job: CollectJob) -> None:
     elif not Path(job.model_dir).is_dir():
         raise ValueError(f"no model folder at {job.model_dir}")
     options = job.shards()[0].policy_options()
+    options |= lateral
     model = job.model_dir or job.controller_url
     try:
         policy = TASK_POLICIES[job.task][job.policy](job.config.grasp_widths_m, **options)

@@ -85,6 +85,15 @@ class CellConfig:
     """Shifts before the shifting loop arranges its objects anew (section 5.4.1)."""
     grasp_widths_m: tuple[float, ...] = GRASP_WIDTHS_M
     """Pre-shaped gripper widths of the grasp primitives."""
+    lateral_hinges: bool = False
+    """Give the hand the lateral rotations b and c about the TCP (6-DoF grasping, thesis
+    section 5.2): the gripper joints become (x, y, z, yaw, b, c) and a tilted primitive
+    approaches along its finger axis. Without them b = c = 0 and the joints are (x, y, z,
+    yaw)."""
+    finger_length_m: float = 0.10
+    """Length of the fingers from the fingertips to the palm. The default is longer than the
+    bin is deep, so the palm clears the walls of a planar grasp (section 5.1); Table 5.2's
+    *short* fingers are shorter than the bin is deep (e.g. 0.05)."""
 
     def __post_init__(self) -> None:
         if self.num_objects < 0:
@@ -99,6 +108,8 @@ class CellConfig:
             raise ValueError(
                 f"grasp widths must be within the 0-87 mm stroke: {self.grasp_widths_m}"
             )
+        if not 0.02 <= self.finger_length_m <= 0.2:
+            raise ValueError(f"finger_length_m must be in [0.02, 0.2], got {self.finger_length_m}")
         BinGeometry(*self.bin_inner_m)
 
     @property

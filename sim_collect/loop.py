@@ -24,12 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import messages as msg
-from pipeline.geometry import Pose
 from pipeline.provenance import code_revision
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import ObjectSpec, sample_objects
-from sim_collect.policies import Action, Observation, make_policy
+from sim_collect.policies import Action, Observation, lateral_options, make_policy
 from sim_collect.primitives import PrimitiveResult, grasp
 from sim_collect.scene import SCENES, object_body_name
 
@@ -166,8 +165,8 @@ class ShardRecorder:
             tfs.append(("world", scene, tuple(origin), (1.0, 0.0, 0.0, 0.0)))
             camera_pos = (origin[0], origin[1], origin[2] + cell.camera_of(scene).height_m)
             tfs.append(("world", f"camera_{scene}", camera_pos, CAMERA_OPTICAL_QUAT))
-        x, y, z, yaw = cell.gripper_position()
-        tfs.append(("world", "gripper", (x, y, z), (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))))
+        gripper = cell.world_pose()
+        tfs.append(("world", "gripper", (gripper.x, gripper.y, gripper.z), gripper.quaternion()))
         return tfs
 
     def _ground_truth(self, event: str, action_id: int | None, held: list[int]) -> dict:
@@ -238,14 +237,13 @@ class ShardRecorder:
 
     def result(self, action_id: int, r: PrimitiveResult, after_t: int | None) -> None:
         t = self.cell.time_ns
-        x, y, z, yaw = self.cell.gripper_position()
         self.log.write_json(
             msg.GRIPPER_TOPIC,
             t,
             {
                 "width_m": r.final_gripper_width_m,
                 "force_n": self.cell.wrist_force_magnitude(),
-                "pose": Pose(float(x), float(y), float(z), float(yaw)).to_dict(),
+                "pose": self.cell.world_pose().to_dict(),
                 "phase": "after_action",
             },
         )
@@ -391,7 +389,8 @@ def run_shard(
     """
     wall_start = time.perf_counter()
     objects, rng = shard_objects(config, shard)
-    policy = make_policy(shard.policy, config.grasp_widths_m, **shard.policy_options())
+    lateral = lateral_options(config, shard.task, shard.policy)
+    policy = make_policy(shard.policy, config.grasp_widths_m, **shard.policy_options(), **lateral)
     cell = Cell(config, objects)
     summary = ShardSummary(index=shard.index, path=str(shard.path))
     metadata = shard_metadata(config, shard)

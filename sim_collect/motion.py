@@ -14,7 +14,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig
+from ruckig import (
+    ControlInterface,
+    InputParameter,
+    OutputParameter,
+    Result,
+    Ruckig,
+    Synchronization,
+)
 
 from sim_collect.config import FRANKA_CARTESIAN_LIMITS
 
@@ -56,6 +63,7 @@ _INPUT_FIELDS = (
     "max_acceleration",
     "max_jerk",
     "control_interface",
+    "synchronization",
 )
 """The fields of Ruckig's input that :class:`OnlineTrajectory` sets (a snapshot keeps them)."""
 
@@ -131,14 +139,23 @@ class OnlineTrajectory:
         self._inp.max_acceleration = list(limits.acceleration)
         self._inp.max_jerk = list(limits.jerk)
 
-    def move_to(self, target: Sequence[float], limits: KinematicLimits) -> None:
-        """Start a state-to-state motion to ``target`` at rest."""
+    def move_to(
+        self, target: Sequence[float], limits: KinematicLimits, straight: bool = False
+    ) -> None:
+        """Start a state-to-state motion to ``target`` at rest.
+
+        Every DoF arrives at the same time (Ruckig's time synchronization); ``straight`` also
+        keeps them in phase (phase synchronization), so that a motion from rest to rest runs
+        along the straight line between the two joint positions: the tilted approach of a
+        6-DoF primitive along its finger axis.
+        """
         target = list(map(float, target))
         if np.allclose(target, self._inp.current_position, rtol=0.0, atol=1e-9):
             self.hold(target)
             return
         self._set_limits(limits)
         self._inp.control_interface = ControlInterface.Position
+        self._inp.synchronization = Synchronization.Phase if straight else Synchronization.Time
         self._inp.target_position = target
         self._inp.target_velocity = [0.0] * self.dofs
         self._inp.target_acceleration = [0.0] * self.dofs

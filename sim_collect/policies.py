@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from pipeline.adaptive import LateralAdapter
 from pipeline.controller import GraspController
 from pipeline.geometry import (
     BIN_MARGIN_M,
@@ -44,9 +45,10 @@ from pipeline.inference.backends import DEFAULT_BACKEND
 from pipeline.selection import parse_strategy
 from pipeline.service.client import ControllerClient
 from pipeline.shifting import EXPLORE_HIGH, EXPLORE_LOW, ShiftExploration
+from sim_collect.config import CellConfig
 from sim_collect.oracle import LOOKAHEAD_TRIES, GraspCandidate, Oracle, OracleChoice
 from sim_collect.primitives import PrimitiveResult, grasp
-from sim_collect.scene import SCENES
+from sim_collect.scene import SCENES, gripper_model
 
 if TYPE_CHECKING:
     from sim_collect.cell import Cell
@@ -99,13 +101,21 @@ class RandomPolicy:
     as the controller masks its actions). A grasp with a pad over a wall cannot succeed: its
     pad lands on the wall's rim and the hand is pushed aside, so the executed pose is not the
     commanded one (flagged ``pose_error`` by convert: 11 of 200 random grasps before this
-    rule). Where no pixel lets the pads clear the walls the whole bin mask is used."""
+    rule). Where no pixel lets the pads clear the walls the whole bin mask is used. On a 6-DoF
+    cell the ``lateral`` adapter completes the grasp with its ``b, c`` (section 5.2.4 explores
+    with random planar grasps, adapted)."""
 
     name = "random"
 
-    def __init__(self, widths_m: tuple[float, ...], num_rotations: int = NUM_ROTATIONS) -> None:
+    def __init__(
+        self,
+        widths_m: tuple[float, ...],
+        num_rotations: int = NUM_ROTATIONS,
+        lateral: LateralAdapter | None = None,
+    ) -> None:
         self.primitives = grasp_primitives(widths_m)
         self.num_rotations = num_rotations
+        self.lateral = lateral
 
     def select(self, observation: Observation, rng: np.random.Generator) -> Action:
         mask = observation.bin.pixel_mask(observation.camera, BIN_MARGIN_M)
@@ -126,10 +136,13 @@ class RandomPolicy:
         u, v = float(cols[k]), float(rows[k])
         x, y = float(xs[k]), float(ys[k])
         z = action_height(observation.depth, observation.camera, float(x), float(y), angle, width)
+        pose = Pose(float(x), float(y), z, angle)
+        if self.lateral is not None:
+            pose, _ = self.lateral.adapt(observation.depth, observation.camera, pose, width)
         return Action(
             primitive=name,
             primitive_index=primitive_index,
-            pose=Pose(float(x), float(y), z, angle),
+            pose=pose,
             pixel=(u, v),
             rotation_index=rotation,
             gripper_width_m=width,
@@ -201,10 +214,15 @@ class ModelPolicy:
         strategy: str = DEFAULT_MODEL_STRATEGY,
         backend: str = DEFAULT_BACKEND,
         controller_url: str | None = None,
+        lateral: LateralAdapter | None = None,
     ) -> None:
         self.strategy = parse_strategy(strategy)
+        if lateral is not None and controller_url is not None:
+            raise ValueError("6-DoF grasping (lateral hinges) runs the model in this process")
         model = load_planar_model(model_dir, controller_url, backend)
         self.controller, self.client = model.controller, model.client
+        if self.controller is not None:
+            self.controller.lateral = lateral
         self.model_id, self.needs_color = model.model_id, model.needs_color
         widths = [p["gripper_width_m"] for p in model.primitives if p["kind"] == "grasp"]
         model_widths = tuple(widths)
@@ -507,6 +525,24 @@ POLICIES: dict[str, dict[str, Callable]] = {
     "semantic": {"random": RandomPolicy, "model": ModelPolicy, "oracle": OraclePolicy},
 }
 """Task -> policy name (``--policy``) -> constructor taking the grasp widths and its options."""
+
+
+LATERAL_POLICIES = ("random", "model")
+"""Grasp policies that adapt their grasps' lateral angles on a 6-DoF cell (section 5.2)."""
+
+
+def lateral_options(config: CellConfig, task: str, policy: str) -> dict:
+    """The ``lateral`` option of a grasp policy on a cell with lateral hinges (the adapter of
+    :mod:`pipeline.adaptive` for the simulated hand); nothing on a planar cell. ValueError for a
+    task or policy that has no 6-DoF form yet."""
+    if not config.lateral_hinges:
+        return {}
+    if task != "grasp" or policy not in LATERAL_POLICIES:
+        raise ValueError(
+            f"lateral hinges (6-DoF grasping) work with the grasp task's "
+            f"{' and '.join(LATERAL_POLICIES)} policies, not {task} {policy!r}"
+        )
+    return {"lateral": LateralAdapter(gripper_model(config))}
 
 
 def make_policy(name: str, widths_m: tuple[float, ...], task: str = "grasp", **options):

@@ -51,35 +51,46 @@ def _approach(
     retract_m: float | None = None,
     exact_yaw: bool = False,
 ) -> bool:
-    """Move above the pose, then approach it along -z, guarded. Returns True on a force stop.
+    """Move above the pose, then approach it along its finger axis (-z of the gripper frame:
+    straight down for a planar pose), guarded. Returns True on a force stop.
 
+    A tilted pose (b or c not 0; a cell with lateral hinges) turns the hand to its orientation
+    above the bin first, over the bin's centre at the safe height, then moves to the start of
+    its approach and descends along the tilted axis in a straight line (section 5.2).
     ``retract_m``: where to stay above the contact after a force stop (default: the config's);
     ``exact_yaw``: turn to ``pose.a`` itself, not its nearest equivalent under pi
     (:meth:`Cell.world_target`).
     """
     above = pose.translated_local(dz=cell.config.approach_distance_m)
-    home = cell.layout.home_pose(scene)
+    home = cell.home_target(scene)
     position = cell.trajectory.position
     if np.linalg.norm(position[:2] - home[:2]) > 1e-3:
         # Come in over the bin, not through its walls.
-        lifted = np.array([position[0], position[1], max(position[2], home[2]), position[3]])
-        durations["return"] = (
-            cell.move(lifted).duration_s + cell.move([*home[:3], position[3]]).duration_s
-        )
-    durations["approach"] = cell.move(cell.world_target(scene, above, exact_yaw)).duration_s
+        lifted = position.copy()
+        lifted[2] = max(position[2], home[2])
+        over_bin = lifted.copy()
+        over_bin[:3] = home[:3]
+        durations["return"] = cell.move(lifted).duration_s + cell.move(over_bin).duration_s
+    above_target = cell.world_target(scene, above, exact_yaw)
+    if not np.allclose(cell.trajectory.position[4:], above_target[4:]):
+        turned = cell.trajectory.position
+        turned[3:] = above_target[3:]
+        durations["turn"] = cell.move(turned).duration_s
+    durations["approach"] = cell.move(above_target).duration_s
     outcome = cell.move(
         cell.world_target(scene, pose, exact_yaw),
         guard_force_n=cell.config.force_stop_n,
         retract_m=retract_m,
+        straight=not pose.is_planar,
     )
     durations["descend"] = outcome.duration_s
     return outcome.force_stop
 
 
 def _lift_out(cell: Cell, scene: str, durations: dict[str, float], key: str = "lift") -> None:
-    position = cell.trajectory.position
-    home = cell.layout.home_pose(scene)
-    durations[key] = cell.move([position[0], position[1], home[2], position[3]]).duration_s
+    lifted = cell.trajectory.position
+    lifted[2] = cell.home_target(scene)[2]
+    durations[key] = cell.move(lifted).duration_s
 
 
 def grasp(
@@ -116,11 +127,12 @@ def grasp(
     held: list[int] = []
     slip = None
     if detected:
-        target = cell.layout.home_pose(drop_scene)
-        yaw = cell.trajectory.position[3]
+        # Carried over the drop bin at the grasp's yaw, the hand level again.
+        target = cell.home_target(drop_scene)
+        target[3] = cell.trajectory.position[3]
         lifted = cell.held_objects()
         before = cell.object_positions()[lifted] - cell.gripper_position()[:3]
-        durations["transfer"] = cell.move([*target[:3], yaw]).duration_s
+        durations["transfer"] = cell.move(target).duration_s
         held = cell.held_objects()
         success = cell.gripper_width() > cell.config.detect_width_m and bool(held)
         if success and held == lifted:
@@ -159,6 +171,8 @@ def shift(cell: Cell, scene: str, pose: Pose, direction: str) -> PrimitiveResult
     """
     if direction not in SHIFT_DIRECTIONS:
         raise ValueError(f"shift direction must be one of {SHIFT_DIRECTIONS}, got {direction!r}")
+    if not pose.is_planar:
+        raise ValueError(f"a shift is planar (b = c = 0), got {pose}")
     dx, dy = shift_offset_local(direction)
     durations: dict[str, float] = {"preshape": cell.actuate_fingers(0.0)}
     collision = _approach(cell, scene, pose, durations, cell.config.shift_retract_m)

@@ -5,12 +5,13 @@ table at y = -/+ spacing/2; each bin frame (see :mod:`pipeline.geometry`) is at 
 its inner floor and has a site and a top-down orthographic camera of the same scene name.
 
 The gripper is a Franka-like parallel-jaw hand carried by Cartesian joints
-(:data:`GRIPPER_JOINTS`: x, y, z, yaw; two lateral hinges can be inserted before the hand for
-6-DoF grasping); its two fingers are coupled (:data:`FINGER_COUPLING_SOLREF`). The hand
-body's frame is the tool centre point (TCP) between the fingertips, with z up along the
-fingers and x the closing direction. Gripper geoms live in geom group
-:data:`GRIPPER_GROUP`, which the cameras do not render: the images are taken with the arm out
-of view, as with the thesis' camera poses.
+(:data:`GRIPPER_JOINTS`: x, y, z, yaw; with ``lateral_hinges`` also :data:`LATERAL_JOINTS`, b
+about the hand's x after the yaw and c about its y after that, both about the TCP, for 6-DoF
+grasping, so that the joint angles are the pose's ``a, b, c``); its two fingers are coupled
+(:data:`FINGER_COUPLING_SOLREF`). The hand body's frame is the tool centre point (TCP)
+between the fingertips, with z up along the fingers and x the closing direction. Gripper geoms
+live in geom group :data:`GRIPPER_GROUP`, which the cameras do not render: the images are
+taken with the arm out of view, as with the thesis' camera poses.
 
 Semantic grasping (section 5.5.3) adds a third scene beside the bins, the object table
 ``OBJECT_SCENE``: a spot on the table at x = :data:`OBJECT_TABLE_X_M` with a top-down
@@ -26,20 +27,24 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from pipeline.adaptive import GripperModel
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M, OBJECT_SCENE
 from sim_collect.config import CellConfig
 from sim_collect.objects import ObjectSpec
 
 SCENES = ("bin_a", "bin_b")
 GRIPPER_JOINTS = ("gripper_x", "gripper_y", "gripper_z", "gripper_yaw")
+"""The joints of the planar hand: x, y, z of the TCP (metres, world frame) and its yaw."""
+LATERAL_JOINTS = ("gripper_b", "gripper_c")
+"""The lateral hinges of a 6-DoF hand (``CellConfig.lateral_hinges``), radians."""
+LATERAL_RANGE_RAD = math.pi / 2
+"""Range of each lateral hinge: +-90 degrees (thesis eq. 5.4 maps to [-pi/2, pi/2])."""
 FINGER_JOINTS = ("finger_left", "finger_right")
 HAND_BODY = "hand"
 WRIST_SITE = "wrist"
 WRIST_FORCE_SENSOR = "wrist_force"
 GRIPPER_GROUP = 3
 
-FINGER_LENGTH_M = 0.10
-"""Longer than the bin is deep, so the hand clears the walls (section 5.1)."""
 FINGER_HALF_THICKNESS_M = 0.005
 FINGER_HALF_WIDTH_M = 0.010
 PALM_HALF_SIZE_M = (0.065, 0.025, 0.02)
@@ -47,6 +52,8 @@ HAND_MASS_KG = 0.7
 FINGER_MASS_KG = 0.03
 CARRIAGE_MASS_KG = 0.2
 GRIPPER_KP = 20000.0
+ROTATION_KP = 200.0
+"""Stiffness of the hand's hinges (yaw, b, c), N m per radian."""
 FINGER_KP = 3000.0
 TABLE_HALF_SIZE_M = (0.45, 0.6, 0.02)
 FINGER_SOLREF = (0.004, 1.0)
@@ -103,6 +110,24 @@ class SceneLayout:
         origin = self.bin_origin(scene)
         z = origin[2] + self.config.bin_inner_m[2] + self.config.transfer_height_m
         return np.array([origin[0], origin[1], z, 0.0])
+
+
+def gripper_model(config: CellConfig) -> GripperModel:
+    """The simulated hand as the lateral controller of 6-DoF grasping sees it (its fingers and
+    palm, :class:`pipeline.adaptive.GripperModel`)."""
+    return GripperModel(
+        finger_length_m=config.finger_length_m,
+        finger_width_m=2 * FINGER_HALF_WIDTH_M,
+        finger_thickness_m=2 * FINGER_HALF_THICKNESS_M,
+        palm_length_m=2 * PALM_HALF_SIZE_M[0],
+        palm_width_m=2 * PALM_HALF_SIZE_M[1],
+        palm_height_m=2 * PALM_HALF_SIZE_M[2],
+    )
+
+
+def gripper_joints(config: CellConfig) -> tuple[str, ...]:
+    """The gripper's joints in the order of its joint vector: (x, y, z, yaw[, b, c])."""
+    return GRIPPER_JOINTS + (LATERAL_JOINTS if config.lateral_hinges else ())
 
 
 def _add_bin(spec: mujoco.MjSpec, scene: str, layout: SceneLayout) -> None:
@@ -203,7 +228,20 @@ def _add_gripper(spec: mujoco.MjSpec, layout: SceneLayout) -> None:
         limited=mujoco.mjtLimited.mjLIMITED_TRUE,
         armature=0.01,
     )
-    palm_z = FINGER_LENGTH_M + PALM_HALF_SIZE_M[2]
+    # Joints of one body compose in order, each about the axes the ones before it turned:
+    # rot_z(yaw) rot_x(b) rot_y(c), the pose convention of pipeline.geometry.
+    for name, axis in zip(LATERAL_JOINTS, ([1, 0, 0], [0, 1, 0]), strict=True):
+        if cfg.lateral_hinges:
+            hand.add_joint(
+                name=name,
+                type=mujoco.mjtJoint.mjJNT_HINGE,
+                axis=axis,
+                range=[-LATERAL_RANGE_RAD, LATERAL_RANGE_RAD],
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                armature=0.01,
+            )
+    finger_length = cfg.finger_length_m
+    palm_z = finger_length + PALM_HALF_SIZE_M[2]
     hand.add_geom(
         name="palm",
         type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -229,8 +267,8 @@ def _add_gripper(spec: mujoco.MjSpec, layout: SceneLayout) -> None:
         finger.add_geom(
             name=f"{name}_pad",
             type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=[FINGER_HALF_THICKNESS_M, FINGER_HALF_WIDTH_M, FINGER_LENGTH_M / 2],
-            pos=[sign * FINGER_HALF_THICKNESS_M, 0, FINGER_LENGTH_M / 2],
+            size=[FINGER_HALF_THICKNESS_M, FINGER_HALF_WIDTH_M, finger_length / 2],
+            pos=[sign * FINGER_HALF_THICKNESS_M, 0, finger_length / 2],
             rgba=[0.2, 0.2, 0.2, 1],
             group=GRIPPER_GROUP,
             friction=[PAD_FRICTION, 0.01, 0.0002],
@@ -246,11 +284,12 @@ def _add_gripper(spec: mujoco.MjSpec, layout: SceneLayout) -> None:
     coupling.name1, coupling.name2 = FINGER_JOINTS
     coupling.data[0:5] = [0.0, 1.0, 0.0, 0.0, 0.0]  # q_left = 0 + 1 * q_right
     coupling.solref = list(FINGER_COUPLING_SOLREF)
-    for joint in GRIPPER_JOINTS:
+    for joint in gripper_joints(cfg):
+        rotation = joint not in GRIPPER_JOINTS[:3]
         act = spec.add_actuator(name=joint, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_position(kp=GRIPPER_KP if joint != "gripper_yaw" else 200.0, dampratio=1.0)
+        act.set_to_position(kp=ROTATION_KP if rotation else GRIPPER_KP, dampratio=1.0)
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-150, 150] if joint != "gripper_yaw" else [-20, 20]
+        act.forcerange = [-20, 20] if rotation else [-150, 150]
     for joint in FINGER_JOINTS:
         act = spec.add_actuator(name=joint, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=FINGER_KP, dampratio=1.0)

@@ -16,8 +16,8 @@ POSE_TOLERANCE_M = 0.005
 """An executed pose further than this from its command (x, y, or z without a force stop) is
 a ``pose_error``."""
 POSE_TOLERANCE_RAD = np.deg2rad(3.0)
-"""An executed yaw further than this (3 degrees, modulo pi) from its command is a
-``pose_error``."""
+"""An executed orientation further than this (3 degrees; the jaws are symmetric under a half
+turn, :class:`pipeline.geometry.PoseError`) from its command is a ``pose_error``."""
 RUN_METADATA = "run"
 """Metadata record with the log's ``seed``, ``object_set`` and ``round``, and for a log of the
 simulated cell its ``task`` and ``shard_index``."""

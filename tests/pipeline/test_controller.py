@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from pipeline.adaptive import LateralAdapter
 from pipeline.artifacts import ONNX_FILE, WEIGHTS_FILE, ArtifactError, load_torch_model
 from pipeline.controller import GraspController, Inference
 from pipeline.geometry import BinGeometry, OrthographicCamera
@@ -150,6 +151,27 @@ def test_top1_picks_the_argmax_and_completes_the_pose(controller, images, infere
     assert decision.heatmap.shape == (48, 48)
     assert {"select", "height", "heatmap", "total"} <= set(decision.timings_ms)
     assert decision.timings_ms["total"] >= inference.timings_ms["total"]
+
+
+def test_a_lateral_adapter_completes_the_same_planar_choice_with_its_tilt(
+    controller, images, inference
+):
+    depth, _ = images
+    planar = controller.select(inference, "top:1", np.random.default_rng(0), depth, CELL_CAMERA)
+    adapter = LateralAdapter()
+    controller.lateral = adapter
+    try:
+        tilted = controller.select(inference, "top:1", np.random.default_rng(0), depth, CELL_CAMERA)
+    finally:
+        controller.lateral = None
+    expected, _ = adapter.adapt(depth, CELL_CAMERA, planar.pose, planar.gripper_width_m)
+    assert tilted.pose == expected
+    assert (tilted.pose.x, tilted.pose.y, tilted.pose.a) == (
+        planar.pose.x,
+        planar.pose.y,
+        planar.pose.a,
+    )
+    assert "lateral" in tilted.timings_ms and "lateral" not in planar.timings_ms
 
 
 def test_heatmap_rotates_every_rotation_back_onto_the_bin_frame(controller, inference):

@@ -21,8 +21,14 @@ import numpy as np
 import pytest
 
 from pipeline import messages as msg
-from pipeline.foxglove import JAW_SIZE_M, POINT_CLOUD_STRIDE_PX, point_cloud, point_cloud_xyz
-from pipeline.geometry import OrthographicCamera
+from pipeline.foxglove import (
+    JAW_SIZE_M,
+    POINT_CLOUD_STRIDE_PX,
+    action_scene,
+    point_cloud,
+    point_cloud_xyz,
+)
+from pipeline.geometry import OrthographicCamera, Pose
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, run_shard
 
@@ -159,3 +165,25 @@ def test_the_layout_shows_topics_a_log_has(log) -> None:
         )
 
     assert sorted(leaves(layout["layout"])) == sorted(panels)
+
+
+def test_a_tilted_grasp_draws_its_jaws_turned_with_the_hand() -> None:
+    pose = Pose(0.01, -0.02, 0.03, 0.7, 0.3, -0.4)
+    update = action_scene(5, "bin_a", 1, "grasp_1", pose, 0.05, True, 1.0)
+    cubes = update.entities[0].cubes
+    rotation = pose.rotation_matrix()
+    offset = 0.05 / 2 + JAW_SIZE_M[0] / 2
+    for cube, sign in zip(cubes, (-1.0, 1.0), strict=True):
+        expected = np.array([pose.x, pose.y, pose.z]) + rotation @ [
+            sign * offset,
+            0.0,
+            JAW_SIZE_M[2] / 2,
+        ]
+        position = cube.pose.position
+        np.testing.assert_allclose([position.x, position.y, position.z], expected, atol=1e-12)
+        q = cube.pose.orientation
+        np.testing.assert_allclose([q.w, q.x, q.y, q.z], pose.quaternion(), atol=1e-12)
+    # The inner faces are the opening apart along the turned closing direction.
+    a, b = (np.array([c.pose.position.x, c.pose.position.y, c.pose.position.z]) for c in cubes)
+    assert np.linalg.norm(b - a) == pytest.approx(2 * offset)
+    assert (b - a) @ rotation[:, 0] == pytest.approx(2 * offset)

@@ -80,7 +80,7 @@ def test_a_grasp_at_every_rotation_across_the_bin_is_executed_as_commanded(empty
         assert not result.collision, (index, commanded)
         assert error.planar_m < 1e-3, (index, error)
         assert abs(error.rise_m) < 1e-3, (index, error)
-        assert error.yaw_rad < math.radians(0.5), (index, error)
+        assert error.rotation_rad < math.radians(0.5), (index, error)
         assert not error.exceeds(POSE_TOLERANCE_M, POSE_TOLERANCE_RAD, stopped_on_contact=False)
         # The fingers themselves (not just the joint) turned with the command.
         assert abs(wrap_gripper_angle(pad_line_angle(cell) - a)) < math.radians(0.5), index
@@ -97,7 +97,7 @@ def test_a_shift_starts_where_and_at_the_yaw_it_was_commanded(empty_cell, direct
         result = shift(cell, "bin_a", commanded, direction)
         error = PoseError.between(commanded, result.executed_pose)
         assert error.planar_m < 1e-3 and abs(error.rise_m) < 1e-3, (index, error)
-        assert error.yaw_rad < math.radians(0.5), (index, error)
+        assert error.rotation_rad < math.radians(0.5), (index, error)
         assert abs(wrap_gripper_angle(pad_line_angle(cell) - a)) < math.radians(0.5)
 
 
@@ -110,7 +110,7 @@ def test_a_place_opens_where_it_was_commanded(empty_cell):
         error = PoseError.between(commanded, result.executed_pose)
         assert not result.collision
         assert error.planar_m < 1e-3 and abs(error.rise_m) < 1e-3, (index, error)
-        assert error.yaw_rad < math.radians(0.5), (index, error)
+        assert error.rotation_rad < math.radians(0.5), (index, error)
 
 
 def test_pose_error_flags_a_yaw_off_by_more_than_3_degrees_under_the_jaw_symmetry():
