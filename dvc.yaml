@@ -162,6 +162,166 @@ stages:
       - data/reports/grasp/metrics.json: {cache: false}
       - data/metrics/times/evaluate_grasp.json: {cache: false}
 
+  # 6-DoF grasping with model-based adaptive primitives (section 5.2): the same rounds in the cell
+  # with lateral hinges, every grasp the planar choice completed by the lateral controller
+  # (5.2.2, 5.2.3), so the planar network learns the rewards of adapted grasps; evaluated
+  # against the planar model, with normal and short fingers (Table 5.2).
+  collect_6dof_r0:
+    cmd: python -m stages.timed collect_6dof_r0 collect --params params.yaml --section collect_6dof_r0 --out data/raw/6dof_r0 --metrics data/metrics/collect_6dof_r0.json
+    deps: [pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/resample.py, pipeline/selection.py, pipeline/service/__init__.py, pipeline/service/client.py, pipeline/service/protocol.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/ray_executor.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
+    params: [collect_6dof_r0]
+    outs: [data/raw/6dof_r0]
+    metrics:
+      - data/metrics/collect_6dof_r0.json: {cache: false}
+      - data/metrics/times/collect_6dof_r0.json: {cache: false}
+  convert_6dof_r0:
+    cmd: python -m stages.timed convert_6dof_r0 convert --params params.yaml --raw data/raw/6dof_r0 --out data/tuples/6dof_r0.parquet --report data/metrics/convert_6dof_r0.json -q
+    deps: [data/raw/6dof_r0, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert/__init__.py, pipeline/convert/batch.py, pipeline/convert/cli.py, pipeline/convert/log.py, pipeline/convert/report.py, pipeline/convert/rows.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/object_image.py, pipeline/resample.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
+    params: [convert]
+    outs: [data/tuples/6dof_r0.parquet]
+    metrics:
+      - data/metrics/convert_6dof_r0.json: {cache: false}
+      - data/metrics/times/convert_6dof_r0.json: {cache: false}
+  label_grasp_6dof_r0:
+    cmd: python -m stages.timed label_grasp_6dof_r0 label_grasp --params params.yaml --tuples data/tuples/6dof_r0.parquet --exclusions data/exclusions.json --out data/labels/grasp_6dof_r0.parquet
+    deps: [data/tuples/6dof_r0.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    params: [label_grasp]
+    outs: [data/labels/grasp_6dof_r0.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_6dof_r0.json: {cache: false}
+  train_grasp_6dof_r0:
+    cmd: python -m stages.timed train_grasp_6dof_r0 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/6dof_r0.parquet --labels data/labels/grasp_6dof_r0.parquet --out data/train/grasp_6dof_r0
+    deps: [data/tuples/6dof_r0.parquet, data/labels/grasp_6dof_r0.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    params: [train_grasp]
+    outs: [data/train/grasp_6dof_r0]
+    metrics:
+      - data/metrics/times/train_grasp_6dof_r0.json: {cache: false}
+  export_6dof_r0:
+    cmd: python -m stages.timed export_6dof_r0 export --model data/train/grasp_6dof_r0 --out data/models/grasp_6dof_r0 --calibration data/tuples/6dof_r0.parquet
+    deps: [data/train/grasp_6dof_r0, data/tuples/6dof_r0.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    outs: [data/models/grasp_6dof_r0]
+    metrics:
+      - data/metrics/times/export_6dof_r0.json: {cache: false}
+  collect_6dof_r1:
+    cmd: python -m stages.timed collect_6dof_r1 collect --params params.yaml --section collect_6dof_r1 --out data/raw/6dof_r1 --metrics data/metrics/collect_6dof_r1.json
+    deps: [data/models/grasp_6dof_r0, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/resample.py, pipeline/selection.py, pipeline/service/__init__.py, pipeline/service/client.py, pipeline/service/protocol.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/ray_executor.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
+    params: [collect_6dof_r1]
+    outs: [data/raw/6dof_r1]
+    metrics:
+      - data/metrics/collect_6dof_r1.json: {cache: false}
+      - data/metrics/times/collect_6dof_r1.json: {cache: false}
+  convert_6dof_r1:
+    cmd: python -m stages.timed convert_6dof_r1 convert --params params.yaml --raw data/raw/6dof_r0 data/raw/6dof_r1 --out data/tuples/6dof_r1.parquet --report data/metrics/convert_6dof_r1.json -q
+    deps: [data/raw/6dof_r0, data/raw/6dof_r1, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert/__init__.py, pipeline/convert/batch.py, pipeline/convert/cli.py, pipeline/convert/log.py, pipeline/convert/report.py, pipeline/convert/rows.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/object_image.py, pipeline/resample.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
+    params: [convert]
+    outs: [data/tuples/6dof_r1.parquet]
+    metrics:
+      - data/metrics/convert_6dof_r1.json: {cache: false}
+      - data/metrics/times/convert_6dof_r1.json: {cache: false}
+  label_grasp_6dof_r1:
+    cmd: python -m stages.timed label_grasp_6dof_r1 label_grasp --params params.yaml --tuples data/tuples/6dof_r1.parquet --exclusions data/exclusions.json --out data/labels/grasp_6dof_r1.parquet
+    deps: [data/tuples/6dof_r1.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    params: [label_grasp]
+    outs: [data/labels/grasp_6dof_r1.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_6dof_r1.json: {cache: false}
+  train_grasp_6dof_r1:
+    cmd: python -m stages.timed train_grasp_6dof_r1 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/6dof_r1.parquet --labels data/labels/grasp_6dof_r1.parquet --out data/train/grasp_6dof_r1
+    deps: [data/tuples/6dof_r1.parquet, data/labels/grasp_6dof_r1.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    params: [train_grasp]
+    outs: [data/train/grasp_6dof_r1]
+    metrics:
+      - data/metrics/times/train_grasp_6dof_r1.json: {cache: false}
+  export_6dof_r1:
+    cmd: python -m stages.timed export_6dof_r1 export --model data/train/grasp_6dof_r1 --out data/models/grasp_6dof_r1 --calibration data/tuples/6dof_r1.parquet
+    deps: [data/train/grasp_6dof_r1, data/tuples/6dof_r1.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    outs: [data/models/grasp_6dof_r1]
+    metrics:
+      - data/metrics/times/export_6dof_r1.json: {cache: false}
+  collect_6dof_r2:
+    cmd: python -m stages.timed collect_6dof_r2 collect --params params.yaml --section collect_6dof_r2 --out data/raw/6dof_r2 --metrics data/metrics/collect_6dof_r2.json
+    deps: [data/models/grasp_6dof_r1, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/resample.py, pipeline/selection.py, pipeline/service/__init__.py, pipeline/service/client.py, pipeline/service/protocol.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/ray_executor.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
+    params: [collect_6dof_r2]
+    outs: [data/raw/6dof_r2]
+    metrics:
+      - data/metrics/collect_6dof_r2.json: {cache: false}
+      - data/metrics/times/collect_6dof_r2.json: {cache: false}
+  convert_6dof_r2:
+    cmd: python -m stages.timed convert_6dof_r2 convert --params params.yaml --raw data/raw/6dof_r0 data/raw/6dof_r1 data/raw/6dof_r2 --out data/tuples/6dof_r2.parquet --report data/metrics/convert_6dof_r2.json -q
+    deps: [data/raw/6dof_r0, data/raw/6dof_r1, data/raw/6dof_r2, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert/__init__.py, pipeline/convert/batch.py, pipeline/convert/cli.py, pipeline/convert/log.py, pipeline/convert/report.py, pipeline/convert/rows.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/object_image.py, pipeline/resample.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
+    params: [convert]
+    outs: [data/tuples/6dof_r2.parquet]
+    metrics:
+      - data/metrics/convert_6dof_r2.json: {cache: false}
+      - data/metrics/times/convert_6dof_r2.json: {cache: false}
+  label_grasp_6dof_r2:
+    cmd: python -m stages.timed label_grasp_6dof_r2 label_grasp --params params.yaml --tuples data/tuples/6dof_r2.parquet --exclusions data/exclusions.json --out data/labels/grasp_6dof_r2.parquet
+    deps: [data/tuples/6dof_r2.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    params: [label_grasp]
+    outs: [data/labels/grasp_6dof_r2.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_6dof_r2.json: {cache: false}
+  train_grasp_6dof_r2:
+    cmd: python -m stages.timed train_grasp_6dof_r2 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/6dof_r2.parquet --labels data/labels/grasp_6dof_r2.parquet --out data/train/grasp_6dof_r2
+    deps: [data/tuples/6dof_r2.parquet, data/labels/grasp_6dof_r2.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    params: [train_grasp]
+    outs: [data/train/grasp_6dof_r2]
+    metrics:
+      - data/metrics/times/train_grasp_6dof_r2.json: {cache: false}
+  export_6dof_r2:
+    cmd: python -m stages.timed export_6dof_r2 export --model data/train/grasp_6dof_r2 --out data/models/grasp_6dof_r2 --calibration data/tuples/6dof_r2.parquet
+    deps: [data/train/grasp_6dof_r2, data/tuples/6dof_r2.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    outs: [data/models/grasp_6dof_r2]
+    metrics:
+      - data/metrics/times/export_6dof_r2.json: {cache: false}
+  collect_6dof_r3:
+    cmd: python -m stages.timed collect_6dof_r3 collect --params params.yaml --section collect_6dof_r3 --out data/raw/6dof_r3 --metrics data/metrics/collect_6dof_r3.json
+    deps: [data/models/grasp_6dof_r2, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/object_image.py, pipeline/place.py, pipeline/provenance.py, pipeline/repeat_guard.py, pipeline/resample.py, pipeline/selection.py, pipeline/service/__init__.py, pipeline/service/client.py, pipeline/service/protocol.py, pipeline/shifting.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/place_loop.py, sim_collect/place_policies.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/ray_executor.py, sim_collect/scene.py, sim_collect/semantic_loop.py, sim_collect/shift_loop.py, stages/__init__.py, stages/collect.py, stages/params.py]
+    params: [collect_6dof_r3]
+    outs: [data/raw/6dof_r3]
+    metrics:
+      - data/metrics/collect_6dof_r3.json: {cache: false}
+      - data/metrics/times/collect_6dof_r3.json: {cache: false}
+  convert_6dof_r3:
+    cmd: python -m stages.timed convert_6dof_r3 convert --params params.yaml --raw data/raw/6dof_r0 data/raw/6dof_r1 data/raw/6dof_r2 data/raw/6dof_r3 --out data/tuples/6dof_r3.parquet --report data/metrics/convert_6dof_r3.json -q
+    deps: [data/raw/6dof_r0, data/raw/6dof_r1, data/raw/6dof_r2, data/raw/6dof_r3, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/convert/__init__.py, pipeline/convert/batch.py, pipeline/convert/cli.py, pipeline/convert/log.py, pipeline/convert/report.py, pipeline/convert/rows.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/object_image.py, pipeline/resample.py, pipeline/schema.py, stages/__init__.py, stages/convert.py, stages/params.py]
+    params: [convert]
+    outs: [data/tuples/6dof_r3.parquet]
+    metrics:
+      - data/metrics/convert_6dof_r3.json: {cache: false}
+      - data/metrics/times/convert_6dof_r3.json: {cache: false}
+  label_grasp_6dof_r3:
+    cmd: python -m stages.timed label_grasp_6dof_r3 label_grasp --params params.yaml --tuples data/tuples/6dof_r3.parquet --exclusions data/exclusions.json --out data/labels/grasp_6dof_r3.parquet
+    deps: [data/tuples/6dof_r3.parquet, data/exclusions.json, pipeline/__init__.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/schema.py, stages/__init__.py, stages/label_grasp.py, stages/params.py]
+    params: [label_grasp]
+    outs: [data/labels/grasp_6dof_r3.parquet]
+    metrics:
+      - data/metrics/times/label_grasp_6dof_r3.json: {cache: false}
+  train_grasp_6dof_r3:
+    cmd: python -m stages.timed train_grasp_6dof_r3 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/6dof_r3.parquet --labels data/labels/grasp_6dof_r3.parquet --out data/train/grasp_6dof_r3
+    deps: [data/tuples/6dof_r3.parquet, data/labels/grasp_6dof_r3.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    params: [train_grasp]
+    outs: [data/train/grasp_6dof_r3]
+    metrics:
+      - data/metrics/times/train_grasp_6dof_r3.json: {cache: false}
+  export_6dof:
+    cmd: python -m stages.timed export_6dof export --model data/train/grasp_6dof_r3 --out data/models/grasp_6dof --calibration data/tuples/6dof_r3.parquet
+    deps: [data/train/grasp_6dof_r3, data/tuples/6dof_r3.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    outs: [data/models/grasp_6dof]
+    metrics:
+      - data/metrics/times/export_6dof.json: {cache: false}
+  evaluate_6dof:
+    cmd: python -m stages.timed evaluate_6dof evaluate_6dof --params params.yaml --model data/models/grasp_6dof --planar-model data/models/grasp --tuples data/tuples/6dof_r3.parquet --out data/reports/six_dof
+    deps: [data/models/grasp_6dof, data/models/grasp, data/tuples/6dof_r3.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/controller.py, pipeline/evaluation/__init__.py, pipeline/evaluation/grasp.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/labels/__init__.py, pipeline/labels/grasp.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/object_image.py, pipeline/provenance.py, pipeline/reports/__init__.py, pipeline/reports/common.py, pipeline/reports/six_dof.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/grasp.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/cell.py, sim_collect/config.py, sim_collect/evaluate.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/primitives.py, sim_collect/scene.py, stages/__init__.py, stages/evaluate_6dof.py, stages/params.py, stages/timed.py]
+    params: [evaluate_6dof]
+    outs:
+      - data/reports/six_dof/report.md: {cache: false}
+    plots:
+      - data/reports/six_dof/tilt_histograms.png: {cache: false}
+    metrics:
+      - data/reports/six_dof/metrics.json: {cache: false}
+      - data/metrics/times/evaluate_6dof.json: {cache: false}
+
   # Shifting (section 5.4) happens in the small bin. First three more grasp rounds there, with the
   # objects arranged against walls and in corners: one with the final grasp model, two with the
   # small-bin model of the round before (on-policy, so the model tries and unlearns its own false

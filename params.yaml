@@ -94,6 +94,92 @@ evaluate_grasp:
     - unknown_hulls/1_of_1
     - unknown_hulls/5_of_10
 
+# 6-DoF grasping with model-based adaptive primitives (section 5.2.4): the cell with lateral
+# hinges; every grasp is the planar network's choice completed by the lateral controller
+# (pipeline/adaptive.py). Rounds as in 5.2.4: random, then Prob(n) with rising n, then
+# epsilon-greedy Top(25) falling back to Prob(1) with epsilon = 0.1; each round retrains the
+# planar network on all adapted grasps (train_grasp). Evaluated against the planar model of
+# the grasp chain, with normal and short fingers (Table 5.2).
+six_dof_cell: &six_dof_cell
+  object_set: primitives
+  num_objects: 20
+  lateral_hinges: true
+collect_6dof_r0:
+  round: 0
+  attempts: 3000
+  seed: 30
+  workers: 2
+  executor: local
+  address: null
+  shard_attempts: 500
+  policy: random
+  cell: *six_dof_cell
+collect_6dof_r1:
+  round: 1
+  attempts: 2500
+  seed: 31
+  workers: 2
+  executor: local
+  address: null
+  shard_attempts: 500
+  policy: model
+  model: data/models/grasp_6dof_r0
+  strategy: prob:1
+  cell: *six_dof_cell
+collect_6dof_r2:
+  round: 2
+  attempts: 2500
+  seed: 32
+  workers: 2
+  executor: local
+  address: null
+  shard_attempts: 500
+  policy: model
+  model: data/models/grasp_6dof_r1
+  strategy: prob:2
+  cell: *six_dof_cell
+collect_6dof_r3:
+  round: 3
+  attempts: 3000
+  seed: 33
+  workers: 2
+  executor: local
+  address: null
+  shard_attempts: 500
+  policy: model
+  model: data/models/grasp_6dof_r2
+  strategy: egreedy:0.1:prob:1:top:25
+  cell: *six_dof_cell
+evaluate_6dof:
+  seed: 0
+  trials: 5
+  scenario_trials:              # the headline scenarios: >= 100 attempts each
+    primitives/5_of_20: 20
+    primitives/20_of_30: 5
+  backend: auto
+  oracle: lookahead             # the planar oracle on the same trials of each variant's cell
+  cell: {}
+  variants:
+    - name: 6dof
+      model: 6dof
+      cell: {lateral_hinges: true}
+      scenarios: [primitives/1_of_1, primitives/1_of_5, primitives/5_of_20, primitives/20_of_30, unknown_shapes/1_of_1, unknown_shapes/5_of_20]
+    - name: planar
+      model: planar
+      scenarios: [primitives/5_of_20, primitives/20_of_30]
+    - name: planar_model
+      model: planar
+      cell: {lateral_hinges: true}
+      scenarios: [primitives/20_of_30]
+    - name: short_6dof
+      model: 6dof
+      cell: {lateral_hinges: true, finger_length_m: 0.05}
+      scenarios: [primitives/5_of_20]
+    - name: short_planar
+      model: planar
+      cell: {finger_length_m: 0.05}
+      scenarios: [primitives/5_of_20]
+
 # Pre-grasping manipulation (section 5.4): the small bin (18 x 28 cm), cubes and cylinders
 # arranged against walls, in corners and packed together. Three grasp rounds there first
 # (3000 attempts with the final grasp model, then 4000 and 4000 on-policy with the small-bin

@@ -12,6 +12,14 @@ evaluate_grasp:                 # the headline scenarios on about 200 attempts e
   trials: 20
   scenario_trials: {primitives/5_of_20: 40, primitives/10_of_20: 20}
 
+collect_6dof_r0: {attempts: 4000}       # section 5.2.4: 27 000 attempts, random for 4000
+collect_6dof_r1: {attempts: 7000}
+collect_6dof_r2: {attempts: 7000}
+collect_6dof_r3: {attempts: 9000}
+evaluate_6dof:
+  trials: 20
+  scenario_trials: {primitives/5_of_20: 40, primitives/20_of_30: 10}
+
 collect_grasp_shift_r0: {attempts: 5000}
 collect_grasp_shift_r1: {attempts: 5000}
 collect_grasp_shift_r2: {attempts: 5000}

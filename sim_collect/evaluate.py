@@ -125,6 +125,8 @@ class ScenarioResult:
     """Oracle look-ahead trials: grasps tried from snapshots, over all attempts."""
     gave_up_trials: int = 0
     """Trials that ended because the chooser had nothing left to try (the oracle)."""
+    tilts_rad: list[tuple[float, float]] = field(default_factory=list)
+    """The lateral angles (b, c) of every learned attempt (6-DoF grasping, section 5.2)."""
     oracle: ScenarioResult | None = None
     """The oracle's trials of the same scenario and seeds (None: not run)."""
     oracle_mode: str = "none"
@@ -159,6 +161,10 @@ class ScenarioResult:
             "picks_per_hour": self.picks_per_hour,
             "motion_s_per_attempt": self.motion_s / self.attempts if self.attempts else 0.0,
         }
+        if any(b or c for b, c in self.tilts_rad):
+            tilts = np.abs(np.array(self.tilts_rad))
+            metrics |= {"mean_abs_b_rad": float(tilts[:, 0].mean())}
+            metrics |= {"mean_abs_c_rad": float(tilts[:, 1].mean())}
         oracle = self.oracle
         if oracle is not None:
             per_attempt = oracle.wall_s / oracle.attempts if oracle.attempts else 0.0
@@ -199,6 +205,7 @@ def learned_attempt(
         result.controller_ms.append((time.perf_counter() - start) * 1e3)
         for step, ms in decision.timings_ms.items():
             result.step_ms.setdefault(step, []).append(ms)
+        result.tilts_rad.append((decision.pose.b, decision.pose.c))
         if snapshot is not None and index == 0:
             snapshot(
                 HeatmapSample(

@@ -227,28 +227,38 @@ def _report(folder: str, plots: Iterable[str] = ()) -> dict:
 GRASP_ROUNDS = 4
 
 
-def grasp_chain() -> Chain:
+def grasp_rounds(tag: str = "") -> tuple[list[Stage], str, str]:
+    """The self-supervised grasp rounds of a chain: ``(stages, last tuples, last labels)``.
+
+    ``tag`` names a variant's data beside the planar chain's (``"6dof"``: ``collect_6dof_r0``,
+    ``data/raw/6dof_r0``, ``data/models/grasp_6dof``); empty for the planar chain."""
+    infix, suffix = (f"{tag}_", f"_{tag}") if tag else ("", "")
     stages, raws = [], []
     for r in range(GRASP_ROUNDS):
-        raws.append(f"data/raw/r{r}")
+        raws.append(f"data/raw/{infix}r{r}")
         tuples, labels, train = (
-            f"data/tuples/r{r}.parquet",
-            f"data/labels/grasp_r{r}.parquet",
-            f"data/train/grasp_r{r}",
+            f"data/tuples/{infix}r{r}.parquet",
+            f"data/labels/grasp{suffix}_r{r}.parquet",
+            f"data/train/grasp{suffix}_r{r}",
         )
         last = r == GRASP_ROUNDS - 1
         stages += [
-            collect(f"collect_r{r}", raws[-1]),
-            convert(f"convert_r{r}", raws, tuples),
-            label(f"label_grasp_r{r}", "grasp", tuples, labels),
-            train_grasp(f"train_grasp_r{r}", "train_grasp", tuples, labels, train),
+            collect(f"collect_{infix}r{r}", raws[-1]),
+            convert(f"convert_{infix}r{r}", raws, tuples),
+            label(f"label_grasp{suffix}_r{r}", "grasp", tuples, labels),
+            train_grasp(f"train_grasp{suffix}_r{r}", "train_grasp", tuples, labels, train),
             export(
-                "export" if last else f"export_r{r}",
+                f"export{suffix}" if last else f"export{suffix}_r{r}",
                 train,
-                "data/models/grasp" if last else f"data/models/grasp_r{r}",
+                f"data/models/grasp{suffix}" if last else f"data/models/grasp{suffix}_r{r}",
                 calibration=tuples,
             ),
         ]
+    return stages, tuples, labels
+
+
+def grasp_chain() -> Chain:
+    stages, tuples, labels = grasp_rounds()
     rounds = " ".join(
         f"data/metrics/collect_r{r}.json:data/train/grasp_r{r}" for r in range(GRASP_ROUNDS)
     )
@@ -275,6 +285,28 @@ def grasp_chain() -> Chain:
         "round 0 collects at random; round N collects with the model exported in round N-1, "
         "then\nconverts, labels and retrains on everything collected so far. The last round's "
         "model is\nexported to data/models/grasp and evaluated in closed loop.",
+        stages,
+    )
+
+
+def six_dof_chain() -> Chain:
+    stages, tuples, _ = grasp_rounds("6dof")
+    stages.append(
+        Stage(
+            "evaluate_6dof",
+            "evaluate_6dof",
+            f"--params {PARAMS} --model data/models/grasp_6dof --planar-model data/models/grasp "
+            f"--tuples {tuples} --out data/reports/six_dof",
+            inputs=("data/models/grasp_6dof", "data/models/grasp", tuples),
+            params=("evaluate_6dof",),
+            **_report("data/reports/six_dof", ("tilt_histograms.png",)),
+        )
+    )
+    return Chain(
+        "6-DoF grasping with model-based adaptive primitives (section 5.2): the same rounds in "
+        "the cell\nwith lateral hinges, every grasp the planar choice completed by the lateral "
+        "controller\n(5.2.2, 5.2.3), so the planar network learns the rewards of adapted grasps; "
+        "evaluated\nagainst the planar model, with normal and short fingers (Table 5.2).",
         stages,
     )
 
@@ -455,7 +487,7 @@ def place_chain() -> Chain:
     )
 
 
-CHAINS = (grasp_chain, shift_chain, semantic_chain, place_chain)
+CHAINS = (grasp_chain, six_dof_chain, shift_chain, semantic_chain, place_chain)
 
 
 # --- dvc.yaml ----------------------------------------------------------------------------------

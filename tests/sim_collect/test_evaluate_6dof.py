@@ -1,0 +1,95 @@
+"""The 6-DoF evaluation stage (thesis 5.2.4) at a tiny size: every variant runs its model in
+its cell, the adaptive ones through the lateral adapter, and the report holds Table 5.2,
+Table 5.3 and Fig. 5.14."""
+
+import json
+
+import polars as pl
+import pytest
+import yaml
+
+from pipeline.adaptive import LateralAdapter
+from sim_collect.config import CellConfig
+from stages import evaluate_6dof
+from stages.evaluate_6dof import EvaluateSixDofConfig, controller_for
+from tests.models import write_model_folder
+
+CELL = {"render_color": True}
+VARIANTS = [
+    {
+        "name": "6dof",
+        "model": "6dof",
+        "cell": {"lateral_hinges": True},
+        "scenarios": ["primitives/1_of_1"],
+    },
+    {"name": "planar", "model": "planar", "scenarios": ["primitives/1_of_1"]},
+    {
+        "name": "short_6dof",
+        "model": "6dof",
+        "cell": {"lateral_hinges": True, "finger_length_m": 0.05},
+        "scenarios": ["primitives/1_of_1"],
+    },
+]
+
+
+def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path):
+    six_dof, planar = tmp_path / "six_dof", tmp_path / "planar"
+    write_model_folder(six_dof, seed=1)
+    write_model_folder(planar, seed=2)
+    params = tmp_path / "params.yaml"
+    section = {"trials": 1, "seed": 3, "oracle": "none", "cell": CELL, "variants": VARIANTS}
+    params.write_text(yaml.safe_dump({"evaluate_6dof": section}))
+    tuples = tmp_path / "tuples.parquet"
+    pl.DataFrame(
+        {
+            "pose_b": [0.1, -0.2, 0.0, 0.3],
+            "pose_c": [0.0, 0.2, -0.1, 0.4],
+            "reward": [1.0, 0.0, 1.0, 0.0],
+        }
+    ).write_parquet(tuples)
+    out = tmp_path / "report"
+    evaluate_6dof.main(
+        [
+            "--params",
+            str(params),
+            "--model",
+            str(six_dof),
+            "--planar-model",
+            str(planar),
+            "--tuples",
+            str(tuples),
+            "--out",
+            str(out),
+        ]
+    )
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert list(metrics["variants"]) == ["6dof", "planar", "short_6dof"]
+    for name, variant in metrics["variants"].items():
+        scenario = variant["scenarios"]["primitives/1_of_1"]
+        assert scenario["attempts"] >= 1, name
+        adaptive = name != "planar"
+        assert ("lateral" in variant["controller_steps_ms"]) == adaptive, name
+    assert metrics["variants"]["short_6dof"]["cell"] == "6-DoF, short fingers"
+    report = (out / "report.md").read_text()
+    assert "Table 5.2" in report and "Table 5.3" in report and "96.3 ± 1.6 %" not in report
+    assert "tilt_histograms.png" in metrics["figures"] and (out / "tilt_histograms.png").is_file()
+
+
+def test_a_lateral_cell_gets_the_adapter_of_its_own_hand(tmp_path):
+    write_model_folder(tmp_path / "m")
+    short = CellConfig(lateral_hinges=True, finger_length_m=0.05)
+    controller = controller_for(tmp_path / "m", short, "torch")
+    assert isinstance(controller.lateral, LateralAdapter)
+    assert controller.lateral.gripper.finger_length_m == 0.05
+    assert controller_for(tmp_path / "m", CellConfig(), "torch").lateral is None
+
+
+def test_the_config_refuses_what_it_cannot_run():
+    with pytest.raises(ValueError, match="at least one variant"):
+        EvaluateSixDofConfig.from_dict({})
+    with pytest.raises(ValueError, match="unique"):
+        EvaluateSixDofConfig.from_dict({"variants": [VARIANTS[1], VARIANTS[1]]})
+    with pytest.raises(ValueError, match="bad scenario"):
+        EvaluateSixDofConfig.from_dict(
+            {"variants": [{"name": "x", "model": "planar", "scenarios": ["five of twenty"]}]}
+        )
