@@ -156,6 +156,7 @@ evaluate_6dof:
   scenario_trials:              # the headline scenarios: >= 100 attempts each
     primitives/5_of_20: 20
     primitives/20_of_30: 5
+    primitives/1_of_1/corner: 20  # one object in a corner: where planar grasps meet the walls
   backend: auto
   oracle: lookahead             # the planar oracle on the same trials of each variant's cell
   cell: {}
@@ -163,10 +164,10 @@ evaluate_6dof:
     - name: 6dof
       model: 6dof
       cell: {lateral_hinges: true}
-      scenarios: [primitives/1_of_1, primitives/1_of_5, primitives/5_of_20, primitives/20_of_30, unknown_shapes/1_of_1, unknown_shapes/5_of_20]
+      scenarios: [primitives/1_of_1, primitives/1_of_5, primitives/5_of_20, primitives/20_of_30, primitives/1_of_1/corner, unknown_shapes/1_of_1, unknown_shapes/5_of_20]
     - name: planar
       model: planar
-      scenarios: [primitives/5_of_20, primitives/20_of_30]
+      scenarios: [primitives/5_of_20, primitives/20_of_30, primitives/1_of_1/corner]
     - name: planar_model
       model: planar
       cell: {lateral_hinges: true}
@@ -174,11 +175,11 @@ evaluate_6dof:
     - name: short_6dof
       model: 6dof
       cell: {lateral_hinges: true, finger_length_m: 0.05}
-      scenarios: [primitives/5_of_20]
+      scenarios: [primitives/5_of_20, primitives/1_of_1/corner]
     - name: short_planar
       model: planar
       cell: {finger_length_m: 0.05}
-      scenarios: [primitives/5_of_20]
+      scenarios: [primitives/5_of_20, primitives/1_of_1/corner]
 
 # Pre-grasping manipulation (section 5.4): the small bin (18 x 28 cm), cubes and cylinders
 # arranged against walls, in corners and packed together. Three grasp rounds there first

@@ -18,7 +18,7 @@ collect_6dof_r2: {attempts: 7000}
 collect_6dof_r3: {attempts: 9000}
 evaluate_6dof:
   trials: 20
-  scenario_trials: {primitives/5_of_20: 40, primitives/20_of_30: 10}
+  scenario_trials: {primitives/5_of_20: 40, primitives/20_of_30: 10, primitives/1_of_1/corner: 40}
 
 collect_grasp_shift_r0: {attempts: 5000}
 collect_grasp_shift_r1: {attempts: 5000}

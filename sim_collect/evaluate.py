@@ -65,10 +65,14 @@ def share_cores_with_oracle(oracle: str, backend_name: str) -> None:
         torch.set_num_threads(1)
 
 
-STARTS = ("drop", "non_graspable")
-"""How a trial fills the bin: objects dropped at random, or arranged against walls and in
+STARTS = ("drop", "non_graspable", "corner", "wall")
+"""How a trial fills the bin: objects dropped at random; arranged against walls and in
 corners until the model sees no grasp above its threshold (the thesis' "non-graspable
-positions", section 5.4.3)."""
+positions", section 5.4.3; the shift evaluation); or each arranged in a corner or against a
+wall (:meth:`Cell.arrange_objects`), where a planar grasp puts a finger or the palm on a wall
+(Fig. 5.10a: what 6-DoF grasping is for)."""
+ARRANGED_STARTS = ("corner", "wall")
+"""Starts of the grasp evaluation that arrange the objects instead of dropping them."""
 
 
 @dataclass(frozen=True)
@@ -285,12 +289,16 @@ def run_trial(
     result: ScenarioResult,
     max_attempts: int,
 ) -> None:
-    """One trial: m objects into the bin, grasp with ``attempt`` until n are out,
+    """One trial: m objects into the bin (dropped, or arranged for a corner or wall start),
+    grasp with ``attempt`` until n are out,
     ``max_attempts`` were made or ``attempt`` gives up."""
     cell_config = replace(config, object_set=scenario.object_set, num_objects=scenario.m)
     objects = sample_objects(scenario.object_set, scenario.m, rng)
     cell = Cell(cell_config, objects)
-    cell.drop_objects(range(len(objects)), EVAL_SCENE, rng)
+    if scenario.start in ARRANGED_STARTS:
+        cell.arrange_objects(range(len(objects)), EVAL_SCENE, rng, {scenario.start: 1.0})
+    else:
+        cell.drop_objects(range(len(objects)), EVAL_SCENE, rng)
     taken, attempts, last_success = 0, 0, True
     while taken < scenario.n and attempts < max_attempts and cell.objects_in(EVAL_SCENE):
         start = time.perf_counter()
@@ -326,10 +334,10 @@ def _max_attempts(scenario: Scenario) -> int:
 
 
 def _check_drop_start(scenario: Scenario) -> None:
-    if scenario.start != "drop":
+    if scenario.start == "non_graspable":
         raise ValueError(
-            f"scenario {scenario.key}: the grasp evaluation drops its objects; a "
-            f"{scenario.start!r} start needs the combined controller (evaluate_shift)"
+            f"scenario {scenario.key}: a 'non_graspable' start needs the combined controller "
+            "(evaluate_shift)"
         )
 
 

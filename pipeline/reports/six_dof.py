@@ -80,7 +80,9 @@ def render_markdown(metrics: dict) -> str:
         f"{metrics['training_rows']} adapted grasps); planar model `{metrics['planar_model_id']}`. "
         "Every grasp of a 6-DoF cell is the planar choice of the network completed by the "
         "lateral controller (5.2.2) inside its collision-free interval (5.2.3). Closed loop in "
-        "the simulated cell, Top(1) after a success and Top(10) after a failure (5.1.3).",
+        "the simulated cell, Top(1) after a success and Top(10) after a failure (5.1.3). A "
+        "`/corner` scenario arranges its object in a corner of the bin, where a planar "
+        "grasp puts a finger or the palm on a wall (Fig. 5.10a).",
         "",
         "## Grasp rate (Table 5.2)",
         "",

@@ -1,5 +1,6 @@
 """Closed-loop evaluation: scenario parsing, counting and picks per hour in the real cell."""
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -11,7 +12,9 @@ from sim_collect.evaluate import (
     ScenarioResult,
     evaluate_oracle,
     evaluate_scenario,
+    run_trial,
     share_cores_with_oracle,
+    trial_rng,
 )
 from tests.models import write_model_folder
 
@@ -133,3 +136,28 @@ def test_torch_takes_one_thread_while_the_oracle_runs_beside_an_onnx_model():
         assert torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize("start", ["corner", "wall"])
+def test_a_corner_or_wall_start_arranges_every_object_there(start):
+    scenario = Scenario.parse(f"blocks/2_of_2/{start}")
+    assert scenario.start == start
+    config = CellConfig()
+    seen = []
+
+    def look(cell, rng, last_success, index):
+        for i in cell.objects_in("bin_a"):
+            rotation = np.empty(9)
+            mujoco.mju_quat2Mat(rotation, cell.object_quaternions()[i])
+            lo, hi = cell.object_extents(i, rotation.reshape(3, 3))
+            lo, hi = lo + cell.object_positions()[i], hi + cell.object_positions()[i]
+            origin = cell.layout.bin_origin("bin_a")[:2]
+            half = np.array(config.bin_inner_m[:2]) / 2
+            gaps = np.concatenate([lo[:2] - origin + half, origin + half - hi[:2]])
+            seen.append(int(np.sum(gaps < 0.004)))
+        return None  # give up: only the start is looked at
+
+    result = ScenarioResult(scenario)
+    run_trial(look, config, scenario, trial_rng(0, scenario, 0), result, 5)
+    walls = 2 if start == "corner" else 1
+    assert len(seen) == 2 and all(n >= walls for n in seen), seen
