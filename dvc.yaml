@@ -36,7 +36,7 @@ stages:
       - data/metrics/times/train_grasp_r0.json: {cache: false}
   export_r0:
     cmd: python -m stages.timed export_r0 export --model data/train/grasp_r0 --out data/models/grasp_r0 --calibration data/tuples/r0.parquet
-    deps: [data/train/grasp_r0, data/tuples/r0.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_r0, data/tuples/r0.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r0]
     metrics:
       - data/metrics/times/export_r0.json: {cache: false}
@@ -72,7 +72,7 @@ stages:
       - data/metrics/times/train_grasp_r1.json: {cache: false}
   export_r1:
     cmd: python -m stages.timed export_r1 export --model data/train/grasp_r1 --out data/models/grasp_r1 --calibration data/tuples/r1.parquet
-    deps: [data/train/grasp_r1, data/tuples/r1.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_r1, data/tuples/r1.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r1]
     metrics:
       - data/metrics/times/export_r1.json: {cache: false}
@@ -108,7 +108,7 @@ stages:
       - data/metrics/times/train_grasp_r2.json: {cache: false}
   export_r2:
     cmd: python -m stages.timed export_r2 export --model data/train/grasp_r2 --out data/models/grasp_r2 --calibration data/tuples/r2.parquet
-    deps: [data/train/grasp_r2, data/tuples/r2.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_r2, data/tuples/r2.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_r2]
     metrics:
       - data/metrics/times/export_r2.json: {cache: false}
@@ -144,7 +144,7 @@ stages:
       - data/metrics/times/train_grasp_r3.json: {cache: false}
   export:
     cmd: python -m stages.timed export export --model data/train/grasp_r3 --out data/models/grasp --calibration data/tuples/r3.parquet
-    deps: [data/train/grasp_r3, data/tuples/r3.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_r3, data/tuples/r3.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp]
     metrics:
       - data/metrics/times/export.json: {cache: false}
@@ -198,7 +198,7 @@ stages:
       - data/metrics/times/train_grasp_6dof_r0.json: {cache: false}
   export_6dof_r0:
     cmd: python -m stages.timed export_6dof_r0 export --model data/train/grasp_6dof_r0 --out data/models/grasp_6dof_r0 --calibration data/tuples/6dof_r0.parquet
-    deps: [data/train/grasp_6dof_r0, data/tuples/6dof_r0.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_6dof_r0, data/tuples/6dof_r0.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_6dof_r0]
     metrics:
       - data/metrics/times/export_6dof_r0.json: {cache: false}
@@ -234,7 +234,7 @@ stages:
       - data/metrics/times/train_grasp_6dof_r1.json: {cache: false}
   export_6dof_r1:
     cmd: python -m stages.timed export_6dof_r1 export --model data/train/grasp_6dof_r1 --out data/models/grasp_6dof_r1 --calibration data/tuples/6dof_r1.parquet
-    deps: [data/train/grasp_6dof_r1, data/tuples/6dof_r1.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_6dof_r1, data/tuples/6dof_r1.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_6dof_r1]
     metrics:
       - data/metrics/times/export_6dof_r1.json: {cache: false}
@@ -270,7 +270,7 @@ stages:
       - data/metrics/times/train_grasp_6dof_r2.json: {cache: false}
   export_6dof_r2:
     cmd: python -m stages.timed export_6dof_r2 export --model data/train/grasp_6dof_r2 --out data/models/grasp_6dof_r2 --calibration data/tuples/6dof_r2.parquet
-    deps: [data/train/grasp_6dof_r2, data/tuples/6dof_r2.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_6dof_r2, data/tuples/6dof_r2.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_6dof_r2]
     metrics:
       - data/metrics/times/export_6dof_r2.json: {cache: false}
@@ -306,7 +306,7 @@ stages:
       - data/metrics/times/train_grasp_6dof_r3.json: {cache: false}
   export_6dof:
     cmd: python -m stages.timed export_6dof export --model data/train/grasp_6dof_r3 --out data/models/grasp_6dof --calibration data/tuples/6dof_r3.parquet
-    deps: [data/train/grasp_6dof_r3, data/tuples/6dof_r3.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_6dof_r3, data/tuples/6dof_r3.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_6dof]
     metrics:
       - data/metrics/times/export_6dof.json: {cache: false}
@@ -363,7 +363,7 @@ stages:
       - data/metrics/times/train_grasp_shift_r0.json: {cache: false}
   export_grasp_shift_r0:
     cmd: python -m stages.timed export_grasp_shift_r0 export --model data/train/grasp_shift_r0 --out data/models/grasp_shift_r0 --calibration data/tuples/grasp_shift_r0.parquet
-    deps: [data/train/grasp_shift_r0, data/tuples/grasp_shift_r0.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_shift_r0, data/tuples/grasp_shift_r0.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift_r0]
     metrics:
       - data/metrics/times/export_grasp_shift_r0.json: {cache: false}
@@ -399,7 +399,7 @@ stages:
       - data/metrics/times/train_grasp_shift_r1.json: {cache: false}
   export_grasp_shift_r1:
     cmd: python -m stages.timed export_grasp_shift_r1 export --model data/train/grasp_shift_r1 --out data/models/grasp_shift_r1 --calibration data/tuples/grasp_shift_r1.parquet
-    deps: [data/train/grasp_shift_r1, data/tuples/grasp_shift_r1.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_shift_r1, data/tuples/grasp_shift_r1.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift_r1]
     metrics:
       - data/metrics/times/export_grasp_shift_r1.json: {cache: false}
@@ -435,7 +435,7 @@ stages:
       - data/metrics/times/train_grasp_shift.json: {cache: false}
   export_grasp_shift:
     cmd: python -m stages.timed export_grasp_shift export --model data/train/grasp_shift --out data/models/grasp_shift --calibration data/tuples/grasp_shift.parquet
-    deps: [data/train/grasp_shift, data/tuples/grasp_shift.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/grasp_shift, data/tuples/grasp_shift.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/grasp_shift]
     metrics:
       - data/metrics/times/export_grasp_shift.json: {cache: false}
@@ -471,7 +471,7 @@ stages:
       - data/metrics/times/train_shift_r0.json: {cache: false}
   export_shift_r0:
     cmd: python -m stages.timed export_shift_r0 export --model data/train/shift_r0 --out data/models/shift_r0 --calibration data/tuples/shift_r0.parquet
-    deps: [data/train/shift_r0, data/tuples/shift_r0.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/shift_r0, data/tuples/shift_r0.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/shift_r0]
     metrics:
       - data/metrics/times/export_shift_r0.json: {cache: false}
@@ -507,7 +507,7 @@ stages:
       - data/metrics/times/train_shift_r1.json: {cache: false}
   export_shift:
     cmd: python -m stages.timed export_shift export --model data/train/shift_r1 --out data/models/shift --calibration data/tuples/shift_r1.parquet
-    deps: [data/train/shift_r1, data/tuples/shift_r1.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/shift_r1, data/tuples/shift_r1.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/shift]
     metrics:
       - data/metrics/times/export_shift.json: {cache: false}
@@ -567,7 +567,7 @@ stages:
       - data/metrics/times/train_semantic.json: {cache: false}
   export_semantic:
     cmd: python -m stages.timed export_semantic export --model data/train/semantic --out data/models/semantic --calibration data/tuples/semantic.parquet
-    deps: [data/train/semantic, data/tuples/semantic.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
+    deps: [data/train/semantic, data/tuples/semantic.parquet, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export.py]
     outs: [data/models/semantic]
     metrics:
       - data/metrics/times/export_semantic.json: {cache: false}
@@ -624,7 +624,7 @@ stages:
       - data/metrics/times/train_place_r0.json: {cache: false}
   export_place_r0:
     cmd: python -m stages.timed export_place_r0 export_place --model data/train/place_r0 --out data/models/place_r0
-    deps: [data/train/place_r0, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export_place.py]
+    deps: [data/train/place_r0, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export_place.py]
     outs: [data/models/place_r0]
     metrics:
       - data/metrics/times/export_place_r0.json: {cache: false}
@@ -667,7 +667,7 @@ stages:
       - data/metrics/times/train_place_r1.json: {cache: false}
   export_place_r1:
     cmd: python -m stages.timed export_place_r1 export_place --model data/train/place_r1 --out data/models/place
-    deps: [data/train/place_r1, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export_place.py]
+    deps: [data/train/place_r1, pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/config.py, pipeline/controller.py, pipeline/export/__init__.py, pipeline/export/folders.py, pipeline/export/graphs.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/networks.py, pipeline/object_image.py, pipeline/quantize.py, pipeline/resample.py, pipeline/schema.py, pipeline/selection.py, pipeline/semantic.py, pipeline/windows.py, stages/__init__.py, stages/export_place.py]
     outs: [data/models/place]
     metrics:
       - data/metrics/times/export_place_r1.json: {cache: false}

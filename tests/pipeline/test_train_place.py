@@ -25,12 +25,17 @@ import pytest
 import torch
 import yaml
 
-from pipeline.artifacts import MANIFEST_FILE, WEIGHTS_FILE, ArtifactError, load_manifest
-from pipeline.export import (
-    DIFFERENCE_NAME,
+from pipeline.artifacts import (
     GRASP_ONNX_FILE,
+    MANIFEST_FILE,
     MERGE_ONNX_FILE,
     PLACE_ONNX_FILE,
+    WEIGHTS_FILE,
+    ArtifactError,
+    load_manifest,
+)
+from pipeline.export import (
+    DIFFERENCE_NAME,
     PLACE_PARITY_TOLERANCE,
     REWARD_EMBEDDING_NAME,
     load_place_model,
