@@ -10,12 +10,19 @@ MuJoCo's warning counters for instabilities. State is addressed by name, never b
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import mujoco
 import numpy as np
 
-from pipeline.geometry import OrthographicCamera, Pose, rot_z
+from pipeline.geometry import OrthographicCamera, Pose
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M, OBJECT_SCENE
+from sim_collect.arrangement import (
+    ARRANGE_LIFT_M,
+    ARRANGEMENTS,
+    arrangement_placement,
+    arrangement_probabilities,
+)
 from sim_collect.config import CellConfig
 from sim_collect.motion import KinematicLimits, OnlineTrajectory, TrajectoryState
 from sim_collect.objects import ObjectSpec
@@ -48,19 +55,6 @@ ABOVE_BIN_M = 0.5
 REST_SPEED_MPS = 0.01
 DROP_LAYER_S = 0.25
 """Objects slower than this (linear) count as settled."""
-
-ARRANGEMENTS = ("corner", "wall", "packed", "free")
-"""How :meth:`Cell.arrange_objects` may put an object into a bin (thesis section 5.4: objects
-against the walls, in the corners or packed together cannot be grasped directly)."""
-DEFAULT_ARRANGEMENT_WEIGHTS = {"corner": 0.3, "wall": 0.35, "packed": 0.2, "free": 0.15}
-ARRANGE_GAP_M = (0.001, 0.002)
-"""An arranged object's box starts this far (uniform) from its wall(s) or its neighbour."""
-ARRANGE_LIFT_M = 0.002
-"""An arranged object's lowest point starts this far above the bin floor."""
-ARRANGE_YAW_JITTER_RAD = 0.1
-"""Corner, wall and packed objects are turned by a multiple of pi/2 plus up to this."""
-ARRANGE_TRIES = 20
-"""Random positions tried per arrangement before falling back to ``free``, then a drop."""
 
 
 @dataclass(frozen=True)
@@ -540,22 +534,23 @@ class Cell:
     ) -> list[str]:
         """Put objects upright into a bin where many cannot be grasped directly (section 5.4).
 
-        For each object in order an arrangement of :data:`ARRANGEMENTS` is drawn with
-        probabilities ``weights`` (name -> weight, missing names weigh 0; default
-        :data:`DEFAULT_ARRANGEMENT_WEIGHTS`): ``corner`` (its box 1-2 mm from two walls that
-        meet), ``wall`` (1-2 mm from one wall, anywhere along it), ``packed`` (1-2 mm beside
-        the box of an object already in the bin, facing it; ``wall`` while there is none) or
-        ``free`` (anywhere). The object stands upright, turned about z only: by a multiple of
-        pi/2 plus up to :data:`ARRANGE_YAW_JITTER_RAD` (uniform yaw for ``free``), with its
-        lowest point :data:`ARRANGE_LIFT_M` above the floor. A position whose xy box overlaps
-        an object already in the bin is redrawn up to :data:`ARRANGE_TRIES` times; then
-        ``free`` is tried, and an object that still does not fit is dropped as by
-        :meth:`drop_objects`. All objects then settle.
+        For each object in order an arrangement of
+        :data:`~sim_collect.arrangement.ARRANGEMENTS` is drawn with probabilities ``weights``
+        (name -> weight, missing names weigh 0; default
+        :data:`~sim_collect.arrangement.DEFAULT_ARRANGEMENT_WEIGHTS`): ``corner`` (its box 1-2
+        mm from two walls that meet), ``wall`` (1-2 mm from one wall, anywhere along it),
+        ``packed`` (1-2 mm beside the box of an object already in the bin, facing it; ``wall``
+        while there is none) or ``free`` (anywhere); the geometry is
+        :func:`~sim_collect.arrangement.arrangement_placement`. The object stands upright,
+        turned about z only, its lowest point just above the floor. A position whose xy box
+        overlaps an object already in the bin is redrawn a few times; then ``free`` is tried,
+        and an object that still does not fit is dropped as by :meth:`drop_objects`. All
+        objects then settle.
 
         Returns the arrangement used per object of ``indices`` (``"drop"`` if dropped).
         """
         indices = list(indices)
-        probabilities = _arrangement_probabilities(weights)
+        probabilities = arrangement_probabilities(weights)
         self.park_objects(indices)
         origin = self.layout.bin_origin(scene)
         boxes = []
@@ -571,7 +566,9 @@ class Cell:
                 name = "wall"
             placement = None
             for candidate in dict.fromkeys((name, "free")):
-                placement = self._arrangement_placement(i, candidate, boxes, rng)
+                placement = arrangement_placement(
+                    partial(self.object_extents, i), self.config.bin_inner_m, candidate, boxes, rng
+                )
                 if placement is not None:
                     name = candidate
                     break
@@ -592,66 +589,6 @@ class Cell:
         else:
             self.settle()
         return used
-
-    def _arrangement_placement(
-        self,
-        index: int,
-        arrangement: str,
-        boxes: list[tuple[np.ndarray, np.ndarray]],
-        rng: np.random.Generator,
-    ) -> tuple[np.ndarray, float, tuple[np.ndarray, np.ndarray]] | None:
-        """A bin-frame body position, yaw and xy box of an arrangement, or None if none fits."""
-        length, width, _ = self.config.bin_inner_m
-        wall_lo = np.array([-length / 2, -width / 2])
-        wall_hi = -wall_lo
-        margin = ARRANGE_GAP_M[0]
-        inner_lo, inner_hi = wall_lo + margin, wall_hi - margin
-        for _ in range(ARRANGE_TRIES):
-            if arrangement == "free":
-                yaw = float(rng.uniform(-np.pi, np.pi))
-            else:
-                jitter = rng.uniform(-ARRANGE_YAW_JITTER_RAD, ARRANGE_YAW_JITTER_RAD)
-                yaw = float(rng.integers(4) * np.pi / 2 + jitter)
-            lo, hi = self.object_extents(index, rot_z(yaw))
-            size = hi[:2] - lo[:2]
-            room = inner_hi - inner_lo - size
-            if np.any(room < 0):
-                continue
-            box_lo = inner_lo + rng.uniform(0.0, 1.0, 2) * room
-            if arrangement in ("corner", "wall"):
-                high = rng.integers(2, size=2).astype(bool)
-                gap = rng.uniform(*ARRANGE_GAP_M, size=2)
-                against = np.where(high, wall_hi - gap - size, wall_lo + gap)
-                if arrangement == "corner":
-                    box_lo = against
-                else:
-                    axis = int(rng.integers(2))
-                    box_lo[axis] = against[axis]
-            elif arrangement == "packed":
-                other_lo, other_hi = boxes[int(rng.integers(len(boxes)))]
-                axis = int(rng.integers(2))
-                cross = 1 - axis
-                gap = rng.uniform(*ARRANGE_GAP_M)
-                if rng.integers(2):
-                    box_lo[axis] = other_hi[axis] + gap
-                else:
-                    box_lo[axis] = other_lo[axis] - gap - size[axis]
-                # Face the neighbour: the centre within its span, kept inside the bin.
-                centre = rng.uniform(other_lo[cross], other_hi[cross])
-                box_lo[cross] = np.clip(
-                    centre - size[cross] / 2, inner_lo[cross], inner_hi[cross] - size[cross]
-                )
-            elif arrangement != "free":
-                raise ValueError(f"unknown arrangement {arrangement!r}")
-            box_hi = box_lo + size
-            inside = np.all(box_lo >= inner_lo - 1e-9) and np.all(box_hi <= inner_hi + 1e-9)
-            if not inside or any(
-                np.all(box_lo < b_hi) and np.all(b_lo < box_hi) for b_lo, b_hi in boxes
-            ):
-                continue
-            position = np.array([box_lo[0] - lo[0], box_lo[1] - lo[1], ARRANGE_LIFT_M - lo[2]])
-            return position, yaw, (box_lo, box_hi)
-        return None
 
     def settle(self) -> float:
         """Step until every object is at rest (or ``settle_time_s``). Returns the duration."""
@@ -762,15 +699,3 @@ class Cell:
         for renderer in self._renderers.values():
             renderer.close()
         self._renderers.clear()
-
-
-def _arrangement_probabilities(weights: dict[str, float] | None) -> np.ndarray:
-    """Probabilities over :data:`ARRANGEMENTS` from a name -> weight mapping."""
-    weights = DEFAULT_ARRANGEMENT_WEIGHTS if weights is None else weights
-    unknown = set(weights) - set(ARRANGEMENTS)
-    if unknown:
-        raise ValueError(f"unknown arrangements {sorted(unknown)}; known: {ARRANGEMENTS}")
-    values = np.array([float(weights.get(name, 0.0)) for name in ARRANGEMENTS])
-    if np.any(values < 0) or not values.sum() > 0:
-        raise ValueError(f"arrangement weights must be >= 0 and not all 0, got {weights}")
-    return values / values.sum()

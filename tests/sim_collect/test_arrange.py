@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from pipeline.geometry import rot_z
-from sim_collect.cell import ARRANGEMENTS, Cell
+from sim_collect.arrangement import ARRANGEMENTS
+from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import GeomPart, ObjectSpec, sample_objects
 from tests.sim_collect.conftest import box_spec
