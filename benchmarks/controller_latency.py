@@ -14,7 +14,9 @@ running the network on each separately (fp32 PyTorch both; the per-window time i
 Without ``--model`` an untrained GraspFCN is exported to a temporary folder (timings do not
 depend on the weights). With ``--tuples`` the model is re-exported with an int8 graph
 calibrated on that file's logged scenes (:mod:`pipeline.quantize`) and the int8 controller's
-decision agreement with fp32 is printed beside its timing. The last line is
+decision agreement with fp32 is printed beside its timing. The default backend is timed once
+more with the lateral adapter of 6-DoF grasping (section 5.2, Table 5.3), beside its planar
+time. The last line is
 ``median_ms=<value>`` of the default backend.
 """
 
@@ -29,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pipeline.adaptive import LateralAdapter
 from pipeline.artifacts import (
     INT8_ONNX_FILE,
     ONNX_FILE,
@@ -222,6 +225,17 @@ def main() -> None:
                 f"{np.percentile(totals, 95):6.1f} ms  x{np.median(totals) / fp32_median:.2f} "
                 f"of {backends[0]}  max|diff| vs fp32 {diff:.1e}  [{step_text}]"
             )
+        # 6-DoF grasping (section 5.2): the same decisions completed by the lateral adapter.
+        planar_totals, _, _ = results[default]
+        controller = GraspController.from_folder(folder, backend=default)
+        controller.lateral = LateralAdapter()
+        lateral_totals, lateral_steps, _ = time_backend(controller, images, bin_geometry, args.runs)
+        print(
+            f"6-DoF ({default} + lateral adapter) median {np.median(lateral_totals):6.1f} ms, "
+            f"x{np.median(lateral_totals) / np.median(planar_totals):.2f} of planar "
+            f"{np.median(planar_totals):.1f} ms; lateral step {lateral_steps['lateral']:.2f} ms "
+            "(thesis Table 5.3: 48.3 against 42.6 ms, 6 ms for the adaptation)"
+        )
         speed = fcn_speedup(folder, reference, images, args.windows)
     print(
         f"FCN on 20 full canvases (fp32 torch): {speed['fcn_ms']:.0f} ms for "
