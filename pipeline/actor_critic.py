@@ -25,13 +25,11 @@ taken as 1 cm.
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import torch
 from torch import nn
 
-from pipeline.networks import FIRST_KERNEL, HIDDEN_CHANNELS, LEAKY_SLOPE, STRIDE, _block
+from pipeline.networks import HIDDEN_CHANNELS, LEAKY_SLOPE, base_layers
 
 ACTION_NAMES = ("dz", "b", "c")
 ACTION_LIMITS = (0.03, 0.5, 0.5)
@@ -65,10 +63,7 @@ class ActorCriticFCN(nn.Module):
         self.in_channels = in_channels
         self.num_primitives = num_primitives
         self.num_hypotheses = num_hypotheses
-        layers: list[nn.Module] = _block(in_channels, HIDDEN_CHANNELS[0], FIRST_KERNEL, STRIDE)
-        for c_in, c_out in itertools.pairwise(HIDDEN_CHANNELS):
-            layers += _block(c_in, c_out, 3, 1)
-        self.base = nn.Sequential(*layers)
+        self.base = base_layers(in_channels)
         features = HIDDEN_CHANNELS[-1]
         actions = len(ACTION_NAMES)
         self.actor_head = nn.Sequential(

@@ -50,6 +50,14 @@ def _block(c_in: int, c_out: int, kernel: int, stride: int) -> list[nn.Module]:
     ]
 
 
+def base_layers(in_channels: int) -> nn.Sequential:
+    """The hidden layers of Fig. 5.1 (:data:`HIDDEN_CHANNELS`): (B, C, H, W) -> (B, 128, H', W')."""
+    layers: list[nn.Module] = _block(in_channels, HIDDEN_CHANNELS[0], FIRST_KERNEL, STRIDE)
+    for c_in, c_out in itertools.pairwise(HIDDEN_CHANNELS):
+        layers += _block(c_in, c_out, 3, 1)
+    return nn.Sequential(*layers)
+
+
 class GraspFCN(nn.Module):
     """Fig. 5.1: (B, C, H, W) image -> (B, P, H', W') grasp logits, one channel per primitive.
 
@@ -61,10 +69,7 @@ class GraspFCN(nn.Module):
         super().__init__()
         self.in_channels = in_channels
         self.num_primitives = num_primitives
-        layers: list[nn.Module] = _block(in_channels, HIDDEN_CHANNELS[0], FIRST_KERNEL, STRIDE)
-        for c_in, c_out in itertools.pairwise(HIDDEN_CHANNELS):
-            layers += _block(c_in, c_out, 3, 1)
-        self.features = nn.Sequential(*layers)
+        self.features = base_layers(in_channels)
         self.dropout = nn.Dropout(DROPOUT)
         self.head = nn.Conv2d(HIDDEN_CHANNELS[-1], num_primitives, 1)
 

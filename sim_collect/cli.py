@@ -7,9 +7,10 @@ from pathlib import Path
 import typer
 import yaml
 
-from sim_collect.collect import TASK_POLICIES, CollectJob, collect
+from sim_collect.collect import CollectJob, collect
 from sim_collect.config import CellConfig
 from sim_collect.objects import OBJECT_SETS
+from sim_collect.tasks import TASK_NAMES, policies
 
 app = typer.Typer(add_completion=False, help=__doc__)
 
@@ -19,11 +20,11 @@ TASK_HELP = {
     "semantic": "bin picking that images every grasped object on the object table (5.5.3)",
     "place": "pick-and-place from one bin into the other towards goal images (6.6)",
 }
-"""What each task of :data:`sim_collect.collect.RUNNERS` collects, for ``--help``."""
+"""What each task of :data:`sim_collect.tasks.TASKS` collects, for ``--help``."""
 
 
 def _policies_help() -> str:
-    per_task = "; ".join(f"{t}: {', '.join(sorted(p))}" for t, p in TASK_POLICIES.items())
+    per_task = "; ".join(f"{t}: {', '.join(sorted(policies(t)))}" for t in TASK_NAMES)
     return f"Policy of the task ({per_task})."
 
 

@@ -35,14 +35,11 @@ from tqdm import tqdm
 from pipeline.atomic import write_json_atomic
 from pipeline.inference.backends import DEFAULT_BACKEND, resolve_backend
 from sim_collect.config import CellConfig
-from sim_collect.loop import ShardSpec, ShardSummary, run_shard, shard_metadata
+from sim_collect.loop import ShardSpec, ShardSummary, shard_metadata
 from sim_collect.objects import OBJECT_SETS, mean_volume_m3
-from sim_collect.place_loop import run_place_shard
-from sim_collect.place_policies import PLACE_MODEL_BACKEND, PLACE_POLICIES
-from sim_collect.policies import POLICIES, lateral_options
+from sim_collect.policies import lateral_options
 from sim_collect.ray_executor import import_ray, run_on_ray
-from sim_collect.semantic_loop import run_semantic_shard
-from sim_collect.shift_loop import run_shift_shard
+from sim_collect.tasks import MODEL_BACKENDS, TASK_NAMES, policies, runner
 
 SUMMARY_FILE = "collect_summary.json"
 OWN_FILE = re.compile(
@@ -50,15 +47,6 @@ OWN_FILE = re.compile(
 )
 """Names of the files the collector writes: shard logs (``.partial`` while being written),
 shard summaries and the run summary (:data:`SUMMARY_FILE`)."""
-RUNNERS = {
-    "grasp": run_shard,
-    "shift": run_shift_shard,
-    "semantic": run_semantic_shard,
-    "place": run_place_shard,
-}
-"""Task -> the loop that runs one of its shards (``(config, shard, progress) -> summary``)."""
-TASK_POLICIES = {**POLICIES, "place": PLACE_POLICIES}
-"""Task -> policy name -> constructor (widths, options)."""
 EXECUTORS = ("local", "ray")
 """How shards run: worker processes of this machine, or Ray tasks (local or a cluster)."""
 MODEL_POLICIES = ("model", "grasp_model")
@@ -138,10 +126,11 @@ class CollectJob:
 
 
 def _validate_policy(job: CollectJob) -> None:
-    if job.task not in RUNNERS:
-        raise ValueError(f"unknown task {job.task!r}; known: {', '.join(sorted(RUNNERS))}")
-    if job.policy not in TASK_POLICIES[job.task]:
-        known = ", ".join(sorted(TASK_POLICIES[job.task]))
+    if job.task not in TASK_NAMES:
+        raise ValueError(f"unknown task {job.task!r}; known: {', '.join(sorted(TASK_NAMES))}")
+    task_policies = policies(job.task)
+    if job.policy not in task_policies:
+        known = ", ".join(sorted(task_policies))
         raise ValueError(f"unknown policy {job.policy!r}; known: {known}")
     lateral = lateral_options(job.config, job.task, job.policy)
     if job.policy not in MODEL_POLICIES:
@@ -162,7 +151,7 @@ def _validate_policy(job: CollectJob) -> None:
     options |= lateral
     model = job.model_dir or job.controller_url
     try:
-        policy = TASK_POLICIES[job.task][job.policy](job.config.grasp_widths_m, **options)
+        policy = task_policies[job.policy](job.config.grasp_widths_m, **options)
     except (pickle.UnpicklingError, RuntimeError, ConnectionError) as error:
         raise ValueError(f"cannot load the model at {model}: {error}") from error
     if policy.needs_color and not job.config.render_color:
@@ -224,8 +213,8 @@ def model_backend(job: CollectJob) -> str | None:
         return None
     if job.controller_url is not None:
         return "service"
-    if (job.task, job.policy) == ("place", "model"):
-        return PLACE_MODEL_BACKEND
+    if job.policy == "model" and job.task in MODEL_BACKENDS:
+        return MODEL_BACKENDS[job.task]
     return resolve_backend(DEFAULT_BACKEND, Path(job.model_dir))
 
 
@@ -339,7 +328,7 @@ def run_and_record(
     summary marks the shard complete for ``resume``)."""
     summary_path = shard_summary_path(shard.path)
     summary_path.unlink(missing_ok=True)
-    summary = RUNNERS[shard.task](config, shard, progress=progress)
+    summary = runner(shard.task)(config, shard, progress=progress)
     write_json_atomic(summary_path, asdict(summary))
     return summary
 

@@ -37,13 +37,14 @@ from sim_collect.policies import (
     Observation,
     RandomPolicy,
 )
+from sim_collect.tasks import MODEL_BACKENDS
 
 PLACE_PRIMITIVE = "place"
 PLACE_MARGIN_M = 0.04
 """A random place's centre stays this far from the bin's inner walls (about an object)."""
 DEFAULT_PLACE_STRATEGY = "prob:200"
 """Exploration of the pick-and-place model (section 6.6: Prob(N))."""
-PLACE_MODEL_BACKEND = "torch"
+PLACE_MODEL_BACKEND = MODEL_BACKENDS["place"]
 """The backend the pick-and-place model runs on while collecting."""
 
 

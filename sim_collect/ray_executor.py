@@ -1,7 +1,7 @@
 """Collection shards as Ray tasks: one machine's local Ray instance or a cluster (``--address``).
 
 Each shard runs as one task (one CPU) through the same runner a local worker process calls
-(:data:`sim_collect.collect.RUNNERS`), seeded by ``[seed, shard index]`` as always, so its log
+(:func:`sim_collect.tasks.runner`), seeded by ``[seed, shard index]`` as always, so its log
 is the one a local run writes. The task writes the log on its own node and returns it as
 bytes; this process stores it in the output directory and then its summary, which marks the
 shard complete (``resume`` works the same). No shared filesystem is needed: a model policy's
@@ -64,14 +64,14 @@ def run_shard_task(
     """The body of one Ray task: run ``shard`` in a temporary folder of this node and return
     its summary and its log's bytes. ``progress``: a ``ray.util.queue.Queue`` of attempt
     counts."""
-    from sim_collect.collect import RUNNERS  # the task's process imports the runners itself
+    from sim_collect.tasks import runner  # the task's process imports its runner itself
 
     os.environ.setdefault("MUJOCO_GL", "egl")
     with tempfile.TemporaryDirectory(prefix="sim_collect-") as tmp:
         local = replace(shard, path=Path(tmp) / shard.path.name)
         if shard.model_dir is not None and not Path(shard.model_dir).is_dir():
             local = replace(local, model_dir=_materialise(model_files, Path(tmp) / "model"))
-        summary = RUNNERS[shard.task](config, local, progress=progress.put)
+        summary = runner(shard.task)(config, local, progress=progress.put)
         return summary, local.path.read_bytes()
 
 

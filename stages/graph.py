@@ -26,6 +26,7 @@ from pathlib import Path
 
 import yaml
 
+from sim_collect.tasks import task_modules
 from stages.timed import time_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -130,9 +131,14 @@ class Stage:
         return f"python -m stages.timed {self.name} {self.entry} {self.args}"
 
     def deps(self, params: dict) -> list[str]:
-        """Data inputs, the data its params name, then its code, without repeats."""
+        """Data inputs, the data its params name, then its code, without repeats. A
+        collection also depends on its task's own modules (:func:`sim_collect.tasks.task_modules`,
+        imported by name when the task runs), and on no other task's."""
         named = [p for section in self.params for p in params_data_paths(params[section])]
-        code = code_dependencies(f"stages.{self.entry}")
+        entries = [f"stages.{self.entry}"]
+        if self.entry == "collect":
+            entries += task_modules(params[self.params[0]].get("task", "grasp"))
+        code = sorted({f for entry in entries for f in code_dependencies(entry)})
         return list(dict.fromkeys([*self.inputs, *named, *code]))
 
 

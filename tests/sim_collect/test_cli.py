@@ -3,15 +3,15 @@
 from typer.testing import CliRunner
 
 from sim_collect.cli import TASK_HELP, app
-from sim_collect.collect import RUNNERS, TASK_POLICIES
+from sim_collect.tasks import TASK_NAMES, policies
 
 
 def test_help_names_every_task_and_every_policy():
-    assert TASK_HELP.keys() == RUNNERS.keys()
+    assert tuple(TASK_HELP) == TASK_NAMES
     result = CliRunner().invoke(app, ["--help"], env={"COLUMNS": "400"})
     assert result.exit_code == 0
     text = " ".join(result.output.split())
-    for task, policies in TASK_POLICIES.items():
-        assert f"{task}: {', '.join(sorted(policies))}" in text
+    for task in TASK_NAMES:
+        assert f"{task}: {', '.join(sorted(policies(task)))}" in text
         assert f"{task}: {TASK_HELP[task]}" in text
     assert "(seed, i)" in text

@@ -17,7 +17,7 @@ from sim_collect.cli import app
 from sim_collect.collect import CollectJob, validate
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, run_shard
-from sim_collect.policies import POLICIES, ModelPolicy, Observation, RandomPolicy, make_policy
+from sim_collect.policies import GRASP_POLICIES, ModelPolicy, Observation, RandomPolicy, make_policy
 from tests.models import write_model_folder
 
 TINY = CellConfig(num_objects=3, render_color=True)
@@ -33,7 +33,7 @@ def test_make_policy_builds_both_policies_compatibly(model):
     folder, manifest = model
     assert isinstance(make_policy("random", TINY.grasp_widths_m), RandomPolicy)
     policy = make_policy("model", TINY.grasp_widths_m, model_dir=folder, strategy="top:5")
-    assert isinstance(policy, ModelPolicy) and POLICIES["grasp"]["model"] is ModelPolicy
+    assert isinstance(policy, ModelPolicy) and GRASP_POLICIES["model"] is ModelPolicy
     assert policy.policy_name == "model:top:5"
     assert policy.controller.manifest.model_id == manifest.model_id
     with pytest.raises(ValueError, match="grasps with widths"):

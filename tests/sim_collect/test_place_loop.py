@@ -9,13 +9,14 @@ import pytest
 from pipeline import messages as msg
 from pipeline.convert import convert_logs
 from pipeline.geometry import BinGeometry, OrthographicCamera
-from sim_collect.collect import RUNNERS, CollectJob, validate
+from sim_collect.collect import CollectJob, validate
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec
 from sim_collect.objects import OBJECT_SETS
 from sim_collect.place_loop import TASK, GoalDatabase, run_place_shard
 from sim_collect.place_policies import PLACE_MARGIN_M, parse_place_strategy, random_place
 from sim_collect.policies import Observation
+from sim_collect.tasks import runner
 
 CONFIG = CellConfig(object_set="place_blocks", num_objects=6)
 
@@ -30,7 +31,7 @@ def shard_log(tmp_path_factory):
 
 def test_the_loop_runs_as_the_place_task(shard_log):
     summary, path = shard_log
-    assert RUNNERS["place"] is run_place_shard
+    assert runner("place") is run_place_shard
     assert summary.attempts == 160
     assert 2 <= summary.places == summary.successes
     log = msg.read_log(path)

@@ -10,7 +10,6 @@ from pipeline import messages as msg
 from pipeline.geometry import Pose
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_SCENE
 from sim_collect.cell import Cell
-from sim_collect.collect import RUNNERS
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardRecorder, ShardSpec
 from sim_collect.objects import OBJECT_SETS, SEMANTIC_CLASSES, SIZE_VARIATION, sample_of_class
@@ -22,6 +21,7 @@ from sim_collect.semantic_loop import (
     run_semantic_shard,
     semantic_grasp,
 )
+from sim_collect.tasks import runner
 from tests.sim_collect.conftest import box_spec, place_object
 
 
@@ -115,7 +115,7 @@ def test_a_failed_grasp_has_no_object_image(box_cell, tmp_path):
 def test_a_semantic_shard_logs_results_that_point_at_its_object_images(tmp_path):
     config = CellConfig(object_set="semantic", num_objects=3, render_color=True)
     shard = ShardSpec(0, 12, 3, tmp_path / "shard.mcap", task="semantic")
-    assert RUNNERS["semantic"] is run_semantic_shard
+    assert runner("semantic") is run_semantic_shard
     summary = run_semantic_shard(config, shard)
     assert summary.attempts == 12
     log = msg.read_log(tmp_path / "shard.mcap")

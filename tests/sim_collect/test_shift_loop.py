@@ -21,20 +21,19 @@ from pipeline.geometry import (
 from pipeline.service.server import create_app
 from pipeline.shifting import DECREASE, INCREASE, ShiftExploration
 from sim_collect.cell import Cell
-from sim_collect.collect import RUNNERS, SUMMARY_FILE, CollectJob, collect
+from sim_collect.collect import SUMMARY_FILE, CollectJob, collect
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec
 from sim_collect.objects import sample_objects
-from sim_collect.policies import (
+from sim_collect.policies import Observation, make_policy
+from sim_collect.shift_loop import SHIFT_SCENE, TASK, run_shift_shard
+from sim_collect.shift_policies import (
     NEAR_OBJECT_M,
     OBJECT_HEIGHT_M,
-    POLICIES,
     ModelShiftPolicy,
-    Observation,
     RandomShiftPolicy,
-    make_policy,
 )
-from sim_collect.shift_loop import SHIFT_SCENE, TASK, run_shift_shard
+from sim_collect.tasks import policies, runner
 from tests.models import write_combined_model_folder, write_model_folder
 from tests.serving import Served
 
@@ -207,8 +206,8 @@ def test_make_policy_knows_each_task_and_the_shift_model_needs_shift_outputs(
     combined_model, tmp_path
 ):
     folder, _ = combined_model
-    assert POLICIES["shift"] == {"random": RandomShiftPolicy, "model": ModelShiftPolicy}
-    assert RUNNERS["shift"] is run_shift_shard
+    assert policies("shift") == {"random": RandomShiftPolicy, "model": ModelShiftPolicy}
+    assert runner("shift") is run_shift_shard
     policy = make_policy("model", GRASP_WIDTHS_M, task="shift", model_dir=folder)
     assert isinstance(policy, ModelShiftPolicy) and policy.controller.has_shift
     with pytest.raises(ValueError, match="unknown task 'push'"):
