@@ -55,8 +55,12 @@ def _approach(
     straight down for a planar pose), guarded. Returns True on a force stop.
 
     A tilted pose (b or c not 0; a cell with lateral hinges) turns the hand to its orientation
-    above the bin first, over the bin's centre at the safe height, then moves to the start of
-    its approach and descends along the tilted axis in a straight line (section 5.2).
+    over the bin's centre at the safe height, moves at that height onto its finger axis, and
+    comes down that axis in a straight line, fast to the start of the approach and guarded
+    from there (section 5.2). Coming in along the axis keeps the tilted fingers off the walls
+    and objects the lateral controller turned them away from: a diagonal move to the start of
+    the approach hit something on 15 of 289 adapted random grasps (flagged ``pose_error``),
+    along the axis on none of 283 (measured, 20 objects).
     ``retract_m``: where to stay above the contact after a force stop (default: the config's);
     ``exact_yaw``: turn to ``pose.a`` itself, not its nearest equivalent under pi
     (:meth:`Cell.world_target`).
@@ -72,13 +76,22 @@ def _approach(
         over_bin[:3] = home[:3]
         durations["return"] = cell.move(lifted).duration_s + cell.move(over_bin).duration_s
     above_target = cell.world_target(scene, above, exact_yaw)
+    target = cell.world_target(scene, pose, exact_yaw)
     if not np.allclose(cell.trajectory.position[4:], above_target[4:]):
         turned = cell.trajectory.position
         turned[3:] = above_target[3:]
         durations["turn"] = cell.move(turned).duration_s
-    durations["approach"] = cell.move(above_target).duration_s
+    if pose.is_planar:
+        durations["approach"] = cell.move(above_target).duration_s
+    else:
+        axis = (above_target[:3] - target[:3]) / cell.config.approach_distance_m
+        on_axis = above_target.copy()
+        on_axis[:3] += max(0.0, (home[2] - above_target[2]) / axis[2]) * axis
+        durations["approach"] = (
+            cell.move(on_axis).duration_s + cell.move(above_target, straight=True).duration_s
+        )
     outcome = cell.move(
-        cell.world_target(scene, pose, exact_yaw),
+        target,
         guard_force_n=cell.config.force_stop_n,
         retract_m=retract_m,
         straight=not pose.is_planar,

@@ -114,17 +114,18 @@ def test_a_tilted_grasp_approaches_along_its_finger_axis_and_acts_where_commande
         assert error.planar_m < 1e-3 and abs(error.rise_m) < 1e-3, (b, c, error)
         assert error.rotation_rad < math.radians(0.5), (b, c, error)
         assert not error.exceeds(POSE_TOLERANCE_M, POSE_TOLERANCE_RAD, stopped_on_contact=False)
-        # The last approach_distance_m before the fingers close lie on the finger axis.
+        # From the safe height above the bin down to where the fingers close, the TCP stays
+        # on the finger axis: the hand comes in along it.
         offsets = [np.array([p.x, p.y, p.z]) - start for p in path]
         arrival = int(np.argmin([np.linalg.norm(d) for d in offsets]))
-        descent = [
-            d
-            for d in offsets[:arrival]
-            if 0.002 < np.dot(d, axis) < cell.config.approach_distance_m - 0.002
-        ]
-        assert len(descent) > 20, (b, c)
-        off_axis = [np.linalg.norm(d - np.dot(d, axis) * axis) for d in descent]
-        assert max(off_axis) < 1e-3, (b, c, max(off_axis))
+        on_axis = []
+        for d in reversed(offsets[:arrival]):
+            if np.linalg.norm(d - np.dot(d, axis) * axis) > 1e-3:
+                break
+            on_axis.append(d)
+        assert len(on_axis) > 50, (b, c)
+        safe_z = cell.home_target("bin_a")[2] - cell.layout.bin_origin("bin_a")[2]
+        assert start[2] + max(d[2] for d in on_axis) > safe_z - 2e-3, (b, c)
 
 
 def test_a_tilted_grasp_lifts_a_block_and_carries_it_level():
