@@ -27,9 +27,13 @@ Reading of the thesis where it is ambiguous (docs/deviations.md):
   ``gamma_m``) and ``rho`` the certainty (0.5);
 * the collision interval of 5.2.3 is computed numerically rather than by its closed form
   (printed garbled): the hand above the fingers is a rectangle (``d_l`` to ``d_u`` along the
-  finger axis, ``2 r`` wide) turned about the TCP; an angle is free when no surface of the
-  maximum profile along the rotation axis reaches into it, and each angle is clipped to the
-  free interval around the planar grasp (0) that it lies in.
+  finger axis, ``2 r`` wide) turned about the TCP, and so are the fingers themselves from
+  :data:`FINGER_CHECK_FROM_M` above their tips up to the palm (not in the thesis: with the
+  palm alone, tilting about the closing direction swept the fingers into neighbours and took
+  a planar model's grasps from 90.9 % to 42.9 %; with the fingers, 69.8 %, measured by
+  ``benchmarks/lateral_ablation.py``); an angle is free when no surface of the maximum profile
+  under each part reaches into it, and each angle is clipped to the free interval around the
+  planar grasp (0) that it lies in.
 """
 
 from __future__ import annotations
@@ -195,43 +199,44 @@ def _max_profile(window: np.ndarray, keep_axis: int, extent: np.ndarray) -> np.n
     return np.max(np.where(np.isfinite(part), part, -np.inf), axis=1 - keep_axis)
 
 
-def _collides(
-    profile: np.ndarray,
-    lateral_m: np.ndarray,
-    tcp_z: float,
-    tau: float,
-    gripper: GripperModel,
-    half_width_m: float,
-    clearance_m: float,
-) -> bool:
-    """Whether the palm rectangle, turned by ``tau`` about the TCP in the plane of
-    ``(lateral, z)``, reaches below the profile (plus the clearance)."""
-    d_l = gripper.finger_length_m
-    d_u = d_l + gripper.palm_height_m
-    t = np.linspace(d_l, d_u, 5)
-    w = np.linspace(-half_width_m, half_width_m, 27)
-    tt, ww = np.meshgrid(t, w)
-    # Axis (sin tau, cos tau) and its perpendicular (cos tau, -sin tau) in (lateral, z).
-    q = tt * np.sin(tau) + ww * np.cos(tau)
-    z = tcp_z + tt * np.cos(tau) - ww * np.sin(tau)
-    surface = np.interp(q.ravel(), lateral_m, profile, left=-np.inf, right=-np.inf)
-    return bool(np.any(z.ravel() < surface + clearance_m))
+FINGER_CHECK_FROM_M = 0.01
+"""The fingers' part of the collision check starts this far up from the fingertips: what the
+fingertips themselves meet, the guarded approach stops on, as for a planar grasp."""
 
 
-def free_interval(
-    profile: np.ndarray,
-    lateral_m: np.ndarray,
-    tcp_z: float,
-    gripper: GripperModel,
-    half_width_m: float,
-    config: LateralConfig,
-) -> tuple[float, float]:
+@dataclass(frozen=True)
+class _Body:
+    """A rectangle of the gripper in the plane of one lateral angle and the surface it must
+    clear: metres along the finger axis from the TCP and across it (at tau = 0, across is the
+    lateral coordinate), with the maximum profile of the depth image under that part."""
+
+    profile: np.ndarray
+    lateral_m: np.ndarray
+    along_m: tuple[float, float]
+    across_m: tuple[float, float]
+
+
+def _collides(bodies: list[_Body], tcp_z: float, tau: float, clearance_m: float) -> bool:
+    """Whether any body, turned by ``tau`` about the TCP in the plane of ``(lateral, z)``,
+    reaches below its profile (plus the clearance)."""
+    for body in bodies:
+        tt, ww = np.meshgrid(np.linspace(*body.along_m, 9), np.linspace(*body.across_m, 15))
+        # Axis (sin tau, cos tau) and its perpendicular (cos tau, -sin tau) in (lateral, z).
+        q = tt * np.sin(tau) + ww * np.cos(tau)
+        z = tcp_z + tt * np.cos(tau) - ww * np.sin(tau)
+        surface = np.interp(q.ravel(), body.lateral_m, body.profile, left=-np.inf, right=-np.inf)
+        if np.any(z.ravel() < surface + clearance_m):
+            return True
+    return False
+
+
+def free_interval(bodies: list[_Body], tcp_z: float, config: LateralConfig) -> tuple[float, float]:
     """The collision-free interval ``[lo, hi]`` (radians, within the max tilt) around the
-    planar grasp (0) of one lateral angle, by stepping outwards until the palm touches the
-    profile (section 5.2.3). ``(0, 0)`` when the planar palm itself touches it."""
+    planar grasp (0) of one lateral angle, by stepping outwards until a part of the gripper
+    touches its profile (section 5.2.3). ``(0, 0)`` when the planar gripper itself does."""
 
     def blocked(tau: float) -> bool:
-        return _collides(profile, lateral_m, tcp_z, tau, gripper, half_width_m, config.clearance_m)
+        return _collides(bodies, tcp_z, tau, config.clearance_m)
 
     if blocked(0.0):
         return 0.0, 0.0
@@ -262,9 +267,10 @@ def lateral_angles(
     heights: (H, W) bin-frame surface heights (metres, NaN = no depth) of the top-down
     camera ``camera`` (``camera.depth_to_z(depth)``). The controller of 5.2.2 gives the model
     angles; both are cropped to ``config.max_tilt_rad`` and clipped into their free interval
-    of 5.2.3, searched on the maximum profiles along each rotation axis over the palm's
-    footprint (b turns about the closing direction, so its profile runs across the jaws; c
-    about the pads' width, so its profile runs along the closing direction).
+    of 5.2.3, searched on the maximum profiles along each rotation axis under the palm and
+    under the fingers above their tips (b turns about the closing direction, so its profiles
+    run across the jaws; c about the pads' width, so its profiles run along the closing
+    direction).
     """
     gripper = gripper or GripperModel()
     config = config or LateralConfig()
@@ -274,12 +280,32 @@ def lateral_angles(
     rows, cols = window.shape
     u = (np.arange(cols) - cols // 2) * step
     v = (np.arange(rows) - rows // 2) * step
-    # b turns the finger axis to (-sin b, cos b) in the (v, z) plane: its lateral axis is -v;
-    # the palm spans its length along u. c turns it to (sin c, cos c) in the (u, z) plane.
-    b_profile = _max_profile(window, 0, np.abs(u) <= gripper.palm_length_m / 2)
-    b_free = free_interval(b_profile[::-1], -v[::-1], z, gripper, gripper.palm_width_m / 2, config)
-    c_profile = _max_profile(window, 1, np.abs(v) <= gripper.palm_width_m / 2)
-    c_free = free_interval(c_profile, u, z, gripper, gripper.palm_length_m / 2, config)
+    # b turns the finger axis to (-sin b, cos b) in the (v, z) plane: its lateral axis is -v.
+    # The palm spans its length along u; the fingers stand in the pads' columns of u (the
+    # object between the jaws is not in their way). c turns it to (sin c, cos c) in (u, z).
+    d_l, d_u = gripper.finger_length_m, gripper.finger_length_m + gripper.palm_height_m
+    fingers_along = (min(FINGER_CHECK_FROM_M, d_l), d_l)
+    inner, outer = width_m / 2, width_m / 2 + gripper.finger_thickness_m
+    pads = (np.abs(u) >= inner - step / 2) & (np.abs(u) <= outer + step / 2)
+    half_palm_w, half_palm_l = gripper.palm_width_m / 2, gripper.palm_length_m / 2
+    half_finger_w = gripper.finger_width_m / 2
+
+    def across_v(extent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return _max_profile(window, 0, extent)[::-1], -v[::-1]
+
+    b_bodies = [
+        _Body(*across_v(np.abs(u) <= half_palm_l), (d_l, d_u), (-half_palm_w, half_palm_w)),
+        _Body(*across_v(pads), fingers_along, (-half_finger_w, half_finger_w)),
+    ]
+    palm_profile = _max_profile(window, 1, np.abs(v) <= half_palm_w)
+    finger_profile = _max_profile(window, 1, np.abs(v) <= half_finger_w + step / 2)
+    c_bodies = [
+        _Body(palm_profile, u, (d_l, d_u), (-half_palm_l, half_palm_l)),
+        _Body(finger_profile, u, fingers_along, (inner, outer)),
+        _Body(finger_profile, u, fingers_along, (-outer, -inner)),
+    ]
+    b_free = free_interval(b_bodies, z, config)
+    c_free = free_interval(c_bodies, z, config)
     limit = config.max_tilt_rad
     b = float(np.clip(np.clip(b_model, -limit, limit), *b_free))
     c = float(np.clip(np.clip(c_model, -limit, limit), *c_free))

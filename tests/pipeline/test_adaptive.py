@@ -136,3 +136,15 @@ def test_a_tilted_hand_rises_so_that_its_lowest_fingertip_stays_at_the_planar_he
     assert angles.c != 0.0
     assert pose.z == pytest.approx(0.02 + fingertip_drop(gripper, 0.05, angles.b, angles.c))
     assert (pose.b, pose.c) == (angles.b, angles.c)
+
+
+def test_a_neighbour_beside_the_fingers_blocks_the_tilt_that_would_sweep_them_into_it():
+    # A 3 cm high block 1.8 cm beside the jaws (the pads are 1 cm wide each side of the TCP):
+    # far below the palm, but tilted towards it by more than ~0.3 rad the fingers hit it.
+    def block(x, y):
+        return np.where((y > 0.018) & (y < 0.05), 0.05, 0.0)
+
+    angles = lateral_angles(heights_of(block), CAMERA, 0.0, 0.0, 0.02, 0.0, 0.05)
+    limit = LateralConfig().max_tilt_rad
+    assert -0.4 < angles.b_free[0] < -0.1, angles
+    assert angles.b_free[1] == pytest.approx(limit, abs=0.021), angles
