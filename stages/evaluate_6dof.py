@@ -25,7 +25,14 @@ from pipeline.controller import GraspController
 from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
 from pipeline.reports.six_dof import tilt_figure, write_report
 from sim_collect.config import CellConfig
-from sim_collect.evaluate import ORACLE_MODES, Scenario, evaluate_scenario
+from sim_collect.evaluate import (
+    ORACLE_MODES,
+    Scenario,
+    evaluate_oracle,
+    evaluate_scenario,
+    oracle_process,
+    share_cores_with_oracle,
+)
 from sim_collect.scene import gripper_model
 from stages.params import load_section
 from stages.timed import cpu_model
@@ -103,19 +110,32 @@ def controller_for(folder: Path, cell: CellConfig, backend: str) -> GraspControl
     return controller
 
 
-def evaluate_variant(variant: Variant, folder: Path, config: EvaluateSixDofConfig) -> dict:
+def evaluate_variant(
+    variant: Variant, folder: Path, config: EvaluateSixDofConfig, oracle_pool
+) -> dict:
+    """The model's trials of every scenario of ``variant`` in this process, the planar
+    oracle's on the same seeds in ``oracle_pool`` (a process of its own, started first)."""
     cell = config.cell_of(variant)
     controller = controller_for(folder, cell, config.backend)
-    scenarios, steps = {}, {}
-    for key in tqdm(variant.scenarios, desc=variant.name, leave=False):
-        result = evaluate_scenario(
-            controller,
+    share_cores_with_oracle(config.oracle, controller.backend_name)
+    oracles = {
+        key: oracle_pool.submit(
+            evaluate_oracle,
             cell,
             Scenario.parse(key),
             config.trials_for(key),
             config.seed,
-            oracle=config.oracle,
+            config.oracle,
         )
+        for key in ([] if config.oracle == "none" else variant.scenarios)
+    }
+    scenarios, steps = {}, {}
+    for key in tqdm(variant.scenarios, desc=variant.name, leave=False):
+        result = evaluate_scenario(
+            controller, cell, Scenario.parse(key), config.trials_for(key), config.seed
+        )
+        if key in oracles:
+            result.oracle, result.oracle_mode = oracles[key].result(), config.oracle
         scenarios[key] = result.metrics()
         for step, values in result.step_ms.items():
             steps.setdefault(step, []).extend(values)
@@ -144,10 +164,11 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(str(error))
     folders = {"6dof": args.model, "planar": args.planar_model}
     start = time.perf_counter()
-    variants = {
-        v.name: evaluate_variant(v, folders[v.model], config)
-        for v in tqdm(config.variants, desc="variants")
-    }
+    with oracle_process() as oracle_pool:
+        variants = {
+            v.name: evaluate_variant(v, folders[v.model], config, oracle_pool)
+            for v in tqdm(config.variants, desc="variants")
+        }
     args.out.mkdir(parents=True, exist_ok=True)
     figures = []
     if args.tuples is not None:

@@ -6,6 +6,7 @@ import json
 
 import polars as pl
 import pytest
+import torch
 import yaml
 
 from pipeline.adaptive import LateralAdapter
@@ -37,7 +38,7 @@ def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path):
     write_model_folder(six_dof, seed=1)
     write_model_folder(planar, seed=2)
     params = tmp_path / "params.yaml"
-    section = {"trials": 1, "seed": 3, "oracle": "none", "cell": CELL, "variants": VARIANTS}
+    section = {"trials": 1, "seed": 3, "oracle": "heuristic", "cell": CELL, "variants": VARIANTS}
     params.write_text(yaml.safe_dump({"evaluate_6dof": section}))
     tuples = tmp_path / "tuples.parquet"
     pl.DataFrame(
@@ -48,25 +49,31 @@ def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path):
         }
     ).write_parquet(tuples)
     out = tmp_path / "report"
-    evaluate_6dof.main(
-        [
-            "--params",
-            str(params),
-            "--model",
-            str(six_dof),
-            "--planar-model",
-            str(planar),
-            "--tuples",
-            str(tuples),
-            "--out",
-            str(out),
-        ]
-    )
+    threads = torch.get_num_threads()
+    try:
+        evaluate_6dof.main(
+            [
+                "--params",
+                str(params),
+                "--model",
+                str(six_dof),
+                "--planar-model",
+                str(planar),
+                "--tuples",
+                str(tuples),
+                "--out",
+                str(out),
+            ]
+        )
+    finally:
+        torch.set_num_threads(threads)  # the stage gives torch one thread beside the oracle
     metrics = json.loads((out / "metrics.json").read_text())
     assert list(metrics["variants"]) == ["6dof", "planar", "short_6dof"]
     for name, variant in metrics["variants"].items():
         scenario = variant["scenarios"]["primitives/1_of_1"]
         assert scenario["attempts"] >= 1, name
+        # The planar oracle ran in its own process on the same trial.
+        assert scenario["oracle"] == "heuristic" and scenario["oracle_attempts"] >= 1, name
         adaptive = name != "planar"
         assert ("lateral" in variant["controller_steps_ms"]) == adaptive, name
     assert metrics["variants"]["short_6dof"]["cell"] == "6-DoF, short fingers"
