@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.adaptive import LateralAdapter, fingertip_drop
@@ -22,12 +23,11 @@ from pipeline.geometry import Pose
 MODES = ("planar", "b", "c", "both", "both_without_lift")
 
 
+@dataclass(frozen=True)
 class PartialAdapter(LateralAdapter):
     """The lateral adapter with some of its parts switched off (``mode`` of :data:`MODES`)."""
 
-    def __init__(self, gripper, mode: str) -> None:
-        super().__init__(gripper)
-        object.__setattr__(self, "mode", mode)
+    mode: str = "both"
 
     def adapt(self, depth, camera, pose, width_m):
         _, angles = super().adapt(depth, camera, pose, width_m)
@@ -56,7 +56,9 @@ def main() -> None:
     scenario = Scenario.parse(args.scenario)
     rates = {}
     for mode in MODES:
-        controller.lateral = None if mode == "planar" else PartialAdapter(gripper_model(cell), mode)
+        controller.lateral = (
+            None if mode == "planar" else PartialAdapter(gripper_model(cell), mode=mode)
+        )
         result = evaluate_scenario(controller, cell, scenario, args.trials, args.seed)
         rates[mode] = result.grasp_rate
         print(

@@ -114,6 +114,20 @@ class LateralAngles:
     c_free: tuple[float, float]
 
 
+@dataclass(frozen=True)
+class HeightWindow:
+    """Heights around a grasp point in the gripper frame turned by its yaw (metres).
+
+    ``heights[i, j]`` is at ``(u[j], v[i])``: ``u`` along the closing direction, ``v`` across
+    it, both ascending, ``step_m`` apart; NaN outside the image or next to a missing pixel.
+    """
+
+    heights: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    step_m: float
+
+
 def height_window(
     heights: np.ndarray,
     camera: OrthographicCamera,
@@ -121,14 +135,12 @@ def height_window(
     y: float,
     a: float,
     half_extent_m: tuple[float, float],
-) -> tuple[np.ndarray, float]:
-    """The height map around ``(x, y)`` in the gripper frame turned by ``a``.
+) -> HeightWindow:
+    """The height map around ``(x, y)`` in the gripper frame turned by ``a``, ``u`` from
+    ``-half_extent_m[0]`` to ``+``, ``v`` likewise with ``half_extent_m[1]``, sampled at the
+    camera's pixel size (bilinear).
 
-    heights: (H, W) bin-frame surface heights in metres (NaN = no depth). Returns ``(window,
-    step_m)``: window[i, j] is the height at gripper-frame ``(u_j, v_i)``, ``u`` along the
-    closing direction from ``-half_extent_m[0]`` to ``+``, ``v`` across it likewise (rows
-    ascending in ``v``), sampled at the camera's pixel size ``step_m`` (bilinear; NaN outside
-    the image or next to a missing pixel).
+    heights: (H, W) bin-frame surface heights in metres (NaN = no depth).
     """
     step = camera.pixel_size_m
     nu = int(np.ceil(half_extent_m[0] / step))
@@ -146,7 +158,7 @@ def height_window(
         borderMode=cv2.BORDER_CONSTANT,
         borderValue=np.nan,
     )
-    return window, step
+    return HeightWindow(window, u, v, step)
 
 
 def _nanmean(values: np.ndarray, weights: np.ndarray | None = None) -> float:
@@ -158,21 +170,18 @@ def _nanmean(values: np.ndarray, weights: np.ndarray | None = None) -> float:
 
 
 def model_angles(
-    window: np.ndarray, step_m: float, width_m: float, gripper: GripperModel, config: LateralConfig
+    window: HeightWindow, width_m: float, gripper: GripperModel, config: LateralConfig
 ) -> tuple[float, float]:
     """The controller ``C_bc`` of 5.2.2 on a height window (:func:`height_window`): ``(b, c)``.
 
     The gradient window spans the open jaws along the closing direction (``d_x`` = half the
     pre-shaped ``width_m`` plus a finger's thickness) and ``config.window_across_m`` across.
     """
-    rows, cols = window.shape
-    half_u = width_m / 2 + gripper.finger_thickness_m
-    u = (np.arange(cols) - cols // 2) * step_m
-    v = (np.arange(rows) - rows // 2) * step_m
-    in_u = np.abs(u) <= half_u
+    u, v = window.u, window.v
+    in_u = np.abs(u) <= width_m / 2 + gripper.finger_thickness_m
     in_v = np.abs(v) <= config.window_across_m
-    patch = window[np.ix_(in_v, in_u)]
-    ds_dv, ds_du = np.gradient(patch, step_m)
+    patch = window.heights[np.ix_(in_v, in_u)]
+    ds_dv, ds_du = np.gradient(patch, window.step_m)
     sigma = config.weight_sigma_fingers * gripper.finger_width_m
     weight = np.broadcast_to(np.exp(-0.5 * (v[in_v] / sigma) ** 2)[:, None], patch.shape)
     b = float(np.arctan(_nanmean(ds_dv, weight)))
@@ -191,11 +200,11 @@ def model_angles(
     return b, float(c)
 
 
-def _max_profile(window: np.ndarray, keep_axis: int, extent: np.ndarray) -> np.ndarray:
+def _max_profile(window: HeightWindow, keep_axis: int, extent: np.ndarray) -> np.ndarray:
     """Maximum of the window over the rotation axis within ``extent`` (a mask along it), kept
     along ``keep_axis`` (0: a function of the rows' v, 1: of the columns' u); -inf where no
     height is known."""
-    part = window[:, extent] if keep_axis == 0 else window[extent, :]
+    part = window.heights[:, extent] if keep_axis == 0 else window.heights[extent, :]
     return np.max(np.where(np.isfinite(part), part, -np.inf), axis=1 - keep_axis)
 
 
@@ -275,11 +284,9 @@ def lateral_angles(
     gripper = gripper or GripperModel()
     config = config or LateralConfig()
     reach = gripper.finger_length_m + gripper.palm_height_m + gripper.palm_length_m / 2
-    window, step = height_window(heights, camera, x, y, a, (reach, reach))
-    b_model, c_model = model_angles(window, step, width_m, gripper, config)
-    rows, cols = window.shape
-    u = (np.arange(cols) - cols // 2) * step
-    v = (np.arange(rows) - rows // 2) * step
+    window = height_window(heights, camera, x, y, a, (reach, reach))
+    b_model, c_model = model_angles(window, width_m, gripper, config)
+    u, v, step = window.u, window.v, window.step_m
     # b turns the finger axis to (-sin b, cos b) in the (v, z) plane: its lateral axis is -v.
     # The palm spans its length along u; the fingers stand in the pads' columns of u (the
     # object between the jaws is not in their way). c turns it to (sin c, cos c) in (u, z).

@@ -145,7 +145,6 @@ def action_scene(
             KeyValuePair(key="reward", value=f"{reward:g}"),
         ],
     )
-    cos, sin = math.cos(pose.a), math.sin(pose.a)
     if primitive.startswith("shift"):
         gx, gy = shift_offset_local(primitive.removeprefix("shift_"))
         entity.arrows.append(
@@ -165,21 +164,15 @@ def action_scene(
     else:
         colour = SUCCESS_RGBA if success else FAILURE_RGBA
         offset = gripper_width_m / 2 + JAW_SIZE_M[0] / 2  # jaw centre: inner face at width / 2
+        w, x, y, z = pose.quaternion()  # the jaws turn with the hand (yaw, and b, c if tilted)
         for sign in (-1.0, 1.0):
-            if pose.is_planar:
-                centre = (pose.x + sign * offset * cos, pose.y + sign * offset * sin)
-                centre += (pose.z + JAW_SIZE_M[2] / 2,)
-                orientation = _yaw(pose.a)
-            else:  # 6-DoF: the jaws turned about the TCP with the hand (b, c)
-                local = np.array([sign * offset, 0.0, JAW_SIZE_M[2] / 2])
-                centre = tuple(np.array([pose.x, pose.y, pose.z]) + pose.rotation_matrix() @ local)
-                w, x, y, z = pose.quaternion()
-                orientation = Quaternion(w=w, x=x, y=y, z=z)
+            local = np.array([sign * offset, 0.0, JAW_SIZE_M[2] / 2])
+            centre = np.array([pose.x, pose.y, pose.z]) + pose.rotation_matrix() @ local
             entity.cubes.append(
                 CubePrimitive(
                     pose=PoseMessage(
                         position=Vector3(x=centre[0], y=centre[1], z=centre[2]),
-                        orientation=orientation,
+                        orientation=Quaternion(w=w, x=x, y=y, z=z),
                     ),
                     size=Vector3(x=JAW_SIZE_M[0], y=JAW_SIZE_M[1], z=JAW_SIZE_M[2]),
                     color=_rgba(colour),

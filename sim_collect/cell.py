@@ -319,12 +319,9 @@ class Cell:
                 break
         if force_stop:
             back = self.config.retract_m if retract_m is None else retract_m
-            contact = self.gripper_position()[:3]
-            if straight:
-                line = np.asarray(origin[:3], float) - np.asarray(target[:3], float)
-                self._brake_and_retract_along(contact, line / np.linalg.norm(line), back, limits)
-            else:
-                self._brake_and_retract(contact[2], back, max_time_s)
+            line = np.asarray(origin[:3], float) - np.asarray(target[:3], float)
+            along = line / np.linalg.norm(line) if straight else None
+            self._brake_and_retract(self.gripper_position()[:3], back, limits, max_time_s, along)
         return MotionOutcome(self.time_s - start, force_stop, peak)
 
     def _along_line_limits(self, delta: np.ndarray) -> KinematicLimits:
@@ -338,31 +335,28 @@ class Cell:
             tuple(velocity), self.guarded_limits.acceleration, self.guarded_limits.jerk
         )
 
-    def _brake_and_retract(self, contact_z: float, retract_m: float, max_time_s: float) -> None:
-        """Brake, then go back to ``retract_m`` above where the force stop triggered."""
-        self.trajectory.brake(self.guarded_limits)
-        start = self.time_s
-        while not self.trajectory.done and self.time_s - start < max_time_s:
-            self.step()
-        retract = self.trajectory.position.copy()
-        retract[2] = contact_z + retract_m
-        self.trajectory.move_to(retract, self.guarded_limits)
-        while not self.trajectory.done and self.time_s - start < max_time_s:
-            self.step()
-
-    def _brake_and_retract_along(
-        self, contact: np.ndarray, back: np.ndarray, retract_m: float, limits: KinematicLimits
+    def _brake_and_retract(
+        self,
+        contact: np.ndarray,
+        retract_m: float,
+        limits: KinematicLimits,
+        max_time_s: float,
+        back: np.ndarray | None = None,
     ) -> None:
-        """Brake on the line, then go ``retract_m`` back along it (unit vector ``back``, world
-        frame) from where the force stop triggered: a tilted approach's retraction."""
+        """Brake, then go ``retract_m`` back from where the force stop triggered (``contact``,
+        world x, y, z): straight up, x and y where braking ended (``back`` None), or along the
+        unit vector ``back`` (world frame) in a straight line, a tilted approach's retraction."""
         self.trajectory.brake(limits)
         start = self.time_s
-        while not self.trajectory.done and self.time_s - start < 10.0:
+        while not self.trajectory.done and self.time_s - start < max_time_s:
             self.step()
         retract = self.trajectory.position.copy()
-        retract[:3] = contact + retract_m * back
-        self.trajectory.move_to(retract, limits, straight=True)
-        while not self.trajectory.done and self.time_s - start < 10.0:
+        if back is None:
+            retract[2] = contact[2] + retract_m
+        else:
+            retract[:3] = contact + retract_m * back
+        self.trajectory.move_to(retract, limits, straight=back is not None)
+        while not self.trajectory.done and self.time_s - start < max_time_s:
             self.step()
 
     def actuate_fingers(self, width_m: float, max_time_s: float = 2.0) -> float:

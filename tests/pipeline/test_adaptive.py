@@ -106,11 +106,12 @@ def test_a_ridge_under_the_jaws_keeps_c_planar_and_a_lone_flank_turns_c_towards_
 
 def test_the_window_is_sampled_in_the_gripper_frame():
     heights = heights_of(lambda x, y: x)  # rises along the bin's x
-    window, step = height_window(heights, CAMERA, 0.0, 0.0, math.pi / 2, (0.03, 0.03))
-    rows, cols = window.shape
+    window = height_window(heights, CAMERA, 0.0, 0.0, math.pi / 2, (0.03, 0.03))
+    rows, cols = window.heights.shape
+    assert window.heights.shape == (len(window.v), len(window.u))
     # At yaw pi/2 the closing direction u is the bin's +y and v is the bin's -x.
-    assert window[rows // 2, -1] == pytest.approx(0.0, abs=1e-4)
-    assert window[-1, cols // 2] == pytest.approx(-0.03, abs=step)
+    assert window.heights[rows // 2, -1] == pytest.approx(0.0, abs=1e-4)
+    assert window.heights[-1, cols // 2] == pytest.approx(-0.03, abs=window.step_m)
 
 
 def test_bad_parameters_are_refused():
