@@ -1,7 +1,7 @@
 """The fully convolutional actor-critic of 6-DoF grasping (thesis section 5.3).
 
-:class:`ActorCriticFCN` (5.3.1, Fig. 5.15): the base layers of the planar grasp network
-(:data:`pipeline.networks.HIDDEN_CHANNELS`) shared by two heads of 1 x 1 convolutions. The
+The network, :class:`pipeline.networks.ActorCriticFCN` (5.3.1, Fig. 5.15), is the base layers
+of the planar grasp network shared by two heads of 1 x 1 convolutions. The
 *actor* proposes :data:`NUM_HYPOTHESES` non-planar actions ``(dz, b, c)`` at every planar pose;
 the *critic* maps the base features and one action, concatenated at its first layer, to two
 logits per primitive, the grasp reward r_g (eq. 5.5) and the behaviour-cloning reward r_b
@@ -29,96 +29,28 @@ import numpy as np
 import torch
 from torch import nn
 
-from pipeline.networks import HIDDEN_CHANNELS, LEAKY_SLOPE, base_layers
+from pipeline.networks import (
+    ACTION_LIMITS,
+    ACTION_NAMES,
+    NUM_HYPOTHESES,
+    ActorCriticFCN,
+)
 
-ACTION_NAMES = ("dz", "b", "c")
-ACTION_LIMITS = (0.03, 0.5, 0.5)
-"""Bounds of the actor's actions: metres of height offset, radians of b and c (the lateral
-angles of Fig. 5.14 stay within about 0.5 rad)."""
-NUM_HYPOTHESES = 3
-"""N_a, the actor's action hypotheses per planar pose (5.3.1: "in the order of three")."""
-HEAD_CHANNELS = 64
+__all__ = [
+    "ACTION_LIMITS",
+    "ACTION_NAMES",
+    "ACTION_NOISE_STD",
+    "NUM_HYPOTHESES",
+    "ActorCriticFCN",
+    "action_noise",
+    "actor_loss",
+    "critic_loss",
+    "noise_actions",
+    "weighted_reward",
+]
+
 ACTION_NOISE_STD = (0.01, 0.1, 0.1)
 """Standard deviations of eq. 5.8's exploration noise on (dz, b, c), scaled by epsilon_a."""
-
-
-class ActorCriticFCN(nn.Module):
-    """(B, C, H, W) image -> actions (B, N_a, 3, H', W') and reward logits (B, N_a, 2P, H', W').
-
-    The logits are the critic's of each hypothesis: channels ``[0, P)`` the grasp reward
-    r_g, ``[P, 2P)`` the behaviour-cloning reward r_b, per primitive. ``critic(features,
-    action)`` scores any action, e.g. a recorded one in training.
-    """
-
-    def __init__(
-        self,
-        in_channels: int = 4,
-        num_primitives: int = 4,
-        num_hypotheses: int = NUM_HYPOTHESES,
-        head_channels: int = HEAD_CHANNELS,
-    ) -> None:
-        super().__init__()
-        if num_hypotheses < 1:
-            raise ValueError(f"num_hypotheses must be >= 1, got {num_hypotheses}")
-        self.in_channels = in_channels
-        self.num_primitives = num_primitives
-        self.num_hypotheses = num_hypotheses
-        self.base = base_layers(in_channels)
-        features = HIDDEN_CHANNELS[-1]
-        actions = len(ACTION_NAMES)
-        self.actor_head = nn.Sequential(
-            nn.Conv2d(features, head_channels, 1),
-            nn.LeakyReLU(LEAKY_SLOPE),
-            nn.Conv2d(head_channels, num_hypotheses * actions, 1),
-        )
-        self.critic_head = nn.Sequential(
-            nn.Conv2d(features + actions, head_channels, 1),
-            nn.LeakyReLU(LEAKY_SLOPE),
-            nn.Conv2d(head_channels, head_channels, 1),
-            nn.LeakyReLU(LEAKY_SLOPE),
-            nn.Conv2d(head_channels, 2 * num_primitives, 1),
-        )
-        self.register_buffer("limits", torch.tensor(ACTION_LIMITS).view(1, actions, 1, 1))
-
-    def features(self, image: torch.Tensor) -> torch.Tensor:
-        """image: (B, C, H, W), H, W >= 32. Returns the base features (B, F, H', W')."""
-        if image.ndim != 4 or image.shape[1] != self.in_channels:
-            raise ValueError(f"expected (B, {self.in_channels}, H, W), got {tuple(image.shape)}")
-        return self.base(image)
-
-    def actor(self, features: torch.Tensor) -> torch.Tensor:
-        """(B, F, H', W') -> actions (B, N_a, 3, H', W') within :data:`ACTION_LIMITS`."""
-        b, _, h, w = features.shape
-        raw = self.actor_head(features).view(b * self.num_hypotheses, -1, h, w)
-        return (torch.tanh(raw) * self.limits).view(b, self.num_hypotheses, -1, h, w)
-
-    def critic(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """Reward logits (B, 2P, H', W') of ``action`` (B, 3, H', W') or (B, 3), broadcast
-        over the positions, given the base features (B, F, H', W')."""
-        if action.ndim == 2:
-            action = action[:, :, None, None].expand(-1, -1, *features.shape[2:])
-        return self.critic_head(torch.cat([features, action / self.limits], dim=1))
-
-    def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.propose(self.features(image))
-
-    def propose(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The actor's hypotheses on base features and the critic's logits of each: actions
-        (B, N_a, 3, H', W'), logits (B, N_a, 2P, H', W'). The actor's training calls it on
-        features computed without gradients (the base stays fixed)."""
-        actions = self.actor(features)
-        logits = torch.stack(
-            [self.critic(features, actions[:, j]) for j in range(self.num_hypotheses)], dim=1
-        )
-        return actions, logits
-
-    def critic_parameters(self) -> list[nn.Parameter]:
-        """What the critic's training updates: the base and the critic head."""
-        return [*self.base.parameters(), *self.critic_head.parameters()]
-
-    def actor_parameters(self) -> list[nn.Parameter]:
-        """What the actor's training updates (the base stays fixed, 5.3.2)."""
-        return list(self.actor_head.parameters())
 
 
 def weighted_reward(logits: torch.Tensor, bc_weight: float, dim: int = 1) -> torch.Tensor:

@@ -135,7 +135,7 @@ class Decision:
     end-to-end total."""
 
 
-def _ms(start: float) -> float:
+def elapsed_ms(start: float) -> float:
     return (time.perf_counter() - start) * 1e3
 
 
@@ -270,33 +270,53 @@ class GraspController:
         :func:`pipeline.resample.resample_depth`). Returns rewards (R, P, H', W').
         """
         start = time.perf_counter()
+        plan, outputs, timings = self._forward(depth, color, camera, bin_geometry)
+        step = time.perf_counter()
+        rewards = self._scatter(plan, [torch.sigmoid(o) for o in outputs])
+        timings["postprocess"] = elapsed_ms(step)
+        timings["total"] = elapsed_ms(start)
+        return Inference(rewards, plan, timings, seen=SeenImage.of(depth, camera))
+
+    def _forward(
+        self,
+        depth: np.ndarray,
+        color: np.ndarray | None,
+        camera: OrthographicCamera,
+        bin_geometry: BinGeometry,
+    ) -> tuple[EvaluationPlan, list[torch.Tensor], dict[str, float]]:
+        """The plan, the network's raw outputs per rotation group (each (G, K, h, w)) and the
+        preprocess, rotate and network timings (ms)."""
+        start = time.perf_counter()
         plan = self.plan(camera, bin_geometry)
         source = self.network_image(depth, color, camera, bin_geometry)[None]  # (1, C, H, W)
-        timings = {"preprocess": _ms(start)}
+        timings = {"preprocess": elapsed_ms(start)}
 
         step = time.perf_counter()
         canvases = [
             _sample(source.expand(len(g.rotations), -1, -1, -1), g.grid) for g in plan.groups
         ]  # each (G, C, (h-1)*2+32, (w-1)*2+32)
-        timings["rotate"] = _ms(step)
+        timings["rotate"] = elapsed_ms(step)
 
         step = time.perf_counter()
-        logits = [self._network(c) for c in canvases]  # each (G, P, h, w)
-        timings["network"] = _ms(step)
+        outputs = [self._network(c) for c in canvases]  # each (G, K, h, w)
+        timings["network"] = elapsed_ms(step)
+        return plan, outputs, timings
 
-        step = time.perf_counter()
+    @staticmethod
+    def _scatter(plan: EvaluationPlan, outputs: list[torch.Tensor]) -> np.ndarray:
+        """Per-group outputs (G, K, h, w) -> (R, K, H', W') float32 on the rotations' output
+        grids, 0 outside the evaluated rectangles."""
         n = plan.output_px
-        rewards = np.zeros((len(plan.angles), len(self.manifest.primitives), n, n), np.float32)
-        for group, group_logits in zip(plan.groups, logits, strict=True):
+        channels = outputs[0].shape[1]
+        out = np.zeros((len(plan.angles), channels, n, n), np.float32)
+        for group, values in zip(plan.groups, outputs, strict=True):
             h, w = group.shape
-            probabilities = torch.sigmoid(group_logits).numpy()
+            array = values.numpy()
             for k, (r, i, j) in enumerate(
                 zip(group.rotations, group.rows, group.cols, strict=True)
             ):
-                rewards[r, :, i : i + h, j : j + w] = probabilities[k]
-        timings["postprocess"] = _ms(step)
-        timings["total"] = _ms(start)
-        return Inference(rewards, plan, timings, seen=SeenImage.of(depth, camera))
+                out[r, :, i : i + h, j : j + w] = array[k]
+        return out
 
     def _network(self, canvases: torch.Tensor) -> torch.Tensor:
         """(G, C, h', w') canvases -> (G, P, h, w) logits; a conditioned controller adds inputs."""
@@ -372,7 +392,7 @@ class GraspController:
         r, k, i, j = (int(v) for v in np.unravel_index(index, rewards.shape))
         p = int(channels[k])
         timings = dict(inference.timings_ms)
-        timings["select"] = _ms(start)
+        timings["select"] = elapsed_ms(start)
 
         step = time.perf_counter()
         primitive = self.manifest.primitives[p]
@@ -387,16 +407,16 @@ class GraspController:
             width, z = 0.0, SHIFT_HEIGHT_M
         pose = Pose(x, y, z, angle)
         u, v = camera.xy_to_pixel(x, y)
-        timings["height"] = _ms(step)
+        timings["height"] = elapsed_ms(step)
         if self.lateral is not None and primitive.kind == "grasp":
             step = time.perf_counter()
             pose, _ = self.lateral.adapt(heights, camera, pose, width)
-            timings["lateral"] = _ms(step)
+            timings["lateral"] = elapsed_ms(step)
 
         step = time.perf_counter()
         heatmap = self.heatmap(inference, kind)
-        timings["heatmap"] = _ms(step)
-        timings["total"] = inference.timings_ms["total"] + _ms(start)
+        timings["heatmap"] = elapsed_ms(step)
+        timings["total"] = inference.timings_ms["total"] + elapsed_ms(start)
         return Decision(
             primitive_index=p,
             primitive=primitive.name,

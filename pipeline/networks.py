@@ -15,6 +15,10 @@ concatenated at its third last layer.
 Pick-and-place (chapter 6, Fig. 6.4) has :class:`PickPlaceNet`: a grasp and a place
 :class:`RewardEmbeddingFCN` (reward and action embedding at every position) and the dense
 :class:`MergeNet` on the difference of their embeddings.
+
+6-DoF grasping (section 5.3.1, Fig. 5.15) has :class:`ActorCriticFCN`: the grasp FCN's base
+with an actor head (non-planar actions per planar pose) and a critic head (grasp and
+behaviour-cloning rewards of an action).
 """
 
 from __future__ import annotations
@@ -328,6 +332,113 @@ class PickPlaceNet(nn.Module):
         return g[:, :r], p[:, 0], merged
 
 
+ACTOR_CRITIC_NETWORK = "actor_critic"
+ACTION_NAMES = ("dz", "b", "c")
+ACTION_LIMITS = (0.03, 0.5, 0.5)
+"""Bounds of the actor's actions: metres of height offset, radians of b and c (the lateral
+angles of Fig. 5.14 stay within about 0.5 rad)."""
+NUM_HYPOTHESES = 3
+"""N_a, the actor's action hypotheses per planar pose (5.3.1: "in the order of three")."""
+HEAD_CHANNELS = 64
+
+
+class ActorCriticFCN(nn.Module):
+    """The fully convolutional actor-critic of 6-DoF grasping (thesis 5.3.1, Fig. 5.15).
+
+    The base layers of :class:`GraspFCN` shared by two heads of 1 x 1 convolutions: the actor
+    proposes ``num_hypotheses`` actions ``(dz, b, c)`` per planar pose (bounded by
+    :data:`ACTION_LIMITS`, a scaled tanh), the critic maps the base features and one action,
+    concatenated at its first layer, to two logits per primitive: r_g (eq. 5.5) in channels
+    ``[0, P)``, r_b (eq. 5.6) in ``[P, 2P)``. :meth:`propose` gives actions (B, N_a, 3, H', W')
+    and their logits (B, N_a, 2P, H', W'); ``forward`` packs both into one tensor of
+    :meth:`packed_channels` channels (the graph a controller runs, :meth:`unpack` splits it);
+    :meth:`critic` scores any action, e.g. a recorded one in training. Losses and noise are
+    in :mod:`pipeline.actor_critic`.
+    """
+
+    def __init__(
+        self,
+        in_channels: int = 4,
+        num_primitives: int = 4,
+        num_hypotheses: int = NUM_HYPOTHESES,
+        head_channels: int = HEAD_CHANNELS,
+    ) -> None:
+        super().__init__()
+        if num_hypotheses < 1:
+            raise ValueError(f"num_hypotheses must be >= 1, got {num_hypotheses}")
+        self.in_channels = in_channels
+        self.num_primitives = num_primitives
+        self.num_hypotheses = num_hypotheses
+        self.base = base_layers(in_channels)
+        features = HIDDEN_CHANNELS[-1]
+        actions = len(ACTION_NAMES)
+        self.actor_head = nn.Sequential(
+            nn.Conv2d(features, head_channels, 1),
+            nn.LeakyReLU(LEAKY_SLOPE),
+            nn.Conv2d(head_channels, num_hypotheses * actions, 1),
+        )
+        self.critic_head = nn.Sequential(
+            nn.Conv2d(features + actions, head_channels, 1),
+            nn.LeakyReLU(LEAKY_SLOPE),
+            nn.Conv2d(head_channels, head_channels, 1),
+            nn.LeakyReLU(LEAKY_SLOPE),
+            nn.Conv2d(head_channels, 2 * num_primitives, 1),
+        )
+        self.register_buffer("limits", torch.tensor(ACTION_LIMITS).view(1, actions, 1, 1))
+
+    def features(self, image: torch.Tensor) -> torch.Tensor:
+        """image: (B, C, H, W), H, W >= 32. Returns the base features (B, F, H', W')."""
+        if image.ndim != 4 or image.shape[1] != self.in_channels:
+            raise ValueError(f"expected (B, {self.in_channels}, H, W), got {tuple(image.shape)}")
+        return self.base(image)
+
+    def actor(self, features: torch.Tensor) -> torch.Tensor:
+        """(B, F, H', W') -> actions (B, N_a, 3, H', W') within :data:`ACTION_LIMITS`."""
+        b, _, h, w = features.shape
+        raw = self.actor_head(features).view(b * self.num_hypotheses, -1, h, w)
+        return (torch.tanh(raw) * self.limits).view(b, self.num_hypotheses, -1, h, w)
+
+    def critic(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Reward logits (B, 2P, H', W') of ``action`` (B, 3, H', W') or (B, 3), broadcast
+        over the positions, given the base features (B, F, H', W')."""
+        if action.ndim == 2:
+            action = action[:, :, None, None].expand(-1, -1, *features.shape[2:])
+        return self.critic_head(torch.cat([features, action / self.limits], dim=1))
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, C, H, W) -> (B, N_a * (3 + 2P), H', W'): each hypothesis' action, then its
+        logits (:meth:`unpack`)."""
+        actions, logits = self.propose(self.features(image))
+        return torch.cat([actions, logits], dim=2).flatten(1, 2)
+
+    def packed_channels(self) -> int:
+        return self.num_hypotheses * (len(ACTION_NAMES) + 2 * self.num_primitives)
+
+    def unpack(self, packed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The output of ``forward`` -> actions (B, N_a, 3, H', W'), logits (B, N_a, 2P, H', W')."""
+        b, _, h, w = packed.shape
+        per = packed.view(b, self.num_hypotheses, -1, h, w)
+        return per[:, :, : len(ACTION_NAMES)], per[:, :, len(ACTION_NAMES) :]
+
+    def propose(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The actor's hypotheses on base features and the critic's logits of each: actions
+        (B, N_a, 3, H', W'), logits (B, N_a, 2P, H', W'). The actor's training calls it on
+        features computed without gradients (the base stays fixed)."""
+        actions = self.actor(features)
+        logits = torch.stack(
+            [self.critic(features, actions[:, j]) for j in range(self.num_hypotheses)], dim=1
+        )
+        return actions, logits
+
+    def critic_parameters(self) -> list[nn.Parameter]:
+        """What the critic's training updates: the base and the critic head."""
+        return [*self.base.parameters(), *self.critic_head.parameters()]
+
+    def actor_parameters(self) -> list[nn.Parameter]:
+        """What the actor's training updates (the base stays fixed, 5.3.2)."""
+        return list(self.actor_head.parameters())
+
+
 def num_outputs(network_args: dict) -> int:
     """Output channels of a network from its constructor arguments (any class above; for
     :class:`PickPlaceNet` the grasp primitives)."""
@@ -348,6 +459,7 @@ NETWORKS: dict[str, type[nn.Module]] = {
     "object_embedding": ObjectNet,
     "semantic_grasp": SemanticGraspFCN,
     "pick_and_place": PickPlaceNet,
+    ACTOR_CRITIC_NETWORK: ActorCriticFCN,
 }
 """Network name (params, manifest ``network``) -> class."""
 

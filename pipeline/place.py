@@ -58,7 +58,7 @@ from pipeline.artifacts import (
     load_manifest,
     load_torch_model,
 )
-from pipeline.controller import _ms
+from pipeline.controller import elapsed_ms
 from pipeline.geometry import BinGeometry, OrthographicCamera, Pose, rotation_angles
 from pipeline.grasp_height import action_height, place_height
 from pipeline.inference.backends import check_graph, onnx_session
@@ -430,7 +430,7 @@ class PickPlaceController:
                 network_image(goal_depth, goal_color, place_camera, place_plan, self.manifest),
             ]
         )  # (2C, H, W): place scene, then goal, rotated together (Fig. 6.7 step 2)
-        timings = {"preprocess": _ms(start)}
+        timings = {"preprocess": elapsed_ms(start)}
 
         step = time.perf_counter()
         canvases = {
@@ -442,20 +442,20 @@ class PickPlaceController:
                 ("place", place_image, place_plan.groups),
             )
         }  # each (G, C or 2C, (h-1)*2+32, (w-1)*2+32)
-        timings["rotate"] = _ms(step)
+        timings["rotate"] = elapsed_ms(step)
 
         step = time.perf_counter()
         grasp_out = [self.backend.grasp(c) for c in canvases["grasp"]]  # (G, P + E, h, w)
-        timings["grasp_network"] = _ms(step)
+        timings["grasp_network"] = elapsed_ms(step)
         step = time.perf_counter()
         place_out = [self.backend.place(c) for c in canvases["place"]]  # (G, 1 + E, h, w)
-        timings["place_network"] = _ms(step)
+        timings["place_network"] = elapsed_ms(step)
 
         step = time.perf_counter()
         psi_g, z_g = _scatter(grasp_plan, grasp_out, len(self.manifest.primitives))
         psi_p1, z_p = _scatter(place_plan, place_out, 1)
-        timings["postprocess"] = _ms(step)
-        timings["total"] = _ms(start)
+        timings["postprocess"] = elapsed_ms(step)
+        timings["total"] = elapsed_ms(start)
         seen = (SeenImage.of(grasp_depth, grasp_camera), SeenImage.of(place_depth, place_camera))
         return PickPlaceInference(
             psi_g,
@@ -580,13 +580,13 @@ class PickPlaceController:
         else:
             grasp_index = proposals(psi_g, grasp_valid, n)
             place_index = proposals(psi_p1, place_valid, n)
-        timings["sample"] = _ms(start)
+        timings["sample"] = elapsed_ms(start)
 
         step = time.perf_counter()
         r_g, _, i_g, j_g = np.unravel_index(grasp_index, inference.psi_g.shape)
         r_p, i_p, j_p = np.unravel_index(place_index, inference.psi_p1.shape)
         pair_psi_p = self._merge(inference.z_g[r_g, i_g, j_g], inference.z_p[r_p, i_p, j_p])
-        timings["merge"] = _ms(step)
+        timings["merge"] = elapsed_ms(step)
 
         step = time.perf_counter()
         second = psi_p1[place_index][None, :] if separated else pair_psi_p
@@ -611,7 +611,7 @@ class PickPlaceController:
                 psi_p=pair_psi_p,
                 reward=pair_reward,
             )
-        timings["select"] = _ms(step)
+        timings["select"] = elapsed_ms(step)
 
         step = time.perf_counter()
         rg, k, ig, jg = (int(v) for v in np.unravel_index(g, inference.psi_g.shape))
@@ -629,12 +629,12 @@ class PickPlaceController:
             inference.place_bin.depth_m,
         )
         place_pose = Pose(px, py, pz, float(place_plan.angles[rp]))
-        timings["height"] = _ms(step)
+        timings["height"] = elapsed_ms(step)
 
         step = time.perf_counter()
         grasp_heatmap, place_heatmap = self.heatmaps(inference)
-        timings["heatmap"] = _ms(step)
-        timings["total"] = inference.timings_ms["total"] + _ms(start)
+        timings["heatmap"] = elapsed_ms(step)
+        timings["total"] = inference.timings_ms["total"] + elapsed_ms(start)
         return PickPlaceDecision(
             grasp_primitive_index=k,
             grasp_primitive=primitive.name,

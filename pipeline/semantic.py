@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from pipeline.artifacts import ArtifactError, ModelManifest, PrimitiveInfo, load_manifest
-from pipeline.controller import Decision, GraspController, Inference, _check_manifest, _ms
+from pipeline.controller import Decision, GraspController, Inference, _check_manifest, elapsed_ms
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.inference.backends import BACKENDS, DEFAULT_BACKEND, Backend, resolve_backend
 from pipeline.inference.plan import MASK_MARGIN_M, ControllerError
@@ -245,7 +245,7 @@ class SemanticController(GraspController):
                 self._cache.pop(next(iter(self._cache)))
             self._cache[key] = embedding
         self._target = key
-        return {"embedding": _ms(start), "embedding_cached": float(cached)}
+        return {"embedding": elapsed_ms(start), "embedding_cached": float(cached)}
 
     def _network(self, canvases: torch.Tensor) -> torch.Tensor:
         """(G, C, h', w') canvases -> (G, 2P, h, w) logits for the target's embedding."""
@@ -286,7 +286,7 @@ class SemanticController(GraspController):
         rewards = inference.rewards.copy()
         r_g, r_o = inference.rewards[:, :p], inference.rewards[:, p:]  # each (R, P, H', W')
         rewards[:, :p] = r_g ** (1.0 - object_weight) * r_o**object_weight
-        combine = _ms(start)
+        combine = elapsed_ms(start)
         timings = inference.timings_ms | {
             "combine": combine,
             "total": inference.timings_ms["total"] + combine,
@@ -334,5 +334,5 @@ class SemanticController(GraspController):
         target = self.set_target(object_color)
         inference = self.combined(self.infer(depth, color, camera, bin_geometry), object_weight)
         decision = self.select(inference, strategy, rng, depth, camera)
-        timings = decision.timings_ms | target | {"total": _ms(start)}
+        timings = decision.timings_ms | target | {"total": elapsed_ms(start)}
         return replace(decision, timings_ms=timings)

@@ -81,6 +81,12 @@ def main(
         help="Selection for --policy model: top:N, prob:n, egreedy:EPS:<fallback>:<greedy>, "
         "random (default prob:2).",
     ),
+    action_noise: float | None = typer.Option(
+        None,
+        "--action-noise",
+        help="For --policy model with an actor-critic model (6-DoF, section 5.3): the scale "
+        "epsilon_a of the Gaussian exploration noise on (dz, b, c) (eq. 5.8).",
+    ),
     round_index: int = typer.Option(
         0, "--round", help="Self-supervised round, recorded in the logs' metadata."
     ),
@@ -126,6 +132,7 @@ def main(
             executor=executor,
             address=address,
             controller_url=controller_url,
+            action_noise=action_noise,
         )
         summary = collect(job, force=force, resume=resume, progress=not quiet)
     except (ValueError, OSError) as error:

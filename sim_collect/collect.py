@@ -104,6 +104,8 @@ class CollectJob:
     controller_url: str | None = None
     """A controller service (:mod:`pipeline.serve`) the grasp task's ``"model"`` policy calls
     instead of loading ``model_dir``."""
+    action_noise: float | None = None
+    """epsilon_a of eq. 5.8: the exploration noise of an actor-critic ``"model"`` (5.3.2)."""
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)
@@ -120,6 +122,7 @@ class CollectJob:
                 strategy=self.strategy,
                 task=self.task,
                 controller_url=self.controller_url,
+                action_noise=self.action_noise,
             )
             for i, n in enumerate(sizes)
         ]
@@ -134,10 +137,15 @@ def _validate_policy(job: CollectJob) -> None:
         raise ValueError(f"unknown policy {job.policy!r}; known: {known}")
     lateral = lateral_options(job.config, job.task, job.policy)
     if job.policy not in MODEL_POLICIES:
-        if job.model_dir is not None or job.strategy is not None or job.controller_url:
+        if (
+            job.model_dir is not None
+            or job.strategy is not None
+            or job.controller_url
+            or job.action_noise is not None
+        ):
             raise ValueError(
-                f"a model folder, controller URL and strategy apply to policy 'model', not "
-                f"{job.policy!r}"
+                f"a model folder, controller URL, strategy and action noise apply to policy "
+                f"'model', not {job.policy!r}"
             )
         return
     if job.controller_url is not None:

@@ -116,6 +116,8 @@ class ScenarioResult:
     trials: int = 0
     attempts: int = 0
     successes: int = 0
+    collisions: int = 0
+    """Attempts whose approach the force sensor stopped (section 5.3.3's collision rate)."""
     motion_s: float = 0.0
     controller_ms: list[float] = field(default_factory=list)
     step_ms: dict[str, list[float]] = field(default_factory=dict)
@@ -160,6 +162,7 @@ class ScenarioResult:
             "grasp_rate_se": self.grasp_rate_se,
             "attempts": self.attempts,
             "successes": self.successes,
+            "collision_rate": self.collisions / self.attempts if self.attempts else 0.0,
             "trials": self.trials,
             "incomplete_trials": self.incomplete_trials,
             "picks_per_hour": self.picks_per_hour,
@@ -310,6 +313,7 @@ def run_trial(
         attempts += 1
         last_success = outcome.grasp_success
         taken += int(outcome.grasp_success)
+        result.collisions += int(outcome.collision)
         result.motion_s += outcome.duration_s
         if outcome.grasp_success:
             cell.settle()

@@ -64,6 +64,8 @@ class ShardSpec:
     controller_url: str | None = None
     """The controller service a model policy (every task's ``"model"``, the place task's
     ``"grasp_model"``) calls instead of loading ``model_dir`` (:mod:`pipeline.serve`)."""
+    action_noise: float | None = None
+    """epsilon_a of eq. 5.8 for an actor-critic ``"model"`` (section 5.3.2; None: none)."""
 
     def policy_options(self) -> dict:
         """The keyword arguments of :func:`make_policy` beyond the policy name and widths."""
@@ -71,6 +73,7 @@ class ShardSpec:
             "model_dir": self.model_dir,
             "strategy": self.strategy,
             "controller_url": self.controller_url,
+            "action_noise": self.action_noise,
         }
         return {k: v for k, v in options.items() if v is not None}
 

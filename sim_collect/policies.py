@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pipeline.actor_critic_controller import ActorCriticController, is_actor_critic
 from pipeline.adaptive import LateralAdapter
 from pipeline.controller import GraspController
 from pipeline.geometry import (
@@ -166,7 +167,8 @@ class PlanarModel:
 def load_planar_model(
     model_dir: Path | None, controller_url: str | None, backend: str = DEFAULT_BACKEND
 ) -> PlanarModel:
-    """The model folder ``model_dir`` loaded here, or the service at ``controller_url`` (one)."""
+    """The model folder ``model_dir`` loaded here (a planar or, section 5.3, an actor-critic
+    model), or the service at ``controller_url`` (one)."""
     if (model_dir is None) == (controller_url is None):
         raise ValueError("the model policy needs a model folder or a controller URL (one)")
     if controller_url is not None:
@@ -177,7 +179,8 @@ def load_planar_model(
             None, client, health["model_id"], health["needs_color"], primitives, controller_url
         )
     # One thread per shard, whatever the number of workers: a log must not depend on it.
-    controller = GraspController.from_folder(
+    kind = ActorCriticController if is_actor_critic(model_dir) else GraspController
+    controller = kind.from_folder(
         model_dir, backend=backend, num_threads=MODEL_POLICY_THREADS, mask_margin_m=BIN_MARGIN_M
     )
     manifest = controller.manifest
@@ -209,13 +212,22 @@ class ModelPolicy:
         backend: str = DEFAULT_BACKEND,
         controller_url: str | None = None,
         lateral: LateralAdapter | None = None,
+        action_noise: float = 0.0,
     ) -> None:
         self.strategy = parse_strategy(strategy)
         if lateral is not None and controller_url is not None:
             raise ValueError("6-DoF grasping (lateral hinges) runs the model in this process")
         model = load_planar_model(model_dir, controller_url, backend)
         self.controller, self.client = model.controller, model.client
-        if self.controller is not None:
+        if isinstance(self.controller, ActorCriticController):
+            # The actor chooses b and c (section 5.3): no model-based adaptation.
+            self.controller.action_noise = action_noise
+        elif action_noise:
+            raise ValueError(
+                f"action_noise (eq. 5.8) is the actor-critic's exploration; {model.source} is a "
+                "planar model"
+            )
+        elif self.controller is not None:
             self.controller.lateral = lateral
         self.model_id, self.needs_color = model.model_id, model.needs_color
         widths = [p["gripper_width_m"] for p in model.primitives if p["kind"] == "grasp"]
@@ -348,11 +360,20 @@ class OracleLookaheadPolicy(OraclePolicy):
         return self.oracle.choose(cell, scene, observation.depth, execute, restore=True)
 
 
+def _demonstrator(widths_m: tuple[float, ...], **options):
+    """The scripted demonstrator of section 5.3 (:mod:`sim_collect.demonstrator`; imported
+    when made, since it builds on this module's policies)."""
+    from sim_collect.demonstrator import DemonstratorPolicy
+
+    return DemonstratorPolicy(widths_m, **options)
+
+
 GRASP_POLICIES: dict[str, Callable] = {
     "random": RandomPolicy,
     "model": ModelPolicy,
     "oracle": OraclePolicy,
     "oracle_lookahead": OracleLookaheadPolicy,
+    "demonstrator": _demonstrator,
 }
 """Policy name (``--policy``) of the grasp task -> constructor (grasp widths, options)."""
 SEMANTIC_POLICIES: dict[str, Callable] = {
@@ -364,8 +385,9 @@ SEMANTIC_POLICIES: dict[str, Callable] = {
 loop; section 5.5.3)."""
 
 
-LATERAL_POLICIES = ("random", "model")
-"""Grasp policies that adapt their grasps' lateral angles on a 6-DoF cell (section 5.2)."""
+LATERAL_POLICIES = ("random", "model", "demonstrator")
+"""Grasp policies that adapt their grasps' lateral angles on a 6-DoF cell (section 5.2; the
+demonstrator of 5.3 tilts its ground-truth grasps with the same adapter)."""
 
 
 def lateral_options(config: CellConfig, task: str, policy: str) -> dict:

@@ -5,7 +5,8 @@ self-supervised loop) and writes a metrics file with the collection summary. Rou
 the first name the previous round's exported model (``model``) and a selection strategy
 (``strategy``, section 3.7). ``task: shift`` runs the shifting loop of section 5.4.1 instead
 of bin picking. ``executor: ray`` (and ``address``) runs the shards as Ray tasks
-(:mod:`sim_collect.ray_executor`), with the same logs.
+(:mod:`sim_collect.ray_executor`), with the same logs. ``action_noise`` is eq. 5.8's
+exploration noise of an actor-critic model (section 5.3.2).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ KEYS = {
     "cell",
     "executor",
     "address",
+    "action_noise",
 }
 
 
@@ -67,6 +69,7 @@ def main(argv: list[str] | None = None) -> None:
         task=str(section.get("task", "grasp")),
         executor=str(section.get("executor", "local")),
         address=section.get("address"),
+        action_noise=section.get("action_noise"),
     )
     try:
         summary = collect(job, force=True)

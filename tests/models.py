@@ -1,5 +1,5 @@
 """Model folders for tests: untrained networks with complete manifests (grasp, grasp+shift,
-semantic grasping with its object network)."""
+semantic grasping with its object network, the 6-DoF actor-critic)."""
 
 from __future__ import annotations
 
@@ -26,7 +26,14 @@ from pipeline.geometry import (
     SHIFT_BIN_INNER_M,
     SHIFT_DIRECTIONS,
 )
-from pipeline.networks import EMBEDDING_DIM, GraspFCN, ObjectNet, SemanticGraspFCN
+from pipeline.networks import (
+    ACTOR_CRITIC_NETWORK,
+    EMBEDDING_DIM,
+    ActorCriticFCN,
+    GraspFCN,
+    ObjectNet,
+    SemanticGraspFCN,
+)
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M
 from pipeline.training.config import TrainShiftConfig
 from pipeline.training.shift import combine, combined_manifest
@@ -97,6 +104,23 @@ def write_model_folder(
     return save_artifact(
         folder, model, grasp_manifest(in_channels), onnx_writer=export_onnx if onnx else None
     )
+
+
+def write_actor_critic_folder(
+    folder: Path, seed: int = 0, bc_weight: float = 0.0, onnx: bool = False
+) -> ModelManifest:
+    """An untrained actor-critic folder (section 5.3) as ``train_actor_critic`` writes it, its
+    actor trained for ``bc_weight`` (``onnx``: as exported)."""
+    torch.manual_seed(seed)
+    model = _with_batch_norm_statistics(ActorCriticFCN(in_channels=4))
+    base = grasp_manifest()
+    manifest = replace(
+        base,
+        network=ACTOR_CRITIC_NETWORK,
+        network_args={**base.network_args, "num_hypotheses": model.num_hypotheses},
+        training={"bc_weight": bc_weight},
+    )
+    return save_artifact(folder, model, manifest, onnx_writer=export_onnx if onnx else None)
 
 
 def write_combined_model_folder(

@@ -45,7 +45,7 @@ from pipeline.artifacts import (
     network_arguments,
     read_model_file,
 )
-from pipeline.networks import SemanticGraspFCN
+from pipeline.networks import ACTION_NAMES, ACTOR_CRITIC_NETWORK, SemanticGraspFCN
 from pipeline.object_image import OBJECT_NETWORK, SEMANTIC_NETWORK
 
 AUTO_BACKEND = "auto"
@@ -107,7 +107,8 @@ def check_graph(
 def graph_shapes(manifest: ModelManifest) -> tuple[list[Shape], list[Shape]]:
     """The inputs and outputs ``model.onnx`` of ``manifest``'s network has (see
     :mod:`pipeline.export`): (B, C, H, W) image [and (B, E) embedding] -> (B, P, H', W')
-    logits, or for the object NN (B, 3, S, S) -> (B, E)."""
+    logits, for the object NN (B, 3, S, S) -> (B, E), for the actor-critic (B, C, H, W) ->
+    its packed actions and logits (B, N_a (3 + 2P), H', W')."""
     args = network_arguments(manifest.network, manifest.network_args)
     c, p = len(manifest.input_channels), len(manifest.primitives)
     if manifest.network == OBJECT_NETWORK:
@@ -118,6 +119,9 @@ def graph_shapes(manifest: ModelManifest) -> tuple[list[Shape], list[Shape]]:
         return [image, (None, args["embedding_dim"])], [logits]
     if manifest.network in ("grasp", "grasp_shift"):
         return [image], [logits]
+    if manifest.network == ACTOR_CRITIC_NETWORK:
+        packed = args["num_hypotheses"] * (len(ACTION_NAMES) + 2 * args["num_primitives"])
+        return [image], [(None, packed, None, None)]
     raise ArtifactError(f"the {manifest.network!r} network has no {ONNX_FILE}")
 
 

@@ -14,7 +14,7 @@ import contextlib
 import json
 import os
 import shutil
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import asdict
 from pathlib import Path
 
@@ -136,10 +136,12 @@ def write_training_folder(
     manifest: ModelManifest,
     result: FitResult,
     plot_options: dict | None = None,
+    extra: Callable[[Path], None] | None = None,
 ) -> dict:
     """Write the model folder with its metrics and curves; returns the summary written.
 
-    ``plot_options`` are keyword arguments of :func:`pipeline.training.plots.plot_curves`.
+    ``plot_options`` are keyword arguments of :func:`pipeline.training.plots.plot_curves`;
+    ``extra(folder)`` writes further files into the folder before it replaces ``out_dir``.
     """
     out_dir = Path(out_dir)
     staging = out_dir.with_name(f".{out_dir.name}.staging")
@@ -153,6 +155,8 @@ def write_training_folder(
     (staging / METRICS_FILE).write_text(json.dumps(summary, indent=2, sort_keys=True))
     write_curves_csv(result.history, staging / CURVES_CSV)
     plot_curves(result.history, staging / CURVES_PNG, result.best_epoch, **(plot_options or {}))
+    if extra is not None:
+        extra(staging)
     if out_dir.exists():
         shutil.rmtree(out_dir)
     os.replace(staging, out_dir)

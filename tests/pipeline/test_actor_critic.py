@@ -25,10 +25,10 @@ def net() -> ActorCriticFCN:
 
 def test_a_window_gives_one_pose_and_a_canvas_a_heatmap_of_actions_and_rewards(net):
     with torch.no_grad():
-        actions, logits = net(torch.randn(2, 4, 32, 32))
+        actions, logits = net.unpack(net(torch.randn(2, 4, 32, 32)))
         assert actions.shape == (2, 3, 3, 1, 1) and logits.shape == (2, 3, 8, 1, 1)
         canvas = torch.randn(1, 4, 64, 80)
-        actions, logits = net(canvas)
+        actions, logits = net.unpack(net(canvas))
     h, w = output_size(64), output_size(80)
     assert actions.shape == (1, 3, 3, h, w) and logits.shape == (1, 3, 8, h, w)
     limits = torch.tensor(ACTION_LIMITS).view(1, 1, 3, 1, 1)
@@ -38,9 +38,9 @@ def test_a_window_gives_one_pose_and_a_canvas_a_heatmap_of_actions_and_rewards(n
 def test_the_canvas_output_at_a_pose_is_the_windows(net):
     canvas = torch.randn(1, 4, 48, 48)
     with torch.no_grad():
-        actions, logits = net(canvas)
+        actions, logits = net.unpack(net(canvas))
         # Output (i, j) sees the 32 x 32 window starting at (2 i, 2 j).
-        window_actions, window_logits = net(canvas[:, :, 6 : 6 + 32, 10 : 10 + 32])
+        window_actions, window_logits = net.unpack(net(canvas[:, :, 6 : 6 + 32, 10 : 10 + 32]))
     torch.testing.assert_close(actions[..., 3, 5], window_actions[..., 0, 0], atol=1e-5, rtol=0)
     torch.testing.assert_close(logits[..., 3, 5], window_logits[..., 0, 0], atol=1e-5, rtol=0)
 

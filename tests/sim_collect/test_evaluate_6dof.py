@@ -11,8 +11,8 @@ import yaml
 
 from pipeline.adaptive import LateralAdapter
 from sim_collect.config import CellConfig
+from sim_collect.variants import VariantsConfig, controller_for
 from stages import evaluate_6dof
-from stages.evaluate_6dof import EvaluateSixDofConfig, controller_for
 from tests.models import write_model_folder
 
 CELL = {"render_color": True}
@@ -93,10 +93,14 @@ def test_a_lateral_cell_gets_the_adapter_of_its_own_hand(tmp_path):
 
 def test_the_config_refuses_what_it_cannot_run():
     with pytest.raises(ValueError, match="at least one variant"):
-        EvaluateSixDofConfig.from_dict({})
+        VariantsConfig.from_dict({}, "evaluate_6dof")
     with pytest.raises(ValueError, match="unique"):
-        EvaluateSixDofConfig.from_dict({"variants": [VARIANTS[1], VARIANTS[1]]})
+        VariantsConfig.from_dict({"variants": [VARIANTS[1], VARIANTS[1]]}, "evaluate_6dof")
     with pytest.raises(ValueError, match="bad scenario"):
-        EvaluateSixDofConfig.from_dict(
-            {"variants": [{"name": "x", "model": "planar", "scenarios": ["five of twenty"]}]}
+        VariantsConfig.from_dict(
+            {"variants": [{"name": "x", "model": "planar", "scenarios": ["five of twenty"]}]},
+            "evaluate_6dof",
         )
+    config = VariantsConfig.from_dict({"variants": [VARIANTS[1]]}, "evaluate_6dof")
+    with pytest.raises(ValueError, match="model must be one of"):
+        config.check_models(["6dof"])

@@ -1,0 +1,147 @@
+"""Closed-loop evaluations of models in cells: variants of (model, cell, scenarios).
+
+6-DoF grasping is evaluated as variants (thesis Tables 5.2, 5.5): each runs one model folder
+(a planar model, the planar model trained on adapted grasps, an actor-critic) in one cell (the
+stage's CellConfig fields and the variant's own: lateral hinges, short fingers) over its
+scenarios of :mod:`sim_collect.evaluate`, with the planar ground-truth oracle on the same
+trials in a process of its own beside the model's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from pipeline.actor_critic_controller import ActorCriticController, is_actor_critic
+from pipeline.adaptive import LateralAdapter
+from pipeline.config import load_config
+from pipeline.controller import GraspController
+from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
+from sim_collect.config import CellConfig
+from sim_collect.evaluate import (
+    ORACLE_MODES,
+    Scenario,
+    evaluate_oracle,
+    evaluate_scenario,
+    share_cores_with_oracle,
+)
+from sim_collect.scene import gripper_model
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One model in one cell over some scenarios."""
+
+    name: str
+    model: str
+    """A key of the stage's model folders (e.g. ``6dof``, ``planar``, ``actor_critic``)."""
+    scenarios: tuple[str, ...]
+    cell: dict = field(default_factory=dict)
+    """CellConfig fields over the stage's ``cell`` (``lateral_hinges``, ``finger_length_m``)."""
+
+    def __post_init__(self) -> None:
+        if not self.scenarios:
+            raise ValueError(f"variant {self.name!r} has no scenarios")
+        for key in self.scenarios:
+            Scenario.parse(key)
+
+
+@dataclass(frozen=True)
+class VariantsConfig:
+    """A params section of variants (``evaluate_6dof``, ``evaluate_actor_critic``)."""
+
+    variants: tuple[Variant, ...] = ()
+    trials: int = 5
+    scenario_trials: dict | None = None
+    """Trials of particular scenarios instead of ``trials`` (``{key: count}``)."""
+    seed: int = 0
+    backend: str = AUTO_BACKEND
+    cell: dict | None = None
+    """CellConfig fields of every variant's cell (object set and count come per scenario)."""
+    oracle: str = "lookahead"
+    """The planar ground-truth oracle on the same trials of each variant's cell."""
+
+    def __post_init__(self) -> None:
+        if not self.variants:
+            raise ValueError("the evaluation needs at least one variant")
+        names = [v.name for v in self.variants]
+        if len(set(names)) != len(names):
+            raise ValueError(f"variant names must be unique: {names}")
+        if self.trials < 1 or any(int(n) < 1 for n in (self.scenario_trials or {}).values()):
+            raise ValueError("trials must be >= 1")
+        if self.backend not in BACKEND_CHOICES:
+            raise ValueError(f"unknown backend {self.backend!r}; known: {list(BACKEND_CHOICES)}")
+        if self.oracle not in ORACLE_MODES:
+            raise ValueError(f"unknown oracle {self.oracle!r}; known: {list(ORACLE_MODES)}")
+        for variant in self.variants:
+            self.cell_of(variant)
+
+    @classmethod
+    def from_dict(cls, values: dict, section: str) -> VariantsConfig:
+        return load_config(cls, values, section)
+
+    def check_models(self, models: Iterable[str]) -> None:
+        """Raise ValueError for a variant whose model is not one of ``models``."""
+        known = sorted(models)
+        for variant in self.variants:
+            if variant.model not in known:
+                raise ValueError(f"variant {variant.name!r}: model must be one of {known}")
+
+    def cell_of(self, variant: Variant) -> CellConfig:
+        return CellConfig.from_dict({**(self.cell or {}), **variant.cell})
+
+    def trials_for(self, key: str) -> int:
+        return int((self.scenario_trials or {}).get(key, self.trials))
+
+
+def controller_for(folder: Path, cell: CellConfig, backend: str) -> GraspController:
+    """The grasp controller of a model folder: an actor-critic's chooses every pose itself
+    (section 5.3); a planar model's grasps are completed, on a cell with lateral hinges, by
+    the lateral adapter of that cell's hand (section 5.2)."""
+    if is_actor_critic(folder):
+        return ActorCriticController.from_folder(folder, backend=backend)
+    controller = GraspController.from_folder(folder, backend=backend)
+    if cell.lateral_hinges:
+        controller.lateral = LateralAdapter(gripper_model(cell))
+    return controller
+
+
+def evaluate_variant(variant: Variant, folder: Path, config: VariantsConfig, oracle_pool) -> dict:
+    """The model's trials of every scenario of ``variant`` in this process, the planar
+    oracle's on the same seeds in ``oracle_pool`` (a process of its own, started first)."""
+    cell = config.cell_of(variant)
+    controller = controller_for(folder, cell, config.backend)
+    share_cores_with_oracle(config.oracle, controller.backend_name)
+    oracles = {
+        key: oracle_pool.submit(
+            evaluate_oracle,
+            cell,
+            Scenario.parse(key),
+            config.trials_for(key),
+            config.seed,
+            config.oracle,
+        )
+        for key in ([] if config.oracle == "none" else variant.scenarios)
+    }
+    scenarios, steps = {}, {}
+    for key in tqdm(variant.scenarios, desc=variant.name, leave=False):
+        result = evaluate_scenario(
+            controller, cell, Scenario.parse(key), config.trials_for(key), config.seed
+        )
+        if key in oracles:
+            result.oracle, result.oracle_mode = oracles[key].result(), config.oracle
+        scenarios[key] = result.metrics()
+        for step, values in result.step_ms.items():
+            steps.setdefault(step, []).extend(values)
+    fingers = "short fingers" if cell.finger_length_m < cell.bin_inner_m[2] else "normal fingers"
+    return {
+        "model": variant.model,
+        "cell": f"{'6-DoF' if cell.lateral_hinges else 'planar'}, {fingers}",
+        "backend": controller.backend_name,
+        "scenarios": scenarios,
+        "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},
+    }
