@@ -1,4 +1,4 @@
-# Written by `python -m stages.graph` from stages/graph.py: edit that, not this file.
+# Written by `python -m stages.graph` from stages/chains.py: edit that, not this file.
 stages:
   # The self-supervised loop (thesis sections 4.1, 5.1.3) unrolled into rounds:
   # round 0 collects at random; round N collects with the model exported in round N-1, then

@@ -1,4 +1,4 @@
-"""dvc.yaml is written from stages/graph.py, with dependencies derived from the code."""
+"""dvc.yaml is written from stages/chains.py, with dependencies derived from the code."""
 
 import subprocess
 import sys
