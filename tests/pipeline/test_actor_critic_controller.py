@@ -11,6 +11,7 @@ import pytest
 from pipeline.actor_critic_controller import ActorCriticController, ActorCriticInference
 from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.artifacts import ArtifactError
+from pipeline.collision_check import collides
 from pipeline.export import export_model
 from pipeline.grasp_height import FLOOR_CLEARANCE_M, action_height
 from pipeline.inference.plan import usable_depth
@@ -122,3 +123,26 @@ def test_it_refuses_a_planar_model_and_a_lateral_adapter(tmp_path, folder, image
     controller.lateral = LateralAdapter(GripperModel())
     with pytest.raises(ValueError, match="actor chooses b and c"):
         controller.select(inference, "top:1", np.random.default_rng(0), images[0], CELL_CAMERA)
+
+
+def test_the_model_based_check_reselects_until_the_gripper_is_free(folder, images, inference):
+    depth, _ = images
+    hand = GripperModel()
+    plain = ActorCriticController.from_folder(folder, backend="torch")
+    checked = ActorCriticController.from_folder(folder, backend="torch")
+    checked.collision_check = hand
+    usable = usable_depth(depth, CELL_CAMERA)
+    hits = 0
+    for seed in range(6):
+        first = plain.select(inference, "prob:1", np.random.default_rng(seed), depth, CELL_CAMERA)
+        chosen = checked.select(
+            inference, "prob:1", np.random.default_rng(seed), depth, CELL_CAMERA
+        )
+        assert "collision_check" in chosen.timings_ms
+        if collides(usable, CELL_CAMERA, first.pose, first.gripper_width_m, hand):
+            hits += 1
+            assert checked.last_reselections >= 1 and chosen.pose != first.pose
+        else:
+            assert checked.last_reselections == 0 and chosen.pose == first.pose
+        assert not collides(usable, CELL_CAMERA, chosen.pose, chosen.gripper_width_m, hand)
+    assert hits >= 1, "the untrained actor's grasps should meet the boxes now and then"

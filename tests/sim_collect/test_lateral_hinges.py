@@ -13,6 +13,7 @@ import polars as pl
 import pytest
 
 from pipeline.adaptive import GripperModel, LateralConfig, fingertip_drop, lateral_angles
+from pipeline.collision_check import collides
 from pipeline.convert import POSE_TOLERANCE_M, POSE_TOLERANCE_RAD, convert_logs
 from pipeline.geometry import Pose, PoseError
 from sim_collect.cell import Cell
@@ -257,3 +258,32 @@ def test_tasks_and_policies_without_a_6dof_form_refuse_the_lateral_hinges(tmp_pa
     config = CellConfig(num_objects=4, lateral_hinges=True)
     with pytest.raises(ValueError, match="lateral hinges"):
         validate(CollectJob(config, 4, 0, tmp_path / "out", task=task, policy=policy), force=False)
+
+
+def test_the_model_based_collision_check_agrees_with_the_cell():
+    """5.3.3's check (pipeline.collision_check) predicts what the cell's approach meets: next
+    to a wall with short fingers, tilts towards the wall collide and away do not; over a box,
+    a finger landing on it collides, a grasp around it does not."""
+    config = CellConfig(num_objects=1, lateral_hinges=True, finger_length_m=0.05)
+    hand = gripper_model(config)
+    cell = Cell(config, [box_spec()])
+    y_wall = config.bin_inner_m[1] / 2 - 0.045
+    place_object(cell, 0, "bin_a", (-0.04, -0.04))
+    try:
+        start = cell.snapshot()
+        depth, _ = cell.render("bin_a", color=False)
+        camera = cell.camera_of("bin_a")
+        poses = [
+            (Pose(0.0, y_wall, 0.02, 0.0, -0.5, 0.0), 0.05),  # the palm towards the +y wall
+            (Pose(0.0, y_wall, 0.02, 0.0, 0.3, 0.0), 0.05),  # away from it
+            (Pose(-0.04, -0.04, 0.02, 0.0), 0.07),  # around the box (4 cm)
+            (Pose(-0.02, -0.04, 0.02, 0.0), 0.05),  # the left finger onto the box
+        ]
+        for pose, width in poses:
+            cell.restore(start)
+            predicted = collides(depth, camera, pose, width, hand)
+            met = grasp(cell, "bin_a", pose, width, "bin_b").collision
+            assert predicted == met, (pose, predicted, met)
+        assert [collides(depth, camera, p, w, hand) for p, w in poses] == [True, False, False, True]
+    finally:
+        cell.close()

@@ -1,0 +1,61 @@
+"""The model-based collision check of 5.3.3: gripper boxes against the depth image's scene."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pipeline.adaptive import GripperModel
+from pipeline.collision_check import collides, gripper_boxes
+from pipeline.geometry import OrthographicCamera, Pose
+
+CAMERA = OrthographicCamera(width_px=160, height_px=160, pixel_size_m=0.002, height_m=0.5)
+HAND = GripperModel()
+
+
+def scene(*boxes: tuple[float, float, float, float, float]) -> np.ndarray:
+    """Depth of a floor at z = 0 with boxes (x0, x1, y0, y1, height) in metres."""
+    u, v = np.meshgrid(np.arange(CAMERA.width_px), np.arange(CAMERA.height_px))
+    x, y = CAMERA.pixel_to_xy(u, v)
+    z = np.zeros_like(x)
+    for x0, x1, y0, y1, h in boxes:
+        z = np.where((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1), h, z)
+    return CAMERA.z_to_depth(z).astype(np.float32)
+
+
+def test_the_boxes_are_the_fingers_at_the_width_and_the_palm_above():
+    fingers_and_palm = gripper_boxes(HAND, 0.05)
+    (left, lh), (right, _), (palm, ph) = fingers_and_palm
+    assert left[0] == pytest.approx(-(0.025 + HAND.finger_thickness_m / 2))
+    assert right[0] == pytest.approx(0.025 + HAND.finger_thickness_m / 2)
+    assert left[2] + lh[2] == pytest.approx(HAND.finger_length_m)
+    assert palm[2] - ph[2] == pytest.approx(HAND.finger_length_m)
+
+
+def test_a_finger_inside_a_neighbour_collides_and_a_free_grasp_does_not():
+    # An object at the origin, 3 cm wide in x; a neighbour 4 cm high from x = 2.6 cm.
+    depth = scene((-0.015, 0.015, -0.02, 0.02, 0.03), (0.026, 0.07, -0.05, 0.05, 0.04))
+    pose = Pose(0.0, 0.0, 0.005, 0.0)
+    assert collides(depth, CAMERA, pose, 0.05, HAND)  # the right finger sinks into it
+    assert not collides(depth, CAMERA, pose, 0.05, HAND, clearance_m=0.05)
+    turned = Pose(0.0, 0.0, 0.005, np.pi / 2)  # closing along y: both fingers free
+    assert not collides(depth, CAMERA, turned, 0.05, HAND)
+
+
+def test_a_tilt_away_from_a_wall_clears_it_and_one_towards_it_does_not():
+    # A wall 12 cm high from x = 4 cm; an object beside it, grasped closing along y.
+    depth = scene((0.04, 0.2, -0.2, 0.2, 0.12), (-0.015, 0.015, -0.01, 0.01, 0.02))
+    planar = Pose(0.0, 0.0, 0.005, np.pi / 2)
+    assert not collides(depth, CAMERA, planar, 0.03, HAND)
+    # Closing along y, b turns the fingers about the closing axis: the palm swings in x.
+    towards = [
+        collides(depth, CAMERA, Pose(0.0, 0.0, 0.005, np.pi / 2, b, 0.0), 0.03, HAND)
+        for b in (-0.5, 0.5)
+    ]
+    assert sorted(towards) == [False, True]
+
+
+def test_missing_depth_and_points_outside_the_image_are_free():
+    depth = np.full((CAMERA.height_px, CAMERA.width_px), np.nan, np.float32)
+    assert not collides(depth, CAMERA, Pose(0.0, 0.0, 0.0), 0.05, HAND)
+    assert not collides(scene(), CAMERA, Pose(1.0, 1.0, 0.0), 0.05, HAND)
