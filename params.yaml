@@ -181,6 +181,112 @@ evaluate_6dof:
       cell: {finger_length_m: 0.05}
       scenarios: [primitives/5_of_20, primitives/1_of_1/corner]
 
+# 6-DoF grasping with the fully convolutional actor-critic (section 5.3): demonstrations
+# first (the scripted demonstrator that knows the objects' poses stands in for 5.3.3's human
+# demonstrations; a bin it cannot demonstrate in is left after 3 fruitless attempts), then
+# self-supervised rounds with the actor-critic of the round before (Prob(n) and the action
+# noise of eq. 5.8); w_b of eq. 5.7 falls from 1 (demonstrations only) to 0.
+actor_critic_cell: &actor_critic_cell
+  object_set: primitives
+  num_objects: 20
+  lateral_hinges: true
+collect_ac_r0:
+  round: 0
+  attempts: 1000
+  seed: 40
+  workers: 2
+  executor: local
+  address: null
+  shard_attempts: 250
+  policy: demonstrator
+  cell:
+    <<: *actor_critic_cell
+    switch_after_failures: 3
+collect_ac_r1:
+  round: 1
+  attempts: 2000
+  seed: 41
+  workers: 2
+  executor: local
+  address: null
+  shard_attempts: 500
+  policy: model
+  model: data/models/actor_critic_r0
+  strategy: prob:1
+  action_noise: 1.0
+  cell: *actor_critic_cell
+collect_ac_r2:
+  round: 2
+  attempts: 2000
+  seed: 42
+  workers: 2
+  executor: local
+  address: null
+  shard_attempts: 500
+  policy: model
+  model: data/models/actor_critic_r1
+  strategy: egreedy:0.1:prob:2:top:25
+  action_noise: 0.5
+  cell: *actor_critic_cell
+label_actor_critic: &label_actor_critic
+  collision_as_failure: true    # 5.3.3's default mode, with the pose where the approach stopped
+  uniform_noise: 2              # eq. 5.6's negatives per demonstration, anywhere in the bin
+  pose_noise: 2                 # and at the demonstration's planar pose
+  seed: 0
+label_actor_critic_ignore:      # Table 5.7's "ignore collisions"
+  <<: *label_actor_critic
+  collision_as_failure: false
+train_actor_critic_r0: &train_actor_critic
+  epochs: 40
+  patience: 8
+  learning_rate: 1.0e-3
+  seed: 0
+  channels: rgbd
+  num_threads: 2
+  actor_epochs: 20
+  bc_weight: 1.0
+train_actor_critic_r1:
+  <<: *train_actor_critic
+  bc_weight: 0.5
+train_actor_critic_r2:
+  <<: *train_actor_critic
+  bc_weight: 0.0
+evaluate_actor_critic:
+  seed: 0
+  trials: 5
+  scenario_trials:
+    primitives/10_of_20: 10
+    primitives/1_of_1/corner: 20
+  backend: auto
+  oracle: lookahead
+  cell: {lateral_hinges: true}
+  variants:
+    - name: actor_critic
+      model: actor_critic
+      scenarios: [primitives/1_of_1, primitives/5_of_5, primitives/5_of_20, primitives/10_of_20, primitives/15_of_20, primitives/1_of_1/corner, unknown_shapes/1_of_1, unknown_shapes/5_of_10]
+    - name: model_based_check
+      model: actor_critic
+      collision_check: true
+      scenarios: [primitives/10_of_20]
+    - name: ignore_collisions
+      model: ignore_collisions
+      scenarios: [primitives/10_of_20]
+    - name: bc_weight_0.5
+      model: actor_critic
+      bc_weight: 0.5
+      scenarios: [primitives/10_of_20]
+    - name: bc_weight_1
+      model: actor_critic
+      bc_weight: 1.0
+      scenarios: [primitives/10_of_20]
+    - name: demonstrations
+      model: demonstrations
+      scenarios: [primitives/10_of_20]
+    - name: planar
+      model: planar
+      cell: {lateral_hinges: false}
+      scenarios: [primitives/1_of_1, primitives/10_of_20, primitives/1_of_1/corner, unknown_shapes/1_of_1, unknown_shapes/5_of_10]
+
 # Pre-grasping manipulation (section 5.4): the small bin (18 x 28 cm), cubes and cylinders
 # arranged against walls, in corners and packed together. Three grasp rounds there first
 # (3000 attempts with the final grasp model, then 4000 and 4000 on-policy with the small-bin

@@ -20,6 +20,13 @@ evaluate_6dof:
   trials: 20
   scenario_trials: {primitives/5_of_20: 40, primitives/20_of_30: 10, primitives/1_of_1/corner: 40}
 
+collect_ac_r0: {attempts: 5000}          # section 5.3.3: 2000 demonstrations, then 38 000
+collect_ac_r1: {attempts: 18000}         # self-supervised attempts
+collect_ac_r2: {attempts: 20000}
+evaluate_actor_critic:
+  trials: 20
+  scenario_trials: {primitives/10_of_20: 20, primitives/1_of_1/corner: 40}
+
 collect_grasp_shift_r0: {attempts: 5000}
 collect_grasp_shift_r1: {attempts: 5000}
 collect_grasp_shift_r2: {attempts: 5000}

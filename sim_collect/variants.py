@@ -42,10 +42,17 @@ class Variant:
     scenarios: tuple[str, ...]
     cell: dict = field(default_factory=dict)
     """CellConfig fields over the stage's ``cell`` (``lateral_hinges``, ``finger_length_m``)."""
+    bc_weight: float | None = None
+    """An actor-critic's w_b of eq. 5.7 at inference (None: the one its actor was trained at;
+    Fig. 5.24)."""
+    collision_check: bool = False
+    """An actor-critic's model-based collision check (5.3.3, Table 5.7)."""
 
     def __post_init__(self) -> None:
         if not self.scenarios:
             raise ValueError(f"variant {self.name!r} has no scenarios")
+        if self.bc_weight is not None and not 0.0 <= self.bc_weight <= 1.0:
+            raise ValueError(f"variant {self.name!r}: bc_weight must be in [0, 1]")
         for key in self.scenarios:
             Scenario.parse(key)
 
@@ -98,35 +105,58 @@ class VariantsConfig:
         return int((self.scenario_trials or {}).get(key, self.trials))
 
 
-def controller_for(folder: Path, cell: CellConfig, backend: str) -> GraspController:
+def controller_for(
+    folder: Path, cell: CellConfig, backend: str, variant: Variant | None = None
+) -> GraspController:
     """The grasp controller of a model folder: an actor-critic's chooses every pose itself
-    (section 5.3); a planar model's grasps are completed, on a cell with lateral hinges, by
-    the lateral adapter of that cell's hand (section 5.2)."""
+    (section 5.3), with the variant's w_b and collision check; a planar model's grasps are
+    completed, on a cell with lateral hinges, by the lateral adapter of that cell's hand
+    (section 5.2). ValueError for an actor-critic option on a planar model."""
     if is_actor_critic(folder):
-        return ActorCriticController.from_folder(folder, backend=backend)
+        controller = ActorCriticController.from_folder(folder, backend=backend)
+        if variant is not None and variant.bc_weight is not None:
+            controller.bc_weight = variant.bc_weight
+        if variant is not None and variant.collision_check:
+            controller.collision_check = gripper_model(cell)
+        return controller
+    if variant is not None and (variant.bc_weight is not None or variant.collision_check):
+        raise ValueError(
+            f"variant {variant.name!r}: bc_weight and collision_check are an actor-critic's "
+            f"options, {folder} is a planar model"
+        )
     controller = GraspController.from_folder(folder, backend=backend)
     if cell.lateral_hinges:
         controller.lateral = LateralAdapter(gripper_model(cell))
     return controller
 
 
-def evaluate_variant(variant: Variant, folder: Path, config: VariantsConfig, oracle_pool) -> dict:
+def evaluate_variant(
+    variant: Variant,
+    folder: Path,
+    config: VariantsConfig,
+    oracle_pool,
+    oracle_runs: dict | None = None,
+) -> dict:
     """The model's trials of every scenario of ``variant`` in this process, the planar
-    oracle's on the same seeds in ``oracle_pool`` (a process of its own, started first)."""
+    oracle's on the same seeds in ``oracle_pool`` (a process of its own, started first).
+    ``oracle_runs`` shares the oracle's trials between variants of the same cell and
+    scenario (its futures by (cell, scenario)): they are the same trials."""
     cell = config.cell_of(variant)
-    controller = controller_for(folder, cell, config.backend)
+    controller = controller_for(folder, cell, config.backend, variant)
     share_cores_with_oracle(config.oracle, controller.backend_name)
-    oracles = {
-        key: oracle_pool.submit(
-            evaluate_oracle,
-            cell,
-            Scenario.parse(key),
-            config.trials_for(key),
-            config.seed,
-            config.oracle,
-        )
-        for key in ([] if config.oracle == "none" else variant.scenarios)
-    }
+    runs = {} if oracle_runs is None else oracle_runs
+    oracles = {}
+    for key in [] if config.oracle == "none" else variant.scenarios:
+        if (cell, key) not in runs:
+            runs[(cell, key)] = oracle_pool.submit(
+                evaluate_oracle,
+                cell,
+                Scenario.parse(key),
+                config.trials_for(key),
+                config.seed,
+                config.oracle,
+            )
+        oracles[key] = runs[(cell, key)]
     scenarios, steps = {}, {}
     for key in tqdm(variant.scenarios, desc=variant.name, leave=False):
         result = evaluate_scenario(
@@ -142,6 +172,12 @@ def evaluate_variant(variant: Variant, folder: Path, config: VariantsConfig, ora
         "model": variant.model,
         "cell": f"{'6-DoF' if cell.lateral_hinges else 'planar'}, {fingers}",
         "backend": controller.backend_name,
+        **(
+            {"bc_weight": controller.bc_weight}
+            if isinstance(controller, ActorCriticController)
+            else {}
+        ),
+        **({"collision_check": True} if variant.collision_check else {}),
         "scenarios": scenarios,
         "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},
     }

@@ -15,8 +15,10 @@ from stages.dvc_stages import (
     convert,
     export,
     label,
+    label_actor_critic,
     params_args,
     report_outputs,
+    train_actor_critic,
     train_grasp,
 )
 
@@ -285,4 +287,75 @@ def place_chain() -> Chain:
     )
 
 
-CHAINS = (grasp_chain, six_dof_chain, shift_chain, semantic_chain, place_chain)
+ACTOR_CRITIC_ROUNDS = 3
+
+
+def actor_critic_chain() -> Chain:
+    stages, raws, trains = [], [], []
+    for r in range(ACTOR_CRITIC_ROUNDS):
+        raws.append(f"data/raw/ac_r{r}")
+        tuples, labels = f"data/tuples/ac_r{r}.parquet", f"data/labels/actor_critic_r{r}.parquet"
+        trains.append(f"data/train/actor_critic_r{r}")
+        last = r == ACTOR_CRITIC_ROUNDS - 1
+        stages += [
+            collect(f"collect_ac_r{r}", raws[-1]),
+            convert(f"convert_ac_r{r}", raws, tuples),
+            label_actor_critic(f"label_actor_critic_r{r}", "label_actor_critic", tuples, labels),
+            train_actor_critic(
+                f"train_actor_critic_r{r}", f"train_actor_critic_r{r}", tuples, labels, trains[-1]
+            ),
+            export(
+                "export_actor_critic" if last else f"export_actor_critic_r{r}",
+                trains[-1],
+                "data/models/actor_critic" if last else f"data/models/actor_critic_r{r}",
+            ),
+        ]
+    ignore_labels = "data/labels/actor_critic_ignore.parquet"
+    stages += [
+        label_actor_critic(
+            "label_actor_critic_ignore", "label_actor_critic_ignore", tuples, ignore_labels
+        ),
+        train_actor_critic(
+            "train_actor_critic_ignore",
+            f"train_actor_critic_r{ACTOR_CRITIC_ROUNDS - 1}",
+            tuples,
+            ignore_labels,
+            "data/train/actor_critic_ignore",
+        ),
+        export(
+            "export_actor_critic_ignore",
+            "data/train/actor_critic_ignore",
+            "data/models/actor_critic_ignore",
+        ),
+    ]
+    models = {
+        "--model": "data/models/actor_critic",
+        "--ignore-model": "data/models/actor_critic_ignore",
+        "--demo-model": "data/models/actor_critic_r0",
+        "--planar-model": "data/models/grasp",
+    }
+    stages.append(
+        Stage(
+            "evaluate_actor_critic",
+            "evaluate_actor_critic",
+            f"--params {PARAMS} "
+            + " ".join(f"{flag} {path}" for flag, path in models.items())
+            + f" --rounds {' '.join(trains)} --out data/reports/actor_critic",
+            inputs=(*models.values(), *trains),
+            params=("evaluate_actor_critic",),
+            **report_outputs("data/reports/actor_critic", ("bc_weight.png",)),
+        )
+    )
+    return Chain(
+        "6-DoF grasping with the fully convolutional actor-critic (section 5.3): round 0 "
+        "records the\nscripted demonstrator's grasps in the cell with lateral hinges "
+        "(standing in for the human\ndemonstrations); each round labels r_g and r_b "
+        "(eq. 5.5, 5.6), trains the critic and then the\nactor at a w_b annealed from 1 "
+        "to 0 (eq. 5.7), and the next round collects with it (Prob(n),\nthe action noise "
+        "of eq. 5.8). A twin of the last model learns without collisions as failures\n"
+        "(Table 5.7); evaluated against the planar model (Tables 5.5-5.7, Fig. 5.24).",
+        stages,
+    )
+
+
+CHAINS = (grasp_chain, six_dof_chain, actor_critic_chain, shift_chain, semantic_chain, place_chain)

@@ -195,6 +195,28 @@ def train_grasp(name: str, section: str, tuples: str, labels: str, out: str) -> 
     )
 
 
+def label_actor_critic(name: str, section: str, tuples: str, out: str) -> Stage:
+    return Stage(
+        name,
+        "label_actor_critic",
+        f"{params_args(section)} --tuples {tuples} --exclusions {EXCLUSIONS} --out {out}",
+        inputs=(tuples, EXCLUSIONS),
+        params=(section,),
+        outs=(out,),
+    )
+
+
+def train_actor_critic(name: str, section: str, tuples: str, labels: str, out: str) -> Stage:
+    return Stage(
+        name,
+        "train_actor_critic",
+        f"{params_args(section)} --tuples {tuples} --labels {labels} --out {out}",
+        inputs=(tuples, labels),
+        params=(section,),
+        outs=(out,),
+    )
+
+
 def export(
     name: str, train: str, model: str, entry: str = "export", calibration: str | None = None
 ) -> Stage:

@@ -1,7 +1,7 @@
 """DVC stage ``label_actor_critic``: the grasp and behaviour-cloning rewards of 6-DoF grasping.
 
-Reads the ``label_actor_critic`` section of the params file (collisions as failures, the noise
-samples per demonstration of eq. 5.6, the seed) and writes the label table of
+Reads a section of the params file (``--section``, default ``label_actor_critic``: collisions
+as failures, the noise samples per demonstration of eq. 5.6, the seed) and writes the label table of
 :mod:`pipeline.labels.actor_critic` (section 5.3.2), referencing the tuples by ``index``.
 """
 
@@ -21,10 +21,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--params", type=Path, required=True, help="params.yaml to read")
     parser.add_argument("--tuples", type=Path, required=True, help="tuple Parquet file or folder")
     parser.add_argument("--out", type=Path, required=True, help="label Parquet file to write")
+    parser.add_argument(
+        "--section", default="label_actor_critic", help="params section with the label config"
+    )
     add_exclusions_argument(parser)
     args = parser.parse_args(argv)
     try:
-        config = ActorCriticLabelConfig.from_dict(load_section(args.params, "label_actor_critic"))
+        config = ActorCriticLabelConfig.from_dict(load_section(args.params, args.section))
         exclusions = read_exclusions(args.exclusions)
     except ValueError as error:
         parser.error(str(error))
