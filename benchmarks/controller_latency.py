@@ -16,7 +16,8 @@ depend on the weights). With ``--tuples`` the model is re-exported with an int8 
 calibrated on that file's logged scenes (:mod:`pipeline.quantize`) and the int8 controller's
 decision agreement with fp32 is printed beside its timing. The default backend is timed once
 more with the lateral adapter of 6-DoF grasping (section 5.2, Table 5.3), beside its planar
-time. The last line is
+time, and an untrained actor-critic (section 5.3, Table 5.6) on fp32 ONNX beside the planar
+model's fp32 ONNX. The last line is
 ``median_ms=<value>`` of the default backend.
 """
 
@@ -26,11 +27,13 @@ import argparse
 import os
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from pipeline.actor_critic_controller import ActorCriticController
 from pipeline.adaptive import LateralAdapter
 from pipeline.artifacts import (
     INT8_ONNX_FILE,
@@ -53,7 +56,7 @@ from pipeline.geometry import (
     OrthographicCamera,
 )
 from pipeline.inference.backends import BACKENDS, DEFAULT_BACKEND, resolve_backend
-from pipeline.networks import STRIDE, GraspFCN
+from pipeline.networks import ACTOR_CRITIC_NETWORK, STRIDE, ActorCriticFCN, GraspFCN
 from pipeline.resample import resample_color, resample_depth
 from pipeline.windows import (
     CHANNELS_RGBD,
@@ -67,9 +70,9 @@ PER_WINDOW_BATCH = 512
 """Windows per network call when every window is cropped and run separately."""
 
 
-def untrained_model(folder: Path) -> Path:
-    """A fresh GraspFCN written as a deployable folder (weights, ONNX, manifest)."""
-    manifest = ModelManifest(
+def untrained_manifest() -> ModelManifest:
+    """The manifest of an untrained planar grasp model of the default geometry."""
+    return ModelManifest(
         network="grasp",
         network_args={"in_channels": len(CHANNELS_RGBD), "num_primitives": len(GRASP_WIDTHS_M)},
         input_channels=CHANNELS_RGBD,
@@ -86,7 +89,24 @@ def untrained_model(folder: Path) -> Path:
         training_data_hash="untrained",
         code_revision="benchmark",
     )
+
+
+def untrained_model(folder: Path) -> Path:
+    """A fresh GraspFCN written as a deployable folder (weights, ONNX, manifest)."""
     model = GraspFCN(len(CHANNELS_RGBD), len(GRASP_WIDTHS_M)).eval()
+    save_artifact(folder, model, untrained_manifest(), onnx_writer=export_onnx)
+    return folder
+
+
+def untrained_actor_critic(folder: Path) -> Path:
+    """A fresh ActorCriticFCN (section 5.3) written and exported as a deployable folder."""
+    base = untrained_manifest()
+    model = ActorCriticFCN(len(CHANNELS_RGBD), len(GRASP_WIDTHS_M)).eval()
+    manifest = replace(
+        base,
+        network=ACTOR_CRITIC_NETWORK,
+        network_args={**base.network_args, "num_hypotheses": model.num_hypotheses},
+    )
     save_artifact(folder, model, manifest, onnx_writer=export_onnx)
     return folder
 
@@ -235,6 +255,26 @@ def main() -> None:
             f"x{np.median(lateral_totals) / np.median(planar_totals):.2f} of planar "
             f"{np.median(planar_totals):.1f} ms; lateral step {lateral_steps['lateral']:.2f} ms "
             "(thesis Table 5.3: 48.3 against 42.6 ms, 6 ms for the adaptation)"
+        )
+        # 6-DoF grasping (section 5.3): an untrained actor-critic on the same image, fp32 ONNX
+        # both (the actor-critic has no int8 graph), beside the planar model's fp32 ONNX.
+        actor_critic = untrained_actor_critic(Path(tmp) / "actor_critic")
+        ac_totals, ac_steps, _ = time_backend(
+            ActorCriticController.from_folder(actor_critic, backend="onnx"),
+            images,
+            bin_geometry,
+            args.runs,
+        )
+        onnx_totals = results["onnx"][0] if "onnx" in results else None
+        baseline = (
+            f"x{np.median(ac_totals) / np.median(onnx_totals):.2f} of planar onnx "
+            f"{np.median(onnx_totals):.1f} ms"
+            if onnx_totals is not None
+            else "(no planar onnx run)"
+        )
+        print(
+            f"6-DoF actor-critic (onnx, N_a = 3) median {np.median(ac_totals):6.1f} ms, {baseline};"
+            f" network {ac_steps['network']:.1f} ms (thesis Table 5.6: 66.7 against 47.3 ms)"
         )
         speed = fcn_speedup(folder, reference, images, args.windows)
     print(
