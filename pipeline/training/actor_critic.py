@@ -37,7 +37,13 @@ from pipeline.provenance import DataHasher
 from pipeline.schema import camera_of, decode_color_png, decode_depth_png, read_tuples
 from pipeline.training.common import planar_manifest, torch_threads, write_training_folder
 from pipeline.training.config import TrainGraspConfig
-from pipeline.training.dataset import INPUT_CHANNELS, augment, oversampled_order, validation_mask
+from pipeline.training.dataset import (
+    INPUT_CHANNELS,
+    ActionWindows,
+    augment,
+    oversampled_order,
+    validation_mask,
+)
 from pipeline.training.loop import FitResult, fit_epochs, make_optimizer
 from pipeline.training.metrics import grasp_metrics
 from pipeline.training.plots import write_curves_csv
@@ -88,49 +94,17 @@ class TrainActorCriticConfig(TrainGraspConfig):
 
 
 @dataclass(frozen=True)
-class CriticWindows:
-    """Labelled windows of the actor-critic in memory, one per label row."""
+class CriticWindows(ActionWindows):
+    """Labelled windows of the actor-critic in memory, one per label row: the planar
+    :class:`ActionWindows` (``reward``: 1 where a reward the row has is 1, what the epochs
+    balance) with the recorded action and both rewards."""
 
-    windows: torch.Tensor
-    """(N, C, S, S) float32 network input, S = 32 + 2 * margin_px, centred at the pose."""
-    primitive_index: torch.Tensor
-    """(N,) int64."""
     action: torch.Tensor
     """(N, 3) float32 (dz m, b rad, c rad)."""
     grasp_reward: torch.Tensor
     """(N,) float32 r_g in {0, 1}, NaN: none."""
     cloning_reward: torch.Tensor
     """(N,) float32 r_b in {0, 1}, NaN: none."""
-    episode_index: np.ndarray
-    margin_px: int
-    pixel_size_m: float
-    data_hash: str
-
-    def __len__(self) -> int:
-        return len(self.primitive_index)
-
-    def subset(self, mask: np.ndarray) -> CriticWindows:
-        rows = torch.from_numpy(np.flatnonzero(mask))
-        return CriticWindows(
-            self.windows[rows],
-            self.primitive_index[rows],
-            self.action[rows],
-            self.grasp_reward[rows],
-            self.cloning_reward[rows],
-            self.episode_index[rows.numpy()],
-            self.margin_px,
-            self.pixel_size_m,
-            self.data_hash,
-        )
-
-    def centre(self) -> torch.Tensor:
-        m = self.margin_px
-        return self.windows[..., m : m + WINDOW_PX, m : m + WINDOW_PX]
-
-    def positive(self) -> np.ndarray:
-        """(N,) float: 1 where a reward the row has is 1 (what the epochs balance)."""
-        rewards = torch.stack([self.grasp_reward, self.cloning_reward], 1).numpy()
-        return (np.nan_to_num(rewards, nan=0.0).max(axis=1) >= 0.5).astype(np.float32)
 
 
 def load_critic_windows(
@@ -184,14 +158,17 @@ def load_critic_windows(
         values = labels.column(name).to_numpy(zero_copy_only=False)
         return torch.from_numpy(np.asarray(values, dtype=np.float32))
 
+    grasp, cloning = column("grasp_reward"), column("cloning_reward")
+    positive = torch.nan_to_num(torch.stack([grasp, cloning], 1), nan=0.0).amax(1) >= 0.5
     return CriticWindows(
         windows=windows,
         primitive_index=torch.from_numpy(
             labels.column("primitive_index").to_numpy().astype(np.int64)
         ),
+        reward=positive.float(),
         action=torch.stack([column("dz_m"), column("b"), column("c")], 1),
-        grasp_reward=column("grasp_reward"),
-        cloning_reward=column("cloning_reward"),
+        grasp_reward=grasp,
+        cloning_reward=cloning,
         episode_index=labels.column("episode_index").to_numpy().astype(np.int64),
         margin_px=margin_px,
         pixel_size_m=float(pixel_sizes[0]),
@@ -274,7 +251,7 @@ def fit_critic(
 ) -> FitResult:
     """Step 1 of 5.3.2: the base and the critic head on the critic's BCE."""
     optimizer = make_optimizer(model, config)
-    positive = train.positive()
+    positive = train.reward.numpy()
     balanced = 0 < positive.sum() < len(positive)
 
     def run_epoch() -> tuple[dict[str, float], int]:

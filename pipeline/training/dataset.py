@@ -11,8 +11,9 @@ jitter of the augmentation.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 import pyarrow as pa
@@ -63,18 +64,18 @@ class ActionWindows:
     def __len__(self) -> int:
         return len(self.reward)
 
-    def subset(self, mask: np.ndarray) -> ActionWindows:
-        """The windows where ``mask`` ((N,) bool) is true."""
-        rows = torch.from_numpy(np.flatnonzero(mask))
-        return ActionWindows(
-            windows=self.windows[rows],
-            primitive_index=self.primitive_index[rows],
-            reward=self.reward[rows],
-            episode_index=self.episode_index[rows.numpy()],
-            margin_px=self.margin_px,
-            pixel_size_m=self.pixel_size_m,
-            data_hash=self.data_hash,
-        )
+    def subset(self, mask: np.ndarray) -> Self:
+        """The windows where ``mask`` ((N,) bool) is true (every per-window field)."""
+        rows = np.flatnonzero(mask)
+        index = torch.from_numpy(rows)
+        per_window = {
+            f.name: getattr(self, f.name)[
+                index if isinstance(getattr(self, f.name), torch.Tensor) else rows
+            ]
+            for f in fields(self)
+            if isinstance(getattr(self, f.name), torch.Tensor | np.ndarray)
+        }
+        return replace(self, **per_window)
 
     def centre(self) -> torch.Tensor:
         """(N, C, 32, 32): the windows without the jitter margin."""
