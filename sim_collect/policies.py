@@ -221,6 +221,11 @@ class ModelPolicy:
         self.controller, self.client = model.controller, model.client
         if isinstance(self.controller, ActorCriticController):
             # The actor chooses b and c (section 5.3): no model-based adaptation.
+            if lateral is None:
+                raise ValueError(
+                    f"{model.source} is a 6-DoF actor-critic: it needs a cell with lateral "
+                    "hinges (lateral_hinges: true)"
+                )
             self.controller.action_noise = action_noise
         elif action_noise:
             raise ValueError(

@@ -147,6 +147,8 @@ def test_the_actor_critic_trains_exports_and_collects_6dof_grasps(demonstrations
     export_model(tmp_path / "train", tmp_path / "model")
     controller = ActorCriticController.from_folder(tmp_path / "model", backend="onnx")
     assert controller.bc_weight == 1.0
+    with pytest.raises(ValueError, match="lateral hinges"):  # a planar cell cannot run it
+        make_policy("model", CELL.grasp_widths_m, model_dir=tmp_path / "model")
 
     raw = tmp_path / "shard-0000.mcap"
     spec = ShardSpec(
