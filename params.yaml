@@ -192,7 +192,7 @@ actor_critic_cell: &actor_critic_cell
   lateral_hinges: true
 collect_ac_r0:
   round: 0
-  attempts: 1000
+  attempts: 500                 # about 1.3 s per attempt on 2 cores (up to 8 tries each)
   seed: 40
   workers: 2
   executor: local
