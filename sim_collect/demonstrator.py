@@ -26,7 +26,7 @@ import dataclasses
 import numpy as np
 
 from pipeline.adaptive import LateralAdapter
-from pipeline.geometry import NUM_ROTATIONS, grasp_primitive_name
+from pipeline.geometry import NUM_ROTATIONS
 from sim_collect.oracle import GraspCandidate, look_ahead, plan_grasps
 from sim_collect.policies import Action, Observation, OraclePolicy
 from sim_collect.primitives import PrimitiveResult, grasp
@@ -86,14 +86,4 @@ class DemonstratorPolicy(OraclePolicy):
 
         found = look_ahead(cell, variants, execute, self.max_tries, restore=True)
         self.last_tries, self.last_success_try = found.tries, found.success_try
-        chosen = found.candidate
-        u, v = observation.camera.xy_to_pixel(chosen.pose.x, chosen.pose.y)
-        return Action(
-            primitive=grasp_primitive_name(chosen.primitive_index),
-            primitive_index=chosen.primitive_index,
-            pose=chosen.pose,
-            pixel=(float(u), float(v)),
-            rotation_index=chosen.rotation_index,
-            gripper_width_m=chosen.width_m,
-            policy=self.name,
-        )
+        return self._action(found.candidate, observation)

@@ -313,6 +313,10 @@ class OraclePolicy:
         candidate = choice.candidate or (fallback[0] if fallback else None)
         if candidate is None:
             return self._centre(observation)
+        return self._action(candidate, observation)
+
+    def _action(self, candidate: GraspCandidate, observation: Observation) -> Action:
+        """The grasp of ``candidate``, logged with this policy's name."""
         u, v = observation.camera.xy_to_pixel(candidate.pose.x, candidate.pose.y)
         return Action(
             primitive=grasp_primitive_name(candidate.primitive_index),
