@@ -33,7 +33,7 @@ from pipeline.geometry import BinGeometry, OrthographicCamera, Pose
 from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, FLOOR_CLEARANCE_M
 from pipeline.inference.backends import Backend
 from pipeline.inference.plan import MASK_MARGIN_M, SeenImage, usable_depth
-from pipeline.networks import ACTION_NAMES, ACTOR_CRITIC_NETWORK
+from pipeline.networks import ACTOR_CRITIC_NETWORK, unpack_actor_critic
 from pipeline.selection import Strategy
 
 MAX_RESELECTIONS = 20
@@ -99,10 +99,8 @@ class ActorCriticController(GraspController):
         plan, outputs, timings = self._forward(depth, color, camera, bin_geometry)
         step = time.perf_counter()
         packed = torch.from_numpy(self._scatter(plan, outputs))  # (R, N_a (3 + 2P), n, n)
-        r, _, n, _ = packed.shape
-        per = packed.view(r, self.num_hypotheses, -1, n, n)
-        actions = per[:, :, : len(ACTION_NAMES)]
-        rewards = weighted_reward(per[:, :, len(ACTION_NAMES) :], self.bc_weight, dim=2)
+        actions, logits = unpack_actor_critic(packed, self.num_hypotheses)
+        rewards = weighted_reward(logits, self.bc_weight, dim=2)
         best = rewards.max(dim=1)
         timings["postprocess"] = elapsed_ms(step)
         timings["total"] = elapsed_ms(start)
@@ -133,6 +131,7 @@ class ActorCriticController(GraspController):
         if self.lateral is not None:
             raise ValueError("the actor chooses b and c: the model-based adapter does not apply")
         start, checking_ms, rejected = time.perf_counter(), 0.0, 0
+        scene = usable_depth(depth, camera) if self.collision_check is not None else None
         while True:
             planar = super().select(inference, strategy, rng, depth, camera, kind, invert)
             decision = self._complete(inference, planar, rng)
@@ -140,7 +139,7 @@ class ActorCriticController(GraspController):
                 break
             step = time.perf_counter()
             hit = collides(
-                usable_depth(depth, camera),
+                scene,
                 camera,
                 decision.pose,
                 decision.gripper_width_m,

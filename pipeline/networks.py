@@ -342,6 +342,22 @@ NUM_HYPOTHESES = 3
 HEAD_CHANNELS = 64
 
 
+def actor_critic_channels(num_hypotheses: int, num_primitives: int) -> int:
+    """Channels of :class:`ActorCriticFCN`'s packed output: per hypothesis its action, then
+    its 2P logits."""
+    return num_hypotheses * (len(ACTION_NAMES) + 2 * num_primitives)
+
+
+def unpack_actor_critic(
+    packed: torch.Tensor, num_hypotheses: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """A packed output (B, N_a (3 + 2P), H', W') -> actions (B, N_a, 3, H', W') and logits
+    (B, N_a, 2P, H', W') (views)."""
+    b, _, h, w = packed.shape
+    per = packed.view(b, num_hypotheses, -1, h, w)
+    return per[:, :, : len(ACTION_NAMES)], per[:, :, len(ACTION_NAMES) :]
+
+
 class ActorCriticFCN(nn.Module):
     """The fully convolutional actor-critic of 6-DoF grasping (thesis 5.3.1, Fig. 5.15).
 
@@ -351,7 +367,8 @@ class ActorCriticFCN(nn.Module):
     concatenated at its first layer, to two logits per primitive: r_g (eq. 5.5) in channels
     ``[0, P)``, r_b (eq. 5.6) in ``[P, 2P)``. :meth:`propose` gives actions (B, N_a, 3, H', W')
     and their logits (B, N_a, 2P, H', W'); ``forward`` packs both into one tensor of
-    :meth:`packed_channels` channels (the graph a controller runs, :meth:`unpack` splits it);
+    :func:`actor_critic_channels` channels (the graph a controller runs, split by
+    :func:`unpack_actor_critic`);
     :meth:`critic` scores any action, e.g. a recorded one in training. Losses and noise are
     in :mod:`pipeline.actor_critic`.
     """
@@ -411,14 +428,9 @@ class ActorCriticFCN(nn.Module):
         actions, logits = self.propose(self.features(image))
         return torch.cat([actions, logits], dim=2).flatten(1, 2)
 
-    def packed_channels(self) -> int:
-        return self.num_hypotheses * (len(ACTION_NAMES) + 2 * self.num_primitives)
-
     def unpack(self, packed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The output of ``forward`` -> actions (B, N_a, 3, H', W'), logits (B, N_a, 2P, H', W')."""
-        b, _, h, w = packed.shape
-        per = packed.view(b, self.num_hypotheses, -1, h, w)
-        return per[:, :, : len(ACTION_NAMES)], per[:, :, len(ACTION_NAMES) :]
+        """The output of ``forward`` -> actions and logits (:func:`unpack_actor_critic`)."""
+        return unpack_actor_critic(packed, self.num_hypotheses)
 
     def propose(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The actor's hypotheses on base features and the critic's logits of each: actions
@@ -429,10 +441,6 @@ class ActorCriticFCN(nn.Module):
             [self.critic(features, actions[:, j]) for j in range(self.num_hypotheses)], dim=1
         )
         return actions, logits
-
-    def critic_parameters(self) -> list[nn.Parameter]:
-        """What the critic's training updates: the base and the critic head."""
-        return [*self.base.parameters(), *self.critic_head.parameters()]
 
     def actor_parameters(self) -> list[nn.Parameter]:
         """What the actor's training updates (the base stays fixed, 5.3.2)."""

@@ -45,7 +45,7 @@ from pipeline.artifacts import (
     network_arguments,
     read_model_file,
 )
-from pipeline.networks import ACTION_NAMES, ACTOR_CRITIC_NETWORK, SemanticGraspFCN
+from pipeline.networks import ACTOR_CRITIC_NETWORK, SemanticGraspFCN, actor_critic_channels
 from pipeline.object_image import OBJECT_NETWORK, SEMANTIC_NETWORK
 
 AUTO_BACKEND = "auto"
@@ -120,7 +120,7 @@ def graph_shapes(manifest: ModelManifest) -> tuple[list[Shape], list[Shape]]:
     if manifest.network in ("grasp", "grasp_shift"):
         return [image], [logits]
     if manifest.network == ACTOR_CRITIC_NETWORK:
-        packed = args["num_hypotheses"] * (len(ACTION_NAMES) + 2 * args["num_primitives"])
+        packed = actor_critic_channels(args["num_hypotheses"], args["num_primitives"])
         return [image], [(None, packed, None, None)]
     raise ArtifactError(f"the {manifest.network!r} network has no {ONNX_FILE}")
 

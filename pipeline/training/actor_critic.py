@@ -35,14 +35,19 @@ from pipeline.labels.actor_critic import read_actor_critic_labels
 from pipeline.networks import ACTOR_CRITIC_NETWORK, ActorCriticFCN
 from pipeline.provenance import DataHasher
 from pipeline.schema import camera_of, decode_color_png, decode_depth_png, read_tuples
-from pipeline.training.common import planar_manifest, torch_threads, write_training_folder
+from pipeline.training.common import (
+    final_metrics,
+    planar_manifest,
+    split_by_episode,
+    torch_threads,
+    write_training_folder,
+)
 from pipeline.training.config import TrainGraspConfig
 from pipeline.training.dataset import (
     INPUT_CHANNELS,
     ActionWindows,
     augment,
     oversampled_order,
-    validation_mask,
 )
 from pipeline.training.loop import FitResult, fit_epochs, make_optimizer
 from pipeline.training.metrics import grasp_metrics
@@ -250,7 +255,8 @@ def fit_critic(
     rng: np.random.Generator,
 ) -> FitResult:
     """Step 1 of 5.3.2: the base and the critic head on the critic's BCE."""
-    optimizer = make_optimizer(model, config)
+    lr = config.learning_rate
+    optimizer = make_optimizer(model, config, ((model.base, lr), (model.critic_head, lr)))
     positive = train.reward.numpy()
     balanced = 0 < positive.sum() < len(positive)
 
@@ -344,34 +350,19 @@ def train_actor_critic(
     out_dir = Path(out_dir)
     labels = read_actor_critic_labels(labels_path)
     data = load_critic_windows(tuples_path, labels, config.channels, config.margin_px)
-    is_val = validation_mask(data.episode_index, config.validation_fraction, config.seed)
-    if is_val.all() or not is_val.any():
-        raise ValueError(
-            f"the episode split leaves no {'training' if is_val.all() else 'validation'} data "
-            f"({len(np.unique(data.episode_index))} episodes): collect more episodes or change "
-            "validation_fraction or seed"
-        )
-    train, val = data.subset(~is_val), data.subset(is_val)
+    train, val, split = split_by_episode(data, config)
     rng = np.random.default_rng([config.seed, 53])
     with torch.random.fork_rng(devices=[]), torch_threads(config.num_threads):
         torch.manual_seed(config.seed)
         model = ActorCriticFCN(**_network_args(config))
         critic = fit_critic(model, train, val, config, rng)
         actor = fit_actor(model, train, val, config, rng)
-    best_critic = {k: v for k, v in critic.best.items() if k != "epoch"}
-    best_actor = {k: v for k, v in actor.best.items() if k != "epoch"}
     metrics = {
-        "best_epoch": critic.best_epoch,
-        "epochs_run": len(critic.history),
-        **best_critic,
+        **final_metrics(critic, split),
         "actor_best_epoch": actor.best_epoch,
         "actor_epochs_run": len(actor.history),
-        **best_actor,
+        **{k: v for k, v in actor.best.items() if k != "epoch"},
         "bc_weight": config.bc_weight,
-        "num_train": len(train),
-        "num_val": len(val),
-        "train_episodes": len(np.unique(train.episode_index)),
-        "val_episodes": len(np.unique(val.episode_index)),
         "actor_train_seconds": actor.train_seconds,
     }
     manifest = planar_manifest(
