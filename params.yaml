@@ -230,8 +230,8 @@ collect_ac_r2:
   cell: *actor_critic_cell
 label_actor_critic: &label_actor_critic
   collision_as_failure: true    # 5.3.3's default mode, with the pose where the approach stopped
-  uniform_noise: 2              # eq. 5.6's negatives per demonstration, anywhere in the bin
-  pose_noise: 2                 # and at the demonstration's planar pose
+  uniform_noise: 8              # eq. 5.6's negatives per demonstration, anywhere over the bin's floor
+  pose_noise: 4                 # and at the demonstration's planar pose
   seed: 0
 label_actor_critic_ignore:      # Table 5.7's "ignore collisions"
   <<: *label_actor_critic

@@ -11,8 +11,11 @@ a 6-DoF hand may tilt away from the wall), completes each with the lateral angle
 model-based controller (:class:`pipeline.adaptive.LateralAdapter`, section 5.2) and, where that
 fails, tries the planar pose too. The tries run from a snapshot of the cell into the other
 bin, as the oracle's look-ahead does (:func:`sim_collect.oracle.look_ahead`), and the first
-that succeeds is the demonstration: like a human's, a demonstration is a grasp known to work.
-With no success in ``max_tries`` the first try is executed (a failure, logged as such).
+that succeeds is the demonstration: like a human's, a demonstration is a grasp known to work,
+filed *without* the force sensor stopping its approach (5.3.3 counts such collisions as
+failures; accepting them made 135 of 500 round-0 demonstrations collide, and a critic that
+imitates them chose grasps whose pads landed on neighbours). With no such success in
+``max_tries`` the first try is executed (logged as what it gave).
 
 Logged with policy ``"demonstrator"``: the behaviour-cloning labels (eq. 5.6,
 :mod:`pipeline.labels.actor_critic`) take its successful grasps as the demonstrated ones. It
@@ -35,6 +38,11 @@ from sim_collect.scene import SCENES
 DEMONSTRATION_TRIES = 8
 """Grasps the demonstrator tries at most per attempt (adapted and planar forms counted apart)."""
 DEMONSTRATOR_POLICY = "demonstrator"
+
+
+def clean_success(result: PrimitiveResult) -> bool:
+    """A demonstration's outcome: filed, the approach never force-stopped."""
+    return result.grasp_success and not result.collision
 
 
 class DemonstratorPolicy(OraclePolicy):
@@ -84,6 +92,8 @@ class DemonstratorPolicy(OraclePolicy):
         def execute(candidate: GraspCandidate) -> PrimitiveResult:
             return grasp(cell, scene, candidate.pose, candidate.width_m, drop)
 
-        found = look_ahead(cell, variants, execute, self.max_tries, restore=True)
+        found = look_ahead(
+            cell, variants, execute, self.max_tries, restore=True, succeeded=clean_success
+        )
         self.last_tries, self.last_success_try = found.tries, found.success_try
         return self._action(found.candidate, observation)

@@ -451,8 +451,10 @@ def look_ahead(
     attempt: Callable[[GraspCandidate], PrimitiveResult],
     max_tries: int = LOOKAHEAD_TRIES,
     restore: bool = False,
+    succeeded: Callable[[PrimitiveResult], bool] = lambda result: result.grasp_success,
 ) -> LookAhead:
-    """Try up to ``max_tries`` candidates in order from the current state; stop at a success.
+    """Try up to ``max_tries`` candidates in order from the current state; stop at a success
+    (``succeeded``: by default the object was filed).
 
     ``attempt`` executes one candidate on ``cell`` (e.g. :func:`sim_collect.primitives.grasp`
     into the filing bin). Between tries the cell goes back to the state before the first
@@ -471,7 +473,7 @@ def look_ahead(
         if i:
             cell.restore(start)
         result = attempt(candidate)
-        if result.grasp_success:
+        if succeeded(result):
             if restore:
                 cell.restore(start)
             return LookAhead(candidate, result, i + 1, i)

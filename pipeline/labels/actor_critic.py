@@ -11,13 +11,14 @@ rewards it has, each 0, 1 or null (no such label):
   approach the force sensor stopped is a failure at its target, and the pose where it
   stopped (``executed_pose_*``, "the pose just above the collision") is an extra row with the
   grasp's outcome: it is where the fingers closed.
-* ``cloning_reward``, r_b of eq. 5.6: 1 on a demonstration (a successful grasp of the
-  ``"demonstrator"`` policy, :mod:`sim_collect.demonstrator`), 0 on samples of the negative
-  noise distribution drawn for each demonstration: ``uniform_noise`` rows uniform over the
-  whole action space (a planar pose anywhere in the image's evaluated area, any primitive,
-  any action) and ``pose_noise`` rows at the demonstration's planar pose and primitive with a
-  uniform ``(dz, b, c)`` (:func:`pipeline.actor_critic.noise_actions`), "so the noise
-  distribution focuses on the output of the actor".
+* ``cloning_reward``, r_b of eq. 5.6: 1 on a demonstration (a grasp of the ``"demonstrator"``
+  policy, :mod:`sim_collect.demonstrator`, filed without a force stop), 0 on samples of the
+  negative noise distribution drawn for each demonstration: ``uniform_noise`` rows uniform
+  over the whole action space "constrained by the size of the bin" (window centres over the
+  bin's floor, ``bin_size_m``; any rotation, primitive and action) and ``pose_noise`` rows
+  at the demonstration's planar pose and primitive with a uniform ``(dz, b, c)``
+  (:func:`pipeline.actor_critic.noise_actions`), "so the noise distribution focuses on the
+  output of the actor".
 
 Unlike the thesis' human demonstrations, the simulated ones were executed, so they also carry
 r_g = 1. Rows flagged unstable or with a pose error and excluded episodes are left out, as for
@@ -36,7 +37,7 @@ import pyarrow as pa
 from pipeline.actor_critic import ACTION_LIMITS, noise_actions
 from pipeline.config import load_config
 from pipeline.exclusions import Exclusions
-from pipeline.geometry import NUM_ROTATIONS, WINDOW_PX, rotation_index_to_angle
+from pipeline.geometry import DEFAULT_BIN_INNER_M, NUM_ROTATIONS, rotation_index_to_angle
 from pipeline.grasp_height import action_height
 from pipeline.labels import flagged, read_label_tuples, read_labels, write_labels
 from pipeline.schema import camera_of, decode_depth_png
@@ -106,12 +107,17 @@ class ActorCriticLabelConfig:
     """Negatives of eq. 5.6 uniform over the action space, per demonstration."""
     pose_noise: int = 2
     """Negatives of eq. 5.6 at the demonstration's planar pose, per demonstration."""
+    bin_size_m: tuple[float, float, float] = DEFAULT_BIN_INNER_M
+    """Inner length, width, depth of the bin: the uniform noise's window centres lie over
+    its floor."""
     seed: int = 0
 
     def __post_init__(self) -> None:
         for name in ("uniform_noise", "pose_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if len(self.bin_size_m) != 3 or min(self.bin_size_m) <= 0:
+            raise ValueError(f"bin_size_m must be 3 positive sizes, got {self.bin_size_m}")
 
     @classmethod
     def from_dict(cls, d: dict) -> ActorCriticLabelConfig:
@@ -168,12 +174,9 @@ def _noise_rows(
         primitive = base["primitive_index"].to_numpy()
         x, y, a = (base[c].to_numpy() for c in ("pose_x", "pose_y", "pose_a"))
         if sample == "uniform_noise":
-            # Window centres anywhere the whole window lies inside the image.
-            pixel = base["pixel_size_m"].to_numpy()
-            half_w = np.maximum(base["image_width"].to_numpy() - WINDOW_PX, 0) / 2 * pixel
-            half_h = np.maximum(base["image_height"].to_numpy() - WINDOW_PX, 0) / 2 * pixel
-            x = rng.uniform(-1.0, 1.0, n) * half_w
-            y = rng.uniform(-1.0, 1.0, n) * half_h
+            # Window centres over the bin's floor (the bin frame's origin is its centre).
+            x = rng.uniform(-0.5, 0.5, n) * config.bin_size_m[0]
+            y = rng.uniform(-0.5, 0.5, n) * config.bin_size_m[1]
             rotations = rng.integers(NUM_ROTATIONS, size=n)
             a = np.array([rotation_index_to_angle(int(r), NUM_ROTATIONS) for r in rotations])
             primitive = rng.integers(num_primitives, size=n)
@@ -213,7 +216,8 @@ def actor_critic_labels(
         raise ValueError(f"grasp tuples with a primitive_index outside [0, {num_primitives})")
     success = pl.col("grasp_success")
     stopped = pl.col("collision") if config.collision_as_failure else pl.lit(False)
-    demonstrated = (pl.col("policy") == DEMONSTRATOR_POLICY) & success
+    # A demonstration is filed without a force stop (:mod:`sim_collect.demonstrator`).
+    demonstrated = (pl.col("policy") == DEMONSTRATOR_POLICY) & success & ~pl.col("collision")
     executed = _action_rows(
         grasps,
         grasps["pose_z"].to_numpy() - _rule_heights(grasps, "pose_x", "pose_y"),

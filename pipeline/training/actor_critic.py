@@ -6,7 +6,8 @@ splits by episode. Then, as 5.3.2 trains them, consecutively:
 
 1. the **critic** with the shared base: the critic's logits of each row's recorded action
    against the rewards the row has (r_g, r_b; :func:`pipeline.actor_critic.critic_loss`), Adam
-   with L2 on the kernels, each epoch oversampled so that half its rows have a reward of 1,
+   with L2 on the base's kernels (the heads have their own, none by default), each epoch
+   oversampled so that half its rows have a reward of 1,
    the pi-rotation of a window turning its action ``(dz, b, c)`` into ``(dz, -b, -c)`` (the
    same grasp seen from the other side, :meth:`pipeline.geometry.Pose.jaw_flipped`), early
    stopping on the validation BCE;
@@ -86,9 +87,16 @@ class TrainActorCriticConfig(TrainGraspConfig):
     """w_b of eq. 5.7 the actor is trained at: 1 on demonstrations alone, down to 0."""
     num_hypotheses: int = 3
     """N_a, the actor's hypotheses per planar pose (5.3.1)."""
+    head_weight_decay: float = 0.0
+    """L2 on the kernels of both heads (``weight_decay`` is the base's). The critic's
+    reward must be peaked in the action around the demonstrations: with the base's 0.01 the
+    round-0 critic ranked a demonstration above its own pose noise in 66 % of pairs on
+    validation, without it in 93-97 % (its head alone retrained on the same features)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.head_weight_decay < 0:
+            raise ValueError(f"{self.SECTION} head_weight_decay must be >= 0")
         if self.actor_epochs < 1 or self.num_hypotheses < 1 or self.actor_learning_rate <= 0:
             raise ValueError(
                 f"{self.SECTION} actor_epochs, num_hypotheses and actor_learning_rate must be "
@@ -247,6 +255,19 @@ def actor_metrics(model: ActorCriticFCN, data: CriticWindows, bc_weight: float) 
     return {"actor_loss": float(1.0 - best_reward.mean()), "best_reward": float(best_reward.mean())}
 
 
+def critic_optimizer(
+    model: ActorCriticFCN, config: TrainActorCriticConfig
+) -> torch.optim.Optimizer:
+    """Adam on the base (L2 ``weight_decay``) and the critic head (``head_weight_decay``)."""
+    lr = config.learning_rate
+    return make_optimizer(
+        model,
+        config,
+        ((model.base, lr), (model.critic_head, lr)),
+        (config.weight_decay, config.head_weight_decay),
+    )
+
+
 def fit_critic(
     model: ActorCriticFCN,
     train: CriticWindows,
@@ -255,8 +276,7 @@ def fit_critic(
     rng: np.random.Generator,
 ) -> FitResult:
     """Step 1 of 5.3.2: the base and the critic head on the critic's BCE."""
-    lr = config.learning_rate
-    optimizer = make_optimizer(model, config, ((model.base, lr), (model.critic_head, lr)))
+    optimizer = critic_optimizer(model, config)
     positive = train.reward.numpy()
     balanced = 0 < positive.sum() < len(positive)
 
@@ -301,7 +321,10 @@ def fit_actor(
     model.requires_grad_(False)
     model.actor_head.requires_grad_(True)
     optimizer = make_optimizer(
-        model.actor_head, config, ((model.actor_head, config.actor_learning_rate),)
+        model.actor_head,
+        config,
+        ((model.actor_head, config.actor_learning_rate),),
+        (config.head_weight_decay,),
     )
 
     def run_epoch() -> tuple[dict[str, float], int]:

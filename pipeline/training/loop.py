@@ -81,15 +81,20 @@ def make_optimizer(
     model: nn.Module,
     config: TrainGraspConfig,
     step_sizes: tuple[tuple[nn.Module, float], ...] | None = None,
+    kernel_decays: tuple[float, ...] | None = None,
 ) -> torch.optim.Optimizer:
     """Adam with weight decay on the kernels only; ``step_sizes`` gives each listed
-    submodule (together covering ``model``) its own learning rate."""
+    submodule (together covering ``model``) its own learning rate, ``kernel_decays`` (one per
+    submodule) its own weight decay instead of ``config.weight_decay``."""
     parts = step_sizes or ((model, config.learning_rate),)
+    decays = kernel_decays or (config.weight_decay,) * len(parts)
+    if len(decays) != len(parts):
+        raise ValueError(f"{len(decays)} kernel decays for {len(parts)} submodules")
     groups = []
-    for module, lr in parts:
+    for (module, lr), decay in zip(parts, decays, strict=True):
         params = list(module.parameters())
         groups += [
-            {"params": [p for p in params if p.ndim > 1], "weight_decay": config.weight_decay},
+            {"params": [p for p in params if p.ndim > 1], "weight_decay": decay},
             {"params": [p for p in params if p.ndim <= 1], "weight_decay": 0.0},
         ]
         groups[-2]["lr"] = groups[-1]["lr"] = lr

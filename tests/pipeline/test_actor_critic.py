@@ -15,6 +15,11 @@ from pipeline.actor_critic import (
     weighted_reward,
 )
 from pipeline.networks import output_size
+from pipeline.training.actor_critic import (
+    TrainActorCriticConfig,
+    critic_optimizer,
+)
+from pipeline.training.common import torch_threads
 
 
 @pytest.fixture(scope="module")
@@ -125,3 +130,48 @@ def test_exploration_noise_and_noise_actions_stay_within_the_limits():
     uniform = noise_actions(5000, rng)
     assert uniform.shape == (5000, 3) and np.all(np.abs(uniform) <= limits)
     np.testing.assert_allclose(np.abs(uniform).max(axis=0), limits, rtol=0.01)
+
+
+def _demonstrations_and_pose_noise(count: int, g: torch.Generator):
+    """Actions (5 count, 3) and r_b: ``count`` demonstrations near (0.007, 0.1, -0.1)
+    (r_b = 1), then four uniform actions of eq. 5.6's pose noise per demonstration (r_b = 0)."""
+    limits = torch.tensor(ACTION_LIMITS)
+    demo = torch.tensor([0.007, 0.1, -0.1]) + 0.1 * limits * torch.randn(count, 3, generator=g)
+    noise = (2 * torch.rand(4 * count, 3, generator=g) - 1) * limits
+    return torch.cat([demo, noise]), torch.cat([torch.ones(count), torch.zeros(4 * count)])
+
+
+@pytest.mark.parametrize("head_weight_decay", [0.0, 0.01])
+def test_the_critic_learns_a_reward_peaked_at_the_demonstrated_action(head_weight_decay):
+    """Demonstrations against pose noise on the same window, so only the action tells them
+    apart, through the critic's optimizer of the training. With the base's L2 (0.01) on its
+    head the round-0 critic ranked a demonstration above its own pose noise in 66 % of
+    validation pairs; the default (none on the heads) must rank held-out pairs right in
+    >= 90 %, and the head's L2 must stay the reason it did not."""
+    torch.manual_seed(0)
+    g = torch.Generator().manual_seed(0)
+    model = ActorCriticFCN(num_primitives=1)
+    features = torch.randn(1, model.critic_head[0].in_channels - 3, 1, 1, generator=g)
+    config = TrainActorCriticConfig(head_weight_decay=head_weight_decay)
+    optimizer = critic_optimizer(model, config)
+    actions, cloning = _demonstrations_and_pose_noise(200, g)
+    primitive = torch.zeros(len(actions), dtype=torch.int64)
+    no_grasp = torch.full((len(actions),), float("nan"))
+    with torch_threads(1):
+        for _ in range(25):
+            for rows in torch.randperm(len(actions), generator=g).split(32):
+                logits = model.critic(features.expand(len(rows), -1, -1, -1), actions[rows])
+                loss = critic_loss(
+                    logits.flatten(1), primitive[rows], no_grasp[rows], cloning[rows]
+                )
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+    held_out, _ = _demonstrations_and_pose_noise(50, g)
+    with torch.no_grad():
+        r_b = model.critic(features.expand(len(held_out), -1, -1, -1), held_out)[:, 1, 0, 0]
+    ranked_right = (r_b[:50][None] > r_b[50:].view(4, 50)).float().mean().item()
+    if head_weight_decay == 0.0:
+        assert ranked_right >= 0.9
+    else:
+        assert ranked_right < 0.9

@@ -45,7 +45,7 @@ def demonstrations(tmp_path_factory) -> Path:
     return root / "tuples.parquet"
 
 
-def test_a_demonstration_is_a_grasp_that_works_and_leaves_the_cell_as_it_was():
+def test_a_demonstration_is_a_clean_grasp_that_works_and_leaves_the_cell_as_it_was():
     cell = Cell(dataclasses.replace(CELL, num_objects=3), [box_spec() for _ in range(3)])
     # Two boxes against the +x wall, one free: the hand tilts away from the wall.
     length = CELL.bin_inner_m[0]
@@ -62,7 +62,7 @@ def test_a_demonstration_is_a_grasp_that_works_and_leaves_the_cell_as_it_was():
     assert np.array_equal(cell.data.qpos, qpos) and cell.time_s == time_s
     assert action.policy == "demonstrator" and policy.last_success_try is not None
     result = grasp(cell, SCENE, action.pose, action.gripper_width_m, FILING)
-    assert result.grasp_success
+    assert result.grasp_success and not result.collision  # a demonstration never collides
     cell.close()
 
 
@@ -100,7 +100,9 @@ def test_demonstrations_are_labelled_with_their_noise_distribution(demonstration
         demonstrations, tmp_path / "l.parquet", config, len(GRASP_WIDTHS_M)
     )
     tuples = pl.read_parquet(demonstrations)
-    demos = tuples.filter((pl.col("policy") == "demonstrator") & pl.col("grasp_success"))
+    demos = tuples.filter(
+        (pl.col("policy") == "demonstrator") & pl.col("grasp_success") & ~pl.col("collision")
+    )
     assert summary["demonstrations"] == demos.height > 0
     labels = pl.read_parquet(tmp_path / "l.parquet")
     by = {s: labels.filter(pl.col("sample") == s) for s in labels["sample"].unique()}
@@ -119,6 +121,11 @@ def test_demonstrations_are_labelled_with_their_noise_distribution(demonstration
     assert joined.height == by["pose_noise"].height
     for column in ("pose_x", "pose_y", "pose_a", "primitive_index"):
         assert (joined[column] == joined[f"{column}_demo"]).all()
+    # The uniform noise lies over the bin's floor ("constrained by the size of the bin").
+    length, width, _ = config.bin_size_m
+    uniform = by["uniform_noise"]
+    assert (uniform["pose_x"].abs() <= length / 2).all()
+    assert (uniform["pose_y"].abs() <= width / 2).all()
     # dz is the executed z above the planar height rule on the tuple's own image.
     row = tuples.row(0, named=True)
     rule = action_height(
