@@ -51,7 +51,7 @@ def executed_rewards(model: ActorCriticFCN, data: CriticWindows) -> tuple[np.nda
     logits = critic_logits(model, data)
     rows, primitive = np.arange(len(data)), data.primitive_index.numpy()
     p = logits.shape[1] // 2
-    rewards = 1.0 / (1.0 + np.exp(-logits))
+    rewards = torch.sigmoid(torch.from_numpy(logits)).numpy()  # no overflow at large logits
     return rewards[rows, primitive], rewards[rows, p + primitive]
 
 
