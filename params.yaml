@@ -232,14 +232,16 @@ label_actor_critic: &label_actor_critic
   collision_as_failure: true    # 5.3.3's default mode, with the pose where the approach stopped
   uniform_noise: 8              # eq. 5.6's negatives per demonstration, anywhere over the bin's floor
   pose_noise: 4                 # and at the demonstration's planar pose
+  component_noise: 6            # and there with one of dz, b, c redrawn, 2 each (not in the thesis)
   seed: 0
 label_actor_critic_ignore:      # Table 5.7's "ignore collisions"
   <<: *label_actor_critic
   collision_as_failure: false
 train_actor_critic_r0: &train_actor_critic
   epochs: 40
-  patience: 8
-  learning_rate: 1.0e-3
+  patience: 40                  # all 40 epochs, the step size annealed to 0: the validation
+  learning_rate: 1.0e-3         # BCE jumps 0.23-0.55 from epoch to epoch at a constant one
+  lr_schedule: cosine
   seed: 0
   channels: rgbd
   num_threads: 2

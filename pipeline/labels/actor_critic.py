@@ -18,7 +18,12 @@ rewards it has, each 0, 1 or null (no such label):
   bin's floor, ``bin_size_m``; any rotation, primitive and action) and ``pose_noise`` rows
   at the demonstration's planar pose and primitive with a uniform ``(dz, b, c)``
   (:func:`pipeline.actor_critic.noise_actions`), "so the noise distribution focuses on the
-  output of the actor".
+  output of the actor". A third kind, ``component_noise`` (not in the thesis), keeps the
+  demonstration's planar pose, primitive and action but for one component, drawn uniform over
+  its limits (the components taken in turn, dz, b, c): with all three redrawn at once nearly
+  every pose-noise row differs from its demonstration in dz or c, so the critic can tell them
+  apart without ever reading b (measured on round 1's critic: r_b 0.01 / 0.32 / 0.02 over
+  c = -0.5 / 0 / 0.5, but 0.24 / 0.31 / 0.22 over b), and the actor is then free in b.
 
 Unlike the thesis' human demonstrations, the simulated ones were executed, so they also carry
 r_g = 1. Rows flagged unstable or with a pose error and excluded episodes are left out, as for
@@ -67,7 +72,7 @@ ACTOR_CRITIC_LABEL_SCHEMA = pa.schema(
 """Columns of ``data/labels/actor_critic.parquet``: ``index`` the tuple row whose image is
 cropped, the window's planar pose (bin frame, metres, radians), the action, the rewards (null:
 none) and what made the row (:data:`SAMPLES`)."""
-SAMPLES = ("executed", "collision_stop", "uniform_noise", "pose_noise")
+SAMPLES = ("executed", "collision_stop", "uniform_noise", "pose_noise", "component_noise")
 
 TUPLE_COLUMNS = [
     "index",
@@ -107,13 +112,16 @@ class ActorCriticLabelConfig:
     """Negatives of eq. 5.6 uniform over the action space, per demonstration."""
     pose_noise: int = 2
     """Negatives of eq. 5.6 at the demonstration's planar pose, per demonstration."""
+    component_noise: int = 0
+    """Negatives at the demonstration's planar pose with one action component redrawn, per
+    demonstration (the components in turn: dz, b, c, dz, ...)."""
     bin_size_m: tuple[float, float, float] = DEFAULT_BIN_INNER_M
     """Inner length, width, depth of the bin: the uniform noise's window centres lie over
     its floor."""
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("uniform_noise", "pose_noise"):
+        for name in ("uniform_noise", "pose_noise", "component_noise"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if len(self.bin_size_m) != 3 or min(self.bin_size_m) <= 0:
@@ -202,6 +210,25 @@ def _noise_rows(
     return frames
 
 
+def _component_noise_rows(demos: pl.DataFrame, config: ActorCriticLabelConfig) -> pl.DataFrame:
+    """``component_noise`` rows of the demonstrations' action rows ``demos`` (the executed
+    rows with r_b = 1): each copy redraws one component uniform over :data:`ACTION_LIMITS`."""
+    rng = np.random.default_rng([config.seed, 57])
+    copies = []
+    for k in range(config.component_noise):
+        component = ("dz_m", "b", "c")[k % 3]
+        limit = ACTION_LIMITS[k % 3]
+        copies.append(
+            demos.with_columns(
+                pl.Series(component, rng.uniform(-limit, limit, demos.height)),
+                grasp_reward=pl.lit(None, pl.Float64),
+                cloning_reward=pl.lit(0.0),
+                sample=pl.lit("component_noise"),
+            )
+        )
+    return pl.concat(copies)
+
+
 def actor_critic_labels(
     tuples: pa.Table, config: ActorCriticLabelConfig, num_primitives: int
 ) -> tuple[pa.Table, dict]:
@@ -243,6 +270,10 @@ def actor_critic_labels(
         )
     demos = grasps.filter(demonstrated)
     frames += _noise_rows(demos, config, num_primitives)
+    if config.component_noise and demos.height:
+        frames.append(
+            _component_noise_rows(executed.filter(pl.col("cloning_reward") == 1.0), config)
+        )
     order = {name: k for k, name in enumerate(SAMPLES)}
     labels = (
         pl.concat(frames)

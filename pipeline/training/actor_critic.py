@@ -50,7 +50,7 @@ from pipeline.training.dataset import (
     augment,
     oversampled_order,
 )
-from pipeline.training.loop import FitResult, fit_epochs, make_optimizer
+from pipeline.training.loop import FitResult, fit_epochs, make_lr_scheduler, make_optimizer
 from pipeline.training.metrics import grasp_metrics
 from pipeline.training.plots import write_curves_csv
 from pipeline.windows import crop_windows, network_input
@@ -275,8 +275,10 @@ def fit_critic(
     config: TrainActorCriticConfig,
     rng: np.random.Generator,
 ) -> FitResult:
-    """Step 1 of 5.3.2: the base and the critic head on the critic's BCE."""
+    """Step 1 of 5.3.2: the base and the critic head on the critic's BCE, at the step sizes of
+    ``config.lr_schedule``."""
     optimizer = critic_optimizer(model, config)
+    scheduler = make_lr_scheduler(optimizer, config)
     positive = train.reward.numpy()
     balanced = 0 < positive.sum() < len(positive)
 
@@ -297,6 +299,8 @@ def fit_critic(
             optimizer.step()
             loss_sum += loss.item() * len(rows)
             seen += len(rows)
+        if scheduler is not None:
+            scheduler.step()
         return {"train_bce": loss_sum / max(seen, 1)}, seen
 
     return fit_epochs(

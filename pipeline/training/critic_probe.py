@@ -5,7 +5,9 @@ hardly change with the action is a predictor of the window alone, and an actor t
 (eq. 5.9, above all at w_b = 0) drifts to the action limits where the critic is untested. This
 probe sets one action component of every labelled window to a fixed value, sweeps that value
 over the actor's range and prints the mean r_g and r_b beside what the labels say: the
-observed grasp rate of the recorded actions by the size of that component.
+observed grasp rate of the recorded actions by the size of that component. Then, on the
+demonstrations (r_b = 1), how often the critic ranks a demonstration above the same action with
+one component redrawn far from it: 0.5 is a critic blind to that component.
 
     python -m pipeline.training.critic_probe --model data/train/actor_critic_r2 \\
         --tuples data/tuples/ac_r2.parquet --labels data/labels/actor_critic_r2.parquet
@@ -95,6 +97,44 @@ def observed_grasp_rates(
     ]
 
 
+@dataclass(frozen=True)
+class Ranking:
+    """How often a demonstration outranks its action with one component redrawn."""
+
+    component: str
+    cloning: float
+    """Fraction of pairs with r_b(demonstration) above r_b(redrawn); ties count 1/2."""
+    grasp: float
+    """The same for r_g."""
+    pairs: int
+
+
+def demonstration_ranking(
+    model: ActorCriticFCN,
+    demos: CriticWindows,
+    component: str,
+    rng: np.random.Generator,
+    draws: int = 5,
+    min_gap: float = 0.3,
+) -> Ranking:
+    """Redraw ``component`` of each demonstration's action ``draws`` times uniform over its
+    limit, keep the draws at least ``min_gap`` x the limit away from the demonstrated value,
+    and compare the critic's rewards of the two actions on the same window."""
+    k = ACTION_NAMES.index(component)
+    limit = ACTION_LIMITS[k]
+    grasp, cloning = executed_rewards(model, demos)
+    wins_b, wins_g = [], []
+    for _ in range(draws):
+        action = demos.action.clone()
+        action[:, k] = torch.from_numpy(rng.uniform(-limit, limit, len(demos))).float()
+        far = (action[:, k] - demos.action[:, k]).abs().numpy() >= min_gap * limit
+        other_g, other_b = executed_rewards(model, replace(demos, action=action))
+        wins_b.append(((cloning > other_b) + 0.5 * (cloning == other_b))[far])
+        wins_g.append(((grasp > other_g) + 0.5 * (grasp == other_g))[far])
+    b, g = np.concatenate(wins_b), np.concatenate(wins_g)
+    return Ranking(component, float(b.mean()), float(g.mean()), len(b))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m pipeline.training.critic_probe",
@@ -118,11 +158,14 @@ def main(argv: list[str] | None = None) -> int:
     if not isinstance(model, ActorCriticFCN):
         parser.error(f"{args.model} holds a {manifest.network!r} network, not an actor-critic")
     grasp = labels.column("grasp_reward").to_numpy(zero_copy_only=False)
+    cloning = labels.column("cloning_reward").to_numpy(zero_copy_only=False)
     rows = np.flatnonzero(~np.isnan(grasp))
     if len(rows) == 0:
         parser.error(f"{args.labels} has no r_g labels")
     rng = np.random.default_rng(args.seed)
     rows = np.sort(rng.choice(rows, min(args.rows, len(rows)), replace=False))
+    demo_rows = np.flatnonzero(cloning == 1.0)
+    demo_rows = np.sort(rng.choice(demo_rows, min(args.rows, len(demo_rows)), replace=False))
     channels = {v: k for k, v in INPUT_CHANNELS.items()}.get(tuple(manifest.input_channels))
     if channels is None:
         parser.error(f"{args.model}: no training channels match {manifest.input_channels}")
@@ -139,6 +182,15 @@ def main(argv: list[str] | None = None) -> int:
             f"≤{e:.3f}: {r:.1%} of {n}" for e, r, n in observed_grasp_rates(data, component)
         )
         print(f"  labels, grasp rate by |{component}|: {rates}")
+    if len(demo_rows):
+        demos = load_critic_windows(args.tuples, labels.take(demo_rows), channels, margin_px=0)
+        print(
+            f"\n{len(demos)} demonstrations ranked above their action with one component "
+            "redrawn (0.5: blind to it)"
+        )
+        for component in ACTION_NAMES:
+            r = demonstration_ranking(model, demos, component, rng)
+            print(f"  {component}: r_b {r.cloning:.2f}, r_g {r.grasp:.2f} ({r.pairs} pairs)")
     return 0
 
 

@@ -6,7 +6,12 @@ import torch
 
 from pipeline.networks import ACTION_NAMES, ActorCriticFCN
 from pipeline.training.actor_critic import CriticWindows
-from pipeline.training.critic_probe import action_sweep, main, observed_grasp_rates
+from pipeline.training.critic_probe import (
+    action_sweep,
+    demonstration_ranking,
+    main,
+    observed_grasp_rates,
+)
 
 N = 24
 
@@ -57,6 +62,33 @@ def test_a_critic_that_reads_b_changes_with_it(data):
     assert [p.value for p in points] == pytest.approx([-0.5, -0.25, 0.0, 0.25, 0.5])
     means = [p.grasp_reward for p in points]
     assert max(means) - min(means) > 0.05
+
+
+def demonstrations(b: float) -> CriticWindows:
+    action = torch.zeros((N, 3))
+    action[:, 1] = b
+    demos = windows(action, torch.ones(N))
+    return CriticWindows(**{**demos.__dict__, "cloning_reward": torch.ones(N)})
+
+
+def test_a_blind_critic_ranks_demonstrations_at_chance():
+    rng = np.random.default_rng(0)
+    for component in ACTION_NAMES:
+        ranking = demonstration_ranking(critic(0.0), demonstrations(0.5), component, rng)
+        assert (ranking.cloning, ranking.grasp) == (0.5, 0.5)
+        assert ranking.pairs > N  # 5 draws, those near the demonstrated value left out
+
+
+def test_a_critic_rising_in_b_ranks_demonstrations_at_the_upper_limit_first():
+    model = critic(2.0)
+    with torch.no_grad():  # non-negative later layers: every reward rises with b
+        for layer in (model.critic_head[2], model.critic_head[4]):
+            layer.weight.abs_()
+    rng = np.random.default_rng(0)
+    top = demonstration_ranking(model, demonstrations(0.5), "b", rng)
+    bottom = demonstration_ranking(model, demonstrations(-0.5), "b", rng)
+    assert min(top.cloning, top.grasp) > 0.9  # ties where the sigmoid saturates count 1/2
+    assert max(bottom.cloning, bottom.grasp) < 0.1
 
 
 def test_observed_rates_bin_the_size_of_a_component():

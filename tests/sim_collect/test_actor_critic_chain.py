@@ -141,6 +141,29 @@ def test_demonstrations_are_labelled_with_their_noise_distribution(demonstration
     assert (first["b"], first["c"]) == (row["pose_b"], row["pose_c"])
 
 
+def test_component_noise_redraws_one_action_component_of_a_demonstration(demonstrations, tmp_path):
+    config = ActorCriticLabelConfig(uniform_noise=0, pose_noise=0, component_noise=4, seed=2)
+    label_actor_critic(demonstrations, tmp_path / "l.parquet", config, len(GRASP_WIDTHS_M))
+    labels = pl.read_parquet(tmp_path / "l.parquet")
+    demos = labels.filter(pl.col("cloning_reward") == 1.0)
+    noise = labels.filter(pl.col("sample") == "component_noise")
+    assert noise.height == 4 * demos.height > 0
+    assert noise["cloning_reward"].to_list() == [0.0] * noise.height
+    assert noise["grasp_reward"].null_count() == noise.height
+    joined = noise.join(demos, on="index", suffix="_demo")
+    assert joined.height == noise.height  # one demonstration per image in this collection
+    for column in ("pose_x", "pose_y", "pose_a", "primitive_index"):
+        assert (joined[column] == joined[f"{column}_demo"]).all()
+    changed = np.stack(
+        [(joined[c] != joined[f"{c}_demo"]).to_numpy() for c in ("dz_m", "b", "c")], axis=1
+    )
+    assert (changed.sum(axis=1) == 1).all()  # exactly one component redrawn per row
+    # dz, b, c, dz in turn: every component is redrawn, dz twice per demonstration.
+    assert changed.sum(axis=0).tolist() == [2 * demos.height, demos.height, demos.height]
+    for column, limit in zip(("dz_m", "b", "c"), (0.03, 0.5, 0.5), strict=True):
+        assert (noise[column].abs() <= limit).all()
+
+
 def test_the_actor_critic_trains_exports_and_collects_6dof_grasps(demonstrations, tmp_path):
     labels = tmp_path / "labels.parquet"
     label_actor_critic(demonstrations, labels, ActorCriticLabelConfig(), len(GRASP_WIDTHS_M))
