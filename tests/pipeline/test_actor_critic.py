@@ -16,8 +16,10 @@ from pipeline.actor_critic import (
 )
 from pipeline.networks import output_size
 from pipeline.training.actor_critic import (
+    CriticWindows,
     TrainActorCriticConfig,
     critic_optimizer,
+    fit_critic,
 )
 from pipeline.training.common import torch_threads
 
@@ -175,3 +177,40 @@ def test_the_critic_learns_a_reward_peaked_at_the_demonstrated_action(head_weigh
         assert ranked_right >= 0.9
     else:
         assert ranked_right < 0.9
+
+
+def _critic_windows(n: int) -> CriticWindows:
+    g = torch.Generator().manual_seed(3)
+    grasp = (torch.rand(n, generator=g) > 0.5).float()
+    return CriticWindows(
+        windows=torch.rand((n, 4, 36, 36), generator=g),
+        primitive_index=torch.arange(n) % 4,
+        reward=grasp,
+        episode_index=np.arange(n) % 4,
+        margin_px=2,
+        pixel_size_m=0.003125,
+        data_hash="",
+        action=(torch.rand((n, 3), generator=g) - 0.5) * torch.tensor([0.06, 1.0, 1.0]),
+        grasp_reward=grasp,
+        cloning_reward=torch.full((n,), float("nan")),
+    )
+
+
+def test_the_critic_follows_its_step_size_schedule():
+    """``lr_schedule: cosine`` anneals the critic's steps (it was ignored before): two runs
+    of the same seed agree at a constant step size and part at the annealed one."""
+    data = _critic_windows(32)
+
+    def weights(schedule: str) -> torch.Tensor:
+        config = TrainActorCriticConfig(
+            epochs=2, patience=2, batch_size=8, seed=0, lr_schedule=schedule
+        )
+        torch.manual_seed(0)
+        model = ActorCriticFCN(in_channels=4, num_primitives=4)
+        with torch_threads(1):
+            fit_critic(model, data, data, config, np.random.default_rng(0))
+        return model.critic_head[0].weight.detach().clone()
+
+    constant = weights("constant")
+    assert torch.equal(constant, weights("constant"))
+    assert not torch.allclose(constant, weights("cosine"))
