@@ -366,19 +366,20 @@ SEMANTIC_CELL = {
 
 @pytest.mark.slow
 def test_the_semantic_chain_at_a_tiny_size(tmp_path):
-    """Random grasps (2 % succeed) give a handful of object images; the grasp model the
-    semantic network starts from is an untrained one of the real format."""
+    """The ground-truth oracle's grasps give a handful of object images in a few attempts
+    (random ones succeed in 2 %, so they took 300); the grasp model the semantic network
+    starts from is an untrained one of the real format."""
     d = tmp_path
     grasp_model = d / "models/grasp"
     write_model_folder(grasp_model)
     params = {
         "collect_semantic": {
             "task": "semantic",
-            "attempts": 300,
+            "attempts": 24,
             "seed": 22,
             "workers": 1,
-            "policy": "random",
-            "cell": SEMANTIC_CELL,
+            "policy": "oracle",
+            "cell": {**SEMANTIC_CELL, "num_objects": 4},  # bins emptied: several episodes
         },
         "convert": {"pixel_size_m": 0.003125},
         "label_grasp": {"collision_as_failure": False},
@@ -388,7 +389,7 @@ def test_the_semantic_chain_at_a_tiny_size(tmp_path):
             "patience": 2,
             "pretrain_epochs": 2,
             "batch_size": 8,
-            "seed": 0,
+            "seed": 4,  # of the three episodes, one validates and two train
             "num_threads": 2,
             "validation_fraction": 0.5,
         },
