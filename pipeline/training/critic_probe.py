@@ -146,7 +146,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tuples", type=Path, required=True, help="the tuples the labels index")
     parser.add_argument("--labels", type=Path, required=True, help="actor-critic labels (Parquet)")
     parser.add_argument(
-        "--rows", type=int, default=600, help="labelled r_g rows drawn (default 600)"
+        "--rows",
+        type=int,
+        default=600,
+        help="labelled r_g rows drawn, and at most as many demonstrations (default 600)",
     )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
