@@ -213,7 +213,7 @@ collect_ac_r1:
   policy: model
   model: data/models/actor_critic_r0
   strategy: prob:1
-  action_noise: 1.0
+  action_noise: 2.0             # eq. 5.8's eps_a: b and c N(0, 0.2 rad), the spread round 1 needs (docs/results.md)
   cell: *actor_critic_cell
 collect_ac_r2:
   round: 2
