@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from pipeline.artifacts import (
     save_artifact,
 )
 from pipeline.export import export_onnx
+from pipeline.export.graphs import export_object_onnx, export_semantic_onnx
 from pipeline.geometry import (
     GRASP_WIDTHS_M,
     NETWORK_PIXEL_SIZE_M,
@@ -172,51 +172,6 @@ def object_manifest(embedding_dim: int = EMBEDDING_DIM) -> ModelManifest:
     )
 
 
-def _export_onnx(
-    model: nn.Module, path: Path, inputs: dict[str, tuple[torch.Tensor, dict]], output: str
-) -> None:
-    """torch.onnx.export (dynamo) of ``model(*examples)``; ``inputs``: ONNX input name ->
-    (example, dynamic dimensions), in the order of the forward arguments."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", r"`isinstance\(treespec, LeafSpec\)`", FutureWarning)
-        # inputs that share the batch dimension: the exporter names it once, and says so
-        warnings.filterwarnings("ignore", "# The axis name: batch will not be used", UserWarning)
-        torch.onnx.export(
-            model,
-            tuple(example for example, _ in inputs.values()),
-            str(path),
-            input_names=list(inputs),
-            output_names=[output],
-            dynamic_shapes=tuple(dims for _, dims in inputs.values()),
-            dynamo=True,
-            external_data=False,
-            verbose=False,
-        )
-
-
-def _export_semantic_onnx(model: SemanticGraspFCN, path: Path) -> None:
-    """ "image" (B, C, H, W) and "embedding" (B, E) -> "logits" (B, 2P, H', W')."""
-    batch = torch.export.Dim("batch")
-    image_dims = {
-        0: batch,
-        2: torch.export.Dim("height", min=32),
-        3: torch.export.Dim("width", min=32),
-    }
-    inputs = {
-        "image": (torch.zeros(2, model.in_channels, 64, 64), image_dims),
-        "embedding": (torch.zeros(2, model.embedding_dim), {0: batch}),
-    }
-    _export_onnx(model, path, inputs, "logits")
-
-
-def _export_object_onnx(model: ObjectNet, path: Path) -> None:
-    """ "object_image" (B, 3, 64, 64) -> "embedding" (B, E)."""
-    example = torch.zeros(2, 3, OBJECT_IMAGE_PX, OBJECT_IMAGE_PX)
-    _export_onnx(
-        model, path, {"object_image": (example, {0: torch.export.Dim("batch")})}, "embedding"
-    )
-
-
 def write_semantic_model_folder(
     folder: Path, seed: int = 0, onnx: bool = False, embedding_dim: int = EMBEDDING_DIM
 ) -> tuple[ModelManifest, ModelManifest]:
@@ -234,13 +189,13 @@ def write_semantic_model_folder(
         folder,
         semantic,
         semantic_manifest(embedding_dim),
-        onnx_writer=_export_semantic_onnx if onnx else None,
+        onnx_writer=export_semantic_onnx if onnx else None,
     )
     written_object = save_artifact(
         folder / "object",
         embedder,
         object_manifest(embedding_dim),
-        onnx_writer=_export_object_onnx if onnx else None,
+        onnx_writer=export_object_onnx if onnx else None,
     )
     return written, written_object
 

@@ -23,6 +23,8 @@ from pipeline.geometry import WINDOW_PX
 from pipeline.networks import ObjectNet, PickPlaceNet, SemanticGraspFCN
 from pipeline.object_image import OBJECT_IMAGE_PX
 
+ONNX_OPSET = 20
+"""The opset of every exported graph."""
 PARITY_TOLERANCE = 1e-5
 """Largest accepted |sigmoid(onnx) - sigmoid(torch)|."""
 PARITY_SHAPES = ((2, 40, 56), (1, 126, 126))
@@ -54,44 +56,51 @@ class ExportError(RuntimeError):
     """The exported ONNX graph does not reproduce the PyTorch network."""
 
 
+IMAGE_AXES = {0: "batch", 2: "height", 3: "width"}
+"""The dynamic axes of an image input (B, C, H, W) and of an FCN's output (B, P, H', W')."""
+BATCH_AXIS = {0: "batch"}
+
+
 def _export(
     model: torch.nn.Module,
     examples: tuple[torch.Tensor, ...],
     path: Path,
-    input_names: list[str],
-    output_name: str,
-    dynamic_shapes: tuple[dict, ...],
+    inputs: dict[str, dict[int, str]],
+    output: tuple[str, dict[int, str]],
 ) -> None:
-    """``torch.onnx.export`` of ``model`` (eval mode) on ``examples``, weights in the file."""
+    """ONNX of ``model`` (eval mode) traced on ``examples``, weights in the file.
+
+    ``inputs``: ONNX input name -> its dynamic axes, in the order of the forward arguments;
+    ``output``: (name, dynamic axes). This is torch's TorchScript exporter (``dynamo=False``),
+    deprecated since torch 2.9 but kept on purpose: on the AMD EPYC (2 cores) it writes the
+    grasp FCN in about 2 s, where the torch.export-based exporter spent 30-40 s per graph on
+    sympy's reasoning about the dynamic H and W (``benchmarks/export.py``). A trace records
+    one input's control flow; the parity checks (:func:`onnx_parity` and its siblings, at
+    two shapes) are what guard every graph against that.
+    """
     was_training = model.training
     model.eval()
+    name, output_axes = output
     try:
         with warnings.catch_warnings():
-            # torch 2.13's exporter trips over its own pytree deprecation; nothing to act on.
-            warnings.filterwarnings("ignore", r"`isinstance\(treespec, LeafSpec\)`", FutureWarning)
-            # Inputs that share a batch dimension on purpose (image and embedding).
-            warnings.filterwarnings("ignore", r"# The axis name: .* will not be used", UserWarning)
+            warnings.filterwarnings(
+                "ignore", "You are using the legacy TorchScript", DeprecationWarning
+            )
+            warnings.filterwarnings("ignore", "The feature will be removed", DeprecationWarning)
+            # The shape checks in the forward passes: constants of the trace, as intended.
+            warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
             torch.onnx.export(
                 model,
                 examples,
                 str(path),
-                input_names=input_names,
-                output_names=[output_name],
-                dynamic_shapes=dynamic_shapes,
-                dynamo=True,
-                external_data=False,
-                verbose=False,
+                input_names=list(inputs),
+                output_names=[name],
+                dynamic_axes={**inputs, name: output_axes},
+                dynamo=False,
+                opset_version=ONNX_OPSET,
             )
     finally:
         model.train(was_training)
-
-
-def _image_dims(batch: torch.export.Dim) -> dict:
-    return {
-        0: batch,
-        2: torch.export.Dim("height", min=WINDOW_PX),
-        3: torch.export.Dim("width", min=WINDOW_PX),
-    }
 
 
 def export_onnx(model: torch.nn.Module, path: Path, in_channels: int | None = None) -> None:
@@ -101,10 +110,8 @@ def export_onnx(model: torch.nn.Module, path: Path, in_channels: int | None = No
     The weights are stored inside the one file.
     """
     in_channels = in_channels if in_channels is not None else model.in_channels
-    # Batch 2 and an input above the minimum, so that no dimension is specialised to 1 or 32.
     example = torch.zeros(2, in_channels, 2 * WINDOW_PX, 2 * WINDOW_PX)
-    dims = _image_dims(torch.export.Dim("batch"))
-    _export(model, (example,), path, [INPUT_NAME], OUTPUT_NAME, (dims,))
+    _export(model, (example,), path, {INPUT_NAME: IMAGE_AXES}, (OUTPUT_NAME, IMAGE_AXES))
 
 
 def export_semantic_onnx(model: SemanticGraspFCN, path: Path) -> None:
@@ -114,29 +121,27 @@ def export_semantic_onnx(model: SemanticGraspFCN, path: Path) -> None:
     B, H and W dynamic (H, W >= 32). The embedding shares the image's B; one of batch 1 is
     broadcast to every image (the graph expands it to the output size).
     """
-    batch = torch.export.Dim("batch")
     examples = (
         torch.zeros(2, model.in_channels, 2 * WINDOW_PX, 2 * WINDOW_PX),
         torch.zeros(2, model.embedding_dim),
     )
-    dims = (_image_dims(batch), {0: batch})
-    _export(model, examples, path, [INPUT_NAME, EMBEDDING_NAME], OUTPUT_NAME, dims)
+    inputs = {INPUT_NAME: IMAGE_AXES, EMBEDDING_NAME: BATCH_AXIS}
+    _export(model, examples, path, inputs, (OUTPUT_NAME, IMAGE_AXES))
 
 
 def export_object_onnx(model: ObjectNet, path: Path) -> None:
     """Write the object network as ONNX: ``"object_image"`` (B, 3, 64, 64) float32 RGB in
     [0, 1] -> ``"embedding"`` (B, E), B dynamic."""
     example = torch.zeros(2, model.in_channels, OBJECT_IMAGE_PX, OBJECT_IMAGE_PX)
-    dims = ({0: torch.export.Dim("batch")},)
-    _export(model, (example,), path, [OBJECT_INPUT_NAME], EMBEDDING_NAME, dims)
+    _export(model, (example,), path, {OBJECT_INPUT_NAME: BATCH_AXIS}, (EMBEDDING_NAME, BATCH_AXIS))
 
 
 def export_merge_onnx(model: torch.nn.Module, path: Path, embedding_dim: int) -> None:
     """Write the merge NN as ONNX: ``"difference"`` (N, E) float32 -> ``"logits"`` (N,), N
     dynamic (the controller's N_g x N_p proposal pairs, Fig. 6.7)."""
     example = torch.zeros(2, embedding_dim)
-    dims = ({0: torch.export.Dim("rows")},)
-    _export(model, (example,), path, [DIFFERENCE_NAME], OUTPUT_NAME, dims)
+    rows = {0: "rows"}
+    _export(model, (example,), path, {DIFFERENCE_NAME: rows}, (OUTPUT_NAME, rows))
 
 
 def export_place_onnx(model: PickPlaceNet, folder: Path) -> None:
@@ -146,10 +151,10 @@ def export_place_onnx(model: PickPlaceNet, folder: Path) -> None:
     (B, R + E, H', W'), B, H, W dynamic (H, W >= 32); merge: see :func:`export_merge_onnx`.
     """
     folder = Path(folder)
-    batch_dims = (_image_dims(torch.export.Dim("batch")),)
     for net, name in ((model.grasp, GRASP_ONNX_FILE), (model.place, PLACE_ONNX_FILE)):
         example = torch.zeros(2, net.in_channels, 2 * WINDOW_PX, 2 * WINDOW_PX)
-        _export(net, (example,), folder / name, [INPUT_NAME], REWARD_EMBEDDING_NAME, batch_dims)
+        outputs = (REWARD_EMBEDDING_NAME, IMAGE_AXES)
+        _export(net, (example,), folder / name, {INPUT_NAME: IMAGE_AXES}, outputs)
     export_merge_onnx(model.merge, folder / MERGE_ONNX_FILE, model.embedding_dim)
 
 
