@@ -412,8 +412,9 @@ class ActorCriticFCN(nn.Module):
     def actor(self, features: torch.Tensor) -> torch.Tensor:
         """(B, F, H', W') -> actions (B, N_a, 3, H', W') within :data:`ACTION_LIMITS`."""
         b, _, h, w = features.shape
-        raw = self.actor_head(features).view(b * self.num_hypotheses, -1, h, w)
-        return (torch.tanh(raw) * self.limits).view(b, self.num_hypotheses, -1, h, w)
+        actions = len(ACTION_NAMES)
+        raw = self.actor_head(features).view(b * self.num_hypotheses, actions, h, w)
+        return (torch.tanh(raw) * self.limits).view(b, self.num_hypotheses, actions, h, w)
 
     def critic(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Reward logits (B, 2P, H', W') of ``action`` (B, 3, H', W') or (B, 3), broadcast
@@ -426,7 +427,10 @@ class ActorCriticFCN(nn.Module):
         """(B, C, H, W) -> (B, N_a * (3 + 2P), H', W'): each hypothesis' action, then its
         logits (:meth:`unpack`)."""
         actions, logits = self.propose(self.features(image))
-        return torch.cat([actions, logits], dim=2).flatten(1, 2)
+        packed = torch.cat([actions, logits], dim=2)
+        # Channel counts from the module, not the tensor: a traced ONNX graph keeps them static.
+        channels = self.num_hypotheses * (len(ACTION_NAMES) + 2 * self.num_primitives)
+        return packed.reshape(packed.shape[0], channels, *packed.shape[3:])
 
     def unpack(self, packed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The output of ``forward`` -> actions and logits (:func:`unpack_actor_critic`)."""
