@@ -80,7 +80,7 @@ def main() -> None:
             model.eval()
             rows = {}
             for exporter, export in (
-                ("torchscript (used)", lambda m, p: export_onnx(m, p)),
+                ("torchscript (used)", export_onnx),
                 ("torch.export (baseline)", _export_torch_export),
             ):
                 path = Path(folder) / f"{name}-{exporter}.onnx".replace(" ", "_")

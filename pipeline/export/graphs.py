@@ -72,9 +72,9 @@ def _export(
 
     ``inputs``: ONNX input name -> its dynamic axes, in the order of the forward arguments;
     ``output``: (name, dynamic axes). This is torch's TorchScript exporter (``dynamo=False``),
-    deprecated since torch 2.9 but kept on purpose: on the AMD EPYC (2 cores) it writes the
-    grasp FCN in about 2 s, where the torch.export-based exporter spent 30-40 s per graph on
-    sympy's reasoning about the dynamic H and W (``benchmarks/export.py``). A trace records
+    deprecated since torch 2.9 but kept on purpose: on an AMD EPYC core it writes the grasp
+    FCN in 0.3 s, where the torch.export-based exporter spent 21 s on sympy's reasoning about
+    the dynamic H and W, for the same graph speed (``benchmarks/export.py``). A trace records
     one input's control flow; the parity checks (:func:`onnx_parity` and its siblings, at
     two shapes) are what guard every graph against that.
     """
