@@ -250,9 +250,9 @@ train_actor_critic_r0: &train_actor_critic
 train_actor_critic_r1:
   <<: *train_actor_critic
   bc_weight: 0.5
-train_actor_critic_r2:
-  <<: *train_actor_critic
-  bc_weight: 0.0
+train_actor_critic_r2:               # eq. 5.7's w_b falls 1 -> 0.5 -> 0.25, not to 0: round 2's actor
+  <<: *train_actor_critic           # at w_b 0 left the data for the tilt limit (docs/deviations.md)
+  bc_weight: 0.25
 evaluate_actor_critic:
   seed: 0
   trials: 5
@@ -272,6 +272,10 @@ evaluate_actor_critic:
       scenarios: [primitives/10_of_20]
     - name: ignore_collisions
       model: ignore_collisions
+      scenarios: [primitives/10_of_20]
+    - name: bc_weight_0
+      model: actor_critic
+      bc_weight: 0.0
       scenarios: [primitives/10_of_20]
     - name: bc_weight_0.5
       model: actor_critic

@@ -14,6 +14,7 @@ from pipeline.controller import GraspController
 from pipeline.geometry import SHIFT_BIN_INNER_M, SHIFT_DISTANCE_M, rot_z, shift_offset_local
 from pipeline.repeat_guard import scene_changed
 from pipeline.shifting import EMPTY, SHIFT, CombinedController
+from sim_collect import evaluate_shift
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import EVAL_SCENE, Scenario, evaluate_scenario, trial_rng
@@ -155,20 +156,22 @@ def test_a_zero_grasp_threshold_always_grasps(grasp_shift):
     assert result.metrics()["per_trial"][0]["end"] == record.end
 
 
-def test_a_grasp_threshold_of_one_only_shifts_until_the_action_limit(grasp_shift):
+def test_a_grasp_threshold_of_one_only_shifts_until_the_action_limit(grasp_shift, monkeypatch):
+    assert ACTIONS_PER_OBJECT * 1 + EXTRA_ACTIONS == 24  # the trial's limit for one object
+    monkeypatch.setattr(evaluate_shift, "EXTRA_ACTIONS", 2)  # a third of the shifts to simulate
     result = trial(grasp_shift, "blocks/1_of_2", 1.0, 0.0)
     assert result.attempts == result.successes == 0
-    assert result.shifts == ACTIONS_PER_OBJECT * 1 + EXTRA_ACTIONS == 24
+    assert result.shifts == ACTIONS_PER_OBJECT * 1 + 2 == 6
     assert result.incomplete_trials == 1 and result.declared_empty_early == 0
-    assert len(result.controller_ms) == 24
+    assert len(result.controller_ms) == 6
     metrics = result.metrics()
     assert metrics["grasp_rate"] == 0.0 and metrics["picks_per_hour"] == 0.0
-    assert metrics["motion_s_per_action"] == pytest.approx(result.motion_s / 24)
+    assert metrics["motion_s_per_action"] == pytest.approx(result.motion_s / 6)
     assert metrics["per_trial"] == [
         {
             "successes": 0,
             "grasps": 0,
-            "shifts": 24,
+            "shifts": 6,
             "objects_left": 2,
             "longest_failure_streak": 0,
             "end": ACTION_LIMIT,
