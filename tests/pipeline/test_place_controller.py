@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import re
 import shutil
-import warnings
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -14,13 +13,13 @@ import pytest
 import torch
 
 from pipeline.artifacts import (
-    GRASP_ONNX_FILE,
     MERGE_ONNX_FILE,
-    PLACE_ONNX_FILE,
+    PLACE_ONNX_FILES,
     WEIGHTS_FILE,
     ArtifactError,
     save_artifact,
 )
+from pipeline.export.graphs import export_merge_onnx, export_place_onnx
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, place_height
 from pipeline.inference.plan import ControllerError
@@ -376,35 +375,15 @@ def test_finer_cameras_are_downsampled_to_the_same_outputs(controller, images, i
     np.testing.assert_array_equal(resampled.psi_p1, inference.psi_p1)
 
 
-def _export_onnx(module: torch.nn.Module, example: torch.Tensor, path: Path, dims: dict) -> None:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the legacy exporter's deprecation and tracer notes
-        torch.onnx.export(
-            module,
-            (example,),
-            str(path),
-            input_names=["input"],
-            output_names=["output"],
-            dynamic_axes={"input": dims, "output": dims},
-            dynamo=False,
-        )
-
-
 @pytest.fixture(scope="module")
 def folder(model, tmp_path_factory) -> Path:
     """A model folder as the export writes it: weights, manifest and the three ONNX graphs."""
     folder = tmp_path_factory.mktemp("models") / "place"
-    image_dims = {0: "batch", 2: "height", 3: "width"}
+    written = tmp_path_factory.mktemp("graphs")
+    export_place_onnx(model, written)
     graphs = {
-        GRASP_ONNX_FILE: lambda m, path: _export_onnx(
-            m.grasp, torch.zeros(2, 4, 64, 64), path, image_dims
-        ),
-        PLACE_ONNX_FILE: lambda m, path: _export_onnx(
-            m.place, torch.zeros(2, 8, 64, 64), path, image_dims
-        ),
-        MERGE_ONNX_FILE: lambda m, path: _export_onnx(
-            m.merge, torch.zeros(3, 48), path, {0: "batch"}
-        ),
+        name: lambda _model, path, source=written / name: shutil.copyfile(source, path)
+        for name in PLACE_ONNX_FILES
     }
     save_artifact(folder, model, pick_place_manifest(), graphs=graphs)
     return folder
@@ -462,7 +441,7 @@ class _ColumnMerge(torch.nn.Module):
 def test_a_graph_of_other_outputs_is_refused(model, folder, tmp_path):
     copy = Path(shutil.copytree(folder, tmp_path / "place"))
     merge = _ColumnMerge(model.merge).eval()
-    _export_onnx(merge, torch.zeros(3, 48), copy / MERGE_ONNX_FILE, {0: "batch"})
+    export_merge_onnx(merge, copy / MERGE_ONNX_FILE, model.embedding_dim)
     rehash(copy)
     with pytest.raises(ArtifactError, match=r"merge\.onnx: output .* the manifest's \? float32"):
         PickPlaceController.from_folder(copy, backend="onnx")
