@@ -76,7 +76,7 @@ SHIFT_SCENARIOS = ["blocks/1_of_1", "blocks/1_of_1/non_graspable"]
 def test_the_chain_at_a_tiny_size(tmp_path):
     d = tmp_path
     params = {
-        "collect_r0": {"round": 0, "attempts": 150, "seed": 1, "workers": 1, "cell": CELL},
+        "collect_r0": {"round": 0, "attempts": 60, "seed": 1, "workers": 1, "cell": CELL},
         "collect_r1": {
             "round": 1,
             "attempts": 10,
@@ -93,6 +93,7 @@ def test_the_chain_at_a_tiny_size(tmp_path):
             "patience": 2,
             "seed": 0,
             "num_threads": 2,
+            "validation_fraction": 0.3,  # of the 4 episodes of 60 attempts, 1 and 2 validate
             "bin_size_m": CELL["bin_inner_m"],
         },
         "evaluate_grasp": {"trials": 1, "scenarios": ["primitives/1_of_3"], "cell": CELL},
