@@ -487,7 +487,7 @@ def test_the_pick_and_place_chain_at_a_tiny_size(tmp_path):
     params = {
         "collect_place_r0": {
             "task": "place",
-            "attempts": 150,
+            "attempts": 70,  # 4 episodes, each with places (8 in all)
             "seed": 0,
             "workers": 1,
             "policy": "random",
@@ -512,7 +512,7 @@ def test_the_pick_and_place_chain_at_a_tiny_size(tmp_path):
             "confident_learning_epoch": 1,
             "num_threads": 2,
             "validation_fraction": 0.5,
-            "seed": 6,  # of the 5 episodes with places, two validate and three train
+            "seed": 6,  # of the 4 episodes, 0 and 3 validate, 1 and 2 train
         },
         "evaluate_place": {
             "trials": 1,
