@@ -23,16 +23,17 @@ CONFIG = CellConfig(object_set="place_blocks", num_objects=6)
 
 @pytest.fixture(scope="module")
 def shard_log(tmp_path_factory):
-    """A random pick-and-place shard (seed chosen so that it has places in both bins)."""
+    """A random pick-and-place shard (seed and length chosen so that it has places in both bins,
+    turns over 90 degrees and places with goals: 9 places in 70 attempts)."""
     path = tmp_path_factory.mktemp("place") / "shard-0000.mcap"
-    summary = run_place_shard(CONFIG, ShardSpec(0, 160, 0, path, policy="random", task="place"))
+    summary = run_place_shard(CONFIG, ShardSpec(0, 70, 0, path, policy="random", task="place"))
     return summary, path
 
 
 def test_the_loop_runs_as_the_place_task(shard_log):
     summary, path = shard_log
     assert runner("place") is run_place_shard
-    assert summary.attempts == 160
+    assert summary.attempts == 70
     assert 2 <= summary.places == summary.successes
     log = msg.read_log(path)
     episodes = [m.data for m in log.messages if m.topic == msg.EPISODE_TOPIC]
