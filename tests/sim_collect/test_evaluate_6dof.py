@@ -10,6 +10,7 @@ import torch
 import yaml
 
 from pipeline.adaptive import LateralAdapter
+from sim_collect import evaluate
 from sim_collect.config import CellConfig
 from sim_collect.variants import VariantsConfig, controller_for
 from stages import evaluate_6dof
@@ -33,7 +34,9 @@ VARIANTS = [
 ]
 
 
-def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path):
+def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monkeypatch):
+    # A tiny budget: the untrained models fail, so each trial ends after its 5 attempts.
+    monkeypatch.setattr(evaluate, "EXTRA_ATTEMPTS", 2)
     six_dof, planar = tmp_path / "six_dof", tmp_path / "planar"
     write_model_folder(six_dof, seed=1)
     write_model_folder(planar, seed=2)
