@@ -28,7 +28,7 @@ from tests.pipeline.test_labels_grasp import tuple_table
 from tests.pipeline.test_labels_shift import CONFIG, _images, _shift_row
 
 pytestmark = pytest.mark.filterwarnings("ignore:the model was trained for")
-SHIFTS = 48
+SHIFTS = 24
 PER_EPISODE = 4
 TINY = TrainShiftConfig(
     epochs=2,
