@@ -487,7 +487,7 @@ def test_the_pick_and_place_chain_at_a_tiny_size(tmp_path):
     params = {
         "collect_place_r0": {
             "task": "place",
-            "attempts": 70,  # 4 episodes, each with places (8 in all)
+            "attempts": 70,  # 4 episodes, each with places (9 in all)
             "seed": 0,
             "workers": 1,
             "policy": "random",

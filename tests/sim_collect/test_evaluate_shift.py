@@ -158,7 +158,7 @@ def test_a_zero_grasp_threshold_always_grasps(grasp_shift):
 
 def test_a_grasp_threshold_of_one_only_shifts_until_the_action_limit(grasp_shift, monkeypatch):
     assert ACTIONS_PER_OBJECT * 1 + EXTRA_ACTIONS == 24  # the trial's limit for one object
-    monkeypatch.setattr(evaluate_shift, "EXTRA_ACTIONS", 2)  # a third of the shifts to simulate
+    monkeypatch.setattr(evaluate_shift, "EXTRA_ACTIONS", 2)  # a quarter of the shifts to simulate
     result = trial(grasp_shift, "blocks/1_of_2", 1.0, 0.0)
     assert result.attempts == result.successes == 0
     assert result.shifts == ACTIONS_PER_OBJECT * 1 + 2 == 6
