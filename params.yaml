@@ -81,6 +81,8 @@ evaluate_grasp:
   oracle: lookahead            # the cell's ceiling on the same trials
   height_rule: centre
   compare_height_rule: [primitives/5_of_20, primitives/10_of_20]
+  repeat_guard_m: 0.02         # not 5.1.3: no retry of a grasp that left the bin as it was
+  compare_without_guard: [primitives/15_of_20, primitives/25_of_30]
   scenarios:
     - primitives/1_of_1
     - primitives/1_of_5

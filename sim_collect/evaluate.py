@@ -27,6 +27,8 @@ import torch
 
 from pipeline.controller import GraspController
 from pipeline.evaluation.grasp import HeatmapSample
+from pipeline.repeat_guard import RepeatGuard
+from pipeline.selection import SelectionError
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import sample_objects
@@ -199,16 +201,39 @@ def learned_attempt(
     controller: GraspController,
     result: ScenarioResult,
     snapshot: Callable[[HeatmapSample], None] | None = None,
+    guard_radius_m: float = 0.0,
 ) -> Attempt:
     """The learned model's attempt: the deployable controller chooses (Top(1) after a success,
-    Top(10) after a failure; its timings go to ``result``), the grasp primitive executes."""
+    Top(10) after a failure; its timings go to ``result``), the grasp primitive executes.
+
+    ``guard_radius_m`` > 0 gives every trial a :class:`~pipeline.repeat_guard.RepeatGuard`
+    of that radius: a grasp after which the depth image did not change is not tried again
+    within that radius until the scene changes (a deviation from section 5.1.3's protocol, as
+    in the shift evaluation; the oracle does not repeat such a grasp either). With every grasp
+    ruled out the attempt returns None and the trial ends.
+    """
+    guards: dict[str, RepeatGuard] = {}
 
     def attempt(cell: Cell, rng: np.random.Generator, last_success: bool, index: int):
         depth, color = cell.render(EVAL_SCENE, color=cell.config.render_color)
         start = time.perf_counter()
         inference = controller.infer(depth, color, cell.camera, cell.config.bin)
+        if guard_radius_m > 0:
+            if index == 0:  # a new trial, a new bin
+                guards["bin"] = RepeatGuard(guard_radius_m)
+            guard = guards["bin"]
+            guard.observe(depth, cell.camera)
+            kinds = [p.kind for p in controller.manifest.primitives]
+            inference = replace(inference, excluded=guard.excluded(inference.x, inference.y, kinds))
         strategy = STRATEGY_AFTER_SUCCESS if last_success else STRATEGY_AFTER_FAILURE
-        decision = controller.select(inference, strategy, rng, depth, cell.camera)
+        try:
+            decision = controller.select(inference, strategy, rng, depth, cell.camera)
+        except SelectionError:
+            if inference.excluded is None:
+                raise
+            return None  # the guard ruled out every grasp
+        if guard_radius_m > 0:
+            guard.acted("grasp", decision.pose.x, decision.pose.y)
         result.controller_ms.append((time.perf_counter() - start) * 1e3)
         for step, ms in decision.timings_ms.items():
             result.step_ms.setdefault(step, []).append(ms)
@@ -373,14 +398,16 @@ def evaluate_scenario(
     seed: int,
     snapshot: Callable[[HeatmapSample], None] | None = None,
     oracle: str = "none",
+    guard_radius_m: float = 0.0,
 ) -> ScenarioResult:
     """All trials of a scenario, each seeded by :func:`trial_rng`; with ``oracle`` (one of
-    :data:`ORACLE_MODES`) the oracle's trials on the same seeds in ``result.oracle``."""
+    :data:`ORACLE_MODES`) the oracle's trials on the same seeds in ``result.oracle``;
+    ``guard_radius_m`` > 0: the learned attempts' repeat guard (:func:`learned_attempt`)."""
     _check_drop_start(scenario)
     if oracle not in ORACLE_MODES:
         raise ValueError(f"oracle must be one of {ORACLE_MODES}, got {oracle!r}")
     result = ScenarioResult(scenario)
-    attempt = learned_attempt(controller, result, snapshot)
+    attempt = learned_attempt(controller, result, snapshot, guard_radius_m)
     for t in range(trials):
         rng = trial_rng(seed, scenario, t)
         run_trial(attempt, config, scenario, rng, result, _max_attempts(scenario))

@@ -31,6 +31,7 @@ from pipeline.evaluation.grasp import (
 )
 from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, HEIGHT_RULES
 from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
+from pipeline.repeat_guard import RADIUS_M
 from pipeline.reports.grasp import (
     dataset_size_figure,
     heatmap_figure,
@@ -77,6 +78,13 @@ class EvaluateGraspConfig:
     """The ground-truth oracle on the same trials, the cell's ceiling beside the model
     (:data:`sim_collect.evaluate.ORACLE_MODES`): ``"lookahead"`` (tries its top candidates
     from a snapshot), ``"heuristic"`` (its best-ranked grasp) or ``"none"``."""
+    repeat_guard_m: float = RADIUS_M
+    """Radius of :class:`pipeline.repeat_guard.RepeatGuard`: a grasp after which the depth
+    image did not change is not tried there again until the scene changes (a deviation from
+    section 5.1.3's Top(1)/Top(10) protocol, as in ``evaluate_shift``); 0 runs the protocol
+    as published."""
+    compare_without_guard: tuple[str, ...] = ()
+    """Scenarios run once more without the guard (the model only, same seeds)."""
 
     def __post_init__(self) -> None:
         if self.backend not in BACKEND_CHOICES:
@@ -90,7 +98,11 @@ class EvaluateGraspConfig:
             raise ValueError(f"unknown oracle {self.oracle!r}; known: {list(ORACLE_MODES)}")
         if self.height_rule not in HEIGHT_RULES:
             raise ValueError(f"unknown height_rule {self.height_rule!r}; known: {HEIGHT_RULES}")
-        for key in (*self.scenarios, *self.compare_height_rule):
+        if self.repeat_guard_m < 0:
+            raise ValueError(f"repeat_guard_m must be >= 0, got {self.repeat_guard_m}")
+        if self.compare_without_guard and not self.repeat_guard_m:
+            raise ValueError("compare_without_guard needs repeat_guard_m > 0")
+        for key in (*self.scenarios, *self.compare_height_rule, *self.compare_without_guard):
             Scenario.parse(key)
 
     @classmethod
@@ -192,7 +204,13 @@ def main(argv: list[str] | None = None) -> None:
         for key in tqdm(config.scenarios, desc="scenarios"):
             scenario = Scenario.parse(key)
             results[key] = evaluate_scenario(
-                controller, cell_config, scenario, config.trials_for(key), config.seed, keep
+                controller,
+                cell_config,
+                scenario,
+                config.trials_for(key),
+                config.seed,
+                keep,
+                guard_radius_m=config.repeat_guard_m,
             )
         if config.compare_height_rule:
             controller.height_rule = config.other_height_rule
@@ -203,12 +221,19 @@ def main(argv: list[str] | None = None) -> None:
                     Scenario.parse(key),
                     config.trials_for(key),
                     config.seed,
+                    guard_radius_m=config.repeat_guard_m,
                 ).metrics()
                 for key in tqdm(
                     config.compare_height_rule, desc=f"height rule {controller.height_rule}"
                 )
             }
             controller.height_rule = config.height_rule
+        unguarded = {
+            key: evaluate_scenario(
+                controller, cell_config, Scenario.parse(key), config.trials_for(key), config.seed
+            ).metrics()
+            for key in tqdm(config.compare_without_guard, desc="without the repeat guard")
+        }
         for key, oracle in oracles.items():
             results[key].oracle, results[key].oracle_mode = oracle.result(), config.oracle
     wall_s = time.perf_counter() - start
@@ -243,7 +268,9 @@ def main(argv: list[str] | None = None) -> None:
         + int(manifest.metrics.get("num_val", 0)),
         "backend": controller.backend_name,
         "height_rule": config.height_rule,
+        "repeat_guard": {"radius_m": config.repeat_guard_m} if config.repeat_guard_m else None,
         "scenarios": {k: r.metrics() for k, r in results.items()},
+        "without_repeat_guard": unguarded,
         "controller_ms": percentile_summary(controller_ms),
         "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},
         "resolution": sweep,

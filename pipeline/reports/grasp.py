@@ -128,6 +128,19 @@ def _oracle(scenario: dict) -> str:
     return f"{rate} ({mode})" if mode else rate
 
 
+def _guard_text(guard: dict | None) -> str:
+    """How the trials treat a grasp that changed nothing (``metrics["repeat_guard"]``)."""
+    if not guard:
+        return "No repeat guard: a grasp that changed nothing may be chosen again."
+    return (
+        f"A grasp after which the depth image did not change is not tried again within "
+        f"{1e3 * guard['radius_m']:.0f} mm until the bin changes (`pipeline.repeat_guard`, a "
+        "deviation from section 5.1.3: a simulated grasp that closes on air moves nothing, so "
+        "Top(10) chose among the same spot's neighbours until the trial's limit); the oracle "
+        "does not repeat such a grasp either. With every grasp ruled out the trial ends."
+    )
+
+
 def render_markdown(metrics: dict) -> str:
     lines = [
         "# Planar grasping: closed-loop evaluation",
@@ -137,6 +150,8 @@ def render_markdown(metrics: dict) -> str:
         "success, Top(10) after a failure (section 5.1.3). A trial that has not taken n objects "
         "after 3 n + 20 attempts stops and counts as incomplete. Picks per hour use the "
         "simulated Ruckig motion times plus the measured controller time, not the real robot's.",
+        "",
+        _guard_text(metrics.get("repeat_guard")),
         "",
         "## Grasp rate (Table 5.1)",
         "",
@@ -161,6 +176,25 @@ def render_markdown(metrics: dict) -> str:
             f"{s.get('oracle_incomplete_trials', '–')}) | {s.get('wall_blocked_objects', '–')} "
             f"| {s['picks_per_hour']:.0f} | {THESIS_TABLE_5_1.get(key, '')} |"
         )
+    unguarded = metrics.get("without_repeat_guard") or {}
+    if unguarded:
+        lines += [
+            "",
+            "### Without the repeat guard (section 5.1.3 as published)",
+            "",
+            "The same model and trials with Top(1) and Top(10) alone.",
+            "",
+            "| scenario | grasp rate, guard (%) | grasp rate, none (%) | ± SE | attempts: guard, "
+            "none | incomplete trials: guard, none |",
+            "|---|---|---|---|---|---|",
+        ]
+        for key, off in unguarded.items():
+            on = metrics["scenarios"].get(key, {})
+            lines.append(
+                f"| {key} | {_pct(on['grasp_rate']) if on else '–'} | {_pct(off['grasp_rate'])} "
+                f"| {_pct(off['grasp_rate_se'])} | {on.get('attempts', '–')}, {off['attempts']} "
+                f"| {on.get('incomplete_trials', '–')}, {off['incomplete_trials']} |"
+            )
     comparison = metrics.get("height_rule_comparison")
     if comparison:
         other = comparison["height_rule"]

@@ -1,17 +1,21 @@
 """Closed-loop evaluation: scenario parsing, counting and picks per hour in the real cell."""
 
+from itertools import pairwise
+
 import mujoco
 import numpy as np
 import pytest
 import torch
 
 from pipeline.controller import GraspController
+from pipeline.repeat_guard import scene_changed
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import (
     Scenario,
     ScenarioResult,
     evaluate_oracle,
     evaluate_scenario,
+    learned_attempt,
     run_trial,
     share_cores_with_oracle,
     trial_rng,
@@ -53,6 +57,52 @@ def test_an_evaluation_trial_runs_the_controller_in_the_cell(tmp_path):
     assert len(samples) == 1 and samples[0].rewards.shape[:2] == (20, 4)
     metrics = result.metrics()
     assert {"grasp_rate", "grasp_rate_se", "attempts", "picks_per_hour"} <= set(metrics)
+
+
+def recording_controller(folder):
+    """An untrained model's controller whose decisions are kept with the image they saw."""
+    write_model_folder(folder)
+    controller = GraspController.from_folder(folder, backend="torch")
+    controller.seen = []
+    select = controller.select
+
+    def recorded(inference, strategy, rng, depth, camera, **kwargs):
+        decision = select(inference, strategy, rng, depth, camera, **kwargs)
+        controller.seen.append((depth.copy(), camera, decision.pose))
+        return decision
+
+    controller.select = recorded
+    return controller
+
+
+def test_a_guarded_trial_never_repeats_a_grasp_that_changed_nothing(tmp_path):
+    controller = recording_controller(tmp_path / "grasp")
+    scenario = Scenario("primitives", 2, 3)
+    result = ScenarioResult(scenario)
+    attempt = learned_attempt(controller, result, guard_radius_m=0.02)
+    run_trial(attempt, CellConfig(), scenario, trial_rng(0, scenario, 0), result, 12)
+    assert result.attempts == len(controller.seen) >= 2
+    # Every grasp keeps 2 cm from the grasps that left the bin as it was since it last changed.
+    ruled_out, checked = [], 0
+    for (before, camera, previous), (after, _, pose) in pairwise(controller.seen):
+        if scene_changed(before, after, camera):
+            ruled_out = []
+        else:
+            ruled_out.append(previous)
+        for old in ruled_out:
+            checked += 1
+            assert np.hypot(pose.x - old.x, pose.y - old.y) > 0.02
+    assert checked > 0  # some of the untrained network's grasps do close on air
+
+
+def test_a_trial_ends_when_the_guard_rules_out_every_grasp(tmp_path):
+    controller = recording_controller(tmp_path / "grasp")
+    scenario = Scenario("primitives", 2, 3)
+    result = ScenarioResult(scenario)
+    attempt = learned_attempt(controller, result, guard_radius_m=1.0)  # the whole bin
+    run_trial(attempt, CellConfig(), scenario, trial_rng(0, scenario, 0), result, 12)
+    assert result.gave_up_trials == result.incomplete_trials == 1
+    assert result.attempts == len(controller.seen) < 12  # it stopped after an unchanged grasp
 
 
 def test_the_oracle_runs_beside_the_model_on_the_same_trials(tmp_path):
@@ -103,6 +153,23 @@ def test_the_stage_config_checks_the_height_rule_and_its_comparison():
         EvaluateGraspConfig.from_dict({"height_rule": "top"})
     with pytest.raises(ValueError, match="bad scenario"):
         EvaluateGraspConfig.from_dict({"compare_height_rule": ["five of twenty"]})
+
+
+def test_the_stage_config_checks_the_repeat_guard_and_its_comparison():
+    from stages.evaluate_grasp import EvaluateGraspConfig
+
+    config = EvaluateGraspConfig.from_dict({"compare_without_guard": ["primitives/15_of_20"]})
+    assert config.repeat_guard_m == 0.02
+    assert config.compare_without_guard == ("primitives/15_of_20",)
+    assert EvaluateGraspConfig.from_dict({"repeat_guard_m": 0}).repeat_guard_m == 0
+    with pytest.raises(ValueError, match="repeat_guard_m must be >= 0"):
+        EvaluateGraspConfig.from_dict({"repeat_guard_m": -0.01})
+    with pytest.raises(ValueError, match="compare_without_guard needs repeat_guard_m > 0"):
+        EvaluateGraspConfig.from_dict(
+            {"repeat_guard_m": 0, "compare_without_guard": ["primitives/1_of_1"]}
+        )
+    with pytest.raises(ValueError, match="bad scenario"):
+        EvaluateGraspConfig.from_dict({"compare_without_guard": ["five of twenty"]})
 
 
 def test_headline_scenarios_can_run_more_trials():
