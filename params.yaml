@@ -161,6 +161,7 @@ evaluate_6dof:
     primitives/1_of_1/corner: 20  # one object in a corner: where planar grasps meet the walls
   backend: auto
   oracle: lookahead             # the planar oracle on the same trials of each variant's cell
+  repeat_guard_m: 0.02          # as evaluate_grasp: no retry of a grasp that changed nothing
   cell: {}
   variants:
     - name: 6dof

@@ -71,6 +71,10 @@ class VariantsConfig:
     """CellConfig fields of every variant's cell (object set and count come per scenario)."""
     oracle: str = "lookahead"
     """The planar ground-truth oracle on the same trials of each variant's cell."""
+    repeat_guard_m: float = 0.0
+    """Radius of the learned trials' repeat guard (:func:`sim_collect.evaluate.learned_attempt`:
+    a grasp that left the depth image unchanged is not tried there again); 0: none, the
+    Top(1)/Top(10) protocol of section 5.1.3 as published."""
 
     def __post_init__(self) -> None:
         if not self.variants:
@@ -84,6 +88,8 @@ class VariantsConfig:
             raise ValueError(f"unknown backend {self.backend!r}; known: {list(BACKEND_CHOICES)}")
         if self.oracle not in ORACLE_MODES:
             raise ValueError(f"unknown oracle {self.oracle!r}; known: {list(ORACLE_MODES)}")
+        if self.repeat_guard_m < 0:
+            raise ValueError(f"repeat_guard_m must be >= 0, got {self.repeat_guard_m}")
         for variant in self.variants:
             self.cell_of(variant)
 
@@ -160,7 +166,12 @@ def evaluate_variant(
     scenarios, steps = {}, {}
     for key in tqdm(variant.scenarios, desc=variant.name, leave=False):
         result = evaluate_scenario(
-            controller, cell, Scenario.parse(key), config.trials_for(key), config.seed
+            controller,
+            cell,
+            Scenario.parse(key),
+            config.trials_for(key),
+            config.seed,
+            guard_radius_m=config.repeat_guard_m,
         )
         if key in oracles:
             result.oracle, result.oracle_mode = oracles[key].result(), config.oracle

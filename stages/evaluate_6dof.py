@@ -66,6 +66,7 @@ def main(argv: list[str] | None = None) -> None:
         + int(six_dof.metrics.get("num_val", 0)),
         "backend": next(iter(variants.values()))["backend"],
         "cpu": cpu_model(),
+        "repeat_guard": {"radius_m": config.repeat_guard_m} if config.repeat_guard_m else None,
         "variants": variants,
         "figures": figures,
         "evaluation_wall_s": time.perf_counter() - start,

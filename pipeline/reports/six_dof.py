@@ -72,6 +72,17 @@ def split_timing(steps_ms: dict[str, float]) -> tuple[float, float]:
     return processing, inference
 
 
+def _guard_text(metrics: dict) -> str:
+    guard = metrics.get("repeat_guard")
+    if not guard:
+        return "No repeat guard."
+    return (
+        f"A grasp that left the depth image unchanged is not tried again within "
+        f"{1e3 * guard['radius_m']:.0f} mm until the bin changes (`pipeline.repeat_guard`, "
+        "as in `evaluate_grasp`; a deviation from 5.1.3)."
+    )
+
+
 def render_markdown(metrics: dict) -> str:
     lines = [
         "# 6-DoF grasping: model-based adaptive primitives (section 5.2)",
@@ -82,7 +93,7 @@ def render_markdown(metrics: dict) -> str:
         "lateral controller (5.2.2) inside its collision-free interval (5.2.3). Closed loop in "
         "the simulated cell, Top(1) after a success and Top(10) after a failure (5.1.3). A "
         "`/corner` scenario arranges its object in a corner of the bin, where a planar "
-        "grasp puts a finger or the palm on a wall (Fig. 5.10a).",
+        "grasp puts a finger or the palm on a wall (Fig. 5.10a). " + _guard_text(metrics),
         "",
         "## Grasp rate (Table 5.2)",
         "",

@@ -42,6 +42,7 @@ def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monke
     write_model_folder(planar, seed=2)
     params = tmp_path / "params.yaml"
     section = {"trials": 1, "seed": 3, "oracle": "heuristic", "cell": CELL, "variants": VARIANTS}
+    section["repeat_guard_m"] = 0.02
     params.write_text(yaml.safe_dump({"evaluate_6dof": section}))
     tuples = tmp_path / "tuples.parquet"
     pl.DataFrame(
@@ -82,6 +83,7 @@ def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monke
     assert metrics["variants"]["short_6dof"]["cell"] == "6-DoF, short fingers"
     report = (out / "report.md").read_text()
     assert "Table 5.2" in report and "Table 5.3" in report and "96.3 ± 1.6 %" not in report
+    assert metrics["repeat_guard"] == {"radius_m": 0.02} and "again within 20 mm" in report
     assert "tilt_histograms.png" in metrics["figures"] and (out / "tilt_histograms.png").is_file()
 
 
@@ -104,6 +106,9 @@ def test_the_config_refuses_what_it_cannot_run():
             {"variants": [{"name": "x", "model": "planar", "scenarios": ["five of twenty"]}]},
             "evaluate_6dof",
         )
+    with pytest.raises(ValueError, match="repeat_guard_m must be >= 0"):
+        VariantsConfig.from_dict({"variants": [VARIANTS[1]], "repeat_guard_m": -1}, "evaluate_6dof")
     config = VariantsConfig.from_dict({"variants": [VARIANTS[1]]}, "evaluate_6dof")
+    assert config.repeat_guard_m == 0
     with pytest.raises(ValueError, match="model must be one of"):
         config.check_models(["6dof"])
