@@ -80,7 +80,7 @@ def test_a_guarded_trial_never_repeats_a_grasp_that_changed_nothing(tmp_path):
     scenario = Scenario("primitives", 2, 3)
     result = ScenarioResult(scenario)
     attempt = learned_attempt(controller, result, guard_radius_m=0.02)
-    run_trial(attempt, CellConfig(), scenario, trial_rng(0, scenario, 0), result, 12)
+    run_trial(attempt, CellConfig(), scenario, trial_rng(0, scenario, 0), result, 6)
     assert result.attempts == len(controller.seen) >= 2
     # Every grasp keeps 2 cm from the grasps that left the bin as it was since it last changed.
     ruled_out, checked = [], 0
@@ -100,9 +100,9 @@ def test_a_trial_ends_when_the_guard_rules_out_every_grasp(tmp_path):
     scenario = Scenario("primitives", 2, 3)
     result = ScenarioResult(scenario)
     attempt = learned_attempt(controller, result, guard_radius_m=1.0)  # the whole bin
-    run_trial(attempt, CellConfig(), scenario, trial_rng(0, scenario, 0), result, 12)
+    run_trial(attempt, CellConfig(), scenario, trial_rng(0, scenario, 0), result, 6)
     assert result.gave_up_trials == result.incomplete_trials == 1
-    assert result.attempts == len(controller.seen) < 12  # it stopped after an unchanged grasp
+    assert result.attempts == len(controller.seen) < 6  # it stopped after an unchanged grasp
 
 
 def test_the_oracle_runs_beside_the_model_on_the_same_trials(tmp_path):

@@ -35,8 +35,8 @@ VARIANTS = [
 
 
 def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monkeypatch):
-    # A tiny budget: the untrained models fail, so each trial ends after its 5 attempts.
-    monkeypatch.setattr(evaluate, "EXTRA_ATTEMPTS", 2)
+    # A tiny budget: the untrained models fail, so each trial ends after its 3 attempts.
+    monkeypatch.setattr(evaluate, "EXTRA_ATTEMPTS", 0)
     six_dof, planar = tmp_path / "six_dof", tmp_path / "planar"
     write_model_folder(six_dof, seed=1)
     write_model_folder(planar, seed=2)

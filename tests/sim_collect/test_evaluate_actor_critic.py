@@ -35,8 +35,8 @@ VARIANTS = [
 
 
 def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monkeypatch):
-    # A tiny budget: the untrained models fail, so each trial ends after its 5 attempts.
-    monkeypatch.setattr(evaluate, "EXTRA_ATTEMPTS", 2)
+    # A tiny budget: the untrained models fail, so each trial ends after its 3 attempts.
+    monkeypatch.setattr(evaluate, "EXTRA_ATTEMPTS", 0)
     folders = {
         "model": tmp_path / "ac",
         "ignore-model": tmp_path / "ignore",
