@@ -32,11 +32,19 @@ def time_file(stage: str) -> Path:
 
 
 def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``; elsewhere ``platform.processor()``)."""
+    """The CPU's model name with its family and model numbers (``/proc/cpuinfo``; elsewhere
+    ``platform.processor()``): a name alone can hide the generation, e.g. "AMD EPYC" for a
+    Zen 1 (family 23, model 1) whose AVX2 runs on 128-bit units at half a Zen 2's speed."""
     try:
+        fields: dict[str, str] = {}
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+            if not line.strip():
+                break  # the first processor's block
+        if "model name" in fields:
+            numbers = [f"{k} {fields[k]}" for k in ("cpu family", "model") if fields.get(k)]
+            return fields["model name"] + (f" ({', '.join(numbers)})" if numbers else "")
     except OSError:
         pass
     return platform.processor() or "unknown"

@@ -24,6 +24,9 @@ def test_a_stage_is_timed_and_a_failing_one_leaves_no_time_file(tmp_path, monkey
     record = json.loads(Path("data/metrics/times/ok_stage.json").read_text())
     assert record["stage"] == "ok_stage" and record["wall_s"] > 0 and record["cores"] >= 1
     assert record["cpu_model"]
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file() and "cpu family" in cpuinfo.read_text():  # x86 Linux
+        assert "cpu family" in record["cpu_model"]  # the generation, not the brand alone
     assert timed.main(["bad_stage", "graph", "--params", "missing.yaml"]) != 0
     assert not Path("data/metrics/times/bad_stage.json").exists()
 
