@@ -46,7 +46,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import onnxruntime as ort
 import torch
 
 from pipeline.artifacts import (
@@ -61,7 +60,7 @@ from pipeline.artifacts import (
 from pipeline.controller import elapsed_ms
 from pipeline.geometry import BinGeometry, OrthographicCamera, Pose, rotation_angles
 from pipeline.grasp_height import action_height, place_height
-from pipeline.inference.backends import check_graph, onnx_session
+from pipeline.inference.backends import OnnxBackend, check_graph, onnx_session
 from pipeline.inference.plan import (
     MASK_MARGIN_M,
     ControllerError,
@@ -112,8 +111,9 @@ class TorchPlaceBackend:
 
 
 class OnnxPlaceBackend:
-    """fp32 ONNX Runtime on the three exported graphs of a pick-and-place folder, each checked
-    against the manifest: its SHA-256 and its input and output shapes."""
+    """fp32 ONNX Runtime on the three exported graphs of a pick-and-place folder, each one the
+    shared engine's :class:`~pipeline.inference.backends.OnnxBackend` checked against the
+    manifest: its SHA-256 and its input and output shapes."""
 
     def __init__(self, folder: Path, manifest: ModelManifest, num_threads: int | None) -> None:
         c = len(manifest.input_channels)
@@ -125,7 +125,7 @@ class OnnxPlaceBackend:
             PLACE_ONNX_FILE: ([(None, 2 * c, None, None)], [(None, 1 + e, None, None)]),
             MERGE_ONNX_FILE: ([(None, e)], [(None,)]),
         }
-        self.sessions: dict[str, tuple[ort.InferenceSession, str]] = {}
+        self.graphs: dict[str, OnnxBackend] = {}
         for name, (inputs, outputs) in expected.items():
             path = Path(folder) / name
             if not path.is_file():
@@ -135,21 +135,16 @@ class OnnxPlaceBackend:
                 )
             session = onnx_session(path, num_threads, manifest)
             check_graph(session, path, inputs, outputs)
-            self.sessions[name] = (session, session.get_inputs()[0].name)
-
-    def _run(self, name: str, array: torch.Tensor) -> torch.Tensor:
-        session, input_name = self.sessions[name]
-        (output,) = session.run(None, {input_name: array.numpy()})
-        return torch.from_numpy(output)
+            self.graphs[name] = OnnxBackend(session)
 
     def grasp(self, canvases: torch.Tensor) -> torch.Tensor:
-        return self._run(GRASP_ONNX_FILE, canvases)
+        return self.graphs[GRASP_ONNX_FILE](canvases)
 
     def place(self, canvases: torch.Tensor) -> torch.Tensor:
-        return self._run(PLACE_ONNX_FILE, canvases)
+        return self.graphs[PLACE_ONNX_FILE](canvases)
 
     def merge(self, differences: torch.Tensor) -> torch.Tensor:
-        return self._run(MERGE_ONNX_FILE, differences)
+        return self.graphs[MERGE_ONNX_FILE](differences)
 
 
 # --- checks -----------------------------------------------------------------------------
