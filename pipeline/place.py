@@ -35,6 +35,10 @@ trained, from ``weights.pt`` loaded with ``weights_only``, or an in-memory netwo
 :meth:`PickPlaceController.from_model`) and ``"onnx"`` (fp32 ONNX Runtime on the exported folder's
 :data:`~pipeline.artifacts.GRASP_ONNX_FILE`, :data:`~pipeline.artifacts.PLACE_ONNX_FILE` and
 :data:`~pipeline.artifacts.MERGE_ONNX_FILE`).
+
+One module of about 670 lines, on purpose: :class:`PickPlaceController` is one decision of
+Fig. 6.7 (infer, proposals, merge, selection, heights: 330 lines) with its two backends and
+checks; the plans, images and ONNX sessions are the shared engines already.
 """
 
 from __future__ import annotations

@@ -41,6 +41,11 @@ their angles exactly (``exact_yaw``), as in data collection.
   Success: it ends in the pocket, below the rim (:func:`is_inserted`). As in the thesis the
   robot never learned to insert; the fixture is not in the training data.
 * **Inference time**: the controller's end-to-end time per decision.
+
+One module of about 700 lines, on purpose: :class:`PlaceCell` (demonstration, goal image,
+oracle) and the experiments of section 6.7 that run on it (placement, selection with its
+template-matching baseline, multi-step, insertion, the decision example) with their config
+share one trial state; the error measures are apart (:mod:`sim_collect.place_errors`).
 """
 
 from __future__ import annotations

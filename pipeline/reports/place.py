@@ -1,6 +1,9 @@
 """The pick-and-place report (thesis section 6.7): ``report.md`` with Figs. 6.6, 6.8, 6.10,
 6.11 and the thesis' targets, written with ``metrics.json`` (:mod:`pipeline.reports.place_metrics`)
 and the figures (:mod:`pipeline.reports.place_figures`).
+
+One module of about 580 lines, on purpose: it is one Markdown document (the report's sections
+and their comparison with the thesis); the constants, metrics and figures are apart.
 """
 
 from __future__ import annotations

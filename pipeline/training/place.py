@@ -36,6 +36,10 @@ higher. ``val_place_bce`` = BCE(r_p1) + 2 BCE(r_p) is over the validation sample
 network improves, so they are reported apart). The kept epoch is the one with the best
 ``monitor`` (:data:`MONITORS`). The output folder is that of
 :mod:`pipeline.training.common`.
+
+One module of about 590 lines, on purpose: its config (100 lines of documented fields), the
+two-stream fit with confident learning and the validation metrics it monitors are one
+training; the samples are apart (:mod:`pipeline.training.place_samples`).
 """
 
 from __future__ import annotations

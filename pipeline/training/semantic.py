@@ -27,6 +27,10 @@ The output folder is the manipulation model folder of :mod:`pipeline.training.co
 (network ``"semantic_grasp"``: the P grasp primitives, then P ``"object"`` primitives of the
 same widths) with the object network's own model folder in ``object/`` (network
 ``"object_embedding"``), both assembled beside the destination and renamed into place.
+
+One module of about 560 lines, on purpose: the manipulation training's config, contrastive
+pairs, mixed-batch fit and its two-folder output are one step of Fig. 5.32; the object
+pre-training is apart (:mod:`pipeline.training.object_pretraining`).
 """
 
 from __future__ import annotations
