@@ -82,7 +82,9 @@ evaluate_grasp:
   height_rule: centre
   compare_height_rule: [primitives/5_of_20, primitives/10_of_20]
   repeat_guard_m: 0.02         # not 5.1.3: no retry of a grasp that left the bin as it was
-  compare_without_guard: [primitives/15_of_20, primitives/25_of_30]
+  collision_check: true        # not 5.1: 5.3.3's model-based check on the planar grasps
+  compare_as_published:        # the same trials once more without either
+    [primitives/5_of_20, primitives/10_of_20, primitives/15_of_20, primitives/25_of_30]
   scenarios:
     - primitives/1_of_1
     - primitives/1_of_5

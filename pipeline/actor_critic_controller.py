@@ -25,19 +25,14 @@ import numpy as np
 import torch
 
 from pipeline.actor_critic import action_noise, weighted_reward
-from pipeline.adaptive import GripperModel
 from pipeline.artifacts import ArtifactError, ModelManifest, load_manifest
-from pipeline.collision_check import collides
 from pipeline.controller import Decision, GraspController, Inference, elapsed_ms
 from pipeline.geometry import BinGeometry, OrthographicCamera, Pose
 from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, FLOOR_CLEARANCE_M
 from pipeline.inference.backends import Backend
-from pipeline.inference.plan import MASK_MARGIN_M, SeenImage, usable_depth
+from pipeline.inference.plan import MASK_MARGIN_M, SeenImage
 from pipeline.networks import ACTOR_CRITIC_NETWORK, unpack_actor_critic
 from pipeline.selection import Strategy
-
-MAX_RESELECTIONS = 20
-"""The model-based check rejects at most this many grasps of one decision, then takes the next."""
 
 
 @dataclass(frozen=True)
@@ -79,11 +74,6 @@ class ActorCriticController(GraspController):
         """w_b of eq. 5.7 that ranks the hypotheses (default: the actor's training weight)."""
         self.action_noise = 0.0
         """epsilon_a of eq. 5.8: the scale of the exploration noise on the chosen action."""
-        self.collision_check: GripperModel | None = None
-        """The hand whose boxes the model-based check of 5.3.3 tests against the depth image
-        (:mod:`pipeline.collision_check`); None: no check (the default)."""
-        self.last_reselections = 0
-        """How many chosen grasps the last :meth:`select` rejected for a predicted collision."""
 
     def infer(
         self,
@@ -114,48 +104,25 @@ class ActorCriticController(GraspController):
             hypothesis_rewards=rewards.numpy(),
         )
 
-    def select(
+    def _choose(
         self,
         inference: ActorCriticInference,
         strategy: Strategy | str,
         rng: np.random.Generator,
         depth: np.ndarray,
         camera: OrthographicCamera,
-        kind: str = "grasp",
-        invert: bool = False,
+        kind: str,
+        invert: bool,
     ) -> Decision:
-        """The planar selection of :meth:`GraspController.select` on the best hypotheses,
-        the pose completed with the chosen hypothesis (and eq. 5.8's noise, if any)."""
+        """The planar choice of :meth:`GraspController.select` on the best hypotheses, the
+        pose completed with the chosen hypothesis (and eq. 5.8's noise, if any); the base
+        class's model-based check (section 5.3.3) then tests the completed 6-DoF pose."""
         if not isinstance(inference, ActorCriticInference) or inference.actions is None:
             raise TypeError("select needs the ActorCriticInference of this controller's infer")
         if self.lateral is not None:
             raise ValueError("the actor chooses b and c: the model-based adapter does not apply")
-        start, checking_ms, rejected = time.perf_counter(), 0.0, 0
-        scene = usable_depth(depth, camera) if self.collision_check is not None else None
-        while True:
-            planar = super().select(inference, strategy, rng, depth, camera, kind, invert)
-            decision = self._complete(inference, planar, rng)
-            if self.collision_check is None:
-                break
-            step = time.perf_counter()
-            hit = collides(
-                scene,
-                camera,
-                decision.pose,
-                decision.gripper_width_m,
-                self.collision_check,
-            )
-            checking_ms += elapsed_ms(step)
-            if not hit or rejected == MAX_RESELECTIONS:
-                break
-            inference = self._excluding(inference, decision)
-            rejected += 1
-        self.last_reselections = rejected
-        timings = dict(decision.timings_ms)
-        if self.collision_check is not None:
-            timings["collision_check"] = checking_ms
-            timings["total"] = inference.timings_ms["total"] + elapsed_ms(start)
-        return dataclasses.replace(decision, timings_ms=timings)
+        planar = super()._choose(inference, strategy, rng, depth, camera, kind, invert)
+        return self._complete(inference, planar, rng)
 
     def _complete(
         self, inference: ActorCriticInference, decision: Decision, rng: np.random.Generator
@@ -177,15 +144,3 @@ class ActorCriticController(GraspController):
         return dataclasses.replace(
             decision, pose=Pose(planar.x, planar.y, z, planar.a, b, c), timings_ms=timings
         )
-
-    @staticmethod
-    def _excluding(inference: ActorCriticInference, decision: Decision) -> ActorCriticInference:
-        """``inference`` with the planar action of ``decision`` ruled out."""
-        excluded = (
-            np.zeros(inference.rewards.shape, bool)
-            if inference.excluded is None
-            else inference.excluded.copy()
-        )
-        i, j = decision.output_index
-        excluded[decision.rotation_index, decision.primitive_index, i, j] = True
-        return dataclasses.replace(inference, excluded=excluded)

@@ -27,14 +27,15 @@ A semantic grasping model (section 5.5) takes the object embedding as a second i
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from pipeline.adaptive import LateralAdapter
+from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.artifacts import ArtifactError, ModelManifest, load_manifest
+from pipeline.collision_check import collides
 from pipeline.geometry import (
     SHIFT_DIRECTIONS,
     SHIFT_HEIGHT_M,
@@ -59,6 +60,11 @@ from pipeline.networks import num_outputs
 from pipeline.object_image import SEMANTIC_NETWORK
 from pipeline.selection import Strategy, parse_strategy
 from pipeline.windows import CHANNELS_RGBD, _sample
+
+MAX_RESELECTIONS = 20
+"""The model-based collision check rejects at most this many grasps of one decision, then
+takes the next (section 5.3.3: "the next best possible grasp is selected in an iterative
+manner")."""
 
 # --- results ------------------------------------------------------------------------------
 
@@ -104,6 +110,15 @@ class Inference:
     @property
     def angles(self) -> np.ndarray:
         return self.plan.angles
+
+    def excluding(self, decision: Decision) -> Inference:
+        """This inference (of its own type) with the action of ``decision`` ruled out."""
+        excluded = (
+            np.zeros(self.rewards.shape, bool) if self.excluded is None else self.excluded.copy()
+        )
+        i, j = decision.output_index
+        excluded[decision.rotation_index, decision.primitive_index, i, j] = True
+        return replace(self, excluded=excluded)
 
 
 @dataclass(frozen=True)
@@ -203,6 +218,12 @@ class GraspController:
         self.lateral: LateralAdapter | None = None
         """On a 6-DoF cell, what completes a grasp's planar pose with its lateral angles
         (section 5.2, :mod:`pipeline.adaptive`); None keeps every grasp planar."""
+        self.collision_check: GripperModel | None = None
+        """The hand whose finger and palm boxes the model-based check of section 5.3.3 tests
+        against the depth image (:mod:`pipeline.collision_check`): a grasp predicted to
+        collide is ruled out and the next one selected; None: no check (the default)."""
+        self.last_reselections = 0
+        """How many chosen grasps the last :meth:`select` rejected for a predicted collision."""
         self.angles = rotation_angles(manifest.num_rotations)
         self._plans = PlanCache(manifest, self.angles, mask_margin_m)
 
@@ -377,8 +398,46 @@ class GraspController:
         for the chosen width with the controller's ``height_rule``, at most the bin's rim, and
         with a :attr:`lateral` adapter its ``b, c`` (the adaptive primitive of section 5.2).
         ``invert`` selects on 1 - reward instead (the shift exploration that lowers the grasp
-        probability, section 5.4.1); the decision still reports the estimated reward.
+        probability, section 5.4.1); the decision still reports the estimated reward. With a
+        :attr:`collision_check`, a grasp whose hand would reach into the depth image is ruled
+        out and the next one chosen, at most :data:`MAX_RESELECTIONS` times (section 5.3.3).
         """
+        start = time.perf_counter()
+        check = self.collision_check is not None and kind == "grasp"
+        scene = usable_depth(depth, camera) if check else None
+        checking_ms, rejected = 0.0, 0
+        while True:
+            decision = self._choose(inference, strategy, rng, depth, camera, kind, invert)
+            if scene is None:
+                break
+            step = time.perf_counter()
+            hit = collides(
+                scene, camera, decision.pose, decision.gripper_width_m, self.collision_check
+            )
+            checking_ms += elapsed_ms(step)
+            if not hit or rejected == MAX_RESELECTIONS:
+                break
+            inference = inference.excluding(decision)
+            rejected += 1
+        self.last_reselections = rejected
+        if scene is None:
+            return decision
+        timings = dict(decision.timings_ms)
+        timings["collision_check"] = checking_ms
+        timings["total"] = inference.timings_ms["total"] + elapsed_ms(start)
+        return replace(decision, timings_ms=timings)
+
+    def _choose(
+        self,
+        inference: Inference,
+        strategy: Strategy | str,
+        rng: np.random.Generator,
+        depth: np.ndarray,
+        camera: OrthographicCamera,
+        kind: str,
+        invert: bool,
+    ) -> Decision:
+        """One choice of :meth:`select` without the collision check, its pose completed."""
         start = time.perf_counter()
         if inference.seen is not None:
             inference.seen.check(depth, camera)

@@ -46,7 +46,8 @@ class Variant:
     """An actor-critic's w_b of eq. 5.7 at inference (None: the one its actor was trained at;
     Fig. 5.24)."""
     collision_check: bool = False
-    """An actor-critic's model-based collision check (5.3.3, Table 5.7)."""
+    """The model-based collision check (5.3.3, Table 5.7) on the variant's grasps (an
+    actor-critic's or a planar model's, :attr:`GraspController.collision_check`)."""
 
     def __post_init__(self) -> None:
         if not self.scenarios:
@@ -115,24 +116,26 @@ def controller_for(
     folder: Path, cell: CellConfig, backend: str, variant: Variant | None = None
 ) -> GraspController:
     """The grasp controller of a model folder: an actor-critic's chooses every pose itself
-    (section 5.3), with the variant's w_b and collision check; a planar model's grasps are
-    completed, on a cell with lateral hinges, by the lateral adapter of that cell's hand
-    (section 5.2). ValueError for an actor-critic option on a planar model."""
+    (section 5.3), with the variant's w_b; a planar model's grasps are completed, on a cell
+    with lateral hinges, by the lateral adapter of that cell's hand (section 5.2). Either
+    checks its grasps against the depth image with the cell's hand when the variant asks
+    (5.3.3). ValueError for a w_b on a planar model."""
+    check = variant is not None and variant.collision_check
     if is_actor_critic(folder):
         controller = ActorCriticController.from_folder(folder, backend=backend)
         if variant is not None and variant.bc_weight is not None:
             controller.bc_weight = variant.bc_weight
-        if variant is not None and variant.collision_check:
-            controller.collision_check = gripper_model(cell)
+        controller.collision_check = gripper_model(cell) if check else None
         return controller
-    if variant is not None and (variant.bc_weight is not None or variant.collision_check):
+    if variant is not None and variant.bc_weight is not None:
         raise ValueError(
-            f"variant {variant.name!r}: bc_weight and collision_check are an actor-critic's "
-            f"options, {folder} is a planar model"
+            f"variant {variant.name!r}: bc_weight is an actor-critic's option, {folder} is a "
+            "planar model"
         )
     controller = GraspController.from_folder(folder, backend=backend)
     if cell.lateral_hinges:
         controller.lateral = LateralAdapter(gripper_model(cell))
+    controller.collision_check = gripper_model(cell) if check else None
     return controller
 
 

@@ -47,6 +47,7 @@ from sim_collect.evaluate import (
     oracle_process,
     share_cores_with_oracle,
 )
+from sim_collect.scene import gripper_model
 from stages.params import load_section
 
 HEATMAP_SAMPLES = 2
@@ -81,10 +82,15 @@ class EvaluateGraspConfig:
     repeat_guard_m: float = RADIUS_M
     """Radius of :class:`pipeline.repeat_guard.RepeatGuard`: a grasp after which the depth
     image did not change is not tried there again until the scene changes (a deviation from
-    section 5.1.3's Top(1)/Top(10) protocol, as in ``evaluate_shift``); 0 runs the protocol
-    as published."""
-    compare_without_guard: tuple[str, ...] = ()
-    """Scenarios run once more without the guard (the model only, same seeds)."""
+    section 5.1.3's Top(1)/Top(10) protocol, as in ``evaluate_shift``); 0: no guard."""
+    collision_check: bool = False
+    """The model-based collision check of section 5.3.3 on the planar grasps (the cell's
+    hand, :attr:`pipeline.controller.GraspController.collision_check`): a grasp whose fingers
+    or palm would reach into the depth image is ruled out and the next one taken (a deviation:
+    the thesis checks its 6-DoF grasps)."""
+    compare_as_published: tuple[str, ...] = ()
+    """Scenarios run once more as section 5.1.3 publishes them: no repeat guard, no collision
+    check (the model only, same seeds)."""
 
     def __post_init__(self) -> None:
         if self.backend not in BACKEND_CHOICES:
@@ -100,9 +106,9 @@ class EvaluateGraspConfig:
             raise ValueError(f"unknown height_rule {self.height_rule!r}; known: {HEIGHT_RULES}")
         if self.repeat_guard_m < 0:
             raise ValueError(f"repeat_guard_m must be >= 0, got {self.repeat_guard_m}")
-        if self.compare_without_guard and not self.repeat_guard_m:
-            raise ValueError("compare_without_guard needs repeat_guard_m > 0")
-        for key in (*self.scenarios, *self.compare_height_rule, *self.compare_without_guard):
+        if self.compare_as_published and not (self.repeat_guard_m or self.collision_check):
+            raise ValueError("compare_as_published needs repeat_guard_m > 0 or collision_check")
+        for key in (*self.scenarios, *self.compare_height_rule, *self.compare_as_published):
             Scenario.parse(key)
 
     @classmethod
@@ -178,6 +184,8 @@ def main(argv: list[str] | None = None) -> None:
         controller = GraspController.from_folder(
             args.model, backend=config.backend, height_rule=config.height_rule
         )
+        hand = gripper_model(cell_config) if config.collision_check else None
+        controller.collision_check = hand
         share_cores_with_oracle(config.oracle, controller.backend_name)
     except (ValueError, KeyError, FileNotFoundError) as error:
         parser.error(str(error))
@@ -228,12 +236,14 @@ def main(argv: list[str] | None = None) -> None:
                 )
             }
             controller.height_rule = config.height_rule
-        unguarded = {
+        controller.collision_check = None
+        published = {
             key: evaluate_scenario(
                 controller, cell_config, Scenario.parse(key), config.trials_for(key), config.seed
             ).metrics()
-            for key in tqdm(config.compare_without_guard, desc="without the repeat guard")
+            for key in tqdm(config.compare_as_published, desc="as published")
         }
+        controller.collision_check = hand
         for key, oracle in oracles.items():
             results[key].oracle, results[key].oracle_mode = oracle.result(), config.oracle
     wall_s = time.perf_counter() - start
@@ -269,8 +279,9 @@ def main(argv: list[str] | None = None) -> None:
         "backend": controller.backend_name,
         "height_rule": config.height_rule,
         "repeat_guard": {"radius_m": config.repeat_guard_m} if config.repeat_guard_m else None,
+        "collision_check": config.collision_check,
         "scenarios": {k: r.metrics() for k, r in results.items()},
-        "without_repeat_guard": unguarded,
+        "as_published": published,
         "controller_ms": percentile_summary(controller_ms),
         "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},
         "resolution": sweep,

@@ -128,17 +128,27 @@ def _oracle(scenario: dict) -> str:
     return f"{rate} ({mode})" if mode else rate
 
 
-def _guard_text(guard: dict | None) -> str:
-    """How the trials treat a grasp that changed nothing (``metrics["repeat_guard"]``)."""
-    if not guard:
-        return "No repeat guard: a grasp that changed nothing may be chosen again."
-    return (
-        f"A grasp after which the depth image did not change is not tried again within "
-        f"{1e3 * guard['radius_m']:.0f} mm until the bin changes (`pipeline.repeat_guard`, a "
-        "deviation from section 5.1.3: a simulated grasp that closes on air moves nothing, so "
-        "Top(10) chose among the same spot's neighbours until the trial's limit); the oracle "
-        "does not repeat such a grasp either. With every grasp ruled out the trial ends."
-    )
+def _protocol_text(metrics: dict) -> str:
+    """How the trials deviate from section 5.1.3 (``repeat_guard``, ``collision_check``)."""
+    guard, check = metrics.get("repeat_guard"), metrics.get("collision_check")
+    lines = []
+    if guard:
+        lines.append(
+            f"A grasp after which the depth image did not change is not tried again within "
+            f"{1e3 * guard['radius_m']:.0f} mm until the bin changes (`pipeline.repeat_guard`, "
+            "a deviation from section 5.1.3: a simulated grasp that closes on air moves "
+            "nothing, so Top(10) chose among the same spot's neighbours until the trial's "
+            "limit); the oracle does not repeat such a grasp either. With every grasp ruled "
+            "out the trial ends."
+        )
+    if check:
+        lines.append(
+            "The model-based collision check of section 5.3.3 runs on the planar grasps "
+            "(`GraspController.collision_check`, a deviation: the thesis checks its 6-DoF "
+            "grasps): a grasp whose fingers or palm would reach into the depth image is "
+            "ruled out and the next one taken, at most 20 times per decision."
+        )
+    return " ".join(lines) or "Section 5.1.3's protocol as published."
 
 
 def render_markdown(metrics: dict) -> str:
@@ -151,7 +161,7 @@ def render_markdown(metrics: dict) -> str:
         "after 3 n + 20 attempts stops and counts as incomplete. Picks per hour use the "
         "simulated Ruckig motion times plus the measured controller time, not the real robot's.",
         "",
-        _guard_text(metrics.get("repeat_guard")),
+        _protocol_text(metrics),
         "",
         "## Grasp rate (Table 5.1)",
         "",
@@ -176,19 +186,19 @@ def render_markdown(metrics: dict) -> str:
             f"{s.get('oracle_incomplete_trials', '–')}) | {s.get('wall_blocked_objects', '–')} "
             f"| {s['picks_per_hour']:.0f} | {THESIS_TABLE_5_1.get(key, '')} |"
         )
-    unguarded = metrics.get("without_repeat_guard") or {}
-    if unguarded:
+    published = metrics.get("as_published") or {}
+    if published:
         lines += [
             "",
-            "### Without the repeat guard (section 5.1.3 as published)",
+            "### As published (section 5.1.3: no repeat guard, no collision check)",
             "",
             "The same model and trials with Top(1) and Top(10) alone.",
             "",
-            "| scenario | grasp rate, guard (%) | grasp rate, none (%) | ± SE | attempts: guard, "
-            "none | incomplete trials: guard, none |",
+            "| scenario | grasp rate, above (%) | grasp rate, as published (%) | ± SE "
+            "| attempts: above, as published | incomplete trials: above, as published |",
             "|---|---|---|---|---|---|",
         ]
-        for key, off in unguarded.items():
+        for key, off in published.items():
             on = metrics["scenarios"].get(key, {})
             lines.append(
                 f"| {key} | {_pct(on['grasp_rate']) if on else '–'} | {_pct(off['grasp_rate'])} "

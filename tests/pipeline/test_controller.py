@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.adaptive import LateralAdapter
+from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.artifacts import ONNX_FILE, WEIGHTS_FILE, ArtifactError, load_torch_model
-from pipeline.controller import GraspController, Inference
+from pipeline.collision_check import collides
+from pipeline.controller import MAX_RESELECTIONS, GraspController, Inference
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, jaws_inside_bin
 from pipeline.inference.backends import BACKEND_CHOICES, BACKENDS, fold_batch_norm, native_bf16
-from pipeline.inference.plan import MASK_MARGIN_M, ControllerError
+from pipeline.inference.plan import MASK_MARGIN_M, ControllerError, usable_depth
 from pipeline.resample import resample_color, resample_depth
 from pipeline.windows import crop_windows, network_input, output_poses, rotated_canvases
 from tests.models import edit_manifest, poison_weights, rehash, write_model_folder
@@ -172,6 +173,34 @@ def test_a_lateral_adapter_completes_the_same_planar_choice_with_its_tilt(
         planar.pose.a,
     )
     assert "lateral" in tilted.timings_ms and "lateral" not in planar.timings_ms
+
+
+def test_the_model_based_check_reselects_planar_grasps_until_the_hand_is_free(
+    folders, images, inference
+):
+    depth, _ = images
+    hand = GripperModel()
+    plain = GraspController.from_folder(folders["rgbd"], backend="torch")
+    checked = GraspController.from_folder(folders["rgbd"], backend="torch")
+    checked.collision_check = hand
+    usable = usable_depth(depth, CELL_CAMERA)
+    hits = 0
+    for seed in range(8):
+        first = plain.select(inference, "prob:1", np.random.default_rng(seed), depth, CELL_CAMERA)
+        chosen = checked.select(
+            inference, "prob:1", np.random.default_rng(seed), depth, CELL_CAMERA
+        )
+        assert "collision_check" in chosen.timings_ms
+        assert "collision_check" not in first.timings_ms and plain.last_reselections == 0
+        if collides(usable, CELL_CAMERA, first.pose, first.gripper_width_m, hand):
+            hits += 1
+            assert checked.last_reselections >= 1 and chosen.pose != first.pose
+        else:
+            assert checked.last_reselections == 0 and chosen.pose == first.pose
+        free = not collides(usable, CELL_CAMERA, chosen.pose, chosen.gripper_width_m, hand)
+        assert free or checked.last_reselections == MAX_RESELECTIONS
+    assert hits >= 1, "the untrained network's grasps should meet the boxes now and then"
+    assert inference.excluded is None  # the caller's inference is left as it was
 
 
 def test_heatmap_rotates_every_rotation_back_onto_the_bin_frame(controller, inference):

@@ -112,9 +112,10 @@ def test_percentiles_and_markdown():
     )
     assert "| 0 | 0 | 2.0 | 100 | nan | nan |" in text
     assert "heatmaps.png" in text and "resolution.png" not in text
-    assert "No repeat guard" in text and "Without the repeat guard" not in text
+    assert "as published." in text and "As published" not in text
     metrics["repeat_guard"] = {"radius_m": 0.02}
-    metrics["without_repeat_guard"] = {
+    metrics["collision_check"] = True
+    metrics["as_published"] = {
         "primitives/10_of_20": {
             "grasp_rate": 0.4,
             "grasp_rate_se": 0.04,
@@ -123,5 +124,5 @@ def test_percentiles_and_markdown():
         }
     }
     text = render_markdown(metrics)
-    assert "not tried again within 20 mm" in text
+    assert "not tried again within 20 mm" in text and "collision check of section 5.3.3" in text
     assert "| primitives/10_of_20 | 50.0 | 40.0 | 4.0 | 100, 125 | 2, 3 |" in text

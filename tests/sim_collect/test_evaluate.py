@@ -155,21 +155,24 @@ def test_the_stage_config_checks_the_height_rule_and_its_comparison():
         EvaluateGraspConfig.from_dict({"compare_height_rule": ["five of twenty"]})
 
 
-def test_the_stage_config_checks_the_repeat_guard_and_its_comparison():
+def test_the_stage_config_checks_the_guard_the_check_and_their_comparison():
     from stages.evaluate_grasp import EvaluateGraspConfig
 
-    config = EvaluateGraspConfig.from_dict({"compare_without_guard": ["primitives/15_of_20"]})
-    assert config.repeat_guard_m == 0.02
-    assert config.compare_without_guard == ("primitives/15_of_20",)
+    config = EvaluateGraspConfig.from_dict({"compare_as_published": ["primitives/15_of_20"]})
+    assert config.repeat_guard_m == 0.02 and config.collision_check is False
+    assert config.compare_as_published == ("primitives/15_of_20",)
     assert EvaluateGraspConfig.from_dict({"repeat_guard_m": 0}).repeat_guard_m == 0
     with pytest.raises(ValueError, match="repeat_guard_m must be >= 0"):
         EvaluateGraspConfig.from_dict({"repeat_guard_m": -0.01})
-    with pytest.raises(ValueError, match="compare_without_guard needs repeat_guard_m > 0"):
-        EvaluateGraspConfig.from_dict(
-            {"repeat_guard_m": 0, "compare_without_guard": ["primitives/1_of_1"]}
-        )
+    published = {"compare_as_published": ["primitives/1_of_1"]}
+    with pytest.raises(ValueError, match="compare_as_published needs"):
+        EvaluateGraspConfig.from_dict({"repeat_guard_m": 0, **published})
+    checked = EvaluateGraspConfig.from_dict(
+        {"repeat_guard_m": 0, "collision_check": True, **published}
+    )
+    assert checked.collision_check and checked.compare_as_published == ("primitives/1_of_1",)
     with pytest.raises(ValueError, match="bad scenario"):
-        EvaluateGraspConfig.from_dict({"compare_without_guard": ["five of twenty"]})
+        EvaluateGraspConfig.from_dict({"compare_as_published": ["five of twenty"]})
 
 
 def test_headline_scenarios_can_run_more_trials():

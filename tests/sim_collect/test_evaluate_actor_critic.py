@@ -93,7 +93,7 @@ def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monke
     assert len(metrics["rounds"]) == 1
 
 
-def test_actor_critic_options_go_to_an_actor_critic_only(tmp_path):
+def test_w_b_goes_to_an_actor_critic_only_and_the_check_to_either(tmp_path):
     write_actor_critic_folder(tmp_path / "ac")
     write_model_folder(tmp_path / "planar")
     cell = CellConfig(lateral_hinges=True)
@@ -102,7 +102,11 @@ def test_actor_critic_options_go_to_an_actor_critic_only(tmp_path):
     assert isinstance(controller, ActorCriticController)
     assert controller.bc_weight == 0.25 and controller.collision_check is not None
     assert controller.lateral is None
-    with pytest.raises(ValueError, match="actor-critic's options"):
+    with pytest.raises(ValueError, match="bc_weight is an actor-critic's option"):
         controller_for(tmp_path / "planar", cell, "torch", variant)
+    checked = Variant("v", "x", ("primitives/1_of_1",), collision_check=True)
+    planar = controller_for(tmp_path / "planar", cell, "torch", checked)
+    assert planar.collision_check is not None and planar.lateral is not None
+    assert controller_for(tmp_path / "planar", cell, "torch").collision_check is None
     with pytest.raises(ValueError, match="bc_weight"):
         Variant("v", "x", ("primitives/1_of_1",), bc_weight=2.0)
