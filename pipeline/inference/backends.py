@@ -209,7 +209,11 @@ class TorchBf16Backend:
                     warnings.simplefilter("ignore", DeprecationWarning)
                     # Input checks read shapes; the trace is per shape, so they hold for it.
                     warnings.simplefilter("ignore", torch.jit.TracerWarning)
-                    self._traced[shape] = torch.jit.freeze(torch.jit.trace(self.module, args))
+                    # No trace check: it re-traces and re-runs the network (a first semantic
+                    # decision 10.5 s against 3.5 s, emulated bf16 on 2 AVX2 cores); the
+                    # backends' parity tests hold the traced graph to the eager one instead.
+                    traced = torch.jit.trace(self.module, args, check_trace=False)
+                    self._traced[shape] = torch.jit.freeze(traced)
             return self._traced[shape](*args).float()
 
 
