@@ -5,6 +5,11 @@ the Ruckig controller of :mod:`sim_collect.motion` in the loop, reads the wrist 
 and finger width, renders the top-down cameras, drops objects into bins (or arranges them
 against walls, in corners and packed together, :meth:`Cell.arrange_objects`) and watches
 MuJoCo's warning counters for instabilities. State is addressed by name, never by raw index.
+
+One module of about 700 lines, on purpose: :class:`Cell` is the one owner of the MuJoCo
+model and data (stepping, motion, sensing, rendering, dropping, snapshots); its scene, motion,
+arrangements and objects are apart (:mod:`sim_collect.scene`, :mod:`sim_collect.motion`,
+:mod:`sim_collect.arrangement`, :mod:`sim_collect.objects`).
 """
 
 from __future__ import annotations

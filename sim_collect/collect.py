@@ -8,6 +8,10 @@ the same shards as Ray tasks, locally or on a cluster (:mod:`sim_collect.ray_exe
 The output directory holds the collector's own files only (:func:`is_own_file`): ``force``
 removes those and nothing else, and a directory with any other file is refused. Worker
 processes end with the process that started them, however it ends.
+
+One module of about 520 lines, on purpose: a collection job's validation, resumption,
+output-folder rules and local worker pool are one command's contract with its folder; the
+shard loops, policies and the Ray executor are apart.
 """
 
 from __future__ import annotations

@@ -50,6 +50,10 @@ no candidate left it gives up (:attr:`OracleChoice.candidate` is None).
 The look-ahead (:func:`look_ahead`) tries the top candidates from a snapshot of the cell
 (:meth:`Cell.snapshot`) and keeps the first that succeeds: the figure it gives is whether a
 grasp exists at all, not whether the ranking found it.
+
+One module of about 570 lines, on purpose: the ground-truth grasp planner (candidates per
+object, heights, wall clearance, ranking) and the look-ahead that tries its candidates are
+one ceiling; the shift and place oracles live with their tasks.
 """
 
 from __future__ import annotations
