@@ -19,7 +19,7 @@ changes the scene and lifts the ban.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -98,6 +98,13 @@ class RepeatGuard:
     def acted(self, kind: str, x: float, y: float) -> None:
         """The action just taken on the last observed image (bin-frame metres)."""
         self._last = RuledOut(kind, float(x), float(y))
+
+    def rule_out(self, inference, depth: np.ndarray, camera: OrthographicCamera, kinds: list[str]):
+        """:meth:`observe` the image the controller's ``inference`` (a
+        :class:`pipeline.controller.Inference`) was made on, and return it with the ruled-out
+        outputs excluded; ``kinds``: each output channel's primitive kind."""
+        self.observe(depth, camera)
+        return replace(inference, excluded=self.excluded(inference.x, inference.y, kinds))
 
     def excluded(
         self, x: np.ndarray, y: np.ndarray, primitive_kinds: list[str]

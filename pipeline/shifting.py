@@ -16,7 +16,7 @@ the bin.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -127,9 +127,8 @@ class CombinedController:
         start = time.perf_counter()
         inference = self.controller.infer(depth, color, camera, bin_geometry)
         if guard is not None:
-            guard.observe(depth, camera)
             kinds = [p.kind for p in self.manifest.primitives]
-            inference = replace(inference, excluded=guard.excluded(inference.x, inference.y, kinds))
+            inference = guard.rule_out(inference, depth, camera, kinds)
         max_grasp = self.controller.max_reward(inference, GRASP)
         max_shift = self.controller.max_reward(inference, SHIFT)
         action = combined_action(max_grasp, max_shift, self.grasp_threshold, self.shift_threshold)

@@ -212,19 +212,18 @@ def learned_attempt(
     in the shift evaluation; the oracle does not repeat such a grasp either). With every grasp
     ruled out the attempt returns None and the trial ends.
     """
-    guards: dict[str, RepeatGuard] = {}
+    kinds = [p.kind for p in controller.manifest.primitives]
+    guard: RepeatGuard | None = None
 
     def attempt(cell: Cell, rng: np.random.Generator, last_success: bool, index: int):
+        nonlocal guard
         depth, color = cell.render(EVAL_SCENE, color=cell.config.render_color)
         start = time.perf_counter()
         inference = controller.infer(depth, color, cell.camera, cell.config.bin)
         if guard_radius_m > 0:
             if index == 0:  # a new trial, a new bin
-                guards["bin"] = RepeatGuard(guard_radius_m)
-            guard = guards["bin"]
-            guard.observe(depth, cell.camera)
-            kinds = [p.kind for p in controller.manifest.primitives]
-            inference = replace(inference, excluded=guard.excluded(inference.x, inference.y, kinds))
+                guard = RepeatGuard(guard_radius_m)
+            inference = guard.rule_out(inference, depth, cell.camera, kinds)
         strategy = STRATEGY_AFTER_SUCCESS if last_success else STRATEGY_AFTER_FAILURE
         try:
             decision = controller.select(inference, strategy, rng, depth, cell.camera)
@@ -232,7 +231,7 @@ def learned_attempt(
             if inference.excluded is None:
                 raise
             return None  # the guard ruled out every grasp
-        if guard_radius_m > 0:
+        if guard is not None:
             guard.acted("grasp", decision.pose.x, decision.pose.y)
         result.controller_ms.append((time.perf_counter() - start) * 1e3)
         for step, ms in decision.timings_ms.items():
