@@ -107,9 +107,9 @@ class ActorCriticController(GraspController):
     def _choose(
         self,
         inference: ActorCriticInference,
-        strategy: Strategy | str,
+        strategy: Strategy,
         rng: np.random.Generator,
-        depth: np.ndarray,
+        heights: np.ndarray | None,
         camera: OrthographicCamera,
         kind: str,
         invert: bool,
@@ -121,7 +121,7 @@ class ActorCriticController(GraspController):
             raise TypeError("select needs the ActorCriticInference of this controller's infer")
         if self.lateral is not None:
             raise ValueError("the actor chooses b and c: the model-based adapter does not apply")
-        planar = super()._choose(inference, strategy, rng, depth, camera, kind, invert)
+        planar = super()._choose(inference, strategy, rng, heights, camera, kind, invert)
         return self._complete(inference, planar, rng)
 
     def _complete(
@@ -140,7 +140,6 @@ class ActorCriticController(GraspController):
         z = min(max(planar.z + dz, FLOOR_CLEARANCE_M), inference.plan.bin_geometry.depth_m)
         timings = dict(decision.timings_ms)
         timings["actor"] = elapsed_ms(step)
-        timings["total"] += timings["actor"]
         return dataclasses.replace(
             decision, pose=Pose(planar.x, planar.y, z, planar.a, b, c), timings_ms=timings
         )

@@ -403,16 +403,24 @@ class GraspController:
         out and the next one chosen, at most :data:`MAX_RESELECTIONS` times (section 5.3.3).
         """
         start = time.perf_counter()
-        check = self.collision_check is not None and kind == "grasp"
-        scene = usable_depth(depth, camera) if check else None
+        if inference.seen is not None:
+            inference.seen.check(depth, camera)
+        strategy = parse_strategy(strategy)
+        if self.primitive_indices(kind).size == 0:
+            raise ControllerError(f"the model has no {kind} primitive")
+        heights = usable_depth(depth, camera) if kind == "grasp" else None
+        step = time.perf_counter()
+        heatmap = self.heatmap(inference, kind)  # one map: exclusions do not change it
+        heatmap_ms = elapsed_ms(step)
+        check = self.collision_check is not None and heights is not None
         checking_ms, rejected = 0.0, 0
         while True:
-            decision = self._choose(inference, strategy, rng, depth, camera, kind, invert)
-            if scene is None:
+            decision = self._choose(inference, strategy, rng, heights, camera, kind, invert)
+            if not check:
                 break
             step = time.perf_counter()
             hit = collides(
-                scene, camera, decision.pose, decision.gripper_width_m, self.collision_check
+                heights, camera, decision.pose, decision.gripper_width_m, self.collision_check
             )
             checking_ms += elapsed_ms(step)
             if not hit or rejected == MAX_RESELECTIONS:
@@ -420,31 +428,28 @@ class GraspController:
             inference = inference.excluding(decision)
             rejected += 1
         self.last_reselections = rejected
-        if scene is None:
-            return decision
         timings = dict(decision.timings_ms)
-        timings["collision_check"] = checking_ms
+        timings["heatmap"] = heatmap_ms
+        if check:
+            timings["collision_check"] = checking_ms
         timings["total"] = inference.timings_ms["total"] + elapsed_ms(start)
-        return replace(decision, timings_ms=timings)
+        return replace(decision, heatmap=heatmap, timings_ms=timings)
 
     def _choose(
         self,
         inference: Inference,
-        strategy: Strategy | str,
+        strategy: Strategy,
         rng: np.random.Generator,
-        depth: np.ndarray,
+        heights: np.ndarray | None,
         camera: OrthographicCamera,
         kind: str,
         invert: bool,
     ) -> Decision:
-        """One choice of :meth:`select` without the collision check, its pose completed."""
+        """One choice of :meth:`select` without the collision check, its pose completed from
+        ``heights`` (the usable depth image, ``None`` for shifts); its heatmap and total are
+        :meth:`select`'s to fill in."""
         start = time.perf_counter()
-        if inference.seen is not None:
-            inference.seen.check(depth, camera)
-        strategy = parse_strategy(strategy)
         channels = self.primitive_indices(kind)
-        if channels.size == 0:
-            raise ControllerError(f"the model has no {kind} primitive")
         rewards = inference.rewards[:, channels]  # (R, K, H', W')
         valid = inference.valid[:, channels]
         index = strategy.choose(1.0 - rewards if invert else rewards, valid, rng)
@@ -459,7 +464,6 @@ class GraspController:
         angle = float(inference.angles[r])
         if primitive.kind == "grasp":
             width = float(primitive.gripper_width_m)
-            heights = usable_depth(depth, camera)
             z = action_height(heights, camera, x, y, angle, width, rule=self.height_rule)
             z = min(z, inference.plan.bin_geometry.depth_m)  # inside the bin, never above it
         else:
@@ -471,11 +475,6 @@ class GraspController:
             step = time.perf_counter()
             pose, _ = self.lateral.adapt(heights, camera, pose, width)
             timings["lateral"] = elapsed_ms(step)
-
-        step = time.perf_counter()
-        heatmap = self.heatmap(inference, kind)
-        timings["heatmap"] = elapsed_ms(step)
-        timings["total"] = inference.timings_ms["total"] + elapsed_ms(start)
         return Decision(
             primitive_index=p,
             primitive=primitive.name,
@@ -486,7 +485,7 @@ class GraspController:
             pose=pose,
             pixel=(float(u), float(v)),
             estimated_reward=float(rewards[r, k, i, j]),
-            heatmap=heatmap,
+            heatmap=np.empty((0, 0), np.float32),
             timings_ms=timings,
         )
 

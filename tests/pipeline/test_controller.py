@@ -192,6 +192,8 @@ def test_the_model_based_check_reselects_planar_grasps_until_the_hand_is_free(
         )
         assert "collision_check" in chosen.timings_ms
         assert "collision_check" not in first.timings_ms and plain.last_reselections == 0
+        # One heatmap of all rewards, however many grasps were ruled out on the way.
+        np.testing.assert_array_equal(chosen.heatmap, first.heatmap)
         if collides(usable, CELL_CAMERA, first.pose, first.gripper_width_m, hand):
             hits += 1
             assert checked.last_reselections >= 1 and chosen.pose != first.pose
