@@ -165,25 +165,34 @@ evaluate_6dof:
   oracle: lookahead             # the planar oracle on the same trials of each variant's cell
   repeat_guard_m: 0.02          # as evaluate_grasp: no retry of a grasp that changed nothing
   cell: {}
-  variants:
+  variants:                     # every grasp checked against the depth image (5.3.3)
     - name: 6dof
       model: 6dof
       cell: {lateral_hinges: true}
+      collision_check: true
       scenarios: [primitives/1_of_1, primitives/1_of_5, primitives/5_of_20, primitives/20_of_30, primitives/1_of_1/corner, unknown_shapes/1_of_1, unknown_shapes/5_of_20]
+    - name: 6dof_as_published     # section 5.2 as published: the adapted grasp unchecked
+      model: 6dof
+      cell: {lateral_hinges: true}
+      scenarios: [primitives/5_of_20]
     - name: planar
       model: planar
+      collision_check: true
       scenarios: [primitives/5_of_20, primitives/20_of_30, primitives/1_of_1/corner]
     - name: planar_model
       model: planar
       cell: {lateral_hinges: true}
+      collision_check: true
       scenarios: [primitives/20_of_30]
     - name: short_6dof
       model: 6dof
       cell: {lateral_hinges: true, finger_length_m: 0.05}
+      collision_check: true
       scenarios: [primitives/5_of_20, primitives/1_of_1/corner]
     - name: short_planar
       model: planar
       cell: {finger_length_m: 0.05}
+      collision_check: true
       scenarios: [primitives/5_of_20, primitives/1_of_1/corner]
 
 # 6-DoF grasping with the fully convolutional actor-critic (section 5.3): demonstrations

@@ -3,8 +3,11 @@
 Each *variant* is one model evaluated in one cell: the 6-DoF model (its planar network trained
 on the rewards of adapted grasps) on the cell with lateral hinges, the planar model on the
 planar cell, the planar model with the lateral adaptation (*planar + model*), and both with
-short fingers. The oracle column is the planar ground-truth oracle on the same trials of the
-same cell: the ceiling of planar grasps there, not of 6-DoF ones.
+short fingers. A variant with ``collision_check`` also tests each grasp against the depth
+image with the cell's hand and takes the next one while it collides (5.3.3's model-based
+check, a deviation from 5.2 as published). The oracle column is the planar ground-truth
+oracle on the same trials of the same cell: the ceiling of planar grasps there, not of 6-DoF
+ones.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ THESIS_TABLE_5_2 = {
     ("6dof", "primitives/1_of_1"): "100 %",
     ("6dof", "primitives/1_of_5"): "99.0 ± 1.0 %",
     ("6dof", "primitives/5_of_20"): "96.3 ± 1.6 %",
+    ("6dof_as_published", "primitives/5_of_20"): "96.3 ± 1.6 %",
     ("6dof", "primitives/20_of_30"): "92.1 ± 2.2 %",
     ("planar", "primitives/20_of_30"): "95.2 ± 2.0 %",
     ("planar_model", "primitives/20_of_30"): "73.5 ± 2.0 %",
@@ -97,9 +101,13 @@ def render_markdown(metrics: dict) -> str:
         "",
         "## Grasp rate (Table 5.2)",
         "",
-        "| variant | cell | scenario | grasp rate (%) | ± SE | attempts | planar oracle (%) "
-        "| mean abs b / c (rad) | thesis |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "A variant marked *checked* tests each grasp against the depth image with its cell's "
+        "hand and takes the next while it collides (5.3.3's model-based check; a deviation "
+        "from 5.2 as published, which the unchecked variants keep).",
+        "",
+        "| variant | cell | checked | scenario | grasp rate (%) | ± SE | attempts "
+        "| planar oracle (%) | mean abs b / c (rad) | thesis |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, variant in metrics["variants"].items():
         for key, s in variant["scenarios"].items():
@@ -113,8 +121,9 @@ def render_markdown(metrics: dict) -> str:
                 if "mean_abs_b_rad" in s
                 else "0 / 0"
             )
+            checked = "yes" if variant.get("collision_check") else "no"
             lines.append(
-                f"| {name} | {variant['cell']} | {key} | {_pct(s['grasp_rate'])} "
+                f"| {name} | {variant['cell']} | {checked} | {key} | {_pct(s['grasp_rate'])} "
                 f"| {_pct(s['grasp_rate_se'])} | {s['attempts']} | {oracle} | {tilts} "
                 f"| {THESIS_TABLE_5_2.get((name, key), '')} |"
             )

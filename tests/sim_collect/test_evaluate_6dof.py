@@ -24,7 +24,12 @@ VARIANTS = [
         "cell": {"lateral_hinges": True},
         "scenarios": ["primitives/1_of_1"],
     },
-    {"name": "planar", "model": "planar", "scenarios": ["primitives/1_of_1"]},
+    {
+        "name": "planar",
+        "model": "planar",
+        "collision_check": True,
+        "scenarios": ["primitives/1_of_1"],
+    },
     {
         "name": "short_6dof",
         "model": "6dof",
@@ -80,9 +85,14 @@ def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monke
         assert scenario["oracle"] == "heuristic" and scenario["oracle_attempts"] >= 1, name
         adaptive = name != "planar"
         assert ("lateral" in variant["controller_steps_ms"]) == adaptive, name
+        checked = name == "planar"
+        assert variant.get("collision_check", False) == checked, name
+        assert ("collision_check" in variant["controller_steps_ms"]) == checked, name
     assert metrics["variants"]["short_6dof"]["cell"] == "6-DoF, short fingers"
     report = (out / "report.md").read_text()
     assert "Table 5.2" in report and "Table 5.3" in report and "96.3 ± 1.6 %" not in report
+    assert "| planar | planar, normal fingers | yes | primitives/1_of_1 |" in report
+    assert "| 6dof | 6-DoF, normal fingers | no | primitives/1_of_1 |" in report
     assert metrics["repeat_guard"] == {"radius_m": 0.02} and "again within 20 mm" in report
     assert "tilt_histograms.png" in metrics["figures"] and (out / "tilt_histograms.png").is_file()
 
