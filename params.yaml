@@ -31,6 +31,7 @@ collect_r1:
   policy: model
   model: data/models/grasp_r0
   strategy: prob:2
+  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
   cell: *cell
 collect_r2:
   round: 2
@@ -43,6 +44,7 @@ collect_r2:
   policy: model
   model: data/models/grasp_r1
   strategy: prob:4
+  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
   cell: *cell
 collect_r3:
   round: 3
@@ -55,6 +57,7 @@ collect_r3:
   policy: model
   model: data/models/grasp_r2
   strategy: egreedy:0.3:prob:2:top:25
+  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
   cell: *cell
 
 convert:
@@ -129,6 +132,7 @@ collect_6dof_r1:
   policy: model
   model: data/models/grasp_6dof_r0
   strategy: prob:1
+  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
   cell: *six_dof_cell
 collect_6dof_r2:
   round: 2
@@ -141,6 +145,7 @@ collect_6dof_r2:
   policy: model
   model: data/models/grasp_6dof_r1
   strategy: prob:2
+  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
   cell: *six_dof_cell
 collect_6dof_r3:
   round: 3
@@ -153,6 +158,7 @@ collect_6dof_r3:
   policy: model
   model: data/models/grasp_6dof_r2
   strategy: egreedy:0.1:prob:1:top:25
+  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
   cell: *six_dof_cell
 evaluate_6dof:
   seed: 0

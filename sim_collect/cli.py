@@ -87,6 +87,12 @@ def main(
         help="For --policy model with an actor-critic model (6-DoF, section 5.3): the scale "
         "epsilon_a of the Gaussian exploration noise on (dz, b, c) (eq. 5.8).",
     ),
+    collision_check: bool = typer.Option(
+        False,
+        "--collision-check",
+        help="For the grasp task's --policy model: rule out grasps the model-based check "
+        "(section 5.3.3) predicts to collide with the depth image, and choose the next.",
+    ),
     round_index: int = typer.Option(
         0, "--round", help="Self-supervised round, recorded in the logs' metadata."
     ),
@@ -133,6 +139,7 @@ def main(
             address=address,
             controller_url=controller_url,
             action_noise=action_noise,
+            collision_check=collision_check,
         )
         summary = collect(job, force=force, resume=resume, progress=not quiet)
     except (ValueError, OSError) as error:

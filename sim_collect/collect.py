@@ -41,7 +41,7 @@ from pipeline.inference.backends import DEFAULT_BACKEND, resolve_backend
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, ShardSummary, shard_metadata
 from sim_collect.objects import OBJECT_SETS, mean_volume_m3
-from sim_collect.policies import lateral_options
+from sim_collect.policies import collision_check_options, lateral_options
 from sim_collect.ray_executor import import_ray, run_on_ray
 from sim_collect.tasks import MODEL_BACKENDS, TASK_NAMES, policies, runner
 
@@ -110,6 +110,9 @@ class CollectJob:
     instead of loading ``model_dir``."""
     action_noise: float | None = None
     """epsilon_a of eq. 5.8: the exploration noise of an actor-critic ``"model"`` (5.3.2)."""
+    collision_check: bool = False
+    """The grasp task's ``"model"`` policy runs the model-based collision check of 5.3.3 on
+    its grasps (a deviation from the thesis' rounds, docs/deviations.md)."""
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)
@@ -127,6 +130,7 @@ class CollectJob:
                 task=self.task,
                 controller_url=self.controller_url,
                 action_noise=self.action_noise,
+                collision_check=self.collision_check,
             )
             for i, n in enumerate(sizes)
         ]
@@ -140,6 +144,7 @@ def _validate_policy(job: CollectJob) -> None:
         known = ", ".join(sorted(task_policies))
         raise ValueError(f"unknown policy {job.policy!r}; known: {known}")
     lateral = lateral_options(job.config, job.task, job.policy)
+    check = collision_check_options(job.config, job.task, job.policy, job.collision_check)
     if job.policy not in MODEL_POLICIES:
         if (
             job.model_dir is not None
@@ -160,7 +165,7 @@ def _validate_policy(job: CollectJob) -> None:
     elif not Path(job.model_dir).is_dir():
         raise ValueError(f"no model folder at {job.model_dir}")
     options = job.shards()[0].policy_options()
-    options |= lateral
+    options |= lateral | check
     model = job.model_dir or job.controller_url
     try:
         policy = task_policies[job.policy](job.config.grasp_widths_m, **options)

@@ -28,7 +28,13 @@ from pipeline.provenance import code_revision
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import ObjectSpec, sample_objects
-from sim_collect.policies import Action, Observation, lateral_options, make_policy
+from sim_collect.policies import (
+    Action,
+    Observation,
+    collision_check_options,
+    lateral_options,
+    make_policy,
+)
 from sim_collect.primitives import PrimitiveResult, grasp
 from sim_collect.scene import SCENES, object_body_name
 
@@ -66,6 +72,9 @@ class ShardSpec:
     ``"grasp_model"``) calls instead of loading ``model_dir`` (:mod:`pipeline.serve`)."""
     action_noise: float | None = None
     """epsilon_a of eq. 5.8 for an actor-critic ``"model"`` (section 5.3.2; None: none)."""
+    collision_check: bool = False
+    """The grasp task's ``"model"`` policy rules out grasps the model-based check predicts
+    to collide (section 5.3.3; :func:`sim_collect.policies.collision_check_options`)."""
 
     def policy_options(self) -> dict:
         """The keyword arguments of :func:`make_policy` beyond the policy name and widths."""
@@ -309,6 +318,7 @@ def shard_metadata(config: CellConfig, shard: ShardSpec) -> dict:
             "task": shard.task,
             "policy": shard.policy,
             **{k: str(v) for k, v in shard.policy_options().items()},
+            **({"collision_check": "true"} if shard.collision_check else {}),
             "object_set": config.object_set,
             "code_revision": code_revision(),
         },
@@ -392,8 +402,9 @@ def run_shard(
     """
     wall_start = time.perf_counter()
     objects, rng = shard_objects(config, shard)
-    lateral = lateral_options(config, shard.task, shard.policy)
-    policy = make_policy(shard.policy, config.grasp_widths_m, **shard.policy_options(), **lateral)
+    options = shard.policy_options() | lateral_options(config, shard.task, shard.policy)
+    options |= collision_check_options(config, shard.task, shard.policy, shard.collision_check)
+    policy = make_policy(shard.policy, config.grasp_widths_m, **options)
     cell = Cell(config, objects)
     summary = ShardSummary(index=shard.index, path=str(shard.path))
     metadata = shard_metadata(config, shard)

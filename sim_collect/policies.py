@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.actor_critic_controller import ActorCriticController, is_actor_critic
-from pipeline.adaptive import LateralAdapter
+from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.controller import GraspController
 from pipeline.geometry import (
     BIN_MARGIN_M,
@@ -200,6 +200,12 @@ class ModelPolicy:
     model's id and the estimated reward of the chosen action. Through the service each
     decision's selection draws from a generator seeded by one draw of the shard's, so a shard
     is reproducible, but not the same as with the model folder in this process.
+
+    ``collision_check`` (the simulated hand, :func:`collision_check_options`) rules out a grasp
+    whose hand the model-based check of section 5.3.3 predicts to reach into the depth image
+    and chooses the next (:attr:`pipeline.controller.GraspController.collision_check`). The
+    thesis runs its self-supervised rounds without it; here it is a collection option (a
+    deviation, docs/deviations.md).
     """
 
     name = "model"
@@ -213,10 +219,13 @@ class ModelPolicy:
         controller_url: str | None = None,
         lateral: LateralAdapter | None = None,
         action_noise: float = 0.0,
+        collision_check: GripperModel | None = None,
     ) -> None:
         self.strategy = parse_strategy(strategy)
         if lateral is not None and controller_url is not None:
             raise ValueError("6-DoF grasping (lateral hinges) runs the model in this process")
+        if collision_check is not None and controller_url is not None:
+            raise ValueError("the collision check in collection runs the model in this process")
         model = load_planar_model(model_dir, controller_url, backend)
         self.controller, self.client = model.controller, model.client
         if isinstance(self.controller, ActorCriticController):
@@ -234,6 +243,8 @@ class ModelPolicy:
             )
         elif self.controller is not None:
             self.controller.lateral = lateral
+        if self.controller is not None:
+            self.controller.collision_check = collision_check
         self.model_id, self.needs_color = model.model_id, model.needs_color
         widths = [p["gripper_width_m"] for p in model.primitives if p["kind"] == "grasp"]
         model_widths = tuple(widths)
@@ -411,6 +422,24 @@ def lateral_options(config: CellConfig, task: str, policy: str) -> dict:
             f"{' and '.join(LATERAL_POLICIES)} policies, not {task} {policy!r}"
         )
     return {"lateral": LateralAdapter(gripper_model(config))}
+
+
+CHECKED_POLICIES = ("model",)
+"""Grasp policies that can run the model-based collision check while collecting."""
+
+
+def collision_check_options(config: CellConfig, task: str, policy: str, check: bool) -> dict:
+    """The ``collision_check`` option of the grasp task's model policy (the simulated hand,
+    :func:`sim_collect.scene.gripper_model`) when ``check``; nothing otherwise. ValueError for
+    a task or policy that cannot run the check."""
+    if not check:
+        return {}
+    if task != "grasp" or policy not in CHECKED_POLICIES:
+        raise ValueError(
+            f"the collision check in collection works with the grasp task's "
+            f"{' and '.join(CHECKED_POLICIES)} policy, not {task} {policy!r}"
+        )
+    return {"collision_check": gripper_model(config)}
 
 
 def make_policy(name: str, widths_m: tuple[float, ...], task: str = "grasp", **options):

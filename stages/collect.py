@@ -6,7 +6,9 @@ the first name the previous round's exported model (``model``) and a selection s
 (``strategy``, section 3.7). ``task: shift`` runs the shifting loop of section 5.4.1 instead
 of bin picking. ``executor: ray`` (and ``address``) runs the shards as Ray tasks
 (:mod:`sim_collect.ray_executor`), with the same logs. ``action_noise`` is eq. 5.8's
-exploration noise of an actor-critic model (section 5.3.2).
+exploration noise of an actor-critic model (section 5.3.2). ``collision_check: true`` makes a
+grasp round's model policy rule out grasps the model-based check of section 5.3.3 predicts to
+collide (a deviation: the thesis collects without it, docs/deviations.md).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ KEYS = {
     "executor",
     "address",
     "action_noise",
+    "collision_check",
 }
 
 
@@ -55,6 +58,8 @@ def main(argv: list[str] | None = None) -> None:
         check_keys(section, KEYS, args.section)
     except ValueError as error:
         parser.error(str(error))
+    if not isinstance(section.get("collision_check", False), bool):
+        parser.error(f"{args.section}.collision_check must be true or false")
     job = CollectJob(
         config=CellConfig.from_dict(section.get("cell", {})),
         attempts=int(section["attempts"]),
@@ -70,6 +75,7 @@ def main(argv: list[str] | None = None) -> None:
         executor=str(section.get("executor", "local")),
         address=section.get("address"),
         action_noise=section.get("action_noise"),
+        collision_check=section.get("collision_check", False),
     )
     try:
         summary = collect(job, force=True)

@@ -7,17 +7,28 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from typer.testing import CliRunner
 
 from pipeline import messages as msg
 from pipeline.artifacts import ModelManifest
-from pipeline.geometry import BinGeometry, OrthographicCamera
+from pipeline.collision_check import collides
+from pipeline.geometry import BinGeometry, OrthographicCamera, Pose
 from pipeline.grasp_height import jaws_inside_bin
+from pipeline.inference.plan import usable_depth
 from sim_collect.cli import app
 from sim_collect.collect import CollectJob, validate
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, run_shard
-from sim_collect.policies import GRASP_POLICIES, ModelPolicy, Observation, RandomPolicy, make_policy
+from sim_collect.policies import (
+    GRASP_POLICIES,
+    ModelPolicy,
+    Observation,
+    RandomPolicy,
+    collision_check_options,
+    make_policy,
+)
+from sim_collect.scene import gripper_model
 from tests.models import write_model_folder
 
 TINY = CellConfig(num_objects=3, render_color=True)
@@ -75,6 +86,11 @@ def test_collecting_with_a_model_is_deterministic(model, tmp_path):
         ({"policy": "model", "model_dir": "<missing>"}, "no model folder at"),
         ({"policy": "model", "model_dir": "<model>", "strategy": "best:1"}, "unknown strategy"),
         ({"strategy": "top:1"}, "apply to policy 'model'"),
+        ({"collision_check": True}, "collision check in collection works with"),
+        (
+            {"policy": "model", "model_dir": "<model>", "task": "shift", "collision_check": True},
+            "collision check in collection works with",
+        ),
         (
             {
                 "policy": "model",
@@ -94,18 +110,60 @@ def test_bad_model_jobs_are_rejected_before_any_work(model, tmp_path, change, me
     assert not (tmp_path / "out").exists()
 
 
+def test_collecting_with_the_collision_check_logs_only_grasps_it_passes(model, tmp_path):
+    """Section 5.3.3's check in collection: every grasp of a checked shard keeps the hand out of
+    the depth image it was chosen on, while the same shard unchecked meets the objects."""
+    folder, _ = model
+    config = replace(TINY, num_objects=5)
+    options = collision_check_options(config, "grasp", "model", True)
+    assert options == {"collision_check": gripper_model(config)}
+    assert collision_check_options(config, "grasp", "model", False) == {}
+    policy = make_policy("model", config.grasp_widths_m, model_dir=folder, **options)
+    assert policy.controller.collision_check == gripper_model(config)
+    hits, hand = {}, gripper_model(config)
+    for check in (False, True):
+        path = tmp_path / f"check-{check}.mcap"
+        shard = ShardSpec(0, 4, 3, path, "model", model_dir=folder, collision_check=check)
+        run_shard(config, shard)
+        log = msg.read_log(path)
+        assert (log.metadata["run"].get("collision_check") == "true") is check
+        by_topic = {(m.topic, m.log_time_ns): m.data for m in log.messages}
+        cameras = {m.topic: m.data for m in log.messages if m.topic.endswith("/projection")}
+        actions = [m.data for m in log.messages if m.topic == msg.ACTION_TOPIC]
+        hits[check] = 0
+        for a in actions:
+            camera = cameras[msg.projection_topic(a["scene"])]
+            depth = by_topic[(msg.depth_topic(a["scene"]), a["image_time_ns"])]
+            pose, width = Pose(**a["pose"]), a["gripper_width_m"]
+            hits[check] += collides(usable_depth(depth, camera), camera, pose, width, hand)
+    assert hits[False] >= 1, "the untrained network's grasps should meet the objects"
+    assert hits[True] == 0
+
+
 def test_cli_passes_model_and_strategy(model, tmp_path):
     folder, _ = model
     out = tmp_path / "raw"
     args = ["-n", "2", "-m", "2", "-o", str(out), "-q", "--policy", "model"]
-    result = CliRunner().invoke(app, [*args, "--model", str(folder), "--strategy", "top:3"])
+    model_args = ["--model", str(folder), "--strategy", "top:3", "--collision-check"]
+    result = CliRunner().invoke(app, [*args, *model_args])
     assert result.exit_code == 0, result.output
-    actions = [
-        m.data
-        for m in msg.read_log(out / "shard-0000.mcap").messages
-        if m.topic == msg.ACTION_TOPIC
-    ]
+    log = msg.read_log(out / "shard-0000.mcap")
+    actions = [m.data for m in log.messages if m.topic == msg.ACTION_TOPIC]
     assert [a["policy"] for a in actions] == ["model:top:3"] * 2
+    assert log.metadata["run"]["collision_check"] == "true"
+
+
+def test_the_collect_stage_refuses_a_collision_check_that_is_not_a_bool(model, tmp_path, capsys):
+    from stages import collect as collect_stage
+
+    section = {"attempts": 2, "policy": "model", "model": str(model[0]), "collision_check": "yes"}
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({"collect_x": section}))
+    argv = ["--params", str(params), "--section", "collect_x", "--out", str(tmp_path / "raw")]
+    with pytest.raises(SystemExit):
+        collect_stage.main(argv)
+    assert "collision_check must be true or false" in capsys.readouterr().err
+    assert not (tmp_path / "raw").exists()
 
 
 def test_random_grasps_keep_both_pads_inside_the_walls():
