@@ -38,24 +38,36 @@ THESIS_TABLE_5_3_MS = {"6dof": (15.3, 33.0, 48.3), "planar": (9.8, 32.8, 42.6)}
 """Table 5.3: processing, inference and overall milliseconds of the thesis' controllers."""
 INFERENCE_STEPS = ("network",)
 """Controller steps that are the network itself; every other step is processing."""
-TILT_BINS_RAD = np.linspace(-0.5, 0.5, 11)
+TILT_BINS_RAD = np.linspace(-0.55, 0.55, 12)
+"""Fig. 5.14's bin edges: 0.1 rad wide, centred on -0.5 ... 0.5 (the adapter's crop), so the
+untilted grasps (b or c = 0) fill the bin centred on 0 instead of the bin right of an edge."""
+
+
+def tilt_bins(values: np.ndarray, reward: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(centres, counts, rates)`` of Fig. 5.14 for one lateral angle: the bin centres of
+    :data:`TILT_BINS_RAD` (radians), the grasps in each bin and their mean success (NaN where
+    a bin is empty); values (N,) radians, angles beyond the edges counted in the end bins,
+    reward (N,) 0/1."""
+    edges = TILT_BINS_RAD
+    centres = (edges[:-1] + edges[1:]) / 2
+    index = np.clip(np.digitize(values, edges) - 1, 0, len(centres) - 1)
+    counts = np.bincount(index, minlength=len(centres))
+    sums = np.bincount(index, weights=reward, minlength=len(centres))
+    rates = np.full(len(centres), np.nan)
+    np.divide(sums, counts, out=rates, where=counts > 0)
+    return centres, counts, rates
 
 
 def tilt_figure(b: np.ndarray, c: np.ndarray, reward: np.ndarray, path: Path) -> None:
     """Fig. 5.14: histograms of the lateral angles of the training grasps (top) and the mean
     grasp success in each bin (bottom); b, c radians, reward 0/1, shape (N,) each."""
     figure, axes = plt.subplots(2, 2, figsize=(9, 5.5), sharex=True)
+    width = 0.9 * (TILT_BINS_RAD[1] - TILT_BINS_RAD[0])
     for column, (name, values) in enumerate((("b (beta)", b), ("c (gamma)", c))):
-        counts, edges = np.histogram(values, bins=TILT_BINS_RAD)
-        centres = (edges[:-1] + edges[1:]) / 2
-        width = 0.9 * (edges[1] - edges[0])
+        centres, counts, rates = tilt_bins(values, reward)
         axes[0, column].bar(centres, counts, width=width, color="tab:blue")
         axes[0, column].set_title(f"lateral angle {name}")
         axes[0, column].set_ylabel("grasps")
-        index = np.clip(np.digitize(values, edges) - 1, 0, len(centres) - 1)
-        rates = [
-            reward[index == k].mean() if np.any(index == k) else np.nan for k in range(len(centres))
-        ]
         axes[1, column].bar(centres, rates, width=width, color="tab:green")
         axes[1, column].set_ylim(0, 1)
         axes[1, column].set_xlabel("radians")
