@@ -39,9 +39,8 @@ from tqdm import tqdm
 from pipeline.atomic import write_json_atomic
 from pipeline.inference.backends import DEFAULT_BACKEND, resolve_backend
 from sim_collect.config import CellConfig
-from sim_collect.loop import ShardSpec, ShardSummary, shard_metadata
+from sim_collect.loop import ShardSpec, ShardSummary, grasp_policy_options, shard_metadata
 from sim_collect.objects import OBJECT_SETS, mean_volume_m3
-from sim_collect.policies import collision_check_options, lateral_options
 from sim_collect.ray_executor import import_ray, run_on_ray
 from sim_collect.tasks import MODEL_BACKENDS, TASK_NAMES, policies, runner
 
@@ -143,8 +142,7 @@ def _validate_policy(job: CollectJob) -> None:
     if job.policy not in task_policies:
         known = ", ".join(sorted(task_policies))
         raise ValueError(f"unknown policy {job.policy!r}; known: {known}")
-    lateral = lateral_options(job.config, job.task, job.policy)
-    check = collision_check_options(job.config, job.task, job.policy, job.collision_check)
+    options = grasp_policy_options(job.config, job.shards()[0])
     if job.policy not in MODEL_POLICIES:
         if (
             job.model_dir is not None
@@ -164,8 +162,6 @@ def _validate_policy(job: CollectJob) -> None:
         raise ValueError(f"policy {job.policy!r} needs a model folder (--model)")
     elif not Path(job.model_dir).is_dir():
         raise ValueError(f"no model folder at {job.model_dir}")
-    options = job.shards()[0].policy_options()
-    options |= lateral | check
     model = job.model_dir or job.controller_url
     try:
         policy = task_policies[job.policy](job.config.grasp_widths_m, **options)
@@ -243,13 +239,13 @@ def validate(job: CollectJob, force: bool, resume: bool = False) -> None:
         raise ValueError(
             f"unknown object set {cfg.object_set!r}; known sets: {', '.join(sorted(OBJECT_SETS))}"
         )
-    _validate_policy(job)
     if job.attempts < 1:
         raise ValueError(f"attempts must be >= 1, got {job.attempts}")
     if job.workers < 1:
         raise ValueError(f"workers must be >= 1, got {job.workers}")
     if job.shard_attempts < 1:
         raise ValueError(f"shard_attempts must be >= 1, got {job.shard_attempts}")
+    _validate_policy(job)
     if job.executor not in EXECUTORS:
         raise ValueError(f"unknown executor {job.executor!r}; known: {', '.join(EXECUTORS)}")
     if job.address is not None and job.executor != "ray":

@@ -107,6 +107,16 @@ class ShardSummary:
     log_bytes: int = 0
 
 
+def grasp_policy_options(config: CellConfig, shard: ShardSpec) -> dict:
+    """The keyword arguments of a grasp shard's policy on ``config``'s cell: the shard's own
+    (:meth:`ShardSpec.policy_options`), the lateral adapter of a 6-DoF cell and the model-based
+    collision check. ValueError for a task or policy that has neither form."""
+    options = shard.policy_options() | lateral_options(config, shard.task, shard.policy)
+    return options | collision_check_options(
+        config, shard.task, shard.policy, shard.collision_check
+    )
+
+
 MAX_OBJECT_DRAWS = 100
 """Draws of a shard's objects before it gives up finding a set that fits the bin. A count
 that :func:`sim_collect.collect.validate` accepts fits on average (its mean volume fits), so
@@ -402,9 +412,7 @@ def run_shard(
     """
     wall_start = time.perf_counter()
     objects, rng = shard_objects(config, shard)
-    options = shard.policy_options() | lateral_options(config, shard.task, shard.policy)
-    options |= collision_check_options(config, shard.task, shard.policy, shard.collision_check)
-    policy = make_policy(shard.policy, config.grasp_widths_m, **options)
+    policy = make_policy(shard.policy, config.grasp_widths_m, **grasp_policy_options(config, shard))
     cell = Cell(config, objects)
     summary = ShardSummary(index=shard.index, path=str(shard.path))
     metadata = shard_metadata(config, shard)
