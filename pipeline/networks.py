@@ -413,8 +413,9 @@ class ActorCriticFCN(nn.Module):
         """(B, F, H', W') -> actions (B, N_a, 3, H', W') within :data:`ACTION_LIMITS`."""
         b, _, h, w = features.shape
         actions = len(ACTION_NAMES)
-        raw = self.actor_head(features).view(b * self.num_hypotheses, actions, h, w)
-        return (torch.tanh(raw) * self.limits).view(b, self.num_hypotheses, actions, h, w)
+        # reshape, not view: the bf16 backend's channels-last features are not contiguous
+        raw = self.actor_head(features).reshape(b * self.num_hypotheses, actions, h, w)
+        return (torch.tanh(raw) * self.limits).reshape(b, self.num_hypotheses, actions, h, w)
 
     def critic(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Reward logits (B, 2P, H', W') of ``action`` (B, 3, H', W') or (B, 3), broadcast

@@ -45,7 +45,12 @@ from pipeline.artifacts import (
     network_arguments,
     read_model_file,
 )
-from pipeline.networks import ACTOR_CRITIC_NETWORK, SemanticGraspFCN, actor_critic_channels
+from pipeline.networks import (
+    ACTOR_CRITIC_NETWORK,
+    ActorCriticFCN,
+    SemanticGraspFCN,
+    actor_critic_channels,
+)
 from pipeline.object_image import OBJECT_NETWORK, SEMANTIC_NETWORK
 
 AUTO_BACKEND = "auto"
@@ -137,13 +142,15 @@ class ConcatOutputs(nn.Module):
 
 
 def fold_batch_norm(model: nn.Module) -> nn.Module:
-    """GraspFCN in eval mode -> an equivalent Sequential with each BatchNorm folded into its conv.
+    """A network in eval mode -> an equivalent one with each BatchNorm folded into its conv.
 
     BN(conv(x)) = conv'(x) with w' = w * g / sqrt(v + eps), b' = (b - m) * g / sqrt(v + eps) + beta.
-    Dropout is the identity at inference and is dropped. A network of branches
-    (:class:`~pipeline.networks.GraspShiftFCN`) is folded branch by branch; in a
-    :class:`~pipeline.networks.SemanticGraspFCN` the grasp trunk is folded and the 1 x 1 object
-    head (no batch norm) kept, so the result still takes (image, embedding).
+    Dropout is the identity at inference and is dropped. A :class:`~pipeline.networks.GraspFCN`
+    becomes a Sequential; a network of branches (:class:`~pipeline.networks.GraspShiftFCN`) is
+    folded branch by branch; in a :class:`~pipeline.networks.SemanticGraspFCN` the grasp trunk
+    is folded and the 1 x 1 object head (no batch norm) kept, so the result still takes
+    (image, embedding); in an :class:`~pipeline.networks.ActorCriticFCN` the shared base is
+    folded and the actor and critic heads (no batch norm) kept.
     """
     if hasattr(model, "branches"):
         return ConcatOutputs([fold_batch_norm(b) for b in model.branches]).eval()
@@ -151,8 +158,18 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
         folded = copy.deepcopy(model)
         folded.grasp.features = fold_batch_norm(model.grasp)[:-1]  # without the grasp head
         return folded.eval().requires_grad_(False)
+    if isinstance(model, ActorCriticFCN):
+        folded = copy.deepcopy(model)
+        folded.base = nn.Sequential(*_folded_layers(model.base))
+        return folded.eval().requires_grad_(False)
+    layers = [*_folded_layers(model.features), model.head]
+    return nn.Sequential(*layers).eval().requires_grad_(False)
+
+
+def _folded_layers(sequence: nn.Sequential) -> list[nn.Module]:
+    """The layers of ``sequence`` with each Conv2d + BatchNorm2d pair as one Conv2d."""
     layers: list[nn.Module] = []
-    modules = list(model.features)
+    modules = list(sequence)
     k = 0
     while k < len(modules):
         conv = modules[k]
@@ -171,8 +188,7 @@ def fold_batch_norm(model: nn.Module) -> nn.Module:
         else:
             layers.append(modules[k])
             k += 1
-    layers.append(model.head)
-    return nn.Sequential(*layers).eval().requires_grad_(False)
+    return layers
 
 
 class TorchBackend:

@@ -7,13 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from pipeline.actor_critic_controller import ActorCriticController, ActorCriticInference
 from pipeline.adaptive import GripperModel, LateralAdapter
-from pipeline.artifacts import ArtifactError
+from pipeline.artifacts import ArtifactError, load_torch_model
 from pipeline.collision_check import collides
 from pipeline.export import export_model
 from pipeline.grasp_height import FLOOR_CLEARANCE_M, action_height
+from pipeline.inference.backends import fold_batch_norm
 from pipeline.inference.plan import usable_depth
 from pipeline.networks import ACTION_LIMITS
 from tests.models import write_actor_critic_folder, write_model_folder
@@ -113,6 +115,22 @@ def test_onnx_and_torch_choose_the_same_6dof_grasp(folder, images, inference):
     other = onnx.infer(depth, color, CELL_CAMERA, BIN)
     np.testing.assert_allclose(other.rewards, inference.rewards, atol=1e-5)
     np.testing.assert_allclose(other.actions, inference.actions, atol=1e-5)
+
+
+def test_folded_batch_norm_is_the_same_actor_critic(folder):
+    model, _ = load_torch_model(folder)
+    image = torch.rand(2, 4, 40, 50)
+    with torch.no_grad():
+        np.testing.assert_allclose(fold_batch_norm(model)(image), model(image), atol=1e-5)
+
+
+def test_the_bf16_backend_runs_the_actor_critic(folder, images, inference):
+    """``auto`` picks torch-bf16 on a CPU with native bf16; the actor-critic runs on it."""
+    depth, color = images
+    bf16 = ActorCriticController.from_folder(folder, backend="torch-bf16")
+    other = bf16.infer(depth, color, CELL_CAMERA, BIN)
+    np.testing.assert_allclose(other.rewards, inference.rewards, atol=2e-2)
+    np.testing.assert_allclose(other.actions, inference.actions, atol=2e-2)
 
 
 def test_it_refuses_a_planar_model_and_a_lateral_adapter(tmp_path, folder, images, inference):
