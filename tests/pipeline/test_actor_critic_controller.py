@@ -109,12 +109,17 @@ def test_exploration_noise_moves_the_action_within_its_limits(folder, images, in
     assert all(abs(p.b) <= ACTION_LIMITS[1] and abs(p.c) <= ACTION_LIMITS[2] for p in noisy)
 
 
-def test_onnx_and_torch_choose_the_same_6dof_grasp(folder, images, inference):
+@pytest.mark.parametrize(("backend", "tolerance"), [("onnx", 1e-5), ("torch-bf16", 2e-2)])
+def test_every_backend_gives_the_6dof_grasps_of_torch(
+    folder, images, inference, backend, tolerance
+):
+    """ONNX to float precision; torch-bf16 (what ``auto`` picks on a CPU with native bf16)
+    within bf16's."""
     depth, color = images
-    onnx = ActorCriticController.from_folder(folder, backend="onnx")
-    other = onnx.infer(depth, color, CELL_CAMERA, BIN)
-    np.testing.assert_allclose(other.rewards, inference.rewards, atol=1e-5)
-    np.testing.assert_allclose(other.actions, inference.actions, atol=1e-5)
+    other = ActorCriticController.from_folder(folder, backend=backend)
+    result = other.infer(depth, color, CELL_CAMERA, BIN)
+    np.testing.assert_allclose(result.rewards, inference.rewards, atol=tolerance)
+    np.testing.assert_allclose(result.actions, inference.actions, atol=tolerance)
 
 
 def test_folded_batch_norm_is_the_same_actor_critic(folder):
@@ -122,15 +127,6 @@ def test_folded_batch_norm_is_the_same_actor_critic(folder):
     image = torch.rand(2, 4, 40, 50)
     with torch.no_grad():
         np.testing.assert_allclose(fold_batch_norm(model)(image), model(image), atol=1e-5)
-
-
-def test_the_bf16_backend_runs_the_actor_critic(folder, images, inference):
-    """``auto`` picks torch-bf16 on a CPU with native bf16; the actor-critic runs on it."""
-    depth, color = images
-    bf16 = ActorCriticController.from_folder(folder, backend="torch-bf16")
-    other = bf16.infer(depth, color, CELL_CAMERA, BIN)
-    np.testing.assert_allclose(other.rewards, inference.rewards, atol=2e-2)
-    np.testing.assert_allclose(other.actions, inference.actions, atol=2e-2)
 
 
 def test_it_refuses_a_planar_model_and_a_lateral_adapter(tmp_path, folder, images, inference):
