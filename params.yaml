@@ -31,7 +31,7 @@ collect_r1:
   policy: model
   model: data/models/grasp_r0
   strategy: prob:2
-  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
+  collision_check: false  # as 5.1.3: collected with the check, the model needed it (docs/deviations.md)
   cell: *cell
 collect_r2:
   round: 2
@@ -44,7 +44,7 @@ collect_r2:
   policy: model
   model: data/models/grasp_r1
   strategy: prob:4
-  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
+  collision_check: false  # as 5.1.3: collected with the check, the model needed it (docs/deviations.md)
   cell: *cell
 collect_r3:
   round: 3
@@ -57,7 +57,7 @@ collect_r3:
   policy: model
   model: data/models/grasp_r2
   strategy: egreedy:0.3:prob:2:top:25
-  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
+  collision_check: false  # as 5.1.3: collected with the check, the model needed it (docs/deviations.md)
   cell: *cell
 
 convert:
