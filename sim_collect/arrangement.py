@@ -15,7 +15,9 @@ ARRANGEMENTS = ("corner", "wall", "packed", "free")
 against the walls, in the corners or packed together cannot be grasped directly)."""
 DEFAULT_ARRANGEMENT_WEIGHTS = {"corner": 0.3, "wall": 0.35, "packed": 0.2, "free": 0.15}
 ARRANGE_GAP_M = (0.001, 0.002)
-"""An arranged object's box starts this far (uniform) from its wall(s) or its neighbour."""
+"""An arranged object's box starts this far (uniform, metres) from its wall(s) or its
+neighbour by default: too close for a finger (10 mm thick) to pass, so no grasp of any kind
+exists there and the object must be shifted out (section 5.4)."""
 ARRANGE_LIFT_M = 0.002
 """An arranged object's lowest point starts this far above the bin floor."""
 ARRANGE_YAW_JITTER_RAD = 0.1
@@ -30,15 +32,17 @@ def arrangement_placement(
     arrangement: str,
     boxes: list[tuple[np.ndarray, np.ndarray]],
     rng: np.random.Generator,
+    gap_m: tuple[float, float] = ARRANGE_GAP_M,
 ) -> tuple[np.ndarray, float, tuple[np.ndarray, np.ndarray]] | None:
     """A bin-frame body position, yaw and xy box of one object's arrangement, or None if none
     fits. ``extents(rotation)`` is the object's box ``(lo, hi)`` about its body origin when
     turned by the (3, 3) ``rotation`` (:meth:`Cell.object_extents`); ``boxes`` the xy boxes
-    ``(lo, hi)`` of the objects already in the bin."""
+    ``(lo, hi)`` of the objects already in the bin; ``gap_m`` the range (metres, uniform) of
+    the box's distance from its wall(s) or neighbour, and the least distance from any wall."""
     length, width, _ = bin_inner_m
     wall_lo = np.array([-length / 2, -width / 2])
     wall_hi = -wall_lo
-    margin = ARRANGE_GAP_M[0]
+    margin = gap_m[0]
     inner_lo, inner_hi = wall_lo + margin, wall_hi - margin
     for _ in range(ARRANGE_TRIES):
         if arrangement == "free":
@@ -54,7 +58,7 @@ def arrangement_placement(
         box_lo = inner_lo + rng.uniform(0.0, 1.0, 2) * room
         if arrangement in ("corner", "wall"):
             high = rng.integers(2, size=2).astype(bool)
-            gap = rng.uniform(*ARRANGE_GAP_M, size=2)
+            gap = rng.uniform(*gap_m, size=2)
             against = np.where(high, wall_hi - gap - size, wall_lo + gap)
             if arrangement == "corner":
                 box_lo = against
@@ -65,7 +69,7 @@ def arrangement_placement(
             other_lo, other_hi = boxes[int(rng.integers(len(boxes)))]
             axis = int(rng.integers(2))
             cross = 1 - axis
-            gap = rng.uniform(*ARRANGE_GAP_M)
+            gap = rng.uniform(*gap_m)
             if rng.integers(2):
                 box_lo[axis] = other_hi[axis] + gap
             else:

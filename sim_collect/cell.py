@@ -23,6 +23,7 @@ import numpy as np
 from pipeline.geometry import OrthographicCamera, Pose
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M, OBJECT_SCENE
 from sim_collect.arrangement import (
+    ARRANGE_GAP_M,
     ARRANGE_LIFT_M,
     ARRANGEMENTS,
     arrangement_placement,
@@ -530,16 +531,18 @@ class Cell:
         scene: str,
         rng: np.random.Generator,
         weights: dict[str, float] | None = None,
+        gap_m: tuple[float, float] = ARRANGE_GAP_M,
     ) -> list[str]:
         """Put objects upright into a bin where many cannot be grasped directly (section 5.4).
 
         For each object in order an arrangement of
         :data:`~sim_collect.arrangement.ARRANGEMENTS` is drawn with probabilities ``weights``
         (name -> weight, missing names weigh 0; default
-        :data:`~sim_collect.arrangement.DEFAULT_ARRANGEMENT_WEIGHTS`): ``corner`` (its box 1-2
-        mm from two walls that meet), ``wall`` (1-2 mm from one wall, anywhere along it),
-        ``packed`` (1-2 mm beside the box of an object already in the bin, facing it; ``wall``
-        while there is none) or ``free`` (anywhere); the geometry is
+        :data:`~sim_collect.arrangement.DEFAULT_ARRANGEMENT_WEIGHTS`): ``corner`` (its box
+        ``gap_m`` from two walls that meet, by default 1-2 mm), ``wall`` (``gap_m`` from one
+        wall, anywhere along it), ``packed`` (``gap_m`` beside the box of an object already
+        in the bin, facing it; ``wall`` while there is none) or ``free`` (anywhere, at least
+        ``gap_m[0]`` from the walls); the geometry is
         :func:`~sim_collect.arrangement.arrangement_placement`. The object stands upright,
         turned about z only, its lowest point just above the floor. A position whose xy box
         overlaps an object already in the bin is redrawn a few times; then ``free`` is tried,
@@ -566,7 +569,12 @@ class Cell:
             placement = None
             for candidate in dict.fromkeys((name, "free")):
                 placement = arrangement_placement(
-                    partial(self.object_extents, i), self.config.bin_inner_m, candidate, boxes, rng
+                    partial(self.object_extents, i),
+                    self.config.bin_inner_m,
+                    candidate,
+                    boxes,
+                    rng,
+                    gap_m,
                 )
                 if placement is not None:
                     name = candidate

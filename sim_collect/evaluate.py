@@ -9,7 +9,8 @@ of every attempt plus the controller's measured calculation time.
 Every scenario also runs with the ground-truth oracle of :mod:`sim_collect.oracle` on the
 same trial seeds (the same objects dropped the same way), so each learned grasp rate has the
 cell's own ceiling beside it: ``"heuristic"`` grasps the oracle's best-ranked candidate,
-``"lookahead"`` tries its top candidates from a snapshot and keeps the first that succeeds.
+``"lookahead"`` tries its top candidates from a snapshot and keeps the first that succeeds
+(on a cell with lateral hinges, then tilted versions of them too: the 6-DoF ceiling).
 """
 
 from __future__ import annotations
@@ -32,8 +33,15 @@ from pipeline.selection import SelectionError
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import sample_objects
-from sim_collect.oracle import LOOKAHEAD_TRIES, GraspCandidate, Oracle
+from sim_collect.oracle import (
+    LOOKAHEAD_TRIES,
+    TILTED_TRIES,
+    GraspCandidate,
+    Oracle,
+    plan_grasps,
+)
 from sim_collect.primitives import PrimitiveResult, grasp
+from sim_collect.scene import FINGER_HALF_THICKNESS_M
 
 EVAL_SCENE, FILING_SCENE = "bin_a", "bin_b"
 STRATEGY_AFTER_SUCCESS = "top:1"
@@ -71,10 +79,22 @@ STARTS = ("drop", "non_graspable", "corner", "wall")
 """How a trial fills the bin: objects dropped at random; arranged against walls and in
 corners until the model sees no grasp above its threshold (the thesis' "non-graspable
 positions", section 5.4.3; the shift evaluation); or each arranged in a corner or against a
-wall (:meth:`Cell.arrange_objects`), where a planar grasp puts a finger or the palm on a wall
-(Fig. 5.10a: what 6-DoF grasping is for)."""
+wall (:meth:`Cell.arrange_objects`) at :data:`ARRANGED_GAP_M`, where a planar grasp
+puts a finger or the palm on a wall (Fig. 5.10a: what 6-DoF grasping is for). A corner trial
+keeps only objects no planar grasp reaches (:func:`arrange_start`)."""
 ARRANGED_STARTS = ("corner", "wall")
 """Starts of the grasp evaluation that arrange the objects instead of dropping them."""
+ARRANGED_GAP_M = (2 * FINGER_HALF_THICKNESS_M - 0.001, 2 * FINGER_HALF_THICKNESS_M)
+"""How far (metres, uniform) a corner or wall start's object lies from its walls: 9-10 mm,
+just less than a finger is thick, so no finger comes straight down beside it while a tilted
+one can reach in (Fig. 5.10a). Measured on 10 corner draws of one primitive per gap (every
+planar candidate of the oracle's plan, pads on the walls or not, at its width and one
+narrower, then every tilted one, each from a snapshot): at 12-13 mm a planar grasp filed 7
+(3 more only tilted), at 9-10 mm 3 (6 of the other 7 tilted), at 6-7 mm none (5 tilted); at
+shifting's 1-2 mm (:data:`~sim_collect.arrangement.ARRANGE_GAP_M`) no grasp of any kind
+(1600 tried per object, tilted up to 0.5 rad)."""
+CORNER_DRAWS = 50
+"""Object draws a corner trial makes at most to find objects no planar grasp reaches."""
 
 
 @dataclass(frozen=True)
@@ -263,9 +283,11 @@ class OracleAttempt:
 
     ``mode`` ``"heuristic"`` grasps the best-ranked candidate; ``"lookahead"`` tries up to
     ``max_tries`` candidates from a snapshot and keeps the first success (else the first
-    try's outcome). Before it plans it waits (up to ``ORACLE_WAIT_S`` of simulated time,
-    counted as motion time) for every object to slow below ``ORACLE_REST_SPEED_MPS``: a
-    sphere or cylinder nudged by a failed grasp may still roll when the next grasp is planned.
+    try's outcome), and then up to ``tilted_tries`` tilted ones (a cell with lateral hinges;
+    :func:`sim_collect.oracle.tilted_candidates`). Before it plans it waits (up to
+    ``ORACLE_WAIT_S`` of simulated time, counted as motion time) for every object to slow
+    below ``ORACLE_REST_SPEED_MPS``: a sphere or cylinder nudged by a failed grasp may still
+    roll when the next grasp is planned.
     A grasp that failed without moving its object is not repeated; with no candidate left
     (every object wall-blocked or ruled out) the oracle gives up and returns None, which ends
     the trial. The objects seen wall-blocked collect in ``wall_blocked``; the look-ahead's
@@ -273,12 +295,19 @@ class OracleAttempt:
     restricts the grasps to those objects; semantic grasping sets it to the target class.
     """
 
-    def __init__(self, mode: str, result: ScenarioResult, max_tries: int = LOOKAHEAD_TRIES):
+    def __init__(
+        self,
+        mode: str,
+        result: ScenarioResult,
+        max_tries: int = LOOKAHEAD_TRIES,
+        tilted_tries: int = 0,
+    ):
         if mode not in ORACLE_MODES[:2]:
             raise ValueError(f"oracle mode must be one of {ORACLE_MODES[:2]}, got {mode!r}")
         self.mode = mode
         self.result = result
-        self.oracle = Oracle(max_tries if mode == "lookahead" else 1)
+        lookahead = mode == "lookahead"
+        self.oracle = Oracle(max_tries if lookahead else 1, tilted_tries if lookahead else 0)
         self.wall_blocked: set[int] = set()
         self.targets: Collection[int] | None = None
 
@@ -308,6 +337,37 @@ class OracleAttempt:
         return execute(choice.candidate)
 
 
+def arrange_start(config: CellConfig, scenario: Scenario, rng: np.random.Generator) -> Cell:
+    """A new cell with the trial's m objects in the bin as ``scenario.start`` says: dropped,
+    or arranged against a wall or in a corner at :data:`ARRANGED_GAP_M`.
+
+    A corner start is the set of Fig. 5.10a, objects "not possible to grasp in a planar way":
+    objects and their arrangement are drawn again (up to :data:`CORNER_DRAWS` times) until
+    the oracle's planar plan (:func:`sim_collect.oracle.plan_grasps`, on the planar image)
+    has no grasp with both pads inside the walls. A sphere in a corner, say, is grasped
+    across the diagonal and drawn again. Raises RuntimeError if no draw qualifies.
+    """
+    cell_config = replace(config, object_set=scenario.object_set, num_objects=scenario.m)
+    for _ in range(CORNER_DRAWS if scenario.start == "corner" else 1):
+        objects = sample_objects(scenario.object_set, scenario.m, rng)
+        cell = Cell(cell_config, objects)
+        if scenario.start not in ARRANGED_STARTS:
+            cell.drop_objects(range(len(objects)), EVAL_SCENE, rng)
+            return cell
+        cell.arrange_objects(
+            range(len(objects)), EVAL_SCENE, rng, {scenario.start: 1.0}, ARRANGED_GAP_M
+        )
+        if scenario.start != "corner":
+            return cell
+        depth, _ = cell.render(EVAL_SCENE, color=False)
+        if not plan_grasps(cell, EVAL_SCENE, depth).candidates:
+            return cell
+        cell.close()
+    raise RuntimeError(
+        f"scenario {scenario.key}: no draw of {CORNER_DRAWS} left every object out of planar reach"
+    )
+
+
 def run_trial(
     attempt: Attempt,
     config: CellConfig,
@@ -316,16 +376,9 @@ def run_trial(
     result: ScenarioResult,
     max_attempts: int,
 ) -> None:
-    """One trial: m objects into the bin (dropped, or arranged for a corner or wall start),
-    grasp with ``attempt`` until n are out,
-    ``max_attempts`` were made or ``attempt`` gives up."""
-    cell_config = replace(config, object_set=scenario.object_set, num_objects=scenario.m)
-    objects = sample_objects(scenario.object_set, scenario.m, rng)
-    cell = Cell(cell_config, objects)
-    if scenario.start in ARRANGED_STARTS:
-        cell.arrange_objects(range(len(objects)), EVAL_SCENE, rng, {scenario.start: 1.0})
-    else:
-        cell.drop_objects(range(len(objects)), EVAL_SCENE, rng)
+    """One trial: m objects into the bin (:func:`arrange_start`), grasp with ``attempt``
+    until n are out, ``max_attempts`` were made or ``attempt`` gives up."""
+    cell = arrange_start(config, scenario, rng)
     taken, attempts, last_success = 0, 0, True
     while taken < scenario.n and attempts < max_attempts and cell.objects_in(EVAL_SCENE):
         start = time.perf_counter()
@@ -378,11 +431,14 @@ def evaluate_oracle(
     max_tries: int = LOOKAHEAD_TRIES,
 ) -> ScenarioResult:
     """The oracle's trials of a scenario (``mode`` of :data:`ORACLE_MODES` but ``"none"``),
-    each seeded by :func:`trial_rng` like the learned model's."""
+    each seeded by :func:`trial_rng` like the learned model's. On a cell with lateral hinges
+    the look-ahead also tries up to :data:`~sim_collect.oracle.TILTED_TRIES` tilted grasps
+    per attempt after the planar ones: the ceiling of 6-DoF grasping there."""
     _check_drop_start(scenario)
     result = ScenarioResult(scenario)
+    tilted_tries = TILTED_TRIES if config.lateral_hinges else 0
     for t in range(trials):
-        attempt = OracleAttempt(mode, result, max_tries)
+        attempt = OracleAttempt(mode, result, max_tries, tilted_tries)
         rng = trial_rng(seed, scenario, t)
         run_trial(attempt, config, scenario, rng, result, _max_attempts(scenario))
         result.wall_blocked_objects += len(attempt.wall_blocked)

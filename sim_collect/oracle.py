@@ -51,7 +51,13 @@ The look-ahead (:func:`look_ahead`) tries the top candidates from a snapshot of 
 (:meth:`Cell.snapshot`) and keeps the first that succeeds: the figure it gives is whether a
 grasp exists at all, not whether the ranking found it.
 
-One module of about 570 lines, on purpose: the ground-truth grasp planner (candidates per
+The 6-DoF look-ahead (``tilted_tries`` > 0, a cell with lateral hinges) tries, after the
+planar candidates, tilted versions of every candidate (pads inside the walls or not):
+:func:`tilted_candidates`, the same TCP, angle and width with b and c from
+:data:`TILTS_RAD`, leaning the hand towards the bin's centre (Fig. 5.10a: grasps out of a
+corner), the farthest lean first. It is the ceiling of the 6-DoF evaluations.
+
+One module of about 640 lines, on purpose: the ground-truth grasp planner (candidates per
 object, heights, wall clearance, ranking) and the look-ahead that tries its candidates are
 one ceiling; the shift and place oracles live with their tasks.
 """
@@ -59,7 +65,7 @@ one ceiling; the shift and place oracles live with their tasks.
 from __future__ import annotations
 
 from collections.abc import Callable, Collection, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -118,6 +124,19 @@ MOVED_M = 0.001
 """Memory: an object has moved when its centre moved more than this."""
 LOOKAHEAD_TRIES = 5
 """Candidates the look-ahead tries at most per attempt."""
+TILTS_RAD = (-0.5, -0.3, 0.0, 0.3, 0.5)
+"""The lateral angles b and c (radians) of the 6-DoF look-ahead's tilted grasps."""
+TILTED_TRIES = 500
+"""Tilted grasps the 6-DoF look-ahead tries at most per attempt, after the planar ones: about
+all of one object's at both widths. On the 20 corner trials of ``evaluate_6dof`` (one object
+9-10 mm from two walls, out of planar reach) at most 250 tries filed 18 objects in 27
+attempts, 3 of them at the second attempt after 250 fruitless tries. About 40 ms per try."""
+MIN_LEAN = 0.05
+"""A tilted grasp is tried only if its hand leans at least this much (the horizontal part of
+its unit finger axis, towards the palm) towards the bin's centre. Tilted versions of every
+planar candidate of 4 corner objects 12-13 mm from the walls (b, c in 0, +-0.3, +-0.5 rad)
+filed their object in 75 of 792 tries leaning so, 2 of 96 within 0.05 of level and none of
+792 leaning towards a wall."""
 
 
 @dataclass(frozen=True)
@@ -404,6 +423,48 @@ def plan_grasps(
     )
 
 
+def hand_lean(pose: Pose) -> float:
+    """How far a pose's hand leans towards the bin's centre: the bin-frame (x, y) part of its
+    unit finger axis (gripper z, towards the palm) along ``-sign(x), -sign(y)`` of its TCP;
+    0 for a planar pose."""
+    away = -np.sign([pose.x, pose.y])
+    return float(pose.rotation_matrix()[:2, 2] @ away)
+
+
+def tilted_candidates(
+    candidates: Sequence[GraspCandidate], widths_m: Sequence[float]
+) -> list[GraspCandidate]:
+    """Tilted versions of ``candidates`` for the 6-DoF look-ahead: each with every (b, c) of
+    :data:`TILTS_RAD` but (0, 0) whose :func:`hand_lean` is at least :data:`MIN_LEAN`, at
+    its width and at the next narrower of ``widths_m`` (the cell's pre-shapes; a finger in a
+    narrow gap beside the object needs the jaws no wider than it), ordered by that lean (in
+    steps of 0.1, largest first), then by the candidates' order, its own width first."""
+    tilted = []
+    for rank, candidate in enumerate(candidates):
+        p = candidate.pose
+        shapes = [(candidate.primitive_index, candidate.width_m)]
+        if candidate.primitive_index > 0:
+            narrower = candidate.primitive_index - 1
+            shapes.append((narrower, widths_m[narrower]))
+        for b in TILTS_RAD:
+            for c in TILTS_RAD:
+                if b == 0.0 and c == 0.0:
+                    continue
+                pose = Pose(p.x, p.y, p.z, p.a, b, c)
+                lean = hand_lean(pose)
+                if lean < MIN_LEAN:
+                    continue
+                for order, (primitive, width) in enumerate(shapes):
+                    tilted.append(
+                        (
+                            (-round(lean, 1), rank, order),
+                            replace(candidate, pose=pose, primitive_index=primitive, width_m=width),
+                        )
+                    )
+    tilted.sort(key=lambda entry: entry[0])
+    return [candidate for _, candidate in tilted]
+
+
 def _clear_of_walls(
     position: np.ndarray,
     angle: float,
@@ -503,22 +564,36 @@ class OracleChoice:
     look_ahead: LookAhead | None = None
 
 
+def _memory_key(candidate: GraspCandidate) -> tuple[int, int, float, float, int]:
+    c = candidate
+    return (c.object_index, c.rotation_index, c.pose.b, c.pose.c, c.primitive_index)
+
+
 class Oracle:
     """The ground-truth grasp chooser of a closed loop, with memory of fruitless grasps.
 
     ``max_tries`` 1 is the heuristic (the best-ranked candidate); more is the look-ahead
-    (:func:`look_ahead` over that many). A candidate (object, rotation) whose grasp failed
-    without moving its object more than ``MOVED_M`` is ruled out (MuJoCo is deterministic:
-    from the same state it fails again) until that object moves or an object leaves the bin;
-    every tried candidate of a fruitless look-ahead is.
+    (:func:`look_ahead` over that many), and ``tilted_tries`` > 0 the 6-DoF look-ahead (up to
+    that many :func:`tilted_candidates` after the planar ones; a cell with lateral hinges).
+    A candidate (object, rotation, tilt, width) whose grasp failed without moving its object
+    more than ``MOVED_M`` is ruled out (MuJoCo is deterministic: from the same state it fails
+    again) until that object moves or an object leaves the bin; every tried candidate of a
+    fruitless look-ahead is.
     """
 
-    def __init__(self, max_tries: int = 1) -> None:
+    def __init__(self, max_tries: int = 1, tilted_tries: int = 0) -> None:
         if max_tries < 1:
             raise ValueError(f"max_tries must be >= 1, got {max_tries}")
+        if tilted_tries < 0 or (tilted_tries and max_tries == 1):
+            raise ValueError(
+                f"tilted_tries must be >= 0 and needs the look-ahead (max_tries > 1), got "
+                f"{tilted_tries} with max_tries {max_tries}"
+            )
         self.max_tries = max_tries
-        self._ruled_out: dict[tuple[int, int], np.ndarray] = {}
-        """(object, rotation index) -> the object's position when its grasp failed."""
+        self.tilted_tries = tilted_tries
+        self._ruled_out: dict[tuple[int, int, float, float, int], np.ndarray] = {}
+        """(object, rotation index, b, c, primitive) -> the object's position when its grasp
+        failed."""
         self._last: tuple[dict[int, np.ndarray], list[GraspCandidate]] | None = None
 
     @staticmethod
@@ -537,7 +612,7 @@ class Oracle:
             for c in tried:
                 i = c.object_index
                 if np.linalg.norm(state[i] - before[i]) <= MOVED_M:
-                    self._ruled_out[(i, c.rotation_index)] = before[i]
+                    self._ruled_out[_memory_key(c)] = before[i]
         self._ruled_out = {
             key: at
             for key, at in self._ruled_out.items()
@@ -563,15 +638,23 @@ class Oracle:
         state = self._bin_state(cell, scene)
         self._update_memory(state)
         plan = plan_grasps(cell, scene, depth, objects=objects)
-        left = [
-            c for c in plan.candidates if (c.object_index, c.rotation_index) not in self._ruled_out
-        ]
-        if not left:
-            return OracleChoice(None, plan)
+        left = [c for c in plan.candidates if _memory_key(c) not in self._ruled_out]
         if self.max_tries == 1 or execute is None:
+            if not left:
+                return OracleChoice(None, plan)
             self._last = (state, left[:1])
             return OracleChoice(left[0], plan)
-        found = look_ahead(cell, left, execute, self.max_tries, restore)
-        tried = left[: found.tries]
+        tries = left[: self.max_tries]
+        if self.tilted_tries:
+            tilted = tilted_candidates(
+                plan.candidates + plan.outside_walls, cell.config.grasp_widths_m
+            )
+            tries += [c for c in tilted if _memory_key(c) not in self._ruled_out][
+                : self.tilted_tries
+            ]
+        if not tries:
+            return OracleChoice(None, plan)
+        found = look_ahead(cell, tries, execute, len(tries), restore)
+        tried = tries[: found.tries]
         self._last = (state, tried if found.success_try is None else [])
         return OracleChoice(found.candidate, plan, found)

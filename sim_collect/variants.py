@@ -3,8 +3,9 @@
 6-DoF grasping is evaluated as variants (thesis Tables 5.2, 5.5): each runs one model folder
 (a planar model, the planar model trained on adapted grasps, an actor-critic) in one cell (the
 stage's CellConfig fields and the variant's own: lateral hinges, short fingers) over its
-scenarios of :mod:`sim_collect.evaluate`, with the planar ground-truth oracle on the same
-trials in a process of its own beside the model's.
+scenarios of :mod:`sim_collect.evaluate`, with the ground-truth look-ahead oracle on the same
+trials in a process of its own beside the model's (tilted grasps too on a cell with lateral
+hinges: :func:`sim_collect.evaluate.evaluate_oracle`).
 """
 
 from __future__ import annotations
@@ -71,7 +72,8 @@ class VariantsConfig:
     cell: dict | None = None
     """CellConfig fields of every variant's cell (object set and count come per scenario)."""
     oracle: str = "lookahead"
-    """The planar ground-truth oracle on the same trials of each variant's cell."""
+    """The ground-truth oracle on the same trials of each variant's cell (6-DoF on a cell with
+    lateral hinges)."""
     repeat_guard_m: float = 0.0
     """Radius of the learned trials' repeat guard (:func:`sim_collect.evaluate.learned_attempt`:
     a grasp that left the depth image unchanged is not tried there again); 0: none, the
@@ -146,7 +148,7 @@ def evaluate_variant(
     oracle_pool,
     oracle_runs: dict | None = None,
 ) -> dict:
-    """The model's trials of every scenario of ``variant`` in this process, the planar
+    """The model's trials of every scenario of ``variant`` in this process, the
     oracle's on the same seeds in ``oracle_pool`` (a process of its own, started first).
     ``oracle_runs`` shares the oracle's trials between variants of the same cell and
     scenario (its futures by (cell, scenario)): they are the same trials."""

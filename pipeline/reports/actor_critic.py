@@ -4,7 +4,8 @@ Each *variant* is one model in one cell (:mod:`sim_collect.variants`): the final
 on the 6-DoF cell (collisions as failures), the same data labelled ignoring collisions, the
 model-based collision check, round 0's model trained on the demonstrations alone, inference
 weights w_b of eq. 5.7 (Fig. 5.24) and the planar model on the planar cell. The oracle column
-is the planar ground-truth oracle on the same trials of the same cell.
+is the ground-truth look-ahead oracle on the same trials of the same cell: tilted grasps after
+the planar ones on the 6-DoF cell, planar ones on the planar cell.
 """
 
 from __future__ import annotations
@@ -99,7 +100,7 @@ def bc_weight_figure(points: list[tuple[float, float, float]], path: Path, scena
 def _rate_table(metrics: dict) -> list[str]:
     lines = [
         "| variant | cell | w_b | scenario | grasp rate (%) | ± SE | attempts | collisions (%) "
-        "| planar oracle (%) | ms per decision | thesis |",
+        "| oracle (%) | ms per decision | thesis |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, variant in metrics["variants"].items():

@@ -5,9 +5,10 @@ on the rewards of adapted grasps) on the cell with lateral hinges, the planar mo
 planar cell, the planar model with the lateral adaptation (*planar + model*), and both with
 short fingers. A variant with ``collision_check`` also tests each grasp against the depth
 image with the cell's hand and takes the next one while it collides (5.3.3's model-based
-check, a deviation from 5.2 as published). The oracle column is the planar ground-truth
-oracle on the same trials of the same cell: the ceiling of planar grasps there, not of 6-DoF
-ones.
+check, a deviation from 5.2 as published). The oracle column is the ground-truth look-ahead
+oracle on the same trials of the same cell: on a cell with lateral hinges it tries tilted
+grasps after the planar ones (the ceiling of 6-DoF grasps there), on a planar cell planar
+grasps only.
 """
 
 from __future__ import annotations
@@ -118,7 +119,7 @@ def render_markdown(metrics: dict) -> str:
         "from 5.2 as published, which the unchecked variants keep).",
         "",
         "| variant | cell | checked | scenario | grasp rate (%) | ± SE | attempts "
-        "| planar oracle (%) | mean abs b / c (rad) | thesis |",
+        "| oracle (%) | mean abs b / c (rad) | thesis |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, variant in metrics["variants"].items():

@@ -9,10 +9,13 @@ import torch
 
 from pipeline.controller import GraspController
 from pipeline.repeat_guard import scene_changed
+from sim_collect import evaluate as evaluate_module
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import (
+    ARRANGED_GAP_M,
     Scenario,
     ScenarioResult,
+    arrange_start,
     evaluate_oracle,
     evaluate_scenario,
     learned_attempt,
@@ -20,6 +23,7 @@ from sim_collect.evaluate import (
     share_cores_with_oracle,
     trial_rng,
 )
+from sim_collect.oracle import plan_grasps
 from tests.models import write_model_folder
 
 
@@ -224,10 +228,25 @@ def test_a_corner_or_wall_start_arranges_every_object_there(start):
             origin = cell.layout.bin_origin("bin_a")[:2]
             half = np.array(config.bin_inner_m[:2]) / 2
             gaps = np.concatenate([lo[:2] - origin + half, origin + half - hi[:2]])
-            seen.append(int(np.sum(gaps < 0.004)))
+            # At ARRANGED_GAP_M from the walls, within a mm of it after settling.
+            near = (gaps > ARRANGED_GAP_M[0] - 0.001) & (gaps < ARRANGED_GAP_M[1] + 0.001)
+            seen.append(int(np.sum(near)))
+        depth, _ = cell.render("bin_a", color=False)
+        planar_reach.append(len(plan_grasps(cell, "bin_a", depth).candidates))
         return None  # give up: only the start is looked at
 
+    planar_reach = []
     result = ScenarioResult(scenario)
     run_trial(look, config, scenario, trial_rng(0, scenario, 0), result, 5)
     walls = 2 if start == "corner" else 1
     assert len(seen) == 2 and all(n >= walls for n in seen), seen
+    if start == "corner":  # the set of Fig. 5.10a: no planar grasp with its pads inside the walls
+        assert planar_reach == [0]
+
+
+def test_a_corner_start_that_leaves_an_object_in_planar_reach_is_refused(monkeypatch):
+    # Five objects, four corners: the fifth lands where a planar grasp reaches it every draw.
+    monkeypatch.setattr(evaluate_module, "CORNER_DRAWS", 2)
+    scenario = Scenario.parse("blocks/5_of_5/corner")
+    with pytest.raises(RuntimeError, match="planar"):
+        arrange_start(CellConfig(), scenario, trial_rng(0, scenario, 0))

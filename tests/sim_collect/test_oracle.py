@@ -14,7 +14,17 @@ from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import OracleAttempt, Scenario, ScenarioResult
 from sim_collect.loop import ShardSpec, run_shard
-from sim_collect.oracle import Oracle, look_ahead, plan_grasps
+from sim_collect.oracle import (
+    LOOKAHEAD_TRIES,
+    MIN_LEAN,
+    TILTED_TRIES,
+    GraspCandidate,
+    Oracle,
+    hand_lean,
+    look_ahead,
+    plan_grasps,
+    tilted_candidates,
+)
 from sim_collect.policies import Observation, make_policy
 from sim_collect.primitives import grasp
 from tests.sim_collect.conftest import BOX_HALF_M, box_spec
@@ -22,9 +32,10 @@ from tests.sim_collect.conftest import BOX_HALF_M, box_spec
 SCENE, FILING = "bin_a", "bin_b"
 
 
-def cell_with_boxes(*placements, half: float = BOX_HALF_M) -> Cell:
+def cell_with_boxes(*placements, half: float = BOX_HALF_M, lateral: bool = False) -> Cell:
     """A cell with one box per (x, y, yaw) placement on the floor of ``SCENE``."""
-    cell = Cell(CellConfig(num_objects=len(placements)), [box_spec(half) for _ in placements])
+    config = CellConfig(num_objects=len(placements), lateral_hinges=lateral)
+    cell = Cell(config, [box_spec(half) for _ in placements])
     cell.set_down(range(len(placements)), SCENE, placements)
     return cell
 
@@ -143,6 +154,61 @@ def test_the_evaluation_oracle_counts_a_wall_blocked_cube_and_gives_up():
     attempt = OracleAttempt("heuristic", result)
     assert attempt(cell, np.random.default_rng(0), True, 0) is None
     assert attempt.wall_blocked == {0}
+    cell.close()
+
+
+def candidate_at(x: float, y: float, a: float = 0.3) -> GraspCandidate:
+    return GraspCandidate(
+        object_index=0,
+        pose=Pose(x, y, 0.02, a),
+        rotation_index=3,
+        primitive_index=1,
+        width_m=0.05,
+        closing_extent_m=0.04,
+        top_z_m=0.04,
+        pad_clearance_m=0.01,
+        inside_walls=False,
+    )
+
+
+def test_tilted_candidates_lean_the_hand_towards_the_bin_centre_farthest_first():
+    planar = [candidate_at(0.09, -0.05), candidate_at(-0.02, 0.04, a=-1.2)]
+    tilted = tilted_candidates(planar, (0.025, 0.05, 0.07, 0.086))
+    assert tilted and all(not c.pose.is_planar for c in tilted)
+    leans = [hand_lean(c.pose) for c in tilted]
+    assert min(leans) >= MIN_LEAN
+    assert np.all(np.diff(np.round(leans, 1)) <= 0)  # farthest lean first
+    for c in tilted:  # the same grasp, only tilted
+        source = planar[0] if c.pose.x > 0 else planar[1]
+        assert (c.pose.x, c.pose.y, c.pose.z, c.pose.a) == (
+            source.pose.x,
+            source.pose.y,
+            source.pose.z,
+            source.pose.a,
+        )
+        assert c.rotation_index == source.rotation_index
+        assert (c.primitive_index, c.width_m) in ((1, 0.05), (0, 0.025))  # or one narrower
+    # The finger axes (towards the palm) point from each grasp's quadrant inwards.
+    for c in tilted:
+        inwards = np.array([-1.0, 1.0]) if c.pose.x > 0 else np.array([1.0, -1.0])
+        assert c.pose.rotation_matrix()[:2, 2] @ inwards >= MIN_LEAN
+    assert hand_lean(planar[0].pose) == 0.0
+    with pytest.raises(ValueError, match="look-ahead"):
+        Oracle(1, tilted_tries=5)
+
+
+def test_only_the_6dof_look_ahead_grasps_a_cube_closer_to_two_walls_than_a_finger_is_thick():
+    # 9.5 mm from both walls: no room for a 10 mm finger coming straight down.
+    x, y = corner_xy(BOX_HALF_M, gap=0.0095)
+    cell = cell_with_boxes((x, -y, 0.0), lateral=True)
+    depth, _ = cell.render(SCENE, color=False)
+    assert plan_grasps(cell, SCENE, depth).wall_blocked == (0,)
+    planar = Oracle(LOOKAHEAD_TRIES).choose(cell, SCENE, depth, execute(cell))
+    assert planar.candidate is None
+    choice = Oracle(LOOKAHEAD_TRIES, TILTED_TRIES).choose(cell, SCENE, depth, execute(cell))
+    assert choice.look_ahead.success_try is not None, choice.look_ahead.tries
+    assert not choice.candidate.pose.is_planar and hand_lean(choice.candidate.pose) >= MIN_LEAN
+    assert choice.look_ahead.result.grasp_success
     cell.close()
 
 
