@@ -177,6 +177,12 @@ evaluate_6dof:
       cell: {lateral_hinges: true}
       collision_check: true
       scenarios: [primitives/1_of_1, primitives/1_of_5, primitives/5_of_20, primitives/20_of_30, primitives/1_of_1/corner, unknown_shapes/1_of_1, unknown_shapes/5_of_20]
+    - name: 6dof_tilt_search      # not 5.2: a colliding grasp first tilted clear (docs/deviations.md)
+      model: 6dof
+      cell: {lateral_hinges: true}
+      collision_check: true
+      tilt_search: true
+      scenarios: [primitives/5_of_20, primitives/1_of_1/corner]
     - name: 6dof_as_published     # section 5.2 as published: the adapted grasp unchecked
       model: 6dof
       cell: {lateral_hinges: true}

@@ -16,13 +16,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.adaptive import FINGER_CHECK_FROM_M, GripperModel
+from pipeline.adaptive import FINGER_CHECK_FROM_M, GripperModel, fingertip_drop
 from pipeline.geometry import OrthographicCamera, Pose
 
 SAMPLE_STEP_M = 0.004
 """Largest spacing of the points sampled in each box."""
 CLEARANCE_M = 0.002
 """A box point counts as inside the scene when it is this far below the surface."""
+SEARCH_TILTS_RAD = (0.0, -0.1, 0.1, -0.2, 0.2, -0.3, 0.3, -0.4, 0.4, -0.5, 0.5)
+"""The lateral angles b and c (radians) :func:`clear_tilt` tries, within the adapter's 0.5."""
 
 
 def gripper_boxes(gripper: GripperModel, width_m: float) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -65,7 +67,50 @@ def collides(
     """Whether the gripper at ``pose`` (bin frame; jaws at ``width_m``) reaches into the scene
     of ``depth`` ((H, W) float32 metres of ``camera``, NaN: no depth, taken as free). Points
     outside the image are free (the camera covers the bin and its walls)."""
+    return _reaches_in(camera.depth_to_z(depth), camera, pose, width_m, gripper, clearance_m)
+
+
+def clear_tilt(
+    depth: np.ndarray,
+    camera: OrthographicCamera,
+    pose: Pose,
+    width_m: float,
+    gripper: GripperModel,
+) -> Pose | None:
+    """The least tilted version of ``pose`` whose hand does not reach into the scene of
+    ``depth`` (as :func:`collides`), or None.
+
+    Not in the thesis: 5.2.3's collision interval models the hand above the fingers only, so
+    it never tilts a grasp whose finger meets a wall (an object closer to two walls than a
+    finger is thick: Fig. 5.10a's corner). This tries every (b, c) of
+    :data:`SEARCH_TILTS_RAD` at the pose's x, y and a, the least ``|b| + |c|`` first, each
+    with the TCP raised by its :func:`~pipeline.adaptive.fingertip_drop` over the planar
+    height (the lowest fingertip where the planar rule put the fingertips, as the adapter
+    does); ``pose`` may be planar or adapted already.
+    """
     heights = camera.depth_to_z(depth)
+    planar_z = pose.z - fingertip_drop(gripper, width_m, pose.b, pose.c)
+    tilts = sorted(
+        ((b, c) for b in SEARCH_TILTS_RAD for c in SEARCH_TILTS_RAD),
+        key=lambda bc: abs(bc[0]) + abs(bc[1]),
+    )
+    for b, c in tilts:
+        z = planar_z + fingertip_drop(gripper, width_m, b, c)
+        tilted = Pose(pose.x, pose.y, z, pose.a, b, c)
+        if not _reaches_in(heights, camera, tilted, width_m, gripper, CLEARANCE_M):
+            return tilted
+    return None
+
+
+def _reaches_in(
+    heights: np.ndarray,
+    camera: OrthographicCamera,
+    pose: Pose,
+    width_m: float,
+    gripper: GripperModel,
+    clearance_m: float,
+) -> bool:
+    """:func:`collides` on the image's bin-frame surface heights (H, W) metres."""
     rotation = pose.rotation_matrix()
     origin = np.array([pose.x, pose.y, pose.z])
     points = np.concatenate([_box_points(c, h) for c, h in gripper_boxes(gripper, width_m)])

@@ -35,7 +35,7 @@ import torch
 
 from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.artifacts import ArtifactError, ModelManifest, load_manifest
-from pipeline.collision_check import collides
+from pipeline.collision_check import clear_tilt, collides
 from pipeline.geometry import (
     SHIFT_DIRECTIONS,
     SHIFT_HEIGHT_M,
@@ -222,6 +222,11 @@ class GraspController:
         """The hand whose finger and palm boxes the model-based check of section 5.3.3 tests
         against the depth image (:mod:`pipeline.collision_check`): a grasp predicted to
         collide is ruled out and the next one selected; None: no check (the default)."""
+        self.tilt_search = False
+        """With :attr:`collision_check` and :attr:`lateral`: a grasp predicted to collide is
+        first tilted to the least lateral angles that clear the scene
+        (:func:`pipeline.collision_check.clear_tilt`, not in the thesis), and only ruled out
+        if none does."""
         self.last_reselections = 0
         """How many chosen grasps the last :meth:`select` rejected for a predicted collision."""
         self.angles = rotation_angles(manifest.num_rotations)
@@ -400,7 +405,8 @@ class GraspController:
         ``invert`` selects on 1 - reward instead (the shift exploration that lowers the grasp
         probability, section 5.4.1); the decision still reports the estimated reward. With a
         :attr:`collision_check`, a grasp whose hand would reach into the depth image is ruled
-        out and the next one chosen, at most :data:`MAX_RESELECTIONS` times (section 5.3.3).
+        out and the next one chosen, at most :data:`MAX_RESELECTIONS` times (section 5.3.3);
+        with :attr:`tilt_search` it is first tilted clear, if any tilt clears it.
         """
         start = time.perf_counter()
         if inference.seen is not None:
@@ -423,6 +429,14 @@ class GraspController:
                 heights, camera, decision.pose, decision.gripper_width_m, self.collision_check
             )
             checking_ms += elapsed_ms(step)
+            if hit and self.tilt_search and self.lateral is not None:
+                step = time.perf_counter()
+                tilted = clear_tilt(
+                    heights, camera, decision.pose, decision.gripper_width_m, self.collision_check
+                )
+                checking_ms += elapsed_ms(step)
+                if tilted is not None:
+                    decision, hit = replace(decision, pose=tilted), False
             if not hit or rejected == MAX_RESELECTIONS:
                 break
             inference = inference.excluding(decision)

@@ -49,10 +49,15 @@ class Variant:
     collision_check: bool = False
     """The model-based collision check (5.3.3, Table 5.7) on the variant's grasps (an
     actor-critic's or a planar model's, :attr:`GraspController.collision_check`)."""
+    tilt_search: bool = False
+    """With the check, on a cell with lateral hinges and a planar model: a colliding grasp is
+    first tilted clear (:attr:`GraspController.tilt_search`, not in the thesis)."""
 
     def __post_init__(self) -> None:
         if not self.scenarios:
             raise ValueError(f"variant {self.name!r} has no scenarios")
+        if self.tilt_search and not self.collision_check:
+            raise ValueError(f"variant {self.name!r}: tilt_search needs collision_check")
         if self.bc_weight is not None and not 0.0 <= self.bc_weight <= 1.0:
             raise ValueError(f"variant {self.name!r}: bc_weight must be in [0, 1]")
         for key in self.scenarios:
@@ -124,6 +129,8 @@ def controller_for(
     (5.3.3). ValueError for a w_b on a planar model."""
     check = variant is not None and variant.collision_check
     if is_actor_critic(folder):
+        if variant is not None and variant.tilt_search:
+            raise ValueError(f"variant {variant.name!r}: tilt_search is a planar model's option")
         controller = ActorCriticController.from_folder(folder, backend=backend)
         if variant is not None and variant.bc_weight is not None:
             controller.bc_weight = variant.bc_weight
@@ -137,7 +144,10 @@ def controller_for(
     controller = GraspController.from_folder(folder, backend=backend)
     if cell.lateral_hinges:
         controller.lateral = LateralAdapter(gripper_model(cell))
+    elif variant is not None and variant.tilt_search:
+        raise ValueError(f"variant {variant.name!r}: tilt_search needs lateral hinges")
     controller.collision_check = gripper_model(cell) if check else None
+    controller.tilt_search = variant is not None and variant.tilt_search
     return controller
 
 
@@ -194,6 +204,7 @@ def evaluate_variant(
             else {}
         ),
         **({"collision_check": True} if variant.collision_check else {}),
+        **({"tilt_search": True} if variant.tilt_search else {}),
         "scenarios": scenarios,
         "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},
     }

@@ -33,6 +33,8 @@ THESIS_TABLE_5_2 = {
     ("short_planar", "primitives/5_of_20"): "37.0 ± 6.9 %",
     ("6dof", "unknown_shapes/1_of_1"): "85.1 ± 3.3 % (unknown objects)",
     ("6dof", "unknown_shapes/5_of_20"): "81.7 ± 3.4 % (unknown objects)",
+    ("6dof", "primitives/1_of_1/corner"): "87 % (5.2.4's text; objects out of planar reach)",
+    ("6dof_tilt_search", "primitives/1_of_1/corner"): "87 % (5.2.4's text)",
 }
 """Table 5.2's grasp rates (real robot, real objects) by (variant, scenario)."""
 THESIS_TABLE_5_3_MS = {"6dof": (15.3, 33.0, 48.3), "planar": (9.8, 32.8, 42.6)}
@@ -109,14 +111,17 @@ def render_markdown(metrics: dict) -> str:
         "Every grasp of a 6-DoF cell is the planar choice of the network completed by the "
         "lateral controller (5.2.2) inside its collision-free interval (5.2.3). Closed loop in "
         "the simulated cell, Top(1) after a success and Top(10) after a failure (5.1.3). A "
-        "`/corner` scenario arranges its object in a corner of the bin, where a planar "
-        "grasp puts a finger or the palm on a wall (Fig. 5.10a). " + _guard_text(metrics),
+        "`/corner` scenario arranges its object in a corner of the bin, 9-10 mm from both "
+        "walls (less than a finger is thick), drawn until the oracle's planar plan has no grasp "
+        "of it with both pads inside the walls: the objects of Fig. 5.10a. " + _guard_text(metrics),
         "",
         "## Grasp rate (Table 5.2)",
         "",
         "A variant marked *checked* tests each grasp against the depth image with its cell's "
         "hand and takes the next while it collides (5.3.3's model-based check; a deviation "
-        "from 5.2 as published, which the unchecked variants keep).",
+        "from 5.2 as published, which the unchecked variants keep); *checked + tilt* first "
+        "tilts a colliding grasp to the least lateral angles that clear the scene (not in the "
+        "thesis: 5.2.3's interval models only the hand above the fingers).",
         "",
         "| variant | cell | checked | scenario | grasp rate (%) | ± SE | attempts "
         "| oracle (%) | mean abs b / c (rad) | thesis |",
@@ -135,6 +140,7 @@ def render_markdown(metrics: dict) -> str:
                 else "0 / 0"
             )
             checked = "yes" if variant.get("collision_check") else "no"
+            checked += " + tilt" if variant.get("tilt_search") else ""
             lines.append(
                 f"| {name} | {variant['cell']} | {checked} | {key} | {_pct(s['grasp_rate'])} "
                 f"| {_pct(s['grasp_rate_se'])} | {s['attempts']} | {oracle} | {tilts} "

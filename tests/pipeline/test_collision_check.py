@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.adaptive import GripperModel
-from pipeline.collision_check import collides, gripper_boxes
+from pipeline.adaptive import GripperModel, fingertip_drop
+from pipeline.collision_check import SEARCH_TILTS_RAD, clear_tilt, collides, gripper_boxes
 from pipeline.geometry import OrthographicCamera, Pose
 
 CAMERA = OrthographicCamera(width_px=160, height_px=160, pixel_size_m=0.002, height_m=0.5)
@@ -59,3 +59,40 @@ def test_missing_depth_and_points_outside_the_image_are_free():
     depth = np.full((CAMERA.height_px, CAMERA.width_px), np.nan, np.float32)
     assert not collides(depth, CAMERA, Pose(0.0, 0.0, 0.0), 0.05, HAND)
     assert not collides(scene(), CAMERA, Pose(1.0, 1.0, 0.0), 0.05, HAND)
+
+
+def test_clear_tilt_finds_the_least_tilt_that_clears_a_wall_beside_the_object():
+    # An object 2.5 cm from a wall 15 cm high: the fingers pass, the palm (13 cm long, 10 cm
+    # up) reaches over the wall's top.
+    depth = scene((0.04, 0.2, -0.2, 0.2, 0.15), (-0.015, 0.015, -0.02, 0.02, 0.03))
+    planar = Pose(0.0, 0.0, 0.015, 0.0)
+    assert collides(depth, CAMERA, planar, 0.05, HAND)
+    tilted = clear_tilt(depth, CAMERA, planar, 0.05, HAND)
+    assert tilted is not None and not tilted.is_planar
+    assert not collides(depth, CAMERA, tilted, 0.05, HAND)
+    assert tilted.rotation_matrix()[0, 2] < 0  # the hand leans away from the wall
+    assert (tilted.x, tilted.y, tilted.a) == (planar.x, planar.y, planar.a)
+    # The lowest fingertip stays at the planar height: the TCP rises by the tilt's drop.
+    assert tilted.z == pytest.approx(0.015 + fingertip_drop(HAND, 0.05, tilted.b, tilted.c))
+    # Nothing less tilted clears it.
+    least = abs(tilted.b) + abs(tilted.c)
+    for b in SEARCH_TILTS_RAD:
+        for c in SEARCH_TILTS_RAD:
+            if abs(b) + abs(c) < least - 1e-9:
+                z = 0.015 + fingertip_drop(HAND, 0.05, b, c)
+                assert collides(depth, CAMERA, Pose(0.0, 0.0, z, 0.0, b, c), 0.05, HAND)
+    # A free planar grasp stays as it is; an adapted one is measured from its planar height.
+    free = Pose(0.0, 0.0, 0.015, np.pi / 2)
+    assert clear_tilt(depth, CAMERA, free, 0.05, HAND) == free
+    again = clear_tilt(depth, CAMERA, tilted, 0.05, HAND)
+    assert again.z == pytest.approx(tilted.z) and (again.b, again.c) == (tilted.b, tilted.c)
+
+
+def test_clear_tilt_gives_none_where_no_tilt_clears():
+    # The object in a slot 2 mm wider than itself on both sides, 12 cm deep.
+    depth = scene(
+        (0.017, 0.2, -0.2, 0.2, 0.12),
+        (-0.2, -0.017, -0.2, 0.2, 0.12),
+        (-0.015, 0.015, -0.2, 0.2, 0.03),
+    )
+    assert clear_tilt(depth, CAMERA, Pose(0.0, 0.0, 0.015, 0.0), 0.05, HAND) is None

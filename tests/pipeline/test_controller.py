@@ -12,7 +12,7 @@ import torch
 
 from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.artifacts import ONNX_FILE, WEIGHTS_FILE, ArtifactError, load_torch_model
-from pipeline.collision_check import collides
+from pipeline.collision_check import clear_tilt, collides
 from pipeline.controller import MAX_RESELECTIONS, GraspController, Inference
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, jaws_inside_bin
@@ -419,3 +419,34 @@ def test_jaws_inside_bin_checks_both_pads_along_the_closing_direction():
         np.array(0.0), np.array(0.0), np.array(np.pi / 2), 0.086, bin_geometry
     )
     assert jaws_inside_bin(np.array(0.0), np.array(0.0), np.array(np.pi / 2), 0.05, bin_geometry)
+
+
+def test_the_tilt_search_tilts_a_colliding_grasp_clear_before_ruling_it_out(
+    folders, images, inference
+):
+    depth, _ = images
+    hand = GripperModel()
+    checked = GraspController.from_folder(folders["rgbd"], backend="torch")
+    checked.collision_check, checked.lateral = hand, LateralAdapter(hand)
+    searching = GraspController.from_folder(folders["rgbd"], backend="torch")
+    searching.collision_check, searching.lateral = hand, LateralAdapter(hand)
+    searching.tilt_search = True
+    usable = usable_depth(depth, CELL_CAMERA)
+    tilted_clear = 0
+    for seed in range(8):
+        checked.select(inference, "prob:1", np.random.default_rng(seed), depth, CELL_CAMERA)
+        chosen = searching.select(
+            inference, "prob:1", np.random.default_rng(seed), depth, CELL_CAMERA
+        )
+        assert not collides(usable, CELL_CAMERA, chosen.pose, chosen.gripper_width_m, hand) or (
+            searching.last_reselections == MAX_RESELECTIONS
+        )
+        assert searching.last_reselections <= checked.last_reselections
+        if searching.last_reselections < checked.last_reselections:
+            # Kept a grasp the plain check ruled out, tilted to the least angles that clear.
+            tilted_clear += 1
+            expected = clear_tilt(usable, CELL_CAMERA, chosen.pose, chosen.gripper_width_m, hand)
+            assert not chosen.pose.is_planar
+            assert (expected.b, expected.c) == (chosen.pose.b, chosen.pose.c)
+            assert expected.z == pytest.approx(chosen.pose.z)
+    assert tilted_clear >= 1, "some colliding grasp of the untrained network should tilt clear"

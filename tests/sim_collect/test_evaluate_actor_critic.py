@@ -110,3 +110,22 @@ def test_w_b_goes_to_an_actor_critic_only_and_the_check_to_either(tmp_path):
     assert controller_for(tmp_path / "planar", cell, "torch").collision_check is None
     with pytest.raises(ValueError, match="bc_weight"):
         Variant("v", "x", ("primitives/1_of_1",), bc_weight=2.0)
+
+
+def test_the_tilt_search_goes_to_a_checked_planar_model_on_the_6dof_cell_only(tmp_path):
+    write_actor_critic_folder(tmp_path / "ac")
+    write_model_folder(tmp_path / "planar")
+    searching = Variant("v", "x", ("primitives/1_of_1",), collision_check=True, tilt_search=True)
+    controller = controller_for(
+        tmp_path / "planar", CellConfig(lateral_hinges=True), "torch", searching
+    )
+    assert controller.tilt_search and controller.lateral is not None
+    assert not controller_for(
+        tmp_path / "planar", CellConfig(lateral_hinges=True), "torch"
+    ).tilt_search
+    with pytest.raises(ValueError, match="needs lateral hinges"):
+        controller_for(tmp_path / "planar", CellConfig(), "torch", searching)
+    with pytest.raises(ValueError, match="planar model's option"):
+        controller_for(tmp_path / "ac", CellConfig(lateral_hinges=True), "torch", searching)
+    with pytest.raises(ValueError, match="needs collision_check"):
+        Variant("v", "x", ("primitives/1_of_1",), tilt_search=True)
