@@ -22,6 +22,10 @@ network image in :mod:`pipeline.inference.plan`.
 A semantic grasping model (section 5.5) takes the object embedding as a second input:
 :class:`pipeline.semantic.SemanticController` supplies it through
 :meth:`GraspController._network`. :class:`GraspController` itself refuses such a model.
+
+About 510 lines, on purpose: the controller is one decision's path (infer, heatmap, select,
+the pose's height, the lateral adapter and the collision check with its tilt search), which
+every task's controller extends; its engines are already their own modules.
 """
 
 from __future__ import annotations

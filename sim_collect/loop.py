@@ -296,6 +296,12 @@ class ShardRecorder:
             scene, t, action_id, a.primitive, pose, a.gripper_width_m, success, r.reward
         )
 
+    def end_shard(self, episode: int, scene: str, summary: ShardSummary) -> None:
+        """Log the end of the shard's last episode and note the episodes and simulated time."""
+        self.episode(episode, scene, "end", "shard_complete")
+        summary.episodes = episode + 1
+        summary.sim_time_s = self.cell.time_s
+
     def episode(self, episode: int, scene: str, event: str, reason: str | None) -> None:
         self.log.write_json(
             msg.EPISODE_TOPIC,
@@ -460,9 +466,15 @@ def run_shard(
             failures = 0 if result.grasp_success else failures + 1
             if progress is not None:
                 progress(1)
-        rec.episode(episode, scene, "end", "shard_complete")
-        summary.episodes = episode + 1
-        summary.sim_time_s = cell.time_s
+        rec.end_shard(episode, scene, summary)
+    return finish_shard(cell, shard, summary, wall_start)
+
+
+def finish_shard(
+    cell: Cell, shard: ShardSpec, summary: ShardSummary, wall_start: float
+) -> ShardSummary:
+    """Close the shard's cell and complete ``summary`` with the size of the closed log and the
+    wall time since ``wall_start`` (:func:`time.perf_counter`)."""
     cell.close()
     summary.log_bytes = shard.path.stat().st_size
     summary.wall_time_s = time.perf_counter() - wall_start

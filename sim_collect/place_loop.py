@@ -41,6 +41,7 @@ from sim_collect.loop import (
     ShardRecorder,
     ShardSpec,
     ShardSummary,
+    finish_shard,
     other_bin,
     record_outcome,
     shard_metadata,
@@ -201,10 +202,5 @@ def run_place_shard(
                     goals.add(place_obs)
             if progress is not None:
                 progress(1)
-        rec.episode(episode, grasp_scene, "end", "shard_complete")
-        summary.episodes = episode + 1
-        summary.sim_time_s = cell.time_s
-    cell.close()
-    summary.log_bytes = shard.path.stat().st_size
-    summary.wall_time_s = time.perf_counter() - wall_start
-    return summary
+        rec.end_shard(episode, grasp_scene, summary)
+    return finish_shard(cell, shard, summary, wall_start)

@@ -24,6 +24,7 @@ from sim_collect.loop import (
     ShardRecorder,
     ShardSpec,
     ShardSummary,
+    finish_shard,
     record_outcome,
     shard_metadata,
     shard_objects,
@@ -102,10 +103,5 @@ def run_shift_shard(
             summary.shifts += 1
             if progress is not None:
                 progress(1)
-        rec.episode(episode, scene, "end", "shard_complete")
-        summary.episodes = episode + 1
-        summary.sim_time_s = cell.time_s
-    cell.close()
-    summary.log_bytes = shard.path.stat().st_size
-    summary.wall_time_s = time.perf_counter() - wall_start
-    return summary
+        rec.end_shard(episode, scene, summary)
+    return finish_shard(cell, shard, summary, wall_start)
