@@ -10,7 +10,8 @@ Every scenario also runs with the ground-truth oracle of :mod:`sim_collect.oracl
 same trial seeds (the same objects dropped the same way), so each learned grasp rate has the
 cell's own ceiling beside it: ``"heuristic"`` grasps the oracle's best-ranked candidate,
 ``"lookahead"`` tries its top candidates from a snapshot and keeps the first that succeeds
-(on a cell with lateral hinges, then tilted versions of them too: the 6-DoF ceiling).
+(on a cell with lateral hinges, then tilted grasps of the objects the walls block: the 6-DoF
+ceiling).
 """
 
 from __future__ import annotations

@@ -52,7 +52,9 @@ The look-ahead (:func:`look_ahead`) tries the top candidates from a snapshot of 
 grasp exists at all, not whether the ranking found it.
 
 The 6-DoF look-ahead (``tilted_tries`` > 0, a cell with lateral hinges) tries, after the
-planar candidates, tilted versions of every candidate (pads inside the walls or not):
+planar candidates, tilted versions of the wall-blocked objects' candidates (those no planar
+grasp with both pads inside the walls reaches; 5.2 names bin collisions as what 6-DoF
+grasping avoids):
 :func:`tilted_candidates`, the same TCP, angle and width with b and c from
 :data:`TILTS_RAD`, leaning the hand towards the bin's centre (Fig. 5.10a: grasps out of a
 corner), the farthest lean first. It is the ceiling of the 6-DoF evaluations.
@@ -574,7 +576,8 @@ class Oracle:
 
     ``max_tries`` 1 is the heuristic (the best-ranked candidate); more is the look-ahead
     (:func:`look_ahead` over that many), and ``tilted_tries`` > 0 the 6-DoF look-ahead (up to
-    that many :func:`tilted_candidates` after the planar ones; a cell with lateral hinges).
+    that many :func:`tilted_candidates` of the wall-blocked objects after the planar ones; a
+    cell with lateral hinges).
     A candidate (object, rotation, tilt, width) whose grasp failed without moving its object
     more than ``MOVED_M`` is ruled out (MuJoCo is deterministic: from the same state it fails
     again) until that object moves or an object leaves the bin; every tried candidate of a
@@ -646,9 +649,9 @@ class Oracle:
             return OracleChoice(left[0], plan)
         tries = left[: self.max_tries]
         if self.tilted_tries:
-            tilted = tilted_candidates(
-                plan.candidates + plan.outside_walls, cell.config.grasp_widths_m
-            )
+            # Tilting is for what the walls block (5.2: "collision avoidance between the
+            # gripper and the bin"): only the wall-blocked objects' candidates.
+            tilted = tilted_candidates(plan.outside_walls, cell.config.grasp_widths_m)
             tries += [c for c in tilted if _memory_key(c) not in self._ruled_out][
                 : self.tilted_tries
             ]
