@@ -133,7 +133,7 @@ collect_6dof_r1:
   policy: model
   model: data/models/grasp_6dof_r0
   strategy: prob:1
-  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
+  collision_check: false  # as 5.1.3 and the planar rounds: no check while collecting (docs/deviations.md)
   cell: *six_dof_cell
 collect_6dof_r2:
   round: 2
@@ -146,7 +146,7 @@ collect_6dof_r2:
   policy: model
   model: data/models/grasp_6dof_r1
   strategy: prob:2
-  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
+  collision_check: false  # as 5.1.3 and the planar rounds: no check while collecting (docs/deviations.md)
   cell: *six_dof_cell
 collect_6dof_r3:
   round: 3
@@ -159,7 +159,7 @@ collect_6dof_r3:
   policy: model
   model: data/models/grasp_6dof_r2
   strategy: egreedy:0.1:prob:1:top:25
-  collision_check: true   # not 5.1.3: the model-based check of 5.3.3 while collecting (docs/deviations.md)
+  collision_check: false  # as 5.1.3 and the planar rounds: no check while collecting (docs/deviations.md)
   cell: *six_dof_cell
 evaluate_6dof:
   seed: 0
