@@ -16,9 +16,10 @@ depend on the weights). With ``--tuples`` the model is re-exported with an int8 
 calibrated on that file's logged scenes (:mod:`pipeline.quantize`) and the int8 controller's
 decision agreement with fp32 is printed beside its timing. The default backend is timed once
 more with the lateral adapter of 6-DoF grasping (section 5.2, Table 5.3), beside its planar
-time, and an untrained actor-critic (section 5.3, Table 5.6) on fp32 ONNX beside the planar
-model's fp32 ONNX. The last line is
-``median_ms=<value>`` of the default backend.
+time, then as the checked controllers of ``evaluate_6dof`` (5.3.3's model-based check: planar,
+6-DoF, 6-DoF with the tilt search; pass ``--model`` a 6-DoF model for realistic
+reselections), and an untrained actor-critic (section 5.3, Table 5.6) on fp32 ONNX beside the
+planar model's fp32 ONNX. The last line is ``median_ms=<value>`` of the default backend.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ import numpy as np
 import torch
 
 from pipeline.actor_critic_controller import ActorCriticController
-from pipeline.adaptive import LateralAdapter
+from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.artifacts import (
     INT8_ONNX_FILE,
     ONNX_FILE,
@@ -256,6 +257,26 @@ def main() -> None:
             f"{np.median(planar_totals):.1f} ms; lateral step {lateral_steps['lateral']:.2f} ms "
             "(thesis Table 5.3: 48.3 against 42.6 ms, 6 ms for the adaptation)"
         )
+        # The checked controllers of evaluate_6dof (5.3.3's model-based check on every grasp):
+        # planar, 6-DoF (the adapted grasp checked) and 6-DoF with the tilt search.
+        checked = {}
+        for name, lateral, tilt in (
+            ("planar + check", False, False),
+            ("6-DoF + check", True, False),
+            ("6-DoF + check + tilt search", True, True),
+        ):
+            controller = GraspController.from_folder(folder, backend=default)
+            controller.collision_check = GripperModel()
+            controller.lateral = LateralAdapter() if lateral else None
+            controller.tilt_search = tilt
+            checked[name] = time_backend(controller, images, bin_geometry, args.runs)
+        base = float(np.median(checked["planar + check"][0]))
+        for name, (totals, steps, _) in checked.items():
+            print(
+                f"{name:<28} median {np.median(totals):6.1f} ms, x{np.median(totals) / base:.2f} "
+                f"of planar + check; check {steps.get('collision_check', 0.0):.2f} ms, lateral "
+                f"{steps.get('lateral', 0.0):.2f} ms (issue 19: 6-DoF <= 2x planar)"
+            )
         # 6-DoF grasping (section 5.3): an untrained actor-critic on the same image, fp32 ONNX
         # both (the actor-critic has no int8 graph), beside the planar model's fp32 ONNX.
         actor_critic = untrained_actor_critic(Path(tmp) / "actor_critic")

@@ -11,8 +11,9 @@ default from the same run:
 * ``contiguous``: the same in PyTorch's default memory format (``train_grasp`` before);
 * ``batch 128 / 256``: larger batches (a change of the recipe, not only of speed: the number
   of optimiser steps per epoch falls);
-* ``bf16 autocast``: the default's steps under ``torch.autocast("cpu", torch.bfloat16)``
-  (fast only on a CPU with native bf16, AVX512-BF16 or AMX; emulated elsewhere);
+* ``precision bf16``: ``train_grasp``'s ``precision: bf16``, the default's forward passes
+  under ``torch.autocast("cpu", torch.bfloat16)`` (fast only on a CPU with native bf16,
+  AVX512-BF16 or AMX, which ``precision: auto`` picks; emulated elsewhere);
 * ``augment only``: the augmentation alone, the share of a step that is not the network.
 
     python benchmarks/train_throughput.py [--windows 8192] [--epochs 2] [--threads 2]
@@ -55,7 +56,6 @@ def _time_epochs(
     config: TrainGraspConfig,
     epochs: int,
     memory_format: torch.memory_format = torch.channels_last,
-    bf16: bool = False,
 ) -> float:
     """Windows per second of ``epochs`` training epochs after one warm-up epoch."""
     torch.manual_seed(0)
@@ -63,11 +63,10 @@ def _time_epochs(
     optimizer = make_optimizer(model, config)
     rng = np.random.default_rng(0)
     run = (model, optimizer, data, config, rng, GRASP_TASK, memory_format)
-    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-        _train_epoch(*run)  # warm-up
-        start, seen = time.perf_counter(), 0
-        for _ in range(epochs):
-            seen += _train_epoch(*run)[2]
+    _train_epoch(*run)  # warm-up
+    start, seen = time.perf_counter(), 0
+    for _ in range(epochs):
+        seen += _train_epoch(*run)[2]
     return seen / (time.perf_counter() - start)
 
 
@@ -98,7 +97,8 @@ def main() -> None:
     for batch in (128, 256):
         bigger = dataclasses.replace(config, batch_size=batch)
         rows.append((f"batch {batch}", _time_epochs(data, bigger, args.epochs)))
-    rows.append(("bf16 autocast", _time_epochs(data, config, args.epochs, bf16=True)))
+    bf16 = dataclasses.replace(config, precision="bf16")
+    rows.append(("precision bf16", _time_epochs(data, bf16, args.epochs)))
     rows.append(("augment only", _time_augment(data, config)))
     print(f"{'variant':<16}{'windows/s':>12}{'x default':>11}")
     for name, value in rows:

@@ -45,6 +45,7 @@ from pipeline.artifacts import (
     network_arguments,
     read_model_file,
 )
+from pipeline.cpu import native_bf16
 from pipeline.networks import (
     ACTOR_CRITIC_NETWORK,
     ActorCriticFCN,
@@ -280,18 +281,6 @@ BACKENDS: dict[str, Callable[[Path, ModelManifest, int | None], Backend]] = {
 """Backend name (``backend=``) -> constructor taking (folder, manifest, num_threads)."""
 BACKEND_CHOICES = (AUTO_BACKEND, *BACKENDS)
 """What ``backend=`` accepts: a name of :data:`BACKENDS` or ``"auto"``."""
-
-
-def native_bf16() -> bool:
-    """Whether this CPU computes bfloat16 natively: AVX512-BF16 or AMX, as PyTorch's CPU
-    feature detection sees them. oneDNN's own bf16 check is not enough: it also says yes on
-    plain AVX512, where bf16 is emulated (4 s against 1.3 s for ONNX per decision, measured on
-    an AVX512 Xeon without AVX512-BF16)."""
-    cpu = torch.cpu
-    return any(
-        bool(getattr(cpu, check, lambda: False)())
-        for check in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
-    )
 
 
 def resolve_backend(backend: str, folder: Path) -> str:

@@ -50,7 +50,13 @@ from pipeline.training.dataset import (
     augment,
     oversampled_order,
 )
-from pipeline.training.loop import FitResult, fit_epochs, make_lr_scheduler, make_optimizer
+from pipeline.training.loop import (
+    FitResult,
+    fit_epochs,
+    forward_precision,
+    make_lr_scheduler,
+    make_optimizer,
+)
 from pipeline.training.metrics import grasp_metrics
 from pipeline.training.plots import write_curves_csv
 from pipeline.windows import crop_windows, network_input
@@ -287,7 +293,8 @@ def fit_critic(
         order = oversampled_order(positive, rng) if balanced else rng.permutation(len(train))
         loss_sum, seen = 0.0, 0
         for rows, x, action in _batches(train, order, config, rng):
-            logits = model.critic(model.features(x), action).flatten(1)
+            with forward_precision(config):
+                logits = model.critic(model.features(x), action).flatten(1).float()
             loss = critic_loss(
                 logits,
                 train.primitive_index[rows],
@@ -335,10 +342,11 @@ def fit_actor(
         model.eval()  # the base's batch norm stays as the critic left it
         loss_sum, seen = 0.0, 0
         for _, x, _ in _batches(train, rng.permutation(len(train)), config, rng):
-            with torch.no_grad():
-                features = model.features(x)
-            _, logits = model.propose(features)
-            loss = actor_loss(logits, config.bc_weight)
+            with forward_precision(config):
+                with torch.no_grad():
+                    features = model.features(x)
+                _, logits = model.propose(features)
+            loss = actor_loss(logits.float(), config.bc_weight)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()

@@ -67,7 +67,11 @@ def planar_manifest(
     """The manifest of a planar model trained here on grasp outputs: the controllers'
     geometry (window, stride, rotations of section 5.1.2), the grasp primitives, the input
     channels of ``config.channels``, and what it was trained from (``config`` is the
-    training's dataclass config, with ``channels`` and ``bin_size_m``)."""
+    training's dataclass config, with ``channels`` and ``bin_size_m``; a ``precision`` of
+    ``"auto"`` is written as the one this machine used)."""
+    training = asdict(config)
+    if training.get("precision") == "auto":
+        training["precision"] = "bf16" if config.uses_bf16 else "fp32"
     return ModelManifest(
         network=network,
         network_args=network_args,
@@ -83,7 +87,7 @@ def planar_manifest(
         training_data_hash=data_hash,
         code_revision=code_revision(),
         metrics=metrics,
-        training=asdict(config),
+        training=training,
     )
 
 

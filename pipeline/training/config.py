@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from pipeline.config import load_config
+from pipeline.cpu import native_bf16
 from pipeline.geometry import DEFAULT_BIN_INNER_M
 from pipeline.networks import EMBEDDING_DIM
 
@@ -15,6 +16,7 @@ CHANGED_REWARD = 0.02
 """A shift whose reward is further than this from 0.5 changed the grasp probability."""
 CHANNEL_MODES = ("rgbd", "depth")
 LR_SCHEDULES = ("constant", "cosine")
+PRECISIONS = ("fp32", "bf16", "auto")
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,14 @@ class TrainGraspConfig:
     annealed to 0 over ``epochs`` (``torch.optim.lr_scheduler.CosineAnnealingLR``, stepped
     per epoch), so the later epochs settle instead of jumping in validation BCE and early
     stopping does not keep a lucky first epoch."""
+    precision: str = "fp32"
+    """Arithmetic of the training steps' forward passes (grasp, shift, the semantic
+    manipulation network, the actor-critic; not the object network's pretraining):
+    ``"fp32"``; ``"bf16"``, under ``torch.autocast("cpu", torch.bfloat16)`` (the weights,
+    the optimiser, the loss and validation stay fp32; about 2x the windows per second on a
+    CPU with native bf16, ``benchmarks/train_throughput.py``, emulated and slow elsewhere);
+    ``"auto"``: bf16 where the CPU computes it natively (:func:`pipeline.cpu.native_bf16`),
+    else fp32."""
 
     def __post_init__(self) -> None:
         positive = ("epochs", "batch_size", "learning_rate", "patience")
@@ -95,10 +105,19 @@ class TrainGraspConfig:
             raise ValueError(
                 f"{self.SECTION} lr_schedule must be one of {LR_SCHEDULES}: {self.lr_schedule}"
             )
+        if self.precision not in PRECISIONS:
+            raise ValueError(
+                f"{self.SECTION} precision must be one of {PRECISIONS}: {self.precision}"
+            )
         if len(self.bin_size_m) != 3 or min(self.bin_size_m) <= 0:
             raise ValueError(
                 f"{self.SECTION} bin_size_m must be 3 positive sizes: {self.bin_size_m}"
             )
+
+    @property
+    def uses_bf16(self) -> bool:
+        """Whether the training steps run their forward passes in bf16 on this machine."""
+        return self.precision == "bf16" or (self.precision == "auto" and native_bf16())
 
     @property
     def margin_px(self) -> int:

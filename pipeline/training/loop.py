@@ -31,6 +31,12 @@ from pipeline.training.metrics import grasp_metrics
 EVAL_BATCH = 1024
 
 
+def forward_precision(config: TrainGraspConfig) -> torch.autocast:
+    """The context of a training step's forward pass and loss: bf16 autocast when
+    ``config.uses_bf16`` (the loss is taken on the logits cast back to fp32), else a no-op."""
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.uses_bf16)
+
+
 def masked_bce(
     logits: torch.Tensor, primitive_index: torch.Tensor, reward: torch.Tensor
 ) -> torch.Tensor:
@@ -164,7 +170,9 @@ def _train_epoch(
         else:
             x = data.centre()[rows]
         x = x.contiguous(memory_format=memory_format)
-        loss = task.loss(model(x).flatten(1), primitive, data.reward[rows])
+        with forward_precision(config):
+            logits = model(x).flatten(1).float()
+        loss = task.loss(logits, primitive, data.reward[rows])
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()

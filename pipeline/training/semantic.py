@@ -77,6 +77,7 @@ from pipeline.training.loop import (
     EVAL_BATCH,
     FitResult,
     fit_epochs,
+    forward_precision,
     make_lr_scheduler,
     make_optimizer,
     masked_bce,
@@ -345,10 +346,11 @@ def fit_semantic(
                 ]
             )  # (B_g + B_p, C, 32, 32)
             images = objects.images[torch.from_numpy(pairs_train.object_row[pair_rows])]
-            with torch.no_grad():
-                z = object_net(augment_object_images(images, generator))  # (B_p, E)
-            z = torch.cat([z.new_zeros(len(grasp_rows), z.shape[1]), z])
-            logits = model(x, z).flatten(1)  # (B_g + B_p, 2P)
+            with forward_precision(config):
+                with torch.no_grad():
+                    z = object_net(augment_object_images(images, generator))  # (B_p, E)
+                z = torch.cat([z.new_zeros(len(grasp_rows), z.shape[1]), z])
+                logits = model(x, z).flatten(1).float()  # (B_g + B_p, 2P)
             grasp_rows, pair_rows = torch.from_numpy(grasp_rows), torch.from_numpy(pair_rows)
             grasp_bce = masked_bce(
                 logits[: len(grasp_rows), :p],

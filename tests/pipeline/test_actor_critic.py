@@ -19,6 +19,7 @@ from pipeline.training.actor_critic import (
     CriticWindows,
     TrainActorCriticConfig,
     critic_optimizer,
+    fit_actor,
     fit_critic,
 )
 from pipeline.training.common import torch_threads
@@ -214,3 +215,29 @@ def test_the_critic_follows_its_step_size_schedule():
     constant = weights("constant")
     assert torch.equal(constant, weights("constant"))
     assert not torch.allclose(constant, weights("cosine"))
+
+
+def test_bf16_steps_train_the_critic_and_the_actor_in_fp32_weights():
+    """``precision: bf16`` runs both fits' forward passes under bf16 autocast: the weights stay
+    fp32, the losses finite, and the steps differ from fp32's."""
+    data = _critic_windows(32)
+
+    def fitted(precision: str) -> ActorCriticFCN:
+        config = TrainActorCriticConfig(
+            epochs=2, patience=2, actor_epochs=2, batch_size=8, seed=0, precision=precision
+        )
+        torch.manual_seed(0)
+        model = ActorCriticFCN(in_channels=4, num_primitives=4)
+        with torch_threads(1):
+            critic = fit_critic(model, data, data, config, np.random.default_rng(0))
+            actor = fit_actor(model, data, data, config, np.random.default_rng(0))
+        for result in (critic, actor):
+            assert all(np.isfinite(v) for h in result.history for v in h.values())
+        return model
+
+    fp32, bf16 = fitted("fp32"), fitted("bf16")
+    assert all(p.dtype == torch.float32 for p in bf16.parameters())
+    for part in ("critic_head", "actor_head"):
+        a, b = getattr(fp32, part)[0].weight, getattr(bf16, part)[0].weight
+        assert not torch.equal(a, b)
+        torch.testing.assert_close(a, b, atol=0.05, rtol=0)

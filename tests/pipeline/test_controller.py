@@ -14,9 +14,10 @@ from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.artifacts import ONNX_FILE, WEIGHTS_FILE, ArtifactError, load_torch_model
 from pipeline.collision_check import clear_tilt, collides
 from pipeline.controller import MAX_RESELECTIONS, GraspController, Inference
+from pipeline.cpu import native_bf16
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, jaws_inside_bin
-from pipeline.inference.backends import BACKEND_CHOICES, BACKENDS, fold_batch_norm, native_bf16
+from pipeline.inference.backends import BACKEND_CHOICES, BACKENDS, fold_batch_norm
 from pipeline.inference.plan import MASK_MARGIN_M, ControllerError, usable_depth
 from pipeline.resample import resample_color, resample_depth
 from pipeline.windows import crop_windows, network_input, output_poses, rotated_canvases

@@ -16,9 +16,9 @@ from pipeline import quantize
 from pipeline.artifacts import INT8_ONNX_FILE, ArtifactError, load_manifest, sha256_of
 from pipeline.controller import GraspController
 from pipeline.convert import convert_logs
+from pipeline.cpu import native_bf16
 from pipeline.export import export_model
 from pipeline.geometry import BinGeometry
-from pipeline.inference.backends import native_bf16
 from pipeline.quantize import decision_agreement, logged_scenes, quantize_folder
 from pipeline.schema import write_tuples
 from pipeline.semantic import SemanticController

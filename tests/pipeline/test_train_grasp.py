@@ -19,6 +19,7 @@ import pytest
 import torch
 
 from pipeline.artifacts import load_torch_model
+from pipeline.cpu import native_bf16
 from pipeline.geometry import GRASP_WIDTHS_M, NETWORK_PIXEL_SIZE_M, OrthographicCamera
 from pipeline.labels.grasp import GraspLabelConfig, label_grasp, read_grasp_labels
 from pipeline.schema import encode_color_png, encode_depth_png, write_tuples
@@ -252,6 +253,25 @@ def test_the_cosine_schedule_anneals_every_step_size_to_zero_over_the_epochs(
     tuples, labels = dataset
     summary = train_grasp(tuples, labels, tmp_path / "cosine", replace(config, epochs=2))
     assert summary["epochs_run"] == 2
+
+
+def test_bf16_training_learns_like_fp32_and_the_manifest_says_which_ran(
+    dataset: tuple[Path, Path], tmp_path: Path
+) -> None:
+    tuples, labels = dataset
+    config = replace(TINY, epochs=3, patience=3)
+    fp32 = train_grasp(tuples, labels, tmp_path / "fp32", config)
+    bf16 = train_grasp(tuples, labels, tmp_path / "bf16", replace(config, precision="bf16"))
+    assert bf16["model_id"] != fp32["model_id"]  # the steps ran in another arithmetic
+    assert bf16["val_bce"] == pytest.approx(fp32["val_bce"], abs=0.1)
+    _, manifest = load_torch_model(tmp_path / "bf16")
+    assert manifest.training["precision"] == "bf16"
+    auto = train_grasp(tuples, labels, tmp_path / "auto", replace(config, precision="auto"))
+    _, manifest = load_torch_model(tmp_path / "auto")
+    assert manifest.training["precision"] == ("bf16" if native_bf16() else "fp32")
+    assert auto["model_id"] == (bf16 if native_bf16() else fp32)["model_id"]
+    with pytest.raises(ValueError, match="precision must be one of"):
+        replace(config, precision="fp16")
 
 
 def test_bad_inputs_fail_clearly(dataset: tuple[Path, Path], tmp_path: Path) -> None:

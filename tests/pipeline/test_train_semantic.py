@@ -441,3 +441,15 @@ def test_early_stopping_can_watch_the_object_bce_alone(dataset, tmp_path) -> Non
     best = min(history, key=lambda row: float(row["val_object_bce"]))
     assert metrics["best_epoch"] == int(best["epoch"])
     assert metrics["val_object_bce"] == pytest.approx(float(best["val_object_bce"]))
+
+
+def test_bf16_steps_train_both_heads(dataset, trained, tmp_path) -> None:
+    """``precision: bf16`` reaches the manipulation network's steps; the object network's
+    contrastive pretraining stays fp32 (its distances are compared against a margin)."""
+    _, summary = trained
+    bf16 = _train(dataset, tmp_path / "bf16", replace(TINY, precision="bf16"))
+    assert bf16["model_id"] != summary["model_id"]
+    assert (
+        np.isfinite(bf16["val_loss"]) and bf16["pretrain_model_id"] == summary["pretrain_model_id"]
+    )
+    assert load_manifest(tmp_path / "bf16").training["precision"] == "bf16"
