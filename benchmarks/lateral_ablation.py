@@ -1,9 +1,10 @@
 """What the lateral adaptation of 6-DoF grasping (thesis 5.2) does to a planar model's grasps.
 
 Runs a planar grasp model in closed loop on the 6-DoF cell (``lateral_hinges``) with its
-selected grasps completed in five ways, on the same trials: planar (the baseline: b = c = 0),
-b only, c only, both (the adapter of ``pipeline.adaptive``), and both without the fingertip
-lift. Prints each grasp rate beside the planar one.
+selected grasps completed in six ways, on the same trials: planar (the baseline: b = c = 0),
+the default adapter of ``pipeline.adaptive`` (b, gamma off), and with 5.2.2's gamma on
+(``gamma_weight`` 1): b only, c only, both, and both without the fingertip lift. Prints each
+grasp rate beside the planar one.
 
     MUJOCO_GL=egl python benchmarks/lateral_ablation.py --model data/models/grasp
         [--scenario primitives/5_of_20] [--trials 6]
@@ -16,11 +17,13 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.adaptive import LateralAdapter, fingertip_drop
+from pipeline.adaptive import LateralAdapter, LateralConfig, fingertip_drop
 from pipeline.controller import GraspController
 from pipeline.geometry import Pose
 
-MODES = ("planar", "b", "c", "both", "both_without_lift")
+THESIS_GAMMA = LateralConfig(gamma_weight=1.0)
+"""The lateral controller with 5.2.2's gamma, for the modes that turn c."""
+MODES = ("planar", "default", "b", "c", "both", "both_without_lift")
 
 
 @dataclass(frozen=True)
@@ -30,6 +33,8 @@ class PartialAdapter(LateralAdapter):
     mode: str = "both"
 
     def adapt(self, depth, camera, pose, width_m):
+        if self.mode == "default":
+            return LateralAdapter(self.gripper).adapt(depth, camera, pose, width_m)
         _, angles = super().adapt(depth, camera, pose, width_m)
         b = angles.b if self.mode in ("b", "both", "both_without_lift") else 0.0
         c = angles.c if self.mode in ("c", "both", "both_without_lift") else 0.0
@@ -57,7 +62,9 @@ def main() -> None:
     rates = {}
     for mode in MODES:
         controller.lateral = (
-            None if mode == "planar" else PartialAdapter(gripper_model(cell), mode=mode)
+            None
+            if mode == "planar"
+            else PartialAdapter(gripper_model(cell), THESIS_GAMMA, mode=mode)
         )
         result = evaluate_scenario(controller, cell, scenario, args.trials, args.seed)
         rates[mode] = result.grasp_rate

@@ -15,8 +15,13 @@ collision avoidance) and its gamma is ``c`` (rotation about the pads' width: gra
 
 Reading of the thesis where it is ambiguous (docs/deviations.md):
 
-* beta: the weighted *mean* of the slope across the jaws, the Gaussian weight (sigma = 1.5
-  finger widths) normalised, so that a plane of slope g gives exactly ``tan b = g``;
+* beta: the weighted mean of the slope across the jaws, the Gaussian weight (sigma = 1.5
+  finger widths) normalised, with the sign of 5.2.2 as printed (``tan b = -g`` for a plane of
+  slope g across the jaws in this module's rotation convention): the finger axis leans
+  towards the rising side, against the surface normal. On the planar model's own grasps of
+  5 of 20 (40 trials, same seeds, the model-based check on) the adapter so (gamma off)
+  grasped 90.5 %, the planar grasps 93.0 % and the adapter read normal-aligned with gamma
+  67.1 % (b alone normal-aligned 85.8 %; docs/results.md);
 * gamma: the case distinction of 5.2.2 cannot hold as printed (with ``gamma_l`` in (-pi, 0)
   and ``gamma_r`` in (0, pi) its first case never holds). Read with the surface normals'
   tilts ``t_lo = atan(-max g)`` and ``t_hi = atan(-min g)`` of the steepest slopes ``g(y)``
@@ -24,7 +29,10 @@ Reading of the thesis where it is ambiguous (docs/deviations.md):
   g``, both flanks of an object visible) ``c = (t_lo + t_hi) / 2 + c_m``; when only one flank
   is visible, the approach turns towards being antiparallel to that flank's steepest normal,
   ``c = (rho t + c_m) / (1 + rho)``; ``c_m = atan(-mean g)`` is the mean normal (the thesis'
-  ``gamma_m``) and ``rho`` the certainty (0.5);
+  ``gamma_m``) and ``rho`` the certainty (0.5). It enters the adapted c with
+  :attr:`LateralConfig.gamma_weight`, 0 by default (a deviation): on the same trials c alone
+  cost the planar model's grasps 17 points with this sign and 7.5 with the other (76.0 and
+  85.5 against 93.0 %);
 * the collision interval of 5.2.3 is computed numerically rather than by its closed form
   (printed garbled): the hand above the fingers is a rectangle (``d_l`` to ``d_u`` along the
   finger axis, ``2 r`` wide) turned about the TCP, and so are the fingers themselves from
@@ -84,6 +92,9 @@ class LateralConfig:
     """The palm must stay this far above every surface of the profile."""
     step_rad: float = 0.02
     """Resolution of the collision interval's search."""
+    gamma_weight: float = 0.0
+    """Weight of 5.2.2's gamma in the adapted c: 1 is the thesis' controller, 0 (the default,
+    a deviation measured in the module's docstring) keeps c planar."""
 
     def __post_init__(self) -> None:
         if self.certainty < 0:
@@ -96,6 +107,8 @@ class LateralConfig:
             raise ValueError("window_across_m and weight_sigma_fingers must be positive")
         if self.clearance_m < 0:
             raise ValueError(f"clearance_m must be >= 0, got {self.clearance_m}")
+        if not 0.0 <= self.gamma_weight <= 1.0:
+            raise ValueError(f"gamma_weight must be in [0, 1], got {self.gamma_weight}")
 
 
 @dataclass(frozen=True)
@@ -172,7 +185,8 @@ def _nanmean(values: np.ndarray, weights: np.ndarray | None = None) -> float:
 def model_angles(
     window: HeightWindow, width_m: float, gripper: GripperModel, config: LateralConfig
 ) -> tuple[float, float]:
-    """The controller ``C_bc`` of 5.2.2 on a height window (:func:`height_window`): ``(b, c)``.
+    """The controller ``C_bc`` of 5.2.2 on a height window (:func:`height_window`): ``(b, c)``,
+    c weighted by ``config.gamma_weight``.
 
     The gradient window spans the open jaws along the closing direction (``d_x`` = half the
     pre-shaped ``width_m`` plus a finger's thickness) and ``config.window_across_m`` across.
@@ -184,11 +198,11 @@ def model_angles(
     ds_dv, ds_du = np.gradient(patch, window.step_m)
     sigma = config.weight_sigma_fingers * gripper.finger_width_m
     weight = np.broadcast_to(np.exp(-0.5 * (v[in_v] / sigma) ** 2)[:, None], patch.shape)
-    b = float(np.arctan(_nanmean(ds_dv, weight)))
+    b = float(np.arctan(-_nanmean(ds_dv, weight)))
     slopes = np.array([_nanmean(row) for row in ds_du])
     c_mean = float(np.arctan(-_nanmean(ds_du)))
     if slopes.size == 0:
-        return b, c_mean
+        return b, config.gamma_weight * c_mean
     tilt_lo, tilt_hi = np.arctan(-slopes.max()), np.arctan(-slopes.min())
     rho = config.certainty
     if slopes.min() <= 0 <= slopes.max():
@@ -197,7 +211,7 @@ def model_angles(
         c = (rho * tilt_hi + c_mean) / (1 + rho)
     else:  # rises towards +x only: the flank faces -x
         c = (rho * tilt_lo + c_mean) / (1 + rho)
-    return b, float(c)
+    return b, float(config.gamma_weight * c)
 
 
 def _max_profile(window: HeightWindow, keep_axis: int, extent: np.ndarray) -> np.ndarray:

@@ -2,6 +2,7 @@
 on height maps whose answer is known: planes, ramps and walls."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -39,25 +40,32 @@ def test_a_flat_floor_keeps_the_grasp_planar_and_every_tilt_free():
     assert angles.c_free == pytest.approx((-limit, limit), abs=0.021)
 
 
+THESIS_GAMMA = LateralConfig(gamma_weight=1.0)
+"""5.2.2's controller with its gamma (the default keeps c planar)."""
+
+
 @pytest.mark.parametrize("a", [0.0, 0.6, -1.2, math.pi / 2])
-def test_on_a_sloped_plane_the_finger_axis_is_the_surface_normal(a):
+def test_on_a_sloped_plane_b_leans_up_the_slope_and_gamma_follows_the_normal(a):
     slope = np.array([0.15, -0.25])  # ds/dx, ds/dy in the bin frame
     heights = heights_of(lambda x, y: slope[0] * x + slope[1] * y)
-    angles = lateral_angles(heights, CAMERA, 0.0, 0.0, 0.03, a, 0.05)
-    normal = np.array([-slope[0], -slope[1], 1.0]) / np.linalg.norm([*slope, 1.0])
-    axis = finger_axis(angles.b, angles.c, a)
-    assert np.degrees(np.arccos(np.clip(axis @ normal, -1, 1))) < 1.0, angles
-    # Either angle alone follows its own slope: tan b = ds/dv, tan c = -ds/du.
     cos, sin = math.cos(a), math.sin(a)
     along, across = slope @ [cos, sin], slope @ [-sin, cos]
-    assert angles.b_model == pytest.approx(math.atan(across), abs=0.01)
-    assert angles.c_model == pytest.approx(math.atan(-along), abs=0.01)
+    angles = lateral_angles(heights, CAMERA, 0.0, 0.0, 0.03, a, 0.05)
+    # b with the sign of 5.2.2 as printed: tan b = -ds/dv; c planar by default.
+    assert angles.b_model == pytest.approx(math.atan(-across), abs=0.01)
+    assert angles.c_model == 0.0 and angles.c == 0.0
+    # The finger axis leans towards the rising side across the jaws.
+    axis = finger_axis(angles.b, 0.0, a)
+    assert axis[:2] @ np.array([-sin, cos]) * across > 0
+    gamma = lateral_angles(heights, CAMERA, 0.0, 0.0, 0.03, a, 0.05, config=THESIS_GAMMA)
+    assert gamma.c_model == pytest.approx(math.atan(-along), abs=0.01)
+    assert gamma.b_model == pytest.approx(angles.b_model)
 
 
 def test_steep_slopes_are_cropped_to_the_maximum_tilt():
     angles = lateral_angles(heights_of(lambda x, y: 1.5 * y), CAMERA, 0.0, 0.0, 0.02, 0.0, 0.05)
-    assert angles.b_model == pytest.approx(math.atan(1.5), abs=0.01)
-    assert angles.b <= LateralConfig().max_tilt_rad + 1e-9
+    assert angles.b_model == pytest.approx(math.atan(-1.5), abs=0.01)
+    assert angles.b >= -LateralConfig().max_tilt_rad - 1e-9
 
 
 def wall_at_v(offset_m: float, height_m: float = 0.2):
@@ -76,9 +84,9 @@ def test_a_wall_beside_the_jaws_blocks_the_tilt_towards_it_and_leaves_the_other_
 
 
 def test_a_tilt_is_clipped_into_its_free_interval():
-    # A slope that asks for b < 0 (leaning towards +y) next to a wall at +y.
+    # A slope rising towards +y asks for b < 0 (leaning towards +y), next to a wall at +y.
     def surface(x, y):
-        return np.where(y > 0.045, 0.2, -0.4 * y)
+        return np.where(y > 0.045, 0.2, 0.4 * y)
 
     angles = lateral_angles(heights_of(surface), CAMERA, 0.0, 0.0, 0.03, 0.0, 0.05)
     assert angles.b_model < -0.3
@@ -94,14 +102,24 @@ def test_a_palm_that_already_touches_keeps_the_planar_grasp():
 
 def test_a_ridge_under_the_jaws_keeps_c_planar_and_a_lone_flank_turns_c_towards_its_normal():
     ridge = lateral_angles(
-        heights_of(lambda x, y: 0.05 - 0.5 * np.abs(x)), CAMERA, 0.0, 0.0, 0.04, 0.0, 0.05
+        heights_of(lambda x, y: 0.05 - 0.5 * np.abs(x)),
+        CAMERA,
+        0.0,
+        0.0,
+        0.04,
+        0.0,
+        0.05,
+        config=THESIS_GAMMA,
     )
     assert abs(ridge.c) < 0.02, ridge
     # A flank falling towards +x (slope -0.6) and flat beyond: the mean normal leans to +x.
-    flank = lateral_angles(
-        heights_of(lambda x, y: np.clip(-0.6 * x, -0.01, 0.03)), CAMERA, 0.0, 0.0, 0.02, 0.0, 0.05
-    )
+    flank_heights = heights_of(lambda x, y: np.clip(-0.6 * x, -0.01, 0.03))
+    flank = lateral_angles(flank_heights, CAMERA, 0.0, 0.0, 0.02, 0.0, 0.05, config=THESIS_GAMMA)
     assert flank.c > 0.05, flank
+    half = replace(THESIS_GAMMA, gamma_weight=0.5)
+    weighted = lateral_angles(flank_heights, CAMERA, 0.0, 0.0, 0.02, 0.0, 0.05, config=half)
+    assert weighted.c_model == pytest.approx(0.5 * flank.c_model)
+    assert lateral_angles(flank_heights, CAMERA, 0.0, 0.0, 0.02, 0.0, 0.05).c == 0.0
 
 
 def test_the_window_is_sampled_in_the_gripper_frame():
@@ -117,6 +135,8 @@ def test_the_window_is_sampled_in_the_gripper_frame():
 def test_bad_parameters_are_refused():
     with pytest.raises(ValueError, match="max_tilt_rad"):
         LateralConfig(max_tilt_rad=2.0)
+    with pytest.raises(ValueError, match="gamma_weight"):
+        LateralConfig(gamma_weight=1.5)
     with pytest.raises(ValueError, match="finger_length_m"):
         GripperModel(finger_length_m=0.0)
 
@@ -131,7 +151,7 @@ def test_a_tilted_hand_rises_so_that_its_lowest_fingertip_stays_at_the_planar_he
         gripper.finger_width_m / 2 * math.sin(0.3)
     )
     floor = heights_of(lambda x, y: 0.1 * x)  # a ramp: c != 0
-    adapter = LateralAdapter(gripper)
+    adapter = LateralAdapter(gripper, THESIS_GAMMA)
     depth = CAMERA.z_to_depth(floor).astype(np.float32)
     pose, angles = adapter.adapt(depth, CAMERA, Pose(0.0, 0.0, 0.02, 0.0), 0.05)
     assert angles.c != 0.0

@@ -444,10 +444,10 @@ def test_the_tilt_search_tilts_a_colliding_grasp_clear_before_ruling_it_out(
         )
         assert searching.last_reselections <= checked.last_reselections
         if searching.last_reselections < checked.last_reselections:
-            # Kept a grasp the plain check ruled out, tilted to the least angles that clear.
+            # Kept a grasp the plain check ruled out, turned to the least angles that clear
+            # (the planar ones first: an adapted tilt may be what collided).
             tilted_clear += 1
             expected = clear_tilt(usable, CELL_CAMERA, chosen.pose, chosen.gripper_width_m, hand)
-            assert not chosen.pose.is_planar
             assert (expected.b, expected.c) == (chosen.pose.b, chosen.pose.c)
             assert expected.z == pytest.approx(chosen.pose.z)
     assert tilted_clear >= 1, "some colliding grasp of the untrained network should tilt clear"
