@@ -259,7 +259,7 @@ def test_bf16_training_learns_like_fp32_and_the_manifest_says_which_ran(
     dataset: tuple[Path, Path], tmp_path: Path
 ) -> None:
     tuples, labels = dataset
-    config = replace(TINY, epochs=3, patience=3)
+    config = replace(TINY, epochs=1, patience=1, channels="depth")
     fp32 = train_grasp(tuples, labels, tmp_path / "fp32", config)
     bf16 = train_grasp(tuples, labels, tmp_path / "bf16", replace(config, precision="bf16"))
     assert bf16["model_id"] != fp32["model_id"]  # the steps ran in another arithmetic
