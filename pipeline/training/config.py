@@ -70,8 +70,9 @@ class TrainGraspConfig:
     """Arithmetic of the training steps' forward passes (grasp, shift, the semantic
     manipulation network, the actor-critic; not the object network's pretraining):
     ``"fp32"``; ``"bf16"``, under ``torch.autocast("cpu", torch.bfloat16)`` (the weights,
-    the optimiser, the loss and validation stay fp32; about 2x the windows per second on a
-    CPU with native bf16, ``benchmarks/train_throughput.py``, emulated and slow elsewhere);
+    the optimiser, the loss and validation stay fp32; 1.1-1.4x the windows per second of the
+    grasp network on 2 Zen 4 cores with native bf16, ``benchmarks/train_throughput.py``,
+    emulated and slow elsewhere);
     ``"auto"``: bf16 where the CPU computes it natively (:func:`pipeline.cpu.native_bf16`),
     else fp32."""
 
