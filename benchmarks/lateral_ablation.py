@@ -33,8 +33,6 @@ class PartialAdapter(LateralAdapter):
     mode: str = "both"
 
     def adapt(self, depth, camera, pose, width_m):
-        if self.mode == "default":
-            return LateralAdapter(self.gripper).adapt(depth, camera, pose, width_m)
         _, angles = super().adapt(depth, camera, pose, width_m)
         b = angles.b if self.mode in ("b", "both", "both_without_lift") else 0.0
         c = angles.c if self.mode in ("c", "both", "both_without_lift") else 0.0
@@ -61,11 +59,13 @@ def main() -> None:
     scenario = Scenario.parse(args.scenario)
     rates = {}
     for mode in MODES:
-        controller.lateral = (
-            None
-            if mode == "planar"
-            else PartialAdapter(gripper_model(cell), THESIS_GAMMA, mode=mode)
-        )
+        gripper = gripper_model(cell)
+        if mode == "planar":
+            controller.lateral = None
+        elif mode == "default":
+            controller.lateral = LateralAdapter(gripper)
+        else:
+            controller.lateral = PartialAdapter(gripper, THESIS_GAMMA, mode=mode)
         result = evaluate_scenario(controller, cell, scenario, args.trials, args.seed)
         rates[mode] = result.grasp_rate
         print(
