@@ -34,7 +34,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pipeline.actor_critic_controller import ActorCriticController
 from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.artifacts import (
     INT8_ONNX_FILE,
@@ -59,6 +58,7 @@ from pipeline.geometry import (
 from pipeline.inference.backends import BACKENDS, DEFAULT_BACKEND, resolve_backend
 from pipeline.networks import ACTOR_CRITIC_NETWORK, STRIDE, ActorCriticFCN, GraspFCN
 from pipeline.resample import resample_color, resample_depth
+from pipeline.tasks.actor_critic.controller import ActorCriticController
 from pipeline.windows import (
     CHANNELS_RGBD,
     HEIGHT_SCALE_M,

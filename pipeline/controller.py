@@ -20,7 +20,7 @@ bf16 PyTorch; ``"auto"`` by default) in :mod:`pipeline.inference.backends`, the 
 network image in :mod:`pipeline.inference.plan`.
 
 A semantic grasping model (section 5.5) takes the object embedding as a second input:
-:class:`pipeline.semantic.SemanticController` supplies it through
+:class:`pipeline.tasks.semantic.controller.SemanticController` supplies it through
 :meth:`GraspController._network`. :class:`GraspController` itself refuses such a model.
 
 About 510 lines, on purpose: the controller is one decision's path (infer, heatmap, select,
@@ -167,7 +167,7 @@ def _check_manifest(manifest: ModelManifest, semantic: bool = False) -> None:
     if manifest.network == SEMANTIC_NETWORK and not semantic:
         raise ArtifactError(
             f"a {SEMANTIC_NETWORK!r} network needs an object image: use "
-            "pipeline.semantic.SemanticController"
+            "pipeline.tasks.semantic.controller.SemanticController"
         )
     if semantic and manifest.network != SEMANTIC_NETWORK:
         raise ArtifactError(

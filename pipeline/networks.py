@@ -370,7 +370,7 @@ class ActorCriticFCN(nn.Module):
     :func:`actor_critic_channels` channels (the graph a controller runs, split by
     :func:`unpack_actor_critic`);
     :meth:`critic` scores any action, e.g. a recorded one in training. Losses and noise are
-    in :mod:`pipeline.actor_critic`.
+    in :mod:`pipeline.tasks.actor_critic.losses`.
     """
 
     def __init__(

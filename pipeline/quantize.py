@@ -40,7 +40,7 @@ from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.inference.backends import OnnxBackend, onnx_session
 from pipeline.object_image import SEMANTIC_NETWORK
 from pipeline.schema import camera_of, decode_color_png, decode_depth_png
-from pipeline.semantic import SemanticController
+from pipeline.tasks.semantic.controller import SemanticController
 
 AGREEMENT_REWARD_TOLERANCE = 0.02
 """An int8 decision agrees if its fp32 reward is at most this far below the fp32 best."""

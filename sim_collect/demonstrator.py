@@ -18,7 +18,7 @@ imitates them chose grasps whose pads landed on neighbours). With no such succes
 ``max_tries`` the first try is executed (logged as what it gave).
 
 Logged with policy ``"demonstrator"``: the behaviour-cloning labels (eq. 5.6,
-:mod:`pipeline.labels.actor_critic`) take its successful grasps as the demonstrated ones. It
+:mod:`pipeline.tasks.actor_critic.labels`) take its successful grasps as the demonstrated ones. It
 must never stand in for a learned policy in an evaluation.
 """
 

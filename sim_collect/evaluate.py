@@ -28,9 +28,9 @@ import numpy as np
 import torch
 
 from pipeline.controller import GraspController
-from pipeline.evaluation.grasp import HeatmapSample
 from pipeline.repeat_guard import RepeatGuard
 from pipeline.selection import SelectionError
+from pipeline.tasks.grasp.evaluation import HeatmapSample
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.objects import sample_objects

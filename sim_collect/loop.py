@@ -65,8 +65,8 @@ class ShardSpec:
     """Selection strategy spec of the ``"model"`` policy (:mod:`pipeline.selection`)."""
     task: str = "grasp"
     """``"grasp"``: the bin-picking loop of this module; ``"shift"``: the shifting loop of
-    :mod:`sim_collect.shift_loop` (section 5.4.1); ``"semantic"``: bin picking with object
-    images (:mod:`sim_collect.semantic_loop`, section 5.5.3)."""
+    :mod:`sim_collect.tasks.shift.loop` (section 5.4.1); ``"semantic"``: bin picking with object
+    images (:mod:`sim_collect.tasks.semantic.loop`, section 5.5.3)."""
     controller_url: str | None = None
     """The controller service a model policy (every task's ``"model"``, the place task's
     ``"grasp_model"``) calls instead of loading ``model_dir`` (:mod:`pipeline.serve`)."""

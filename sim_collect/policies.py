@@ -24,7 +24,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline.actor_critic_controller import ActorCriticController, is_actor_critic
 from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.controller import GraspController
 from pipeline.geometry import (
@@ -40,6 +39,7 @@ from pipeline.grasp_height import action_height, jaws_inside_bin
 from pipeline.inference.backends import DEFAULT_BACKEND
 from pipeline.selection import parse_strategy
 from pipeline.service.client import ControllerClient
+from pipeline.tasks.actor_critic.controller import ActorCriticController, is_actor_critic
 from sim_collect.config import CellConfig
 from sim_collect.oracle import LOOKAHEAD_TRIES, GraspCandidate, Oracle, OracleChoice
 from sim_collect.primitives import PrimitiveResult, grasp

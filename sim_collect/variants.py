@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from pipeline.actor_critic_controller import ActorCriticController, is_actor_critic
 from pipeline.adaptive import LateralAdapter
 from pipeline.config import load_config
 from pipeline.controller import GraspController
 from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
+from pipeline.tasks.actor_critic.controller import ActorCriticController, is_actor_critic
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import (
     ORACLE_MODES,

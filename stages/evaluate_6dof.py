@@ -17,7 +17,7 @@ import polars as pl
 from tqdm import tqdm
 
 from pipeline.artifacts import load_manifest
-from pipeline.reports.six_dof import tilt_figure, write_report
+from pipeline.tasks.six_dof.report import tilt_figure, write_report
 from sim_collect.evaluate import oracle_process
 from sim_collect.variants import VariantsConfig, evaluate_variant
 from stages.params import load_section

@@ -21,7 +21,7 @@ import torch
 from tqdm import tqdm
 
 from pipeline.artifacts import load_manifest, load_torch_model
-from pipeline.reports.actor_critic import write_report
+from pipeline.tasks.actor_critic.report import write_report
 from pipeline.windows import crop_windows
 from sim_collect.cell import Cell
 from sim_collect.evaluate import EVAL_SCENE, oracle_process

@@ -23,16 +23,16 @@ from tqdm import tqdm
 from pipeline.artifacts import load_torch_model
 from pipeline.config import load_config
 from pipeline.controller import GraspController
-from pipeline.evaluation.grasp import (
+from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, HEIGHT_RULES
+from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
+from pipeline.repeat_guard import RADIUS_M
+from pipeline.tasks.grasp.evaluation import (
     HeatmapSample,
     max_reward_vs_resolution,
     percentile_summary,
     score_on_final_validation,
 )
-from pipeline.grasp_height import DEFAULT_HEIGHT_RULE, HEIGHT_RULES
-from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
-from pipeline.repeat_guard import RADIUS_M
-from pipeline.reports.grasp import (
+from pipeline.tasks.grasp.report import (
     dataset_size_figure,
     heatmap_figure,
     resolution_figure,

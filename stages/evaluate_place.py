@@ -1,14 +1,14 @@
 """DVC stage ``evaluate_place``: closed-loop evaluation of pick-and-place (section 6.7).
 
-Runs the experiments of :mod:`sim_collect.evaluate_place` in the simulated cell with the
+Runs the experiments of :mod:`sim_collect.tasks.place.trials` in the simulated cell with the
 exported pick-and-place model -- placement error of trained and unknown objects, isolated and
 in clutter, default and separated (Fig. 6.8), 1-out-of-5 selection against template matching
 and random (Fig. 6.10), multi-step goals (Fig. 6.11), one decision's heatmaps (Fig. 6.6) --
 and writes ``report.md``, the PNG figures and ``metrics.json`` to ``--out``
-(:mod:`pipeline.reports.place`).
+(:mod:`pipeline.tasks.place.report`).
 
 Params section ``evaluate_place``: the fields of
-:class:`sim_collect.evaluate_place.EvaluatePlaceConfig`, plus an optional ``cell`` mapping of
+:class:`sim_collect.tasks.place.trials.EvaluatePlaceConfig`, plus an optional ``cell`` mapping of
 :class:`sim_collect.config.CellConfig` fields for the evaluation cell.
 """
 
@@ -19,10 +19,10 @@ import time
 from pathlib import Path
 
 from pipeline.artifacts import ArtifactError, load_manifest
-from pipeline.place import PickPlaceController
-from pipeline.reports.place import headline_lines, write_report
+from pipeline.tasks.place.controller import PickPlaceController
+from pipeline.tasks.place.report import headline_lines, write_report
 from sim_collect.config import CellConfig
-from sim_collect.evaluate_place import EvaluatePlaceConfig, evaluate_place
+from sim_collect.tasks.place.trials import EvaluatePlaceConfig, evaluate_place
 from stages.params import load_section
 
 SECTION = "evaluate_place"
@@ -46,7 +46,7 @@ TRAINING_KEYS = (
     "num_cross_split_samples",
     "onnx_parity_max_abs_diff",
 )
-"""Model manifest metrics shown in the report (pipeline.training.place, pipeline.export), with
+"""Model manifest metrics shown in the report (pipeline.tasks.place.training, pipeline.export), with
 every ``val_rp_accuracy_<kind>`` (the merge NN's validation accuracy per hindsight kind)."""
 PER_KIND_PREFIX = "val_rp_accuracy_"
 

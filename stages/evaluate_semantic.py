@@ -18,21 +18,21 @@ from tqdm import tqdm
 from pipeline.artifacts import ArtifactError
 from pipeline.config import load_config
 from pipeline.controller import GraspController
-from pipeline.evaluation.semantic import TimingRow
 from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
-from pipeline.reports.semantic import write_report
-from pipeline.semantic import DEFAULT_OBJECT_WEIGHT, SemanticController
+from pipeline.tasks.semantic.controller import DEFAULT_OBJECT_WEIGHT, SemanticController
+from pipeline.tasks.semantic.evaluation import TimingRow
+from pipeline.tasks.semantic.report import write_report
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import ORACLE_MODES, Scenario, oracle_process, share_cores_with_oracle
-from sim_collect.evaluate_semantic import (
+from sim_collect.objects import SEMANTIC_CLASSES
+from sim_collect.oracle import LOOKAHEAD_TRIES
+from sim_collect.tasks.semantic.trials import (
     TIMING_VARIANTS,
     evaluate_semantic_oracle,
     evaluate_semantic_scenario,
     object_weight_sweep,
     warm_up,
 )
-from sim_collect.objects import SEMANTIC_CLASSES
-from sim_collect.oracle import LOOKAHEAD_TRIES
 from stages.params import load_section
 
 TRAINING_KEYS = (

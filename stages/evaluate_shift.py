@@ -18,20 +18,20 @@ from pathlib import Path
 from tqdm import tqdm
 
 from pipeline.config import load_config
-from pipeline.evaluation.grasp import percentile_summary
-from pipeline.evaluation.shift import ShiftHeatmapSample
 from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
-from pipeline.labels.shift import read_shift_labels
 from pipeline.repeat_guard import RADIUS_M
-from pipeline.reports.shift import (
+from pipeline.tasks.grasp.evaluation import percentile_summary
+from pipeline.tasks.shift.controller import GRASP_THRESHOLD, SHIFT_THRESHOLD, CombinedController
+from pipeline.tasks.shift.evaluation import ShiftHeatmapSample
+from pipeline.tasks.shift.labels import read_shift_labels
+from pipeline.tasks.shift.report import (
     shift_heatmap_figure,
     threshold_sweep_figure,
     write_report,
 )
-from pipeline.shifting import GRASP_THRESHOLD, SHIFT_THRESHOLD, CombinedController
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import ORACLE_MODES, Scenario, oracle_process, share_cores_with_oracle
-from sim_collect.evaluate_shift import (
+from sim_collect.tasks.shift.trials import (
     evaluate_shift_oracle_of_folder,
     evaluate_shift_scenario,
     threshold_sweep,

@@ -2,7 +2,7 @@
 
 Reads a section of the params file (``--section``, default ``label_actor_critic``: collisions
 as failures, the noise samples per demonstration of eq. 5.6, the seed) and writes the label table of
-:mod:`pipeline.labels.actor_critic` (section 5.3.2), referencing the tuples by ``index``.
+:mod:`pipeline.tasks.actor_critic.labels` (section 5.3.2), referencing the tuples by ``index``.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pathlib import Path
 
 from pipeline.exclusions import read_exclusions
 from pipeline.geometry import GRASP_WIDTHS_M
-from pipeline.labels.actor_critic import ActorCriticLabelConfig, label_actor_critic
+from pipeline.tasks.actor_critic.labels import ActorCriticLabelConfig, label_actor_critic
 from stages.params import add_exclusions_argument, load_section
 
 

@@ -12,7 +12,7 @@ import argparse
 from pathlib import Path
 
 from pipeline.exclusions import read_exclusions
-from pipeline.labels.contrastive import (
+from pipeline.tasks.semantic.labels import (
     ContrastiveLabelConfig,
     contrastive_summary,
     label_contrastive,

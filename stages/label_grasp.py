@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 
 from pipeline.exclusions import read_exclusions
-from pipeline.labels.grasp import GraspLabelConfig, label_grasp
+from pipeline.tasks.grasp.labels import GraspLabelConfig, label_grasp
 from stages.params import add_exclusions_argument, load_section
 
 

@@ -3,7 +3,7 @@
 Pairs the grasp window of every successful, stable pick-and-place with place image pairs from
 the data distribution (hindsight, further hindsight) and the noise distribution (negative
 foresight, augmented hindsight, goal, other hindsight), and writes them as a label table that
-references the tuples by index (pipeline/labels/hindsight.py). Reads the ``label_hindsight``
+references the tuples by index (pipeline/tasks/place/labels.py). Reads the ``label_hindsight``
 params section (``further_hindsight_steps``, ``augmented_per_place``, ``other_per_place``,
 ``jiggle_max_m``, ``jiggle_max_rad``, ``seed``).
 """
@@ -14,7 +14,7 @@ import argparse
 from pathlib import Path
 
 from pipeline.exclusions import read_exclusions
-from pipeline.labels.hindsight import HindsightLabelConfig, label_hindsight
+from pipeline.tasks.place.labels import HindsightLabelConfig, label_hindsight
 from stages.params import add_exclusions_argument, load_section
 
 

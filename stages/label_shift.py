@@ -13,7 +13,7 @@ from pathlib import Path
 
 from pipeline.artifacts import ArtifactError
 from pipeline.exclusions import read_exclusions
-from pipeline.labels.shift import ShiftLabelConfig, label_shift
+from pipeline.tasks.shift.labels import ShiftLabelConfig, label_shift
 from stages.params import add_exclusions_argument, load_section
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.training.actor_critic import TrainActorCriticConfig, train_actor_critic
+from pipeline.tasks.actor_critic.training import TrainActorCriticConfig, train_actor_critic
 from stages.params import load_section
 
 

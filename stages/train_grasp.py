@@ -10,7 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.training import TrainGraspConfig, train_grasp
+from pipeline.tasks.grasp.training import train_grasp
+from pipeline.training.config import TrainGraspConfig
 from stages.params import load_section
 
 

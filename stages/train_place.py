@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.training.place import TrainPlaceConfig, train_place
+from pipeline.tasks.place.training import TrainPlaceConfig, train_place
 from stages.params import load_section
 
 

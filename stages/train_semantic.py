@@ -14,8 +14,8 @@ import argparse
 from pathlib import Path
 
 from pipeline.artifacts import ArtifactError
+from pipeline.tasks.semantic.training import train_semantic
 from pipeline.training.config import TrainSemanticConfig
-from pipeline.training.semantic import train_semantic
 from stages.params import load_section
 
 

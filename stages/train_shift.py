@@ -13,8 +13,8 @@ import argparse
 from pathlib import Path
 
 from pipeline.artifacts import ArtifactError
+from pipeline.tasks.shift.training import train_shift
 from pipeline.training.config import TrainShiftConfig
-from pipeline.training.shift import train_shift
 from stages.params import load_section
 
 

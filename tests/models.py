@@ -35,8 +35,8 @@ from pipeline.networks import (
     SemanticGraspFCN,
 )
 from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M
+from pipeline.tasks.shift.training import combine, combined_manifest
 from pipeline.training.config import TrainShiftConfig
-from pipeline.training.shift import combine, combined_manifest
 from pipeline.windows import CHANNELS_RGBD
 
 

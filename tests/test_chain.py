@@ -26,16 +26,16 @@ from pipeline.artifacts import (
 )
 from pipeline.geometry import SHIFT_BIN_INNER_M, SHIFT_DIRECTIONS
 from pipeline.inference.backends import resolve_backend
-from pipeline.labels.shift import EXCLUDED_FLAGS, read_shift_labels
 from pipeline.messages import ACTION_TOPIC, read_log
 from pipeline.schema import read_tuples
+from pipeline.tasks.shift.labels import EXCLUDED_FLAGS, read_shift_labels
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import Scenario, evaluate_oracle
-from sim_collect.evaluate_place import observe_scene
-from sim_collect.evaluate_semantic import evaluate_semantic_oracle
 from sim_collect.objects import sample_objects
-from sim_collect.place_policies import ModelPickPlacePolicy
+from sim_collect.tasks.place.policies import ModelPickPlacePolicy
+from sim_collect.tasks.place.trials import observe_scene
+from sim_collect.tasks.semantic.trials import evaluate_semantic_oracle
 from stages import (
     collect,
     convert,

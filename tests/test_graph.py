@@ -23,10 +23,13 @@ def test_dvc_yaml_is_what_the_graph_writes():
 def test_code_dependencies_follow_imports_inside_functions_too():
     deps = code_dependencies("stages.collect")
     assert "stages/collect.py" in deps and "sim_collect/scene.py" in deps
-    # sim_collect/place_policies.py imports pipeline.place only inside a function
-    assert "pipeline/place.py" in code_dependencies("sim_collect.place_policies")
+    # sim_collect/tasks/place/policies.py imports pipeline.tasks.place.controller only inside a
+    # function
+    assert "pipeline/tasks/place/controller.py" in code_dependencies(
+        "sim_collect.tasks.place.policies"
+    )
     # ... and the collection imports a task's own modules by name, when that task runs
-    assert "sim_collect/place_policies.py" not in deps
+    assert "sim_collect/tasks/place/policies.py" not in deps
     # convert never needs the simulator or the networks
     convert = code_dependencies("stages.convert")
     assert not [d for d in convert if d.startswith("sim_collect/")]
@@ -63,53 +66,56 @@ def test_the_documented_dag_is_the_pipelines():
     assert documented.endswith(run.stdout), "regenerate docs/dag.md with `dvc dag --md`"
 
 
-TASK_MODULES = {
-    ("shift",): [
-        "sim_collect/shift_loop.py",
-        "sim_collect/shift_policies.py",
-        "sim_collect/evaluate_shift.py",
-        "sim_collect/oracle_shift.py",
-        "pipeline/shifting.py",
-        "pipeline/labels/shift.py",
-        "pipeline/training/shift.py",
-        "pipeline/reports/shift.py",
-    ],
-    ("semantic", "contrastive"): [
-        "sim_collect/semantic_loop.py",
-        "sim_collect/evaluate_semantic.py",
-        "pipeline/labels/contrastive.py",
-        "pipeline/training/semantic.py",
-        "pipeline/training/object_pretraining.py",
-        "pipeline/reports/semantic.py",
-        "pipeline/evaluation/semantic.py",
-    ],
-    ("place", "hindsight"): [
-        "sim_collect/place_loop.py",
-        "sim_collect/place_policies.py",
-        "sim_collect/evaluate_place.py",
-        "sim_collect/place_errors.py",
-        "pipeline/place.py",
-        "pipeline/labels/hindsight.py",
-        "pipeline/training/place.py",
-        "pipeline/training/place_samples.py",
-        "pipeline/reports/place.py",
-        "pipeline/reports/place_metrics.py",
-        "pipeline/reports/place_figures.py",
-        "pipeline/evaluation/place.py",
-    ],
-    ("6dof",): ["pipeline/reports/six_dof.py", "stages/evaluate_6dof.py"],
+TASK_MARKS = {
+    "shift": ("shift",),
+    "semantic": ("semantic", "contrastive"),
+    "place": ("place", "hindsight"),
+    "six_dof": ("6dof",),
+    "actor_critic": ("actor_critic",),
 }
-"""A task's own modules, by the words in its stages' names."""
+"""A task's folder -> the words in its stages' names."""
+SHARED = {
+    "pipeline/tasks/semantic/__init__.py": "imported with the semantic controller",
+    "pipeline/tasks/semantic/controller.py": "every export calibrates semantic models' int8",
+    "pipeline/tasks/actor_critic/__init__.py": "imported with the actor-critic controller",
+    "pipeline/tasks/actor_critic/controller.py": "every grasp collection's model policy runs it",
+    "pipeline/tasks/actor_critic/losses.py": "the actor-critic controller's action noise",
+    "pipeline/tasks/actor_critic/critic_probe.py": "a command of its own, in no stage",
+}
+"""Task modules that stages of other tasks import, and why."""
+
+
+def _task_modules(task: str) -> list[str]:
+    folders = [ROOT / "pipeline" / "tasks" / task, ROOT / "sim_collect" / "tasks" / task]
+    found = [p.relative_to(ROOT).as_posix() for f in folders for p in sorted(f.glob("*.py"))]
+    return [m for m in found if m not in SHARED]
 
 
 def test_a_change_in_one_tasks_code_reruns_only_that_tasks_stages():
-    """Every stage that depends on a task's own module is one of that task's stages: the
-    collection stages import only their own task's loop and policies (sim_collect.tasks)."""
+    """Every stage that depends on a module of a task's folder (``pipeline/tasks/<task>/``,
+    ``sim_collect/tasks/<task>/``) is one of that task's stages, except the few modules
+    :data:`SHARED` names: the collection stages import only their own task's loop and policies
+    (sim_collect.tasks)."""
     deps = {s.name: set(s.deps(_params())) for make in CHAINS for s in make().stages}
-    for marks, modules in TASK_MODULES.items():
+    for task, marks in TASK_MARKS.items():
+        modules = _task_modules(task)
+        assert len(modules) >= 2, task
         for module in modules:
-            assert (ROOT / module).is_file(), module
             users = {name for name, files in deps.items() if module in files}
             assert users, module
             foreign = sorted(name for name in users if not any(m in name for m in marks))
             assert not foreign, f"{module} reruns {foreign}"
+
+
+def test_every_task_folder_is_registered():
+    """A task's folders are the ones :mod:`pipeline.tasks` and :mod:`sim_collect.tasks` name."""
+    from pipeline.tasks import TASKS
+    from sim_collect.tasks import TASK_NAMES
+
+    assert sorted(p.parent.name for p in (ROOT / "pipeline" / "tasks").glob("*/__init__.py")) == (
+        sorted(TASKS)
+    )
+    simulated = sorted(
+        p.parent.name for p in (ROOT / "sim_collect" / "tasks").glob("*/__init__.py")
+    )
+    assert set(simulated) <= set(TASK_NAMES) and set(simulated) <= set(TASKS)

@@ -5,10 +5,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from pipeline.labels.contrastive import ContrastiveLabelConfig
-from pipeline.labels.hindsight import HindsightLabelConfig
+from pipeline.tasks.place.labels import HindsightLabelConfig
+from pipeline.tasks.place.training import TrainPlaceConfig
+from pipeline.tasks.semantic.labels import ContrastiveLabelConfig
 from pipeline.training.config import TrainGraspConfig, TrainSemanticConfig, TrainShiftConfig
-from pipeline.training.place import TrainPlaceConfig
 from sim_collect.config import CellConfig
 from stages.evaluate_place import load_config as load_evaluate_place_config
 from stages.evaluate_semantic import EvaluateSemanticConfig

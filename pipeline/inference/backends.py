@@ -6,7 +6,8 @@ where the folder has ``model_int8.onnx``, else ``"onnx"`` where it has ``model.o
 ``"torch"``:
 
 * ``"onnx"`` -- ONNX Runtime, fp32, the exported ``model.onnx`` (sessions from
-  :func:`onnx_session`, also used by the pick-and-place graphs of :mod:`pipeline.place`).
+  :func:`onnx_session`, also used by the pick-and-place graphs of
+  :mod:`pipeline.tasks.place.controller`).
 * ``"onnx-int8"`` -- ONNX Runtime on ``model_int8.onnx``: int8 weights and activations,
   calibrated on logged scenes and kept only where its decisions agree with fp32's
   (:mod:`pipeline.quantize`; grasp and grasp/shift FCNs exported with ``--calibration``).

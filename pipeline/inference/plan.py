@@ -1,9 +1,9 @@
 """What a controller evaluates for one camera and bin, and the checked network image.
 
-Shared by every controller (:mod:`pipeline.controller`, :mod:`pipeline.semantic`,
-:mod:`pipeline.place`). Work reduction: the output grid is that of the square canvas of
-:func:`pipeline.windows.canvas_size_px` (48 x 48 per rotation for the default bin), but per
-rotation only the rectangle of outputs that covers the bin mask is computed (about 60 % of the
+Shared by every controller (:mod:`pipeline.controller`, :mod:`pipeline.tasks.semantic.controller`,
+:mod:`pipeline.tasks.place.controller`). Work reduction: the output grid is that of the square
+canvas of :func:`pipeline.windows.canvas_size_px` (48 x 48 per rotation for the default bin), but
+per rotation only the rectangle of outputs that covers the bin mask is computed (about 60 % of the
 network's work for the default bin). Rotations of similar rectangles run as one batch
 (:class:`RotationGroup`). Outputs outside the evaluated rectangles are 0 and never valid.
 :class:`PlanCache` keeps the plans of one model, checks the camera's pixel size against the

@@ -58,8 +58,9 @@ class SceneField(BaseModel):
 
 
 class ExplorationField(BaseModel):
-    """The shift exploration of section 5.4.1 (:class:`pipeline.shifting.ShiftExploration`):
-    its thresholds on the bin's best grasp probability and the caller's current mode."""
+    """The shift exploration of section 5.4.1
+    (:class:`pipeline.tasks.shift.controller.ShiftExploration`): its thresholds on the bin's best
+    grasp probability and the caller's current mode."""
 
     low: float
     high: float
@@ -194,8 +195,9 @@ def place_request(
 
 @dataclass(frozen=True)
 class RemotePlaceDecision:
-    """A pick-and-place decision of the service (:class:`pipeline.place.PickPlaceDecision`
-    without the proposals and heatmaps)."""
+    """A pick-and-place decision of the service
+    (:class:`pipeline.tasks.place.controller.PickPlaceDecision` without the proposals and
+    heatmaps)."""
 
     model_id: str
     backend: str

@@ -1,9 +1,9 @@
 """The controller service: one model folder's controller over HTTP, built on FastAPI: a
 :class:`~pipeline.controller.GraspController` for a grasp or combined grasp/shift model, a
-:class:`~pipeline.semantic.SemanticController` for a semantic grasping one (each request then
-names its target by an object image); a pick-and-place model
-(:class:`~pipeline.place.PickPlaceController`, Fig. 6.7) decides at ``POST /v1/place`` on a
-grasp scene, a place scene and its goal image.
+:class:`~pipeline.tasks.semantic.controller.SemanticController` for a semantic grasping one (each
+request then names its target by an object image); a pick-and-place model
+(:class:`~pipeline.tasks.place.controller.PickPlaceController`, Fig. 6.7) decides at ``POST
+/v1/place`` on a grasp scene, a place scene and its goal image.
 
 ``POST /v1/decide`` takes a :class:`~pipeline.service.protocol.DecideRequest` and answers the
 decision (pose, primitive, estimated reward, the controller's timings); ``GET /v1/health``
@@ -31,10 +31,7 @@ from pipeline.controller import GraspController
 from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.inference.backends import DEFAULT_BACKEND
 from pipeline.object_image import SEMANTIC_NETWORK
-from pipeline.place import BACKEND_NAMES as PLACE_BACKENDS
-from pipeline.place import PLACE_NETWORK, PickPlaceController
 from pipeline.selection import parse_strategy
-from pipeline.semantic import SemanticController
 from pipeline.service.protocol import (
     API_PREFIX,
     ArrayField,
@@ -43,7 +40,10 @@ from pipeline.service.protocol import (
     SceneField,
     decode_array,
 )
-from pipeline.shifting import ShiftExploration
+from pipeline.tasks.place.controller import BACKEND_NAMES as PLACE_BACKENDS
+from pipeline.tasks.place.controller import PLACE_NETWORK, PickPlaceController
+from pipeline.tasks.semantic.controller import SemanticController
+from pipeline.tasks.shift.controller import ShiftExploration
 
 MAX_REQUEST_BYTES = 32 * 1024 * 1024
 """Largest request body accepted by default (a 1024 x 1024 RGB-D image is about 19 MB)."""

@@ -1,6 +1,3 @@
-"""Training of the networks from tuples and labels (thesis sections 3.6 and 5.1.3)."""
-
-from pipeline.training.config import TrainGraspConfig
-from pipeline.training.grasp import train_grasp
-
-__all__ = ["TrainGraspConfig", "train_grasp"]
+"""The shared training of every task's network (thesis sections 3.6 and 5.1.3): the config,
+the windows dataset, the epoch loop, metrics, plots and the training folder. Each task's own
+training lives in ``pipeline/tasks/<task>/training.py``."""

@@ -20,8 +20,8 @@ from pipeline.artifacts import ArtifactError, load_manifest
 from pipeline.controller import GraspController
 from pipeline.geometry import BinGeometry
 from pipeline.object_image import SEMANTIC_NETWORK
-from pipeline.place import PLACE_NETWORK
 from pipeline.schema import camera_of, decode_color_png, decode_depth_png
+from pipeline.tasks.place.controller import PLACE_NETWORK
 
 CACHED_HEATMAPS = 64
 

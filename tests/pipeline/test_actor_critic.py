@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.actor_critic import (
+from pipeline.networks import output_size
+from pipeline.tasks.actor_critic.losses import (
     ACTION_LIMITS,
     ActorCriticFCN,
     action_noise,
@@ -14,8 +15,7 @@ from pipeline.actor_critic import (
     noise_actions,
     weighted_reward,
 )
-from pipeline.networks import output_size
-from pipeline.training.actor_critic import (
+from pipeline.tasks.actor_critic.training import (
     CriticWindows,
     TrainActorCriticConfig,
     critic_optimizer,

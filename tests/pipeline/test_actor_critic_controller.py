@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.actor_critic_controller import ActorCriticController, ActorCriticInference
 from pipeline.adaptive import GripperModel, LateralAdapter
 from pipeline.artifacts import ArtifactError, load_torch_model
 from pipeline.collision_check import collides
@@ -18,6 +17,7 @@ from pipeline.grasp_height import FLOOR_CLEARANCE_M, action_height
 from pipeline.inference.backends import fold_batch_norm
 from pipeline.inference.plan import usable_depth
 from pipeline.networks import ACTION_LIMITS
+from pipeline.tasks.actor_critic.controller import ActorCriticController, ActorCriticInference
 from tests.models import write_actor_critic_folder, write_model_folder
 from tests.pipeline.test_controller import BIN, CELL_CAMERA, scene_images
 

@@ -18,7 +18,6 @@ from mcap_protobuf.schema import register_schema as register_protobuf_schema
 from pipeline import messages as msg
 from pipeline.convert import ConvertWarning, convert_logs
 from pipeline.geometry import NETWORK_PIXEL_SIZE_M, Pose
-from pipeline.labels.grasp import GraspLabelConfig, grasp_labels
 from pipeline.resample import resample_color, resample_depth
 from pipeline.schema import (
     TUPLE_SCHEMA,
@@ -29,6 +28,7 @@ from pipeline.schema import (
 )
 from pipeline.stats import dataset_statistics
 from pipeline.stats import main as stats_main
+from pipeline.tasks.grasp.labels import GraspLabelConfig, grasp_labels
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, other_bin, run_shard
 from sim_collect.primitives import grasp

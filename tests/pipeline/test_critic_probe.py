@@ -5,13 +5,13 @@ import pytest
 import torch
 
 from pipeline.networks import ACTION_NAMES, ActorCriticFCN
-from pipeline.training.actor_critic import CriticWindows
-from pipeline.training.critic_probe import (
+from pipeline.tasks.actor_critic.critic_probe import (
     action_sweep,
     demonstration_ranking,
     main,
     observed_grasp_rates,
 )
+from pipeline.tasks.actor_critic.training import CriticWindows
 
 N = 24
 

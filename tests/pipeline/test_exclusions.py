@@ -19,10 +19,10 @@ from pipeline.exclusions import (
     read_exclusions,
     write_exclusions,
 )
-from pipeline.labels.contrastive import ContrastiveLabelConfig, label_contrastive
-from pipeline.labels.grasp import GraspLabelConfig, label_grasp, read_grasp_labels
-from pipeline.labels.hindsight import HindsightLabelConfig, label_hindsight, read_hindsight_labels
 from pipeline.schema import write_tuples
+from pipeline.tasks.grasp.labels import GraspLabelConfig, label_grasp, read_grasp_labels
+from pipeline.tasks.place.labels import HindsightLabelConfig, label_hindsight, read_hindsight_labels
+from pipeline.tasks.semantic.labels import ContrastiveLabelConfig, label_contrastive
 from tests.pipeline.test_labels_contrastive import _cases as object_cases
 from tests.pipeline.test_labels_grasp import _cases as grasp_cases
 from tests.pipeline.test_labels_hindsight import _cases as place_cases

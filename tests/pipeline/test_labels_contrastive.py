@@ -12,7 +12,10 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline.labels import LabelSchemaError
-from pipeline.labels.contrastive import (
+from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M
+from pipeline.schema import encode_color_png, encode_depth_png, write_tuples
+from pipeline.tasks.grasp.labels import read_grasp_labels
+from pipeline.tasks.semantic.labels import (
     CONTRASTIVE_LABEL_SCHEMA,
     NEGATIVE,
     POSITIVE,
@@ -24,9 +27,6 @@ from pipeline.labels.contrastive import (
     read_contrastive_labels,
     write_contrastive_labels,
 )
-from pipeline.labels.grasp import read_grasp_labels
-from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M
-from pipeline.schema import encode_color_png, encode_depth_png, write_tuples
 from stages import label_contrastive as stage
 from tests.pipeline.test_labels_grasp import tuple_row, tuple_table
 

@@ -11,7 +11,8 @@ import pytest
 
 from pipeline.geometry import GRASP_WIDTHS_M, NETWORK_PIXEL_SIZE_M
 from pipeline.labels import LabelSchemaError
-from pipeline.labels.grasp import (
+from pipeline.schema import TUPLE_SCHEMA, encode_depth_png, write_tuples
+from pipeline.tasks.grasp.labels import (
     GRASP_LABEL_SCHEMA,
     GraspLabelConfig,
     grasp_labels,
@@ -19,7 +20,6 @@ from pipeline.labels.grasp import (
     read_grasp_labels,
     write_grasp_labels,
 )
-from pipeline.schema import TUPLE_SCHEMA, encode_depth_png, write_tuples
 from stages import label_grasp as stage
 
 CAMERA_HEIGHT_M = 0.35

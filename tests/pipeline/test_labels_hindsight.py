@@ -15,7 +15,8 @@ import pyarrow as pa
 import pytest
 
 from pipeline.labels import label_metadata
-from pipeline.labels.hindsight import (
+from pipeline.schema import TUPLE_SCHEMA, encode_depth_png, write_tuples
+from pipeline.tasks.place.labels import (
     HINDSIGHT_LABEL_SCHEMA,
     KINDS,
     MIN_JIGGLE_M,
@@ -26,7 +27,6 @@ from pipeline.labels.hindsight import (
     label_hindsight,
     read_hindsight_labels,
 )
-from pipeline.schema import TUPLE_SCHEMA, encode_depth_png, write_tuples
 from stages import label_hindsight as stage
 from tests.pipeline.test_labels_grasp import tuple_row, tuple_table
 

@@ -27,8 +27,15 @@ from pipeline.geometry import (
 )
 from pipeline.grasp_height import jaws_inside_bin
 from pipeline.labels import LabelSchemaError
-from pipeline.labels.grasp import read_grasp_labels
-from pipeline.labels.shift import (
+from pipeline.schema import (
+    decode_color_png,
+    decode_depth_png,
+    encode_color_png,
+    encode_depth_png,
+    write_tuples,
+)
+from pipeline.tasks.grasp.labels import read_grasp_labels
+from pipeline.tasks.shift.labels import (
     SHIFT_LABEL_SCHEMA,
     ShiftLabelConfig,
     label_shift,
@@ -36,13 +43,6 @@ from pipeline.labels.shift import (
     shift_labels,
     shift_reward,
     window_max,
-)
-from pipeline.schema import (
-    decode_color_png,
-    decode_depth_png,
-    encode_color_png,
-    encode_depth_png,
-    write_tuples,
 )
 from pipeline.windows import canvas_size_px, crop_windows, network_input, output_poses
 from tests.models import write_model_folder

@@ -24,10 +24,14 @@ from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, place_height
 from pipeline.inference.plan import ControllerError
 from pipeline.networks import PickPlaceNet
-from pipeline.place import PickPlaceController, PickPlaceInference, sample_proposals
 from pipeline.resample import resample_color, resample_depth
 from pipeline.service.client import ControllerClient
 from pipeline.service.server import create_app
+from pipeline.tasks.place.controller import (
+    PickPlaceController,
+    PickPlaceInference,
+    sample_proposals,
+)
 from pipeline.windows import crop_windows, network_input, output_poses
 from tests.models import grasp_manifest, rehash, write_model_folder
 from tests.serving import Served
@@ -529,8 +533,8 @@ def test_the_sim_cells_place_policy_through_the_service_decides_as_in_process(
 ):
     """``--controller-url`` for the place task: the model policy's actions from POST /v1/place
     equal the in-process controller's with the generator seeded by the same draw."""
-    from sim_collect.place_policies import ModelPickPlacePolicy
     from sim_collect.policies import Observation
+    from sim_collect.tasks.place.policies import ModelPickPlacePolicy
 
     def observation(name: str, camera, bin_geometry) -> Observation:
         depth, color = images[f"{name}_depth"], images[f"{name}_color"]

@@ -21,7 +21,7 @@ from pipeline.export import export_model
 from pipeline.geometry import BinGeometry
 from pipeline.quantize import decision_agreement, logged_scenes, quantize_folder
 from pipeline.schema import write_tuples
-from pipeline.semantic import SemanticController
+from pipeline.tasks.semantic.controller import SemanticController
 from stages import export as export_stage
 from tests.models import edit_manifest, write_model_folder, write_semantic_model_folder
 from tests.pipeline.conftest import TINY_LOG_ATTEMPTS

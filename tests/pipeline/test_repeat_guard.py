@@ -8,7 +8,7 @@ import pytest
 from pipeline.controller import GraspController
 from pipeline.geometry import BinGeometry
 from pipeline.repeat_guard import RepeatGuard, scene_changed
-from pipeline.shifting import GRASP, SHIFT, CombinedController
+from pipeline.tasks.shift.controller import GRASP, SHIFT, CombinedController
 from tests.models import write_combined_model_folder
 from tests.pipeline.test_controller import CELL_CAMERA, scene_images
 

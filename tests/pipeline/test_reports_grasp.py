@@ -3,10 +3,19 @@
 import numpy as np
 import torch
 
-from pipeline.evaluation.grasp import HeatmapSample, max_reward_vs_resolution, percentile_summary
 from pipeline.geometry import BinGeometry, OrthographicCamera, rotation_angles
 from pipeline.networks import GraspFCN
-from pipeline.reports.grasp import heatmap_figure, image_heatmap, render_markdown, resolution_figure
+from pipeline.tasks.grasp.evaluation import (
+    HeatmapSample,
+    max_reward_vs_resolution,
+    percentile_summary,
+)
+from pipeline.tasks.grasp.report import (
+    heatmap_figure,
+    image_heatmap,
+    render_markdown,
+    resolution_figure,
+)
 from pipeline.windows import canvas_size_px, output_poses
 
 CAMERA = OrthographicCamera(96, 64, 0.003125, 0.4)

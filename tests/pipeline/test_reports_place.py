@@ -15,7 +15,11 @@ import yaml
 
 import stages.evaluate_place as stage
 from pipeline.artifacts import save_artifact
-from pipeline.evaluation.place import (
+from pipeline.geometry import BinGeometry, OrthographicCamera, Pose
+from pipeline.inference.plan import heatmap_grid_xy
+from pipeline.networks import PickPlaceNet
+from pipeline.tasks.place.controller import PickPlaceDecision, Proposals
+from pipeline.tasks.place.evaluation import (
     InsertionTrial,
     MultiStepTrial,
     OracleTrial,
@@ -23,18 +27,14 @@ from pipeline.evaluation.place import (
     PlaceTrial,
     SelectionTrial,
 )
-from pipeline.geometry import BinGeometry, OrthographicCamera, Pose
-from pipeline.inference.plan import heatmap_grid_xy
-from pipeline.networks import PickPlaceNet
-from pipeline.place import PickPlaceDecision, Proposals
-from pipeline.reports.place import (
+from pipeline.tasks.place.report import (
     comparison_lines,
     headline_lines,
     render_markdown,
     wilson_interval,
     write_report,
 )
-from pipeline.reports.place_metrics import (
+from pipeline.tasks.place.report_metrics import (
     FIG_6_6,
     FIG_6_8,
     FIG_6_10,
@@ -43,8 +43,8 @@ from pipeline.reports.place_metrics import (
     place_metrics,
 )
 from pipeline.windows import canvas_size_px, output_poses
-from sim_collect.evaluate_place import EvaluatePlaceConfig
 from sim_collect.policies import Observation
+from sim_collect.tasks.place.trials import EvaluatePlaceConfig
 from tests.models import grasp_manifest, write_model_folder
 
 PIXEL_M = 0.003125

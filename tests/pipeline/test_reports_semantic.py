@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.evaluation.semantic import (
+from pipeline.geometry import OrthographicCamera
+from pipeline.tasks.semantic.evaluation import (
     ObjectHeatmap,
     SemanticHeatmapSample,
     SemanticScenarioResult,
@@ -14,8 +15,7 @@ from pipeline.evaluation.semantic import (
     TimingRow,
     random_selection_rate,
 )
-from pipeline.geometry import OrthographicCamera
-from pipeline.reports.semantic import THESIS_TABLE_5_11, render_markdown, write_report
+from pipeline.tasks.semantic.report import THESIS_TABLE_5_11, render_markdown, write_report
 from sim_collect.objects import SEMANTIC_CLASSES
 
 CAMERA = OrthographicCamera(96, 64, 0.003125, 0.4)

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from pipeline.evaluation.shift import ShiftHeatmapSample, best_grasp_threshold
 from pipeline.geometry import OrthographicCamera
-from pipeline.reports.shift import (
+from pipeline.tasks.shift.evaluation import ShiftHeatmapSample, best_grasp_threshold
+from pipeline.tasks.shift.report import (
     THESIS_TABLE_5_9,
     render_markdown,
     shift_heatmap_figure,

@@ -1,8 +1,8 @@
-"""Fig. 5.14's bins (pipeline/reports/six_dof.py)."""
+"""Fig. 5.14's bins (pipeline/tasks/six_dof/report.py)."""
 
 import numpy as np
 
-from pipeline.reports.six_dof import tilt_bins
+from pipeline.tasks.six_dof.report import tilt_bins
 
 
 def test_untilted_grasps_fill_the_bin_centred_on_zero_and_rates_are_per_bin():

@@ -15,7 +15,7 @@ from pipeline.controller import GraspController, Inference
 from pipeline.inference.backends import fold_batch_norm
 from pipeline.inference.plan import ControllerError
 from pipeline.object_image import object_network_input
-from pipeline.semantic import (
+from pipeline.tasks.semantic.controller import (
     OBJECT_FOLDER,
     TABLE_5_12_PHASES,
     ObjectEmbedder,
@@ -277,7 +277,9 @@ def test_inputs_it_cannot_act_on_are_rejected(folders, images):
 def test_folders_it_cannot_run_are_rejected(folders, tmp_path):
     with pytest.raises(ArtifactError, match="semantic grasping needs a 'semantic_grasp' network"):
         SemanticController.from_folder(folders["grasp"], backend="torch")
-    with pytest.raises(ArtifactError, match=r"use pipeline\.semantic\.SemanticController"):
+    with pytest.raises(
+        ArtifactError, match=r"use pipeline\.tasks\.semantic\.controller\.SemanticController"
+    ):
         GraspController.from_folder(folders["semantic"], backend="torch")
     with pytest.raises(ValueError, match="unknown backend 'tflite'"):
         SemanticController.from_folder(folders["semantic"], backend="tflite")

@@ -15,9 +15,9 @@ import pytest
 
 from pipeline.controller import GraspController
 from pipeline.inference.plan import ControllerError
-from pipeline.semantic import SemanticController
 from pipeline.service.client import ControllerClient
 from pipeline.service.server import create_app
+from pipeline.tasks.semantic.controller import SemanticController
 from tests.models import write_model_folder, write_semantic_model_folder
 from tests.pipeline.test_controller import BIN, CELL_CAMERA, scene_images
 from tests.serving import Served, free_port

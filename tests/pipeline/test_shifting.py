@@ -7,7 +7,7 @@ import pytest
 
 from pipeline.controller import ControllerError, GraspController
 from pipeline.geometry import SHIFT_HEIGHT_M, BinGeometry
-from pipeline.shifting import (
+from pipeline.tasks.shift.controller import (
     DECREASE,
     EMPTY,
     GRASP,

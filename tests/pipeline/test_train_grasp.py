@@ -21,9 +21,10 @@ import torch
 from pipeline.artifacts import load_torch_model
 from pipeline.cpu import native_bf16
 from pipeline.geometry import GRASP_WIDTHS_M, NETWORK_PIXEL_SIZE_M, OrthographicCamera
-from pipeline.labels.grasp import GraspLabelConfig, label_grasp, read_grasp_labels
 from pipeline.schema import encode_color_png, encode_depth_png, write_tuples
-from pipeline.training import TrainGraspConfig, train_grasp
+from pipeline.tasks.grasp.labels import GraspLabelConfig, label_grasp, read_grasp_labels
+from pipeline.tasks.grasp.training import train_grasp
+from pipeline.training.config import TrainGraspConfig
 from pipeline.training.dataset import (
     augment,
     load_grasp_windows,

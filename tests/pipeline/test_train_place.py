@@ -41,12 +41,10 @@ from pipeline.export import (
     load_place_model,
 )
 from pipeline.geometry import GRASP_WIDTHS_M, NETWORK_PIXEL_SIZE_M, OrthographicCamera
-from pipeline.labels.grasp import GraspLabelConfig, label_grasp
 from pipeline.networks import PickPlaceNet
 from pipeline.schema import decode_depth_png, encode_depth_png, write_tuples
-from pipeline.training.dataset import ActionWindows
-from pipeline.training.place import TrainPlaceConfig, rank_fraction, rank_pairs, train_place
-from pipeline.training.place_samples import (
+from pipeline.tasks.grasp.labels import GraspLabelConfig, label_grasp
+from pipeline.tasks.place.samples import (
     HINDSIGHT_COLUMNS,
     PlaceSamples,
     load_place_samples,
@@ -55,6 +53,8 @@ from pipeline.training.place_samples import (
     read_hindsight_labels,
     step_windows,
 )
+from pipeline.tasks.place.training import TrainPlaceConfig, rank_fraction, rank_pairs, train_place
+from pipeline.training.dataset import ActionWindows
 from pipeline.windows import crop_windows, network_input
 from stages import export_place as export_stage
 from stages import train_place as stage

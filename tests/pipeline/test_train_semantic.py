@@ -32,28 +32,28 @@ from pipeline.artifacts import (
 )
 from pipeline.export import EMBEDDING_NAME, OBJECT_INPUT_NAME, PARITY_TOLERANCE
 from pipeline.geometry import GRASP_WIDTHS_M, NETWORK_PIXEL_SIZE_M, OrthographicCamera
-from pipeline.labels.contrastive import (
+from pipeline.networks import GraspFCN, ObjectNet, SemanticGraspFCN
+from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M
+from pipeline.schema import encode_color_png, encode_depth_png, read_tuples, write_tuples
+from pipeline.tasks.grasp.labels import GraspLabelConfig, label_grasp
+from pipeline.tasks.semantic.labels import (
     ContrastiveLabelConfig,
     contrastive_labels,
     write_contrastive_labels,
 )
-from pipeline.labels.grasp import GraspLabelConfig, label_grasp
-from pipeline.networks import GraspFCN, ObjectNet, SemanticGraspFCN
-from pipeline.object_image import OBJECT_IMAGE_PX, OBJECT_PIXEL_SIZE_M
-from pipeline.schema import encode_color_png, encode_depth_png, read_tuples, write_tuples
-from pipeline.training.config import TrainSemanticConfig
-from pipeline.training.object_pretraining import (
+from pipeline.tasks.semantic.object_pretraining import (
     augment_object_images,
     contrastive_loss,
     pair_metrics,
     warp_object_images,
 )
-from pipeline.training.semantic import (
+from pipeline.tasks.semantic.training import (
     _semantic_optimizer,
     retrieval_accuracy,
     semantic_network,
     train_semantic,
 )
+from pipeline.training.config import TrainSemanticConfig
 from stages import export as export_stage
 from stages import train_semantic as stage
 from tests.models import write_combined_model_folder, write_model_folder

@@ -14,14 +14,14 @@ from pipeline.artifacts import ONNX_FILE, load_manifest, load_torch_model
 from pipeline.controller import GraspController
 from pipeline.export import export_model
 from pipeline.geometry import SHIFT_DIRECTIONS, rot_z, shift_offset_local
-from pipeline.labels.shift import label_shift
 from pipeline.networks import GraspShiftFCN
 from pipeline.schema import write_tuples
+from pipeline.tasks.shift.labels import label_shift
+from pipeline.tasks.shift.training import SHIFT_TASK, masked_mse, train_shift
 from pipeline.training.config import TrainShiftConfig
 from pipeline.training.dataset import ActionWindows, oversampled_order
 from pipeline.training.loop import changed_count
 from pipeline.training.metrics import shift_metrics
-from pipeline.training.shift import SHIFT_TASK, masked_mse, train_shift
 from stages import train_shift as stage
 from tests.models import write_model_folder
 from tests.pipeline.test_labels_grasp import tuple_table

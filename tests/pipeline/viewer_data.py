@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from pipeline.convert import convert_logs
-from pipeline.labels.grasp import GraspLabelConfig, label_grasp
+from pipeline.tasks.grasp.labels import GraspLabelConfig, label_grasp
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec, run_shard
 

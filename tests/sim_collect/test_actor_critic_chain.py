@@ -12,14 +12,14 @@ import polars as pl
 import pytest
 
 from pipeline import messages as msg
-from pipeline.actor_critic_controller import ActorCriticController
 from pipeline.convert import convert_logs
 from pipeline.export import export_model
 from pipeline.geometry import GRASP_WIDTHS_M
 from pipeline.grasp_height import action_height
-from pipeline.labels.actor_critic import ActorCriticLabelConfig, label_actor_critic
 from pipeline.schema import camera_of, decode_depth_png
-from pipeline.training.actor_critic import TrainActorCriticConfig, train_actor_critic
+from pipeline.tasks.actor_critic.controller import ActorCriticController
+from pipeline.tasks.actor_critic.labels import ActorCriticLabelConfig, label_actor_critic
+from pipeline.tasks.actor_critic.training import TrainActorCriticConfig, train_actor_critic
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.demonstrator import DemonstratorPolicy

@@ -7,7 +7,7 @@ import pytest
 import torch
 import yaml
 
-from pipeline.actor_critic_controller import ActorCriticController
+from pipeline.tasks.actor_critic.controller import ActorCriticController
 from sim_collect import evaluate
 from sim_collect.config import CellConfig
 from sim_collect.variants import Variant, controller_for

@@ -10,7 +10,17 @@ import pytest
 
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
-from sim_collect.evaluate_place import (
+from sim_collect.objects import GeomPart, ObjectSpec
+from sim_collect.tasks.place.errors import (
+    nearest_turn,
+    planar_turn,
+    resting_face_error,
+    rotation_error_deg,
+    shape_symmetries,
+    translation_error_mm,
+)
+from sim_collect.tasks.place.policies import PLACE_MARGIN_M
+from sim_collect.tasks.place.trials import (
     DEMO_SEPARATION_M,
     GRASP_SCENE,
     INSERTION_SHAPES,
@@ -25,16 +35,6 @@ from sim_collect.evaluate_place import (
     oracle_trial,
     template_match_selection,
 )
-from sim_collect.objects import GeomPart, ObjectSpec
-from sim_collect.place_errors import (
-    nearest_turn,
-    planar_turn,
-    resting_face_error,
-    rotation_error_deg,
-    shape_symmetries,
-    translation_error_mm,
-)
-from sim_collect.place_policies import PLACE_MARGIN_M
 from tests.sim_collect.conftest import box_spec
 
 

@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 
 from pipeline.controller import GraspController
-from pipeline.semantic import SemanticController
+from pipeline.tasks.semantic.controller import SemanticController
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import Scenario
-from sim_collect.evaluate_semantic import (
+from sim_collect.objects import SEMANTIC_CLASSES
+from sim_collect.tasks.semantic.trials import (
     SemanticScenarioCounts,
     evaluate_semantic_oracle,
     evaluate_semantic_scenario,
@@ -15,7 +16,6 @@ from sim_collect.evaluate_semantic import (
     scenario_classes,
     scenario_trials,
 )
-from sim_collect.objects import SEMANTIC_CLASSES
 from tests.models import write_model_folder, write_semantic_model_folder
 
 

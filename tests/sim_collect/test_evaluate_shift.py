@@ -13,12 +13,14 @@ import pytest
 from pipeline.controller import GraspController
 from pipeline.geometry import SHIFT_BIN_INNER_M, SHIFT_DISTANCE_M, rot_z, shift_offset_local
 from pipeline.repeat_guard import scene_changed
-from pipeline.shifting import EMPTY, SHIFT, CombinedController
-from sim_collect import evaluate_shift
+from pipeline.tasks.shift.controller import EMPTY, SHIFT, CombinedController
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import EVAL_SCENE, Scenario, evaluate_scenario, trial_rng
-from sim_collect.evaluate_shift import (
+from sim_collect.objects import sample_objects
+from sim_collect.tasks.shift import trials as evaluate_shift
+from sim_collect.tasks.shift.oracle import SHIFT_PRESS_M, plan_shift
+from sim_collect.tasks.shift.trials import (
     ACTION_LIMIT,
     ACTIONS_PER_OBJECT,
     DECLARED_EMPTY,
@@ -34,8 +36,6 @@ from sim_collect.evaluate_shift import (
     run_shift_trial,
     threshold_sweep,
 )
-from sim_collect.objects import sample_objects
-from sim_collect.oracle_shift import SHIFT_PRESS_M, plan_shift
 from stages.evaluate_shift import EvaluateShiftConfig
 from tests.models import write_combined_model_folder
 

@@ -13,10 +13,10 @@ from sim_collect.collect import CollectJob, validate
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec
 from sim_collect.objects import OBJECT_SETS
-from sim_collect.place_loop import TASK, GoalDatabase, run_place_shard
-from sim_collect.place_policies import PLACE_MARGIN_M, parse_place_strategy, random_place
 from sim_collect.policies import Observation
 from sim_collect.tasks import runner
+from sim_collect.tasks.place.loop import TASK, GoalDatabase, run_place_shard
+from sim_collect.tasks.place.policies import PLACE_MARGIN_M, parse_place_strategy, random_place
 
 CONFIG = CellConfig(object_set="place_blocks", num_objects=6)
 

@@ -14,14 +14,14 @@ from sim_collect.config import CellConfig
 from sim_collect.loop import ShardRecorder, ShardSpec
 from sim_collect.objects import OBJECT_SETS, SEMANTIC_CLASSES, SIZE_VARIATION, sample_of_class
 from sim_collect.policies import Action
-from sim_collect.semantic_loop import (
+from sim_collect.tasks import runner
+from sim_collect.tasks.semantic.loop import (
     FLAG_REGRASP_FAILED,
     SEMANTIC_SCENES,
     TASK,
     run_semantic_shard,
     semantic_grasp,
 )
-from sim_collect.tasks import runner
 from tests.sim_collect.conftest import box_spec, place_object
 
 

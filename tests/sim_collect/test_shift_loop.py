@@ -19,21 +19,21 @@ from pipeline.geometry import (
     shift_primitive_name,
 )
 from pipeline.service.server import create_app
-from pipeline.shifting import DECREASE, INCREASE, ShiftExploration
+from pipeline.tasks.shift.controller import DECREASE, INCREASE, ShiftExploration
 from sim_collect.cell import Cell
 from sim_collect.collect import SUMMARY_FILE, CollectJob, collect
 from sim_collect.config import CellConfig
 from sim_collect.loop import ShardSpec
 from sim_collect.objects import sample_objects
 from sim_collect.policies import Observation, make_policy
-from sim_collect.shift_loop import SHIFT_SCENE, TASK, run_shift_shard
-from sim_collect.shift_policies import (
+from sim_collect.tasks import policies, runner
+from sim_collect.tasks.shift.loop import SHIFT_SCENE, TASK, run_shift_shard
+from sim_collect.tasks.shift.policies import (
     NEAR_OBJECT_M,
     OBJECT_HEIGHT_M,
     ModelShiftPolicy,
     RandomShiftPolicy,
 )
-from sim_collect.tasks import policies, runner
 from tests.models import write_combined_model_folder, write_model_folder
 from tests.serving import Served
 
