@@ -16,7 +16,8 @@ from __future__ import annotations
 import json
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -342,6 +343,30 @@ def shard_metadata(config: CellConfig, shard: ShardSpec) -> dict:
     }
 
 
+@contextmanager
+def shard_recorder(
+    config: CellConfig,
+    shard: ShardSpec,
+    cell: Cell,
+    objects: list[ObjectSpec],
+    task: str,
+    scene_xml: bytes,
+    scenes: tuple[str, ...] = SCENES,
+) -> Iterator[ShardRecorder]:
+    """The log of one shard (written atomically to ``shard.path``: its metadata, ``scene_xml``
+    attached as ``scene.xml``) and its recorder of ``task``, the static messages written."""
+    attachments = [("scene.xml", "application/xml", scene_xml)]
+    with msg.LogWriter(
+        shard.path,
+        metadata=shard_metadata(config, shard),
+        attachments=attachments,
+        chunk_size=shard.chunk_bytes,
+    ) as log:
+        rec = ShardRecorder(log, cell, objects, task=task, scenes=scenes)
+        rec.write_static()
+        yield rec
+
+
 def record_outcome(
     rec: ShardRecorder,
     summary: ShardSummary,
@@ -421,16 +446,11 @@ def run_shard(
     policy = make_policy(shard.policy, config.grasp_widths_m, **grasp_policy_options(config, shard))
     cell = Cell(config, objects)
     summary = ShardSummary(index=shard.index, path=str(shard.path))
-    metadata = shard_metadata(config, shard)
-    attachments = [("scene.xml", "application/xml", cell.spec.to_xml().encode())]
+    scene_xml = cell.spec.to_xml().encode()
     scene = SCENES[0]
     all_objects = range(len(objects))
     _fill(cell, scene, rng)
-    with msg.LogWriter(
-        shard.path, metadata=metadata, attachments=attachments, chunk_size=shard.chunk_bytes
-    ) as log:
-        rec = ShardRecorder(log, cell, objects, task=task, scenes=scenes)
-        rec.write_static()
+    with shard_recorder(config, shard, cell, objects, task, scene_xml, scenes) as rec:
         episode, failures = 0, 0
         rec.episode(episode, scene, "start", None)
         observation = rec.observe(scene)

@@ -38,14 +38,13 @@ from pipeline import messages as msg
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.loop import (
-    ShardRecorder,
     ShardSpec,
     ShardSummary,
     finish_shard,
     other_bin,
     record_outcome,
-    shard_metadata,
     shard_objects,
+    shard_recorder,
 )
 from sim_collect.policies import Observation
 from sim_collect.primitives import grasp, place
@@ -103,19 +102,12 @@ def run_place_shard(
     policy = PLACE_POLICIES[shard.policy](config.grasp_widths_m, **shard.policy_options())
     cell = Cell(config, objects)
     summary = ShardSummary(index=shard.index, path=str(shard.path))
-    attachments = [("scene.xml", "application/xml", cell.spec.to_xml().encode())]
+    scene_xml = cell.spec.to_xml().encode()
     grasp_scene = SCENES[0]
     everything = range(len(objects))
     _start(cell, grasp_scene, rng)
     goals = GoalDatabase()
-    with msg.LogWriter(
-        shard.path,
-        metadata=shard_metadata(config, shard),
-        attachments=attachments,
-        chunk_size=shard.chunk_bytes,
-    ) as log:
-        rec = ShardRecorder(log, cell, objects, task=TASK)
-        rec.write_static()
+    with shard_recorder(config, shard, cell, objects, TASK, scene_xml) as rec:
         episode, failures, action_id = 0, 0, 0
         rec.episode(episode, grasp_scene, "start", None)
         grasp_obs = rec.observe(grasp_scene)

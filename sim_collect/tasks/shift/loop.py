@@ -17,17 +17,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from pipeline import messages as msg
 from sim_collect.cell import Cell
 from sim_collect.config import CellConfig
 from sim_collect.loop import (
-    ShardRecorder,
     ShardSpec,
     ShardSummary,
     finish_shard,
     record_outcome,
-    shard_metadata,
     shard_objects,
+    shard_recorder,
 )
 from sim_collect.policies import make_policy
 from sim_collect.primitives import shift
@@ -60,16 +58,9 @@ def run_shift_shard(
     )
     cell = Cell(config, objects)
     summary = ShardSummary(index=shard.index, path=str(shard.path))
-    attachments = [("scene.xml", "application/xml", cell.spec.to_xml().encode())]
+    scene_xml = cell.spec.to_xml().encode()
     scene = SHIFT_SCENE
-    with msg.LogWriter(
-        shard.path,
-        metadata=shard_metadata(config, shard),
-        attachments=attachments,
-        chunk_size=shard.chunk_bytes,
-    ) as log:
-        rec = ShardRecorder(log, cell, objects, task=TASK)
-        rec.write_static()
+    with shard_recorder(config, shard, cell, objects, TASK, scene_xml) as rec:
         episode, shifts_in_episode = 0, 0
         active = _start_episode(cell, rng)
         rec.episode(episode, scene, "start", None)

@@ -122,11 +122,11 @@ class ModelShiftPolicy:
     ``controller_url``, the controller service that runs one (:mod:`pipeline.serve`).
 
     Each observation updates :class:`pipeline.tasks.shift.controller.ShiftExploration` with the
-    bin's best grasp probability; the shift is selected by ``strategy`` on rho ("increase") or on 1
-    - rho ("decrease"). Logged with policy ``model:<mode>:<strategy>`` and the estimated rho.
-    Through the service the request carries the exploration's thresholds and mode and the answer its
-    new mode (one inference per decision); the selection draws from a generator seeded by one
-    draw of the shard's, as :class:`ModelPolicy` does.
+    bin's best grasp probability; the shift is selected by ``strategy`` on rho ("increase") or
+    on 1 - rho ("decrease"). Logged with policy ``model:<mode>:<strategy>`` and the estimated
+    rho. Through the service the request carries the exploration's thresholds and mode and the
+    answer its new mode (one inference per decision); the selection draws from a generator
+    seeded by one draw of the shard's, as :class:`ModelPolicy` does.
     """
 
     name = "model"
