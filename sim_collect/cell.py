@@ -39,6 +39,7 @@ from sim_collect.scene import (
     OBJECT_CAMERA_HEIGHT_M,
     PARKING_Z_M,
     SCENES,
+    WRIST_ACCELEROMETER,
     WRIST_FORCE_SENSOR,
     WRIST_SITE,
     SceneLayout,
@@ -111,6 +112,11 @@ class Cell:
             [-m.actuator_biasprm[i, 2] / m.actuator_gainprm[i, 0] for i in self._act]
         )
         self._force_adr = m.sensor(WRIST_FORCE_SENSOR).adr[0]
+        self._accelerometer_adr = (
+            m.sensor(WRIST_ACCELEROMETER).adr[0]
+            if config.force_compensation == "measured"
+            else None
+        )
         self._wrist_site = m.site(WRIST_SITE).id
         self._hand_mass = float(m.body_subtreemass[m.body(HAND_BODY).id])
         self._finger_geoms = {m.geom(f"{j}_pad").id for j in FINGER_JOINTS}
@@ -238,14 +244,20 @@ class Cell:
         """External force on the hand in the world frame (3,), newtons.
 
         The site force sensor measures what the arm exerts on the hand; its static part
-        (the hand's weight) and the inertial part of the commanded acceleration are removed.
+        (the hand's weight) and its inertial part are removed: the hand's mass times the
+        commanded acceleration, or with ``CellConfig.force_compensation == "measured"`` the
+        wrist accelerometer's (which reads a - g in the site frame).
         """
         reading = self.data.sensordata[self._force_adr : self._force_adr + 3]
         rotation = self.data.site_xmat[self._wrist_site].reshape(3, 3)
         exerted = rotation @ reading
         gravity = self.model.opt.gravity
-        accel = self.trajectory.acceleration[:3]
-        return -(exerted - self._hand_mass * (accel - gravity))
+        if self._accelerometer_adr is None:
+            accel_minus_g = self.trajectory.acceleration[:3] - gravity
+        else:
+            adr = self._accelerometer_adr
+            accel_minus_g = rotation @ self.data.sensordata[adr : adr + 3]
+        return -(exerted - self._hand_mass * accel_minus_g)
 
     def wrist_force_magnitude(self) -> float:
         return float(np.linalg.norm(self.wrist_force()))

@@ -20,6 +20,10 @@ FRANKA_CARTESIAN_LIMITS = {
 """Franka Emika Panda Cartesian limits (m/s, m/s^2, m/s^3; rad/s, rad/s^2, rad/s^3)."""
 
 
+FORCE_COMPENSATIONS = ("commanded", "measured")
+"""Values of :attr:`CellConfig.force_compensation`."""
+
+
 @dataclass(frozen=True)
 class CellConfig:
     """Everything that defines a simulated bin-picking cell and its self-supervised loop."""
@@ -95,7 +99,19 @@ class CellConfig:
     bin is deep, so the palm clears the walls of a planar grasp (section 5.1); Table 5.2's
     *short* fingers are shorter than the bin is deep (e.g. 0.05)."""
 
+    force_compensation: str = "commanded"
+    """Which acceleration :meth:`Cell.wrist_force` takes the hand's inertia out with:
+    ``"commanded"`` (the trajectory's, the chains' cell so far) or ``"measured"`` (an
+    accelerometer at the wrist site). The hand's servos lag and overshoot the commanded
+    acceleration: a guarded approach starting from rest on the 6-DoF cell read 7.7 N (the
+    guard stops at 7) with no contact; the measured one reads only what touches the hand."""
+
     def __post_init__(self) -> None:
+        if self.force_compensation not in FORCE_COMPENSATIONS:
+            raise ValueError(
+                f"force_compensation must be one of {FORCE_COMPENSATIONS}, "
+                f"got {self.force_compensation!r}"
+            )
         if self.num_objects < 0:
             raise ValueError(f"num_objects must be >= 0, got {self.num_objects}")
         if self.shifts_per_episode < 1:

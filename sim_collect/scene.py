@@ -43,6 +43,8 @@ FINGER_JOINTS = ("finger_left", "finger_right")
 HAND_BODY = "hand"
 WRIST_SITE = "wrist"
 WRIST_FORCE_SENSOR = "wrist_force"
+WRIST_ACCELEROMETER = "wrist_accelerometer"
+"""Added only with ``CellConfig.force_compensation == "measured"``."""
 GRIPPER_GROUP = 3
 
 FINGER_HALF_THICKNESS_M = 0.005
@@ -301,6 +303,13 @@ def _add_gripper(spec: mujoco.MjSpec, layout: SceneLayout) -> None:
         objtype=mujoco.mjtObj.mjOBJ_SITE,
         objname=WRIST_SITE,
     )
+    if cfg.force_compensation == "measured":
+        spec.add_sensor(
+            name=WRIST_ACCELEROMETER,
+            type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            objname=WRIST_SITE,
+        )
 
 
 def object_body_name(index: int) -> str:

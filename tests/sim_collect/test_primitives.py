@@ -205,3 +205,54 @@ def test_a_pick_and_place_turns_the_object_by_the_place_angle_minus_the_grasp_an
     box_cell.settle()
     turn = np.angle(np.exp(1j * (_yaw(box_cell) - before)))
     assert turn == pytest.approx(2.2, abs=0.03)
+
+
+def _free_guarded_peaks(config: CellConfig) -> list[float]:
+    """Peak wrist force of guarded descents through free space (no contact), tilted on a cell
+    with lateral hinges: straight along the finger axis, as a tilted grasp approaches."""
+    cell = Cell(config, [])
+    tilts = [(0.3, -0.2), (-0.25, 0.3)] if config.lateral_hinges else [(0.0, 0.0), (0.0, 0.0)]
+    peaks = []
+    for (b, c), (x, a) in zip(tilts, [(0.03, 0.4), (-0.03, -1.1)], strict=True):
+        cell.move(cell.world_target("bin_a", Pose(x, 0.0, 0.15, a, b, c)))
+        outcome = cell.move(
+            cell.world_target("bin_a", Pose(x, 0.0, 0.10, a, b, c)),
+            guard_force_n=1e6,
+            straight=config.lateral_hinges,
+        )
+        assert cell.data.ncon == 0
+        peaks.append(outcome.peak_force_n)
+    return peaks
+
+
+@pytest.mark.parametrize("lateral_hinges", [False, True])
+def test_the_measured_acceleration_takes_the_inertia_out_of_the_wrist_force(lateral_hinges):
+    """The hand's servos lag the commanded acceleration: the commanded compensation reads
+    several newtons (half the guard's threshold) in free space, the measured one a fraction."""
+    commanded = _free_guarded_peaks(CellConfig(num_objects=0, lateral_hinges=lateral_hinges))
+    measured = _free_guarded_peaks(
+        CellConfig(num_objects=0, lateral_hinges=lateral_hinges, force_compensation="measured")
+    )
+    assert min(commanded) > 2.5
+    assert max(measured) < 1.5
+
+
+def test_the_measured_compensation_still_stops_on_contact_above_the_object():
+    config = CellConfig(num_objects=1, force_compensation="measured")
+    cell = Cell(config, [box_spec()])
+    place_object(cell, 0, "bin_a")
+    top = cell.layout.bin_origin("bin_a")[2] + 2 * BOX_HALF_M
+    cell.actuate_fingers(0.0)
+    cell.move(cell.world_target("bin_a", Pose(0.0, 0.0, 2 * BOX_HALF_M + 0.05)))
+    outcome = cell.move(
+        cell.world_target("bin_a", Pose(0.0, 0.0, 0.005)), guard_force_n=config.force_stop_n
+    )
+    assert outcome.force_stop
+    assert top < cell.gripper_position()[2] < top + 0.006
+    cell.wait(0.1)
+    assert cell.wrist_force_magnitude() < 1.0
+
+
+def test_an_unknown_force_compensation_is_refused():
+    with pytest.raises(ValueError, match="force_compensation"):
+        CellConfig(force_compensation="estimated")
