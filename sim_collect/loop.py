@@ -5,8 +5,7 @@ objects left or after ``switch_after_failures`` consecutive failures (with
 ``arrange_objects`` it then arranges the new bin's objects in hard positions, section 5.4.3),
 puts objects that left the workspace back into the current bin, and flags an attempt during
 which MuJoCo reported an instability (then it drops every object anew) so that no bad data
-is used. Each stretch of
-attempts in one bin is an *episode*.
+is used. Each stretch of attempts in one bin is an *episode*.
 
 Every message's time is simulated time, so the same config and seed give the same log.
 """
