@@ -26,6 +26,16 @@ from pipeline.schema import read_tuples
 
 LABEL_METADATA_KEY = b"primitive_manipulation_labels"
 
+ACTION_LABEL_FIELDS = (
+    pa.field("index", pa.int64(), nullable=False),
+    pa.field("episode_index", pa.int64(), nullable=False),
+    pa.field("round", pa.int64(), nullable=False),
+    pa.field("primitive_index", pa.int32(), nullable=False),
+    pa.field("reward", pa.float64(), nullable=False),
+)
+"""The first columns of a label with one reward per executed action (grasp, shift): the
+tuple row ``index``, its episode and round, the action's primitive and its reward."""
+
 
 def flagged(flags: tuple[str, ...] = EXCLUDED_FLAGS, column: str = "flags") -> pl.Expr:
     """Polars expression: the row's ``column`` (list of strings) holds one of ``flags``; by

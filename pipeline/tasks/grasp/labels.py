@@ -24,20 +24,18 @@ import pyarrow as pa
 
 from pipeline.config import load_config
 from pipeline.exclusions import Exclusions
-from pipeline.labels import flagged, read_label_tuples, read_labels, write_labels
+from pipeline.labels import (
+    ACTION_LABEL_FIELDS,
+    flagged,
+    read_label_tuples,
+    read_labels,
+    write_labels,
+)
 
 KIND = "grasp"
 VERSION = "1.0"
 
-GRASP_LABEL_SCHEMA = pa.schema(
-    [
-        pa.field("index", pa.int64(), nullable=False),
-        pa.field("episode_index", pa.int64(), nullable=False),
-        pa.field("round", pa.int64(), nullable=False),
-        pa.field("primitive_index", pa.int32(), nullable=False),
-        pa.field("reward", pa.float64(), nullable=False),
-    ]
-)
+GRASP_LABEL_SCHEMA = pa.schema(ACTION_LABEL_FIELDS)
 """Columns of ``data/labels/grasp.parquet``: ``index`` is the tuple row, ``reward`` 0.0 or 1.0."""
 
 TUPLE_COLUMNS = [

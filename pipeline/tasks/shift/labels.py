@@ -38,7 +38,13 @@ from pipeline.geometry import (
     shift_primitive_name,
 )
 from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
-from pipeline.labels import flagged, read_label_tuples, read_labels, write_labels
+from pipeline.labels import (
+    ACTION_LABEL_FIELDS,
+    flagged,
+    read_label_tuples,
+    read_labels,
+    write_labels,
+)
 from pipeline.messages import EXCLUDED_FLAGS as UNTRUSTED_FLAGS
 from pipeline.messages import FLAG_OBJECTS_RESET
 from pipeline.schema import camera_of, decode_color_png, decode_depth_png
@@ -48,11 +54,7 @@ VERSION = "1.0"
 
 SHIFT_LABEL_SCHEMA = pa.schema(
     [
-        pa.field("index", pa.int64(), nullable=False),
-        pa.field("episode_index", pa.int64(), nullable=False),
-        pa.field("round", pa.int64(), nullable=False),
-        pa.field("primitive_index", pa.int32(), nullable=False),
-        pa.field("reward", pa.float64(), nullable=False),
+        *ACTION_LABEL_FIELDS,
         pa.field("grasp_before", pa.float64(), nullable=False),
         pa.field("grasp_after", pa.float64(), nullable=False),
         pa.field("bin_grasp_before", pa.float64(), nullable=False),
