@@ -485,7 +485,7 @@ evaluate_semantic:
   seed: 0
   trials: 20
   scenario_trials:            # the headline scenario rests on >= 100 attempts (issue 15)
-    semantic/1_of_6: 50
+    semantic/1_of_6: 90        # 50 trials took 64 attempts
   backend: auto
   object_weight: 0.5          # omega_o of Fig. 5.35 (eq. 5.11 with omega = 1 - omega_o)
   scenarios:                  # Table 5.11
