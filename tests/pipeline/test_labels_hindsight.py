@@ -231,6 +231,29 @@ def test_augmented_hindsight_jiggles_within_bounds_and_past_the_minimum() -> Non
     assert _rows(_labels(augmented_per_place=0), "augmented_hindsight") == []
 
 
+def test_coarse_jiggles_follow_the_fine_ones_in_their_wider_box() -> None:
+    fine = _labels()
+    coarse = _labels(coarse_per_place=300, coarse_jiggle_max_m=0.05, coarse_jiggle_max_rad=1.5)
+    rows = _rows(coarse, "augmented_hindsight")
+    assert [r["place_index"] for r in rows] == [i for i in ELIGIBLE for _ in range(302)]
+    jiggle = np.array([[r["jiggle_x_m"], r["jiggle_y_m"], r["jiggle_a_rad"]] for r in rows])
+    per_place = jiggle.reshape(len(ELIGIBLE), 302, 3)
+    fine_part, coarse_part = per_place[:, :2].reshape(-1, 3), per_place[:, 2:].reshape(-1, 3)
+    assert np.abs(fine_part[:, :2]).max() <= 0.01 and np.abs(fine_part[:, 2]).max() <= 0.35
+    assert np.abs(coarse_part[:, :2]).max() <= 0.05 and np.abs(coarse_part[:, 2]).max() <= 1.5
+    assert np.abs(coarse_part[:, 0]).max() > 0.045 and np.abs(coarse_part[:, 2]).max() > 1.4
+    moved = np.hypot(coarse_part[:, 0], coarse_part[:, 1]) >= MIN_JIGGLE_M
+    assert np.all(moved | (np.abs(coarse_part[:, 2]) >= MIN_JIGGLE_RAD))
+    # drawn after everything else: without the coarse copies the table is the default one
+    augmented = np.cumsum([r["kind"] == "augmented_hindsight" for r in coarse.to_pylist()]) - 1
+    keep = [
+        r["kind"] != "augmented_hindsight" or augmented[n] % 302 < 2
+        for n, r in enumerate(coarse.to_pylist())
+    ]
+    kept = coarse.filter(pa.array(keep)).drop_columns(["sample_index"])
+    assert kept.equals(fine.drop_columns(["sample_index"]))
+
+
 def test_only_augmented_hindsight_is_jiggled() -> None:
     for r in _labels().to_pylist():
         moved = (r["jiggle_x_m"], r["jiggle_y_m"], r["jiggle_a_rad"]) != (0.0, 0.0, 0.0)
@@ -383,6 +406,13 @@ def test_label_file_round_trip(tmp_path: Path) -> None:
         ({"jiggle_max_rad": "0.3"}, "jiggle_max_rad must be a number"),
         ({"jiggle_max_rad": 4.0}, "jiggle_max_rad must be <= pi"),
         ({"jiggle_max_m": 0.0005, "jiggle_max_rad": 0.05}, "jiggles must reach the minimum"),
+        ({"coarse_per_place": -1}, "coarse_per_place must be an integer >= 0"),
+        ({"coarse_jiggle_max_m": -0.1}, "coarse_jiggle_max_m must be a number >= 0"),
+        ({"coarse_jiggle_max_rad": 3.5}, "coarse_jiggle_max_rad must be <= pi"),
+        (
+            {"coarse_per_place": 1, "coarse_jiggle_max_m": 0.0, "coarse_jiggle_max_rad": 0.0},
+            "need coarse_jiggle_max_m >= 0.001",
+        ),
     ],
 )
 def test_bad_config_values_raise(options: dict, message: str) -> None:

@@ -76,9 +76,11 @@ TINY = TrainPlaceConfig(
     validation_fraction=0.3,
     seed=1,
     num_threads=1,
+    bin_size_m=(0.18, 0.18, 0.08),
 )
 """Seed 1 and fraction 0.3 hold out episodes 3 and 4 of 0-5; threshold 0 removes every
-training goal sample after epoch 1."""
+training goal sample after epoch 1; the bin fits the 0.2 m images (the offline place error
+runs the controller on them)."""
 
 
 def _with_box(depth: np.ndarray, x: float, y: float, a: float) -> np.ndarray:
@@ -229,6 +231,7 @@ PARAMS = """train_place:
   validation_fraction: 0.3
   seed: 1
   num_threads: 1
+  bin_size_m: [0.18, 0.18, 0.08]
 """
 """``TINY`` as a params section (PyYAML reads 2e-4 as a string)."""
 

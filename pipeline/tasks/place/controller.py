@@ -413,34 +413,21 @@ class PickPlaceController:
         model's pixel size or an integer multiple finer (then area-downsampled).
         """
         start = time.perf_counter()
-        if np.shape(goal_depth) != np.shape(place_depth):
-            raise ControllerError(
-                f"the goal image {np.shape(goal_depth)} differs in shape from the place image "
-                f"{np.shape(place_depth)}: both must come from the place camera"
-            )
         grasp_plan = self.plan(grasp_camera, grasp_bin, grasp=True)
         place_plan = self.plan(place_camera, place_bin, grasp=False)
         grasp_image = network_image(
             grasp_depth, grasp_color, grasp_camera, grasp_plan, self.manifest
         )
-        place_image = torch.cat(
-            [
-                network_image(place_depth, place_color, place_camera, place_plan, self.manifest),
-                network_image(goal_depth, goal_color, place_camera, place_plan, self.manifest),
-            ]
-        )  # (2C, H, W): place scene, then goal, rotated together (Fig. 6.7 step 2)
+        place_image = self._place_image(
+            place_depth, place_color, goal_depth, goal_color, place_camera, place_plan
+        )
         timings = {"preprocess": elapsed_ms(start)}
 
         step = time.perf_counter()
         canvases = {
-            name: [
-                _sample(image[None].expand(len(g.rotations), -1, -1, -1), g.grid) for g in groups
-            ]
-            for name, image, groups in (
-                ("grasp", grasp_image, grasp_plan.groups),
-                ("place", place_image, place_plan.groups),
-            )
-        }  # each (G, C or 2C, (h-1)*2+32, (w-1)*2+32)
+            "grasp": _canvases(grasp_image, grasp_plan),
+            "place": _canvases(place_image, place_plan),
+        }
         timings["rotate"] = elapsed_ms(step)
 
         step = time.perf_counter()
@@ -468,6 +455,52 @@ class PickPlaceController:
             timings,
             seen,
         )
+
+    def _place_image(
+        self,
+        place_depth: np.ndarray,
+        place_color: np.ndarray | None,
+        goal_depth: np.ndarray,
+        goal_color: np.ndarray | None,
+        camera: OrthographicCamera,
+        plan: EvaluationPlan,
+    ) -> torch.Tensor:
+        """(2C, H, W): the place scene's network image, then the goal's (Fig. 6.7 step 2)."""
+        if np.shape(goal_depth) != np.shape(place_depth):
+            raise ControllerError(
+                f"the goal image {np.shape(goal_depth)} differs in shape from the place image "
+                f"{np.shape(place_depth)}: both must come from the place camera"
+            )
+        return torch.cat(
+            [
+                network_image(place_depth, place_color, camera, plan, self.manifest),
+                network_image(goal_depth, goal_color, camera, plan, self.manifest),
+            ]
+        )
+
+    def place_maps(
+        self,
+        place_depth: np.ndarray,
+        place_color: np.ndarray | None,
+        goal_depth: np.ndarray,
+        goal_color: np.ndarray | None,
+        camera: OrthographicCamera,
+        bin_geometry: BinGeometry,
+    ) -> tuple[np.ndarray, np.ndarray, EvaluationPlan]:
+        """The place half of :meth:`infer` alone: (R, H'', W'') psi_p1, (R, H'', W'', E) z_p
+        and the place plan (its ``mask`` the selectable places), for a place and a goal image
+        as :meth:`infer` takes them."""
+        plan = self.plan(camera, bin_geometry, grasp=False)
+        image = self._place_image(place_depth, place_color, goal_depth, goal_color, camera, plan)
+        outputs = [self.backend.place(c) for c in _canvases(image, plan)]
+        psi_p1, z_p = _scatter(plan, outputs, 1)
+        return psi_p1[:, 0], z_p, plan
+
+    def merge_logits(self, z_g: np.ndarray, z_p: np.ndarray) -> np.ndarray:
+        """(E,) one grasp embedding, (N, E) place embeddings -> (N,) float32 logits r_p of
+        the merge NN."""
+        differences = np.ascontiguousarray(z_g[None, :] - z_p, dtype=np.float32)
+        return self.backend.merge(torch.from_numpy(differences)).numpy()
 
     def decide(
         self,
@@ -655,6 +688,12 @@ class PickPlaceController:
             place_heatmap=place_heatmap,
             timings_ms=timings,
         )
+
+
+def _canvases(image: torch.Tensor, plan: EvaluationPlan) -> list[torch.Tensor]:
+    """(C, H, W) network image -> per group of the plan its (G, C, (h-1)*2+32, (w-1)*2+32)
+    rotated canvases."""
+    return [_sample(image[None].expand(len(g.rotations), -1, -1, -1), g.grid) for g in plan.groups]
 
 
 def _scatter(

@@ -25,7 +25,7 @@ grasp row is flagged ``"unstable"``. Each eligible row i gives, with its own gra
 - ``foresight_reversed`` (C = 0): the measured pair in the wrong temporal order
   (i ``depth_after``, i ``depth_before``).
 - ``augmented_hindsight`` (C = 0): ``augmented_per_place`` copies of the hindsight pair with
-  the place pose jiggled, see below.
+  the place pose jiggled, see below, then ``coarse_per_place`` copies jiggled in a wider box.
 - ``goal`` (C = 0): (i ``depth_before``, i ``goal_depth``) where the place had a goal image.
   Confident learning removes these in training once predicted real (section 6.7.1), which is
   not part of the label.
@@ -38,15 +38,22 @@ rotation: (x + cos(a) jx - sin(a) jy, y + sin(a) jx + cos(a) jy, a + ja), as
 ``pipeline.tasks.place.training.place_window_poses`` composes them. The jiggled pose applies to
 *both* windows of the pair: the pair stays the real (before, result) of the place, but seen at
 a place pose that was not executed, so the result no longer follows from the grasp and the
-place: a negative. Offsets are uniform in +-``jiggle_max_m`` per axis and +-``jiggle_max_rad``,
-redrawn until they move the window by at least 1 mm or 3 degrees (section 6.4). They are 0
-for every other kind.
+place: a negative. Offsets are uniform in +-``jiggle_max_m`` per axis and +-``jiggle_max_rad``
+(the coarse copies: +-``coarse_jiggle_max_m``, +-``coarse_jiggle_max_rad``), redrawn until
+they move the window by at least 1 mm or 3 degrees (section 6.4, which sets no largest
+jiggle). They are 0 for every other kind.
+
+Why two boxes: with fine jiggles alone (<= 10 mm, the window is 100 mm) no negative shows the
+placed object half in the window or turned by more than 20 degrees, and a model trained so
+put its argmax 20-50 mm from the executed place on the validation places of the default
+repro (the offline place error of :mod:`pipeline.tasks.place.training`).
 
 Sample rows follow the eligible place rows sorted by (``episode_index``, ``index``), and for
 each row the kinds in :data:`KINDS` order. ``episode_index`` is that of the anchor row i (for
 the split by episode); for ``other_hindsight`` the place images come from j, possibly of
 another episode. The generator draws, in this order, the identical images, the jiggles and
-the other rows, so the same tuples and config give the same table.
+the other rows, then the coarse jiggles (so ``coarse_per_place: 0`` draws what it did before
+they existed), and the same tuples and config give the same table.
 """
 
 from __future__ import annotations
@@ -170,30 +177,49 @@ class HindsightLabelConfig:
     """Largest jiggle along each local axis of the place window, metres."""
     jiggle_max_rad: float = 0.35
     """Largest jiggle of the place window's rotation, radians."""
+    coarse_per_place: int = 0
+    """Further jiggled copies per place (negatives) drawn from the wider box of
+    ``coarse_jiggle_max_m`` and ``coarse_jiggle_max_rad``: windows that show part of the
+    placed object, or the object turned, which the fine jiggles never reach."""
+    coarse_jiggle_max_m: float = 0.05
+    """Largest coarse jiggle along each local axis of the place window, metres."""
+    coarse_jiggle_max_rad: float = math.pi / 2
+    """Largest coarse jiggle of the place window's rotation, radians."""
     seed: int = 0
     """Seed of the identical-image choice, the jiggles and the other places."""
 
     def __post_init__(self) -> None:
-        for name in ("further_hindsight_steps", "augmented_per_place", "other_per_place", "seed"):
+        counts = (
+            "further_hindsight_steps",
+            "augmented_per_place",
+            "coarse_per_place",
+            "other_per_place",
+            "seed",
+        )
+        for name in counts:
             value = getattr(self, name)
             if not _is_count(value):
                 raise ValueError(f"label_hindsight {name} must be an integer >= 0, got {value!r}")
-        for name in ("jiggle_max_m", "jiggle_max_rad"):
-            value = getattr(self, name)
-            if not _is_length(value):
-                raise ValueError(f"label_hindsight {name} must be a number >= 0, got {value!r}")
-        if self.jiggle_max_rad > math.pi:
-            raise ValueError(
-                f"label_hindsight jiggle_max_rad must be <= pi, got {self.jiggle_max_rad!r}"
+        for prefix, count in (("", "augmented_per_place"), ("coarse_", "coarse_per_place")):
+            max_m, max_rad = f"{prefix}jiggle_max_m", f"{prefix}jiggle_max_rad"
+            for name in (max_m, max_rad):
+                value = getattr(self, name)
+                if not _is_length(value):
+                    raise ValueError(f"label_hindsight {name} must be a number >= 0, got {value!r}")
+            if getattr(self, max_rad) > math.pi:
+                raise ValueError(
+                    f"label_hindsight {max_rad} must be <= pi, got {getattr(self, max_rad)!r}"
+                )
+            reachable = (
+                getattr(self, max_m) >= MIN_JIGGLE_M or getattr(self, max_rad) >= 2 * MIN_JIGGLE_RAD
             )
-        reachable = self.jiggle_max_m >= MIN_JIGGLE_M or self.jiggle_max_rad >= 2 * MIN_JIGGLE_RAD
-        if self.augmented_per_place and not reachable:
-            raise ValueError(
-                f"label_hindsight jiggles must reach the minimum of {MIN_JIGGLE_M} m or "
-                f"{math.degrees(MIN_JIGGLE_RAD):.0f} deg often: need jiggle_max_m >= "
-                f"{MIN_JIGGLE_M} or jiggle_max_rad >= {2 * MIN_JIGGLE_RAD:.4f}, got "
-                f"{self.jiggle_max_m!r} m and {self.jiggle_max_rad!r} rad"
-            )
+            if getattr(self, count) and not reachable:
+                raise ValueError(
+                    f"label_hindsight jiggles must reach the minimum of {MIN_JIGGLE_M} m or "
+                    f"{math.degrees(MIN_JIGGLE_RAD):.0f} deg often: need {max_m} >= "
+                    f"{MIN_JIGGLE_M} or {max_rad} >= {2 * MIN_JIGGLE_RAD:.4f}, got "
+                    f"{getattr(self, max_m)!r} m and {getattr(self, max_rad)!r} rad"
+                )
 
     @classmethod
     def from_dict(cls, d: dict) -> HindsightLabelConfig:
@@ -281,10 +307,10 @@ def _further_pairs(frame: pl.DataFrame, eligible: np.ndarray, steps: int) -> np.
     return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
-def _jiggles(count: int, config: HindsightLabelConfig, rng: np.random.Generator) -> np.ndarray:
-    """(count, 3) jiggles (x m, y m, a rad), uniform in the configured box and redrawn until
-    they move by at least :data:`MIN_JIGGLE_M` or :data:`MIN_JIGGLE_RAD`."""
-    scale = np.array([config.jiggle_max_m, config.jiggle_max_m, config.jiggle_max_rad])
+def _jiggles(count: int, max_m: float, max_rad: float, rng: np.random.Generator) -> np.ndarray:
+    """(count, 3) jiggles (x m, y m, a rad), uniform in +-``max_m`` per axis and +-``max_rad``
+    and redrawn until they move by at least :data:`MIN_JIGGLE_M` or :data:`MIN_JIGGLE_RAD`."""
+    scale = np.array([max_m, max_m, max_rad])
     jiggles = np.empty((count, 3))
     todo = np.arange(count)
     while todo.size:
@@ -372,10 +398,14 @@ def hindsight_samples(rows: pl.DataFrame | pa.Table, config: HindsightLabelConfi
     i, k = further[:, 0], further[:, 1]
     same = np.where(rng.integers(0, 2, count) == 0, "depth_before", "depth_after")
     copies = np.repeat(own, config.augmented_per_place)
-    jiggles = _jiggles(len(copies), config, rng)
+    jiggles = _jiggles(len(copies), config.jiggle_max_m, config.jiggle_max_rad, rng)
     goal = own[eligible["has_goal_depth"].to_numpy()]
     per_place = _other_per_place(count, config)
     j = _others(count, per_place, rng).reshape(-1)
+    coarse = np.repeat(own, config.coarse_per_place)
+    coarse_jiggles = _jiggles(
+        len(coarse), config.coarse_jiggle_max_m, config.coarse_jiggle_max_rad, rng
+    )
     samples = pl.concat(
         [
             _part(HINDSIGHT, own, own, "depth_before", own, "depth_after"),
@@ -384,6 +414,15 @@ def hindsight_samples(rows: pl.DataFrame | pa.Table, config: HindsightLabelConfi
             _part(FORESIGHT_REVERSED, own, own, "depth_after", own, "depth_before"),
             _part(
                 AUGMENTED_HINDSIGHT, copies, copies, "depth_before", copies, "depth_after", jiggles
+            ),
+            _part(
+                AUGMENTED_HINDSIGHT,
+                coarse,
+                coarse,
+                "depth_before",
+                coarse,
+                "depth_after",
+                coarse_jiggles,
             ),
             _part(GOAL, goal, goal, "depth_before", goal, "goal_depth"),
             _part(OTHER_HINDSIGHT, np.repeat(own, per_place), j, "depth_before", j, "depth_after"),

@@ -44,7 +44,7 @@ training; the samples are apart (:mod:`pipeline.tasks.place.samples`).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -58,11 +58,14 @@ from pipeline.config import load_config
 from pipeline.geometry import (
     DEFAULT_BIN_INNER_M,
     GRASP_WIDTHS_M,
+    BinGeometry,
 )
 from pipeline.networks import PLACE_EMBEDDING_DIM, PickPlaceNet
 from pipeline.provenance import DataHasher
 from pipeline.tasks.grasp.labels import read_grasp_labels
+from pipeline.tasks.place.controller import PickPlaceController
 from pipeline.tasks.place.labels import AUGMENTED_HINDSIGHT, GOAL, HINDSIGHT, OTHER_HINDSIGHT
+from pipeline.tasks.place.place_error import logged_places, offline_place_error
 from pipeline.tasks.place.samples import (
     PlaceSamples,
     load_place_samples,
@@ -101,11 +104,19 @@ the index both share): the jiggled copies of its own pair (the place pose), the 
 with its own grasp (which grasp goes where), its own goal pair."""
 POOLED_RANKS = ("augmented", "other")
 """The rank metrics whose pairs ``val_rp_rank`` pools."""
+PLACE_ERROR_MONITORS = {
+    "val_place_error_mm_median": False,
+    "val_place_error_mm_mean": False,
+    "val_place_error_within_10mm": True,
+}
+"""The offline place error's metrics (:mod:`pipeline.tasks.place.place_error`) that may be
+monitored, -> whether higher is better."""
 MONITORS = {
     "val_rp_rank": True,
     "val_rp_rank_augmented": True,
     "val_rp_rank_other": True,
     "val_place_bce": False,
+    **PLACE_ERROR_MONITORS,
 }
 """Metrics that may pick the kept epoch -> whether higher is better. ``val_rp_rank`` pools
 the pairs of ``val_rp_rank_augmented`` and ``val_rp_rank_other`` (wins / pairs over both,
@@ -114,7 +125,8 @@ controller takes the argmax of r_g r_p over grasp-place pairs, so what it needs 
 executed (real) outcome scores above a slightly shifted place and above a place meant for
 another grasp; a shift or a stretch of all logits, which the BCE punishes and ranking
 ignores, does not change its choice. The goal comparison is left out: goal and result
-images should converge (section 6.4)."""
+images should converge (section 6.4). The offline place error scores the controller's argmax
+itself, over every place pose (:data:`PLACE_ERROR_MONITORS`)."""
 
 PLACE_CURVES = {
     "loss_name": "place_bce",
@@ -182,6 +194,10 @@ class TrainPlaceConfig:
     monitor: str = "val_rp_rank"
     """The validation metric that picks the kept epoch (and ``patience``), one of
     :data:`MONITORS`."""
+    place_error_places: int = 100
+    """Validation hindsight places on which the offline place error
+    (:mod:`pipeline.tasks.place.place_error`) is measured after every epoch, as
+    ``val_place_error_*``; 0: not measured (then it cannot be the ``monitor``)."""
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "learning_rate"):
@@ -227,6 +243,17 @@ class TrainPlaceConfig:
         if self.monitor not in MONITORS:
             raise ValueError(
                 f"{self.SECTION} monitor must be one of {sorted(MONITORS)}: {self.monitor!r}"
+            )
+        if isinstance(self.place_error_places, bool) or not (
+            isinstance(self.place_error_places, int) and self.place_error_places >= 0
+        ):
+            raise ValueError(
+                f"{self.SECTION} place_error_places must be an integer >= 0, "
+                f"got {self.place_error_places!r}"
+            )
+        if self.monitor in PLACE_ERROR_MONITORS and not self.place_error_places:
+            raise ValueError(
+                f"{self.SECTION} monitor {self.monitor!r} needs place_error_places >= 1"
             )
 
     @classmethod
@@ -361,13 +388,21 @@ def grasp_logits(model: PickPlaceNet, data: ActionWindows) -> np.ndarray:
     return torch.cat(out).gather(1, data.primitive_index[:, None])[:, 0].numpy()
 
 
+PlaceError = Callable[[PickPlaceNet], dict[str, float]]
+"""A model -> its offline place error metrics (``place_error_*``) on fixed logged places."""
+
+
 def validation_metrics(
-    model: PickPlaceNet, grasps: ActionWindows, samples: PlaceSamples
+    model: PickPlaceNet,
+    grasps: ActionWindows,
+    samples: PlaceSamples,
+    place_error: PlaceError | None = None,
 ) -> dict[str, float]:
     """The grasp metrics (``grasp_*``), ``rp1_*``/``rp_*`` BCE and accuracy and ``place_bce``
     over the non-goal samples (unweighted, whatever ``positive_weight``),
     ``rp_accuracy_<kind>``/``rp_bce_<kind>``, the rank metrics ``rp_rank_<name>`` of
-    :data:`RANK_PAIRS` and ``rp_rank`` on the pairs of :data:`POOLED_RANKS` (:data:`MONITORS`)."""
+    :data:`RANK_PAIRS` and ``rp_rank`` on the pairs of :data:`POOLED_RANKS` (:data:`MONITORS`),
+    and with ``place_error`` its metrics."""
     metrics = {
         f"grasp_{k}": v
         for k, v in grasp_metrics(grasp_logits(model, grasps), grasps.reward.numpy()).items()
@@ -393,7 +428,28 @@ def validation_metrics(
         metrics[f"rp_rank_{name}"] = wins / pairs if pairs else float("nan")
     wins, pairs = (sum(counts[n][k] for n in POOLED_RANKS) for k in (0, 1))
     metrics["rp_rank"] = wins / pairs if pairs else float("nan")
+    if place_error is not None:
+        metrics |= place_error(model)
     return metrics
+
+
+def place_error_of(
+    tuples_path: Path, samples: PlaceSamples, config: TrainPlaceConfig
+) -> PlaceError | None:
+    """The offline place error on ``config.place_error_places`` hindsight places of
+    ``samples`` (the validation side), read once; None where that count is 0."""
+    if not config.place_error_places:
+        return None
+    color = config.channels == "rgbd"
+    places = logged_places(tuples_path, samples, config.place_error_places, color, config.seed)
+    manifest = place_manifest(config, samples.pixel_size_m, "validation", {})
+    geometry = BinGeometry(*config.bin_size_m)
+
+    def measure(model: PickPlaceNet) -> dict[str, float]:
+        controller = PickPlaceController.from_model(model, manifest)
+        return offline_place_error(controller, places, geometry)
+
+    return measure
 
 
 def rank_pair_counts(samples: PlaceSamples) -> dict[str, int]:
@@ -450,9 +506,11 @@ def fit_place(
     grasp_data: tuple[ActionWindows, ActionWindows],
     sample_data: tuple[PlaceSamples, PlaceSamples],
     config: TrainPlaceConfig,
+    place_error: PlaceError | None = None,
 ) -> PlaceFit:
     """Train ``model`` in place on (train, val) grasp windows and hindsight samples; keeps the
-    epoch with the best ``config.monitor`` (early stopping with ``config.patience``)."""
+    epoch with the best ``config.monitor`` (early stopping with ``config.patience``);
+    ``place_error`` (:func:`place_error_of`) joins every epoch's validation."""
     (grasps, grasps_val), (samples, samples_val) = grasp_data, sample_data
     rng = np.random.default_rng([config.seed, 6])
     mirror_rng = np.random.default_rng([config.seed, 7])  # own stream: same batch order either way
@@ -514,14 +572,14 @@ def fit_place(
     result = fit_epochs(
         model,
         run_epoch,
-        lambda: validation_metrics(model, grasps_val, samples_val),
+        lambda: validation_metrics(model, grasps_val, samples_val, place_error),
         epochs=config.epochs,
         patience=config.patience,
         monitor=config.monitor,
         name="train_place",
         higher_is_better=MONITORS[config.monitor],
         after_epoch=confident_learning,
-        shown=("train_place_bce", "val_place_bce", "val_rp_rank"),
+        shown=("val_place_bce", "val_rp_rank", "val_place_error_mm_median"),
     )
     return PlaceFit(result, removed)
 
@@ -570,10 +628,11 @@ def train_place(
     train, val, sample_split = _split_samples(samples, config)
     pair_counts = rank_pair_counts(val)
     _check_monitor(pair_counts, config)
+    place_error = place_error_of(tuples_path, val, config)
     with torch.random.fork_rng(devices=[]), torch_threads(config.num_threads):
         torch.manual_seed(config.seed)
         model = PickPlaceNet(**network_args(config))
-        fit = fit_place(model, (grasp_train, grasp_val), (train, val), config)
+        fit = fit_place(model, (grasp_train, grasp_val), (train, val), config, place_error)
     split = {
         "num_train_grasps": grasp_split["num_train"],
         "num_val_grasps": grasp_split["num_val"],
