@@ -537,8 +537,11 @@ label_hindsight:              # section 6.4
   further_hindsight_steps: 3
   augmented_per_place: 2
   other_per_place: 3          # other hindsight: another pick-and-place's pair (negative)
-  jiggle_max_m: 0.01          # augmented hindsight: at least 1 mm or 3 degrees
-  jiggle_max_rad: 0.35
+  jiggle_max_m: 0.01          # augmented hindsight: at least 1 mm or 3 degrees, at most 1 cm
+  jiggle_max_rad: 1.5708      # and any turn: the object at its place, turned
+  coarse_per_place: 2         # and 2 copies up to 5 cm and 90 degrees off: the object half in view
+  coarse_jiggle_max_m: 0.05
+  coarse_jiggle_max_rad: 1.5708
   seed: 0
 
 train_place:                  # section 6.7.1
@@ -551,7 +554,8 @@ train_place:                  # section 6.7.1
   augment: true               # mirror x and y of all windows of a sample together
   weight_decay: 0.0
   positive_weight: 1.0
-  monitor: val_rp_rank        # keep the epoch that ranks real results above jiggled / other ones
+  monitor: val_place_error_mm_median  # keep the epoch whose argmax lands nearest the executed place
+  place_error_places: 100     # validation places the offline place error is measured on
   seed: 0
   num_threads: 2
 
