@@ -200,26 +200,25 @@ class HindsightLabelConfig:
             value = getattr(self, name)
             if not _is_count(value):
                 raise ValueError(f"label_hindsight {name} must be an integer >= 0, got {value!r}")
-        for prefix, count in (("", "augmented_per_place"), ("coarse_", "coarse_per_place")):
-            max_m, max_rad = f"{prefix}jiggle_max_m", f"{prefix}jiggle_max_rad"
-            for name in (max_m, max_rad):
-                value = getattr(self, name)
-                if not _is_length(value):
-                    raise ValueError(f"label_hindsight {name} must be a number >= 0, got {value!r}")
-            if getattr(self, max_rad) > math.pi:
-                raise ValueError(
-                    f"label_hindsight {max_rad} must be <= pi, got {getattr(self, max_rad)!r}"
-                )
-            reachable = (
-                getattr(self, max_m) >= MIN_JIGGLE_M or getattr(self, max_rad) >= 2 * MIN_JIGGLE_RAD
+        self._check_box("jiggle_max_m", "jiggle_max_rad", self.augmented_per_place)
+        self._check_box("coarse_jiggle_max_m", "coarse_jiggle_max_rad", self.coarse_per_place)
+
+    def _check_box(self, max_m: str, max_rad: str, copies: int) -> None:
+        """ValueError unless the fields ``max_m`` and ``max_rad`` bound a jiggle box that
+        ``copies`` > 0 jiggles can be drawn from (:data:`MIN_JIGGLE_M`, :data:`MIN_JIGGLE_RAD`)."""
+        metres, radians = getattr(self, max_m), getattr(self, max_rad)
+        for name, value in ((max_m, metres), (max_rad, radians)):
+            if not _is_length(value):
+                raise ValueError(f"label_hindsight {name} must be a number >= 0, got {value!r}")
+        if radians > math.pi:
+            raise ValueError(f"label_hindsight {max_rad} must be <= pi, got {radians!r}")
+        if copies and not (metres >= MIN_JIGGLE_M or radians >= 2 * MIN_JIGGLE_RAD):
+            raise ValueError(
+                f"label_hindsight jiggles must reach the minimum of {MIN_JIGGLE_M} m or "
+                f"{math.degrees(MIN_JIGGLE_RAD):.0f} deg often: need {max_m} >= "
+                f"{MIN_JIGGLE_M} or {max_rad} >= {2 * MIN_JIGGLE_RAD:.4f}, got "
+                f"{metres!r} m and {radians!r} rad"
             )
-            if getattr(self, count) and not reachable:
-                raise ValueError(
-                    f"label_hindsight jiggles must reach the minimum of {MIN_JIGGLE_M} m or "
-                    f"{math.degrees(MIN_JIGGLE_RAD):.0f} deg often: need {max_m} >= "
-                    f"{MIN_JIGGLE_M} or {max_rad} >= {2 * MIN_JIGGLE_RAD:.4f}, got "
-                    f"{getattr(self, max_m)!r} m and {getattr(self, max_rad)!r} rad"
-                )
 
     @classmethod
     def from_dict(cls, d: dict) -> HindsightLabelConfig:
