@@ -458,6 +458,23 @@ def test_stage_loads_the_params_section_with_its_cell():
         stage.load_config({"cell": [1]})
 
 
+def test_the_report_shows_the_training_metrics_that_chose_the_model():
+    manifest = {
+        "val_rp_rank": 0.84,
+        "val_place_error_mm_median": 14.6,
+        "val_place_error_within_10mm": 0.35,
+        "val_rp_accuracy_goal": 0.9,
+        "train_loss": 1.2,
+    }
+    shown = stage.training_metrics(manifest)
+    assert list(shown) == [
+        "val_rp_rank",
+        "val_place_error_mm_median",
+        "val_place_error_within_10mm",
+        "val_rp_accuracy_goal",
+    ]
+
+
 def test_stage_writes_the_report(tmp_path, monkeypatch, capsys):
     folder = _model_folder(tmp_path)
     calls = []
