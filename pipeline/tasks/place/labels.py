@@ -45,8 +45,8 @@ jiggle). They are 0 for every other kind.
 
 Why two boxes: with fine jiggles alone (<= 10 mm, the window is 100 mm) no negative shows the
 placed object half in the window or turned by more than 20 degrees, and a model trained so
-put its argmax 20-50 mm from the executed place on the validation places of the default
-repro (the offline place error of :mod:`pipeline.tasks.place.training`).
+put its argmax a median 23-50 mm from the executed place on the validation places of the default
+repro (the offline place error of :mod:`pipeline.tasks.place.place_error`).
 
 Sample rows follow the eligible place rows sorted by (``episode_index``, ``index``), and for
 each row the kinds in :data:`KINDS` order. ``episode_index`` is that of the anchor row i (for

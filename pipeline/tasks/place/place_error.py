@@ -11,7 +11,10 @@ executed place pose is the *offline place error*:
 * translation: the distance in the plane between the two place poses, mm;
 * yaw: their difference wrapped to (-90, 90] degrees. The controller's rotations span pi,
   so an object that needs a yaw outside them is placed at the other end of the span; for
-  the place objects, which look alike turned by pi, that is the same result.
+  the place objects, which look alike turned by pi, that is the same result. It knows
+  nothing of the objects' further symmetries (a cube's quarter turns, an upright cylinder's
+  every turn), so its median is informative only on objects without them; the translation
+  is what the monitors watch.
 
 Unlike the validation BCE and rank metrics (:mod:`pipeline.tasks.place.training`), which
 score the noise samples of the labels, this scores every pose the controller can choose, so
@@ -26,16 +29,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.compute as pc
 import torch
 
 from pipeline.geometry import BinGeometry, OrthographicCamera
-from pipeline.schema import camera_of, decode_color_png, decode_depth_png, read_tuples
+from pipeline.schema import camera_of, decode_color_png, decode_depth_png
 from pipeline.tasks.place.controller import PickPlaceController
 from pipeline.tasks.place.labels import HINDSIGHT
-from pipeline.tasks.place.samples import PlaceSamples
-from pipeline.training.dataset import CAMERA_COLUMNS
+from pipeline.tasks.place.samples import PlaceSamples, tuple_rows
 
 _POSE_COLUMNS = ("pose_x", "pose_y", "pose_a")
 
@@ -66,18 +66,14 @@ def logged_places(
 ) -> LoggedPlaces:
     """Up to ``count`` of the ``hindsight`` samples of ``samples`` (drawn without replacement
     by ``seed``), with their place rows' images read from the tuples. ``ValueError`` where
-    ``samples`` holds none."""
+    ``samples`` holds none or the tuples lack their rows."""
     rows = np.flatnonzero(samples.kind == HINDSIGHT)
     if rows.size == 0:
         raise ValueError("no hindsight samples: the offline place error has no places to score")
     rng = np.random.default_rng([seed, 8])
     rows = np.sort(rng.choice(rows, size=min(count, rows.size), replace=False))
     indices = samples.place_index[rows]
-    images = ["depth_before", "depth_after"] + (["color_before", "color_after"] if color else [])
-    columns = ["index", *_POSE_COLUMNS, *CAMERA_COLUMNS, *images]
-    table = read_tuples(tuples_path, columns)
-    wanted = pa.array(indices.astype(np.int64))
-    table = table.filter(pc.is_in(table.column("index"), value_set=wanted))
+    table = tuple_rows(tuples_path, np.unique(indices), "rgbd" if color else "depth")
     by_index = {int(r["index"]): r for r in table.to_pylist()}
     places = [by_index[int(i)] for i in indices]
 

@@ -164,7 +164,7 @@ class PlaceSamples:
         return torch.cat([before, after], dim=1)
 
 
-def _tuple_rows(tuples_path: Path, indices: np.ndarray, channels: str) -> pa.Table:
+def tuple_rows(tuples_path: Path, indices: np.ndarray, channels: str) -> pa.Table:
     """The tuple rows of ``indices`` (any order) with poses, cameras and image columns."""
     images = [*COLOR_OF, *COLOR_OF.values()] if channels == "rgbd" else list(COLOR_OF)
     columns = ["index", "episode_index", "primitive", "pose_x", "pose_y", "pose_a"]
@@ -273,7 +273,7 @@ def load_place_samples(tuples_path: Path, labels: pa.Table, channels: str) -> Pl
     sizes, or colour missing where ``channels`` is ``"rgbd"``.
     """
     needed = np.unique(np.concatenate([labels.column(c).to_numpy() for c in _ROW_COLUMNS]))
-    rows = _tuple_rows(tuples_path, needed, channels)
+    rows = tuple_rows(tuples_path, needed, channels)
     position = {int(i): p for p, i in enumerate(rows.column("index").to_pylist())}
     _check_primitives(rows, position, labels)
     pixel_sizes = np.unique(rows.column("pixel_size_m").to_numpy())
