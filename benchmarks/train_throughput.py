@@ -14,6 +14,9 @@ default from the same run:
 * ``precision bf16``: ``train_grasp``'s ``precision: bf16``, the default's forward passes
   under ``torch.autocast("cpu", torch.bfloat16)`` (fast only on a CPU with native bf16,
   AVX512-BF16 or AMX, which ``precision: auto`` picks; emulated elsewhere);
+* ``compile`` and ``compile + bf16``: the default's model through ``torch.compile``
+  (TorchInductor's fused CPU kernels; not an option of ``train_grasp`` yet), without and with
+  bf16 autocast, timed after a warm-up epoch that compiles (its seconds are printed);
 * ``augment only``: the augmentation alone, the share of a step that is not the network.
 
     python benchmarks/train_throughput.py [--windows 8192] [--epochs 2] [--threads 2]
@@ -56,18 +59,23 @@ def _time_epochs(
     config: TrainGraspConfig,
     epochs: int,
     memory_format: torch.memory_format = torch.channels_last,
-) -> float:
-    """Windows per second of ``epochs`` training epochs after one warm-up epoch."""
+    compiled: bool = False,
+) -> tuple[float, float]:
+    """(windows per second of ``epochs`` training epochs after one warm-up epoch, seconds of
+    the warm-up epoch); ``compiled``: the steps through ``torch.compile``."""
     torch.manual_seed(0)
     model = GraspFCN(4, 4).to(memory_format=memory_format)
     optimizer = make_optimizer(model, config)
+    step_model = torch.compile(model) if compiled else model
     rng = np.random.default_rng(0)
-    run = (model, optimizer, data, config, rng, GRASP_TASK, memory_format)
+    run = (step_model, optimizer, data, config, rng, GRASP_TASK, memory_format)
+    start = time.perf_counter()
     _train_epoch(*run)  # warm-up
+    warm_up = time.perf_counter() - start
     start, seen = time.perf_counter(), 0
     for _ in range(epochs):
         seen += _train_epoch(*run)[2]
-    return seen / (time.perf_counter() - start)
+    return seen / (time.perf_counter() - start), warm_up
 
 
 def _time_augment(data: ActionWindows, config: TrainGraspConfig) -> float:
@@ -91,18 +99,21 @@ def main() -> None:
         f"{torch.__version__}, {args.threads} threads, {args.windows} windows, "
         f"batch {config.batch_size}, {args.epochs} epochs after a warm-up"
     )
-    default = _time_epochs(data, config, args.epochs)
-    rows = [("default", default)]
-    rows.append(("contiguous", _time_epochs(data, config, args.epochs, torch.contiguous_format)))
+    default, warm_up = _time_epochs(data, config, args.epochs)
+    rows = [("default", default, warm_up)]
+    contiguous = _time_epochs(data, config, args.epochs, torch.contiguous_format)
+    rows.append(("contiguous", *contiguous))
     for batch in (128, 256):
         bigger = dataclasses.replace(config, batch_size=batch)
-        rows.append((f"batch {batch}", _time_epochs(data, bigger, args.epochs)))
+        rows.append((f"batch {batch}", *_time_epochs(data, bigger, args.epochs)))
     bf16 = dataclasses.replace(config, precision="bf16")
-    rows.append(("precision bf16", _time_epochs(data, bf16, args.epochs)))
-    rows.append(("augment only", _time_augment(data, config)))
-    print(f"{'variant':<16}{'windows/s':>12}{'x default':>11}")
-    for name, value in rows:
-        print(f"{name:<16}{value:>12.0f}{value / default:>11.2f}")
+    rows.append(("precision bf16", *_time_epochs(data, bf16, args.epochs)))
+    rows.append(("compile", *_time_epochs(data, config, args.epochs, compiled=True)))
+    rows.append(("compile + bf16", *_time_epochs(data, bf16, args.epochs, compiled=True)))
+    rows.append(("augment only", _time_augment(data, config), float("nan")))
+    print(f"{'variant':<16}{'windows/s':>12}{'x default':>11}{'warm-up s':>11}")
+    for name, value, warm in rows:
+        print(f"{name:<16}{value:>12.0f}{value / default:>11.2f}{warm:>11.1f}")
     print(f"windows_per_s={default:.0f}")
 
 
