@@ -104,8 +104,9 @@ evaluate_grasp:
 
 # 6-DoF grasping with model-based adaptive primitives (section 5.2.4): the cell with lateral
 # hinges; every grasp is the planar network's choice completed by the lateral controller
-# (pipeline/adaptive.py). Rounds as in 5.2.4: random, then Prob(n) with rising n, then
-# epsilon-greedy Top(25) falling back to Prob(1) with epsilon = 0.1; each round retrains the
+# (pipeline/adaptive.py). Rounds as in 5.2.4 (random, then Prob(n) with rising n, then
+# epsilon-greedy Top(25)) on the planar chain's strategies: Prob(2), Prob(4), then Prob(2) with
+# probability 0.3 (5.2.4: Prob(1) rising, epsilon 0.1; docs/deviations.md); each round retrains the
 # planar network on all adapted grasps (train_grasp). Evaluated against the planar model of
 # the grasp chain, with normal and short fingers (Table 5.2).
 six_dof_cell: &six_dof_cell
@@ -132,7 +133,7 @@ collect_6dof_r1:
   shard_attempts: 500
   policy: model
   model: data/models/grasp_6dof_r0
-  strategy: prob:1
+  strategy: prob:2
   collision_check: false  # as 5.1.3 and the planar rounds: no check while collecting (docs/deviations.md)
   cell: *six_dof_cell
 collect_6dof_r2:
@@ -145,7 +146,7 @@ collect_6dof_r2:
   shard_attempts: 500
   policy: model
   model: data/models/grasp_6dof_r1
-  strategy: prob:2
+  strategy: prob:4
   collision_check: false  # as 5.1.3 and the planar rounds: no check while collecting (docs/deviations.md)
   cell: *six_dof_cell
 collect_6dof_r3:
@@ -158,7 +159,7 @@ collect_6dof_r3:
   shard_attempts: 500
   policy: model
   model: data/models/grasp_6dof_r2
-  strategy: egreedy:0.1:prob:1:top:25
+  strategy: egreedy:0.3:prob:2:top:25
   collision_check: false  # as 5.1.3 and the planar rounds: no check while collecting (docs/deviations.md)
   cell: *six_dof_cell
 evaluate_6dof:
