@@ -17,6 +17,7 @@ default from the same run:
 * ``compile`` and ``compile + bf16``: the default's model through ``torch.compile``
   (TorchInductor's fused CPU kernels; not an option of ``train_grasp`` yet), without and with
   bf16 autocast, timed after a warm-up epoch that compiles (its seconds are printed);
+  ``compile+bf16 256`` the same at batch 256, all three speed-ups together;
 * ``augment only``: the augmentation alone, the share of a step that is not the network.
 
     python benchmarks/train_throughput.py [--windows 8192] [--epochs 2] [--threads 2]
@@ -110,6 +111,8 @@ def main() -> None:
     rows.append(("precision bf16", *_time_epochs(data, bf16, args.epochs)))
     rows.append(("compile", *_time_epochs(data, config, args.epochs, compiled=True)))
     rows.append(("compile + bf16", *_time_epochs(data, bf16, args.epochs, compiled=True)))
+    bf16_256 = dataclasses.replace(bf16, batch_size=256)
+    rows.append(("compile+bf16 256", *_time_epochs(data, bf16_256, args.epochs, compiled=True)))
     rows.append(("augment only", _time_augment(data, config), float("nan")))
     print(f"{'variant':<16}{'windows/s':>12}{'x default':>11}{'warm-up s':>11}")
     for name, value, warm in rows:
