@@ -1,7 +1,7 @@
 # Embedded default parameters: `make repro` (dvc repro) runs on these, sized for 2 CPU cores
-# (measured on 2 Zen 4 cores with native bf16: planar grasping 38-49 min, 6-DoF 34, the
-# actor-critic 50, shifting with its three small-bin grasp rounds 56, semantic grasping 21;
-# on CPUs without bf16 about 2.5x that; docs/results.md#stage-times). Each top-level section is one stage's config; unknown keys fail loudly. profiles/thesis.yaml holds the thesis-scale variant (Fig. 5.5: ~25 000 attempts).
+# (the committed runs, 2 Zen 5 cores with native bf16: planar grasping 27 min, 6-DoF 49, the
+# actor-critic 42, shifting with its three small-bin grasp rounds 40, semantic grasping 22,
+# pick-and-place 37; on CPUs without bf16 about 2.5x that; docs/results.md#stage-times). Each top-level section is one stage's config; unknown keys fail loudly. profiles/thesis.yaml holds the thesis-scale variant (Fig. 5.5: ~25 000 attempts).
 
 cell: &cell                  # sim_collect.config.CellConfig fields shared by the rounds
   object_set: primitives
