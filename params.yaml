@@ -103,11 +103,13 @@ evaluate_grasp:
     - unknown_hulls/5_of_10
 
 # 6-DoF grasping with model-based adaptive primitives (section 5.2.4): the cell with lateral
-# hinges; every grasp is the planar network's choice completed by the lateral controller
-# (pipeline/adaptive.py). Rounds as in 5.2.4 (random, then Prob(n) with rising n, then
+# hinges; every grasp is the planar network's choice, completed planar where the hand clears
+# the depth image and tilted only where it does not (lateral: planar_first,
+# pipeline/planar_first.py; 5.2.2's controller everywhere, lateral: adapted, cost 4-18 points in
+# this cell: docs/deviations.md). Rounds as in 5.2.4 (random, then Prob(n) with rising n, then
 # epsilon-greedy Top(25)) on the planar chain's strategies: Prob(2), Prob(4), then Prob(2) with
 # probability 0.3 (5.2.4: Prob(1) rising, epsilon 0.1; docs/deviations.md); each round retrains the
-# planar network on all adapted grasps (train_grasp). Evaluated against the planar model of
+# planar network on all completed grasps (train_grasp). Evaluated against the planar model of
 # the grasp chain, with normal and short fingers (Table 5.2).
 six_dof_cell: &six_dof_cell
   object_set: primitives
@@ -122,6 +124,7 @@ collect_6dof_r0:
   address: null
   shard_attempts: 500
   policy: random
+  lateral: planar_first    # adapted: 5.2.2's controller on every grasp
   cell: *six_dof_cell
 collect_6dof_r1:
   round: 1
@@ -135,6 +138,7 @@ collect_6dof_r1:
   model: data/models/grasp_6dof_r0
   strategy: prob:2
   collision_check: false  # as 5.1.3 and the planar rounds: no check while collecting (docs/deviations.md)
+  lateral: planar_first    # adapted: 5.2.2's controller on every grasp
   cell: *six_dof_cell
 collect_6dof_r2:
   round: 2
@@ -148,6 +152,7 @@ collect_6dof_r2:
   model: data/models/grasp_6dof_r1
   strategy: prob:4
   collision_check: false  # as 5.1.3 and the planar rounds: no check while collecting (docs/deviations.md)
+  lateral: planar_first    # adapted: 5.2.2's controller on every grasp
   cell: *six_dof_cell
 collect_6dof_r3:
   round: 3
@@ -161,6 +166,7 @@ collect_6dof_r3:
   model: data/models/grasp_6dof_r2
   strategy: egreedy:0.3:prob:2:top:25
   collision_check: false  # as 5.1.3 and the planar rounds: no check while collecting (docs/deviations.md)
+  lateral: planar_first    # adapted: 5.2.2's controller on every grasp
   cell: *six_dof_cell
 evaluate_6dof:
   seed: 0
@@ -177,14 +183,14 @@ evaluate_6dof:
     - name: 6dof
       model: 6dof
       cell: {lateral_hinges: true}
+      lateral: planar_first
       collision_check: true
       scenarios: [primitives/1_of_1, primitives/1_of_5, primitives/5_of_20, primitives/20_of_30, primitives/1_of_1/corner, unknown_shapes/1_of_1, unknown_shapes/5_of_20]
-    - name: 6dof_tilt_search      # not 5.2: a colliding grasp first tilted clear (docs/deviations.md)
+    - name: 6dof_adapted          # the same network, every grasp completed by 5.2.2's controller
       model: 6dof
       cell: {lateral_hinges: true}
       collision_check: true
-      tilt_search: true
-      scenarios: [primitives/5_of_20, primitives/1_of_1/corner]
+      scenarios: [primitives/5_of_20]
     - name: 6dof_as_published     # section 5.2 as published: the adapted grasp unchecked
       model: 6dof
       cell: {lateral_hinges: true}
@@ -198,9 +204,16 @@ evaluate_6dof:
       cell: {lateral_hinges: true}
       collision_check: true
       scenarios: [primitives/20_of_30]
+    - name: planar_first_model    # the planar network completed planar first on the 6-DoF cell
+      model: planar
+      cell: {lateral_hinges: true}
+      lateral: planar_first
+      collision_check: true
+      scenarios: [primitives/5_of_20, primitives/20_of_30, primitives/1_of_1/corner]
     - name: short_6dof
       model: 6dof
       cell: {lateral_hinges: true, finger_length_m: 0.05}
+      lateral: planar_first
       collision_check: true
       scenarios: [primitives/5_of_20, primitives/1_of_1/corner]
     - name: short_planar

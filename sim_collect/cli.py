@@ -93,6 +93,13 @@ def main(
         help="For the grasp task's --policy model: rule out grasps the model-based check "
         "(section 5.3.3) predicts to collide with the depth image, and choose the next.",
     ),
+    lateral: str = typer.Option(
+        "adapted",
+        "--lateral",
+        help="On a cell with lateral hinges, how grasps get their lateral angles: adapted "
+        "(section 5.2.2's controller) or planar_first (planar where the hand clears the "
+        "depth image, tilted only where it does not).",
+    ),
     round_index: int = typer.Option(
         0, "--round", help="Self-supervised round, recorded in the logs' metadata."
     ),
@@ -140,6 +147,7 @@ def main(
             controller_url=controller_url,
             action_noise=action_noise,
             collision_check=collision_check,
+            lateral=lateral,
         )
         summary = collect(job, force=force, resume=resume, progress=not quiet)
     except (ValueError, OSError) as error:

@@ -112,6 +112,9 @@ class CollectJob:
     collision_check: bool = False
     """The grasp task's ``"model"`` policy runs the model-based collision check of 5.3.3 on
     its grasps (a deviation from the thesis' rounds, docs/deviations.md)."""
+    lateral: str = "adapted"
+    """On a cell with lateral hinges, how the grasp policy completes its planar grasps:
+    ``adapted`` (section 5.2.2) or ``planar_first`` (:mod:`pipeline.planar_first`)."""
 
     def shards(self) -> list[ShardSpec]:
         count = math.ceil(self.attempts / self.shard_attempts)
@@ -130,6 +133,7 @@ class CollectJob:
                 controller_url=self.controller_url,
                 action_noise=self.action_noise,
                 collision_check=self.collision_check,
+                lateral=self.lateral,
             )
             for i, n in enumerate(sizes)
         ]

@@ -75,6 +75,10 @@ class ShardSpec:
     collision_check: bool = False
     """The grasp task's ``"model"`` policy rules out grasps the model-based check predicts
     to collide (section 5.3.3; :func:`sim_collect.policies.collision_check_options`)."""
+    lateral: str = "adapted"
+    """How a 6-DoF cell's grasp policy completes its planar grasps with lateral angles (a key
+    of :data:`pipeline.planar_first.LATERAL_COMPLETIONS`;
+    :func:`sim_collect.policies.lateral_options`)."""
 
     def policy_options(self) -> dict:
         """The keyword arguments of :func:`make_policy` beyond the policy name and widths."""
@@ -111,7 +115,9 @@ def grasp_policy_options(config: CellConfig, shard: ShardSpec) -> dict:
     """The keyword arguments of a grasp shard's policy on ``config``'s cell: the shard's own
     (:meth:`ShardSpec.policy_options`), the lateral adapter of a 6-DoF cell and the model-based
     collision check. ValueError for a task or policy that has neither form."""
-    options = shard.policy_options() | lateral_options(config, shard.task, shard.policy)
+    options = shard.policy_options() | lateral_options(
+        config, shard.task, shard.policy, shard.lateral
+    )
     return options | collision_check_options(
         config, shard.task, shard.policy, shard.collision_check
     )
@@ -335,6 +341,7 @@ def shard_metadata(config: CellConfig, shard: ShardSpec) -> dict:
             "policy": shard.policy,
             **{k: str(v) for k, v in shard.policy_options().items()},
             **({"collision_check": "true"} if shard.collision_check else {}),
+            **({"lateral": shard.lateral} if shard.lateral != "adapted" else {}),
             "object_set": config.object_set,
             "code_revision": code_revision(),
         },

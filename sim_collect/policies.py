@@ -37,6 +37,7 @@ from pipeline.geometry import (
 )
 from pipeline.grasp_height import action_height, jaws_inside_bin
 from pipeline.inference.backends import DEFAULT_BACKEND
+from pipeline.planar_first import LATERAL_COMPLETIONS
 from pipeline.selection import parse_strategy
 from pipeline.service.client import ControllerClient
 from pipeline.tasks.actor_critic.controller import ActorCriticController, is_actor_critic
@@ -410,18 +411,28 @@ LATERAL_POLICIES = ("random", "model", "demonstrator")
 demonstrator of 5.3 tilts its ground-truth grasps with the same adapter)."""
 
 
-def lateral_options(config: CellConfig, task: str, policy: str) -> dict:
-    """The ``lateral`` option of a grasp policy on a cell with lateral hinges (the adapter of
-    :mod:`pipeline.adaptive` for the simulated hand); nothing on a planar cell. ValueError for a
+def lateral_options(
+    config: CellConfig, task: str, policy: str, completion: str = "adapted"
+) -> dict:
+    """The ``lateral`` option of a grasp policy on a cell with lateral hinges: the simulated
+    hand's adapter of the ``completion`` named in :data:`LATERAL_COMPLETIONS` (5.2.2's
+    :mod:`pipeline.adaptive`, or :mod:`pipeline.planar_first`); nothing on a planar cell.
+    ValueError for an unknown completion, one other than ``adapted`` on a planar cell, or a
     task or policy that has no 6-DoF form yet."""
+    if completion not in LATERAL_COMPLETIONS:
+        raise ValueError(
+            f"unknown lateral completion {completion!r}; known: {', '.join(LATERAL_COMPLETIONS)}"
+        )
     if not config.lateral_hinges:
+        if completion != "adapted":
+            raise ValueError(f"lateral {completion!r} needs a cell with lateral hinges")
         return {}
     if task != "grasp" or policy not in LATERAL_POLICIES:
         raise ValueError(
             f"lateral hinges (6-DoF grasping) work with the grasp task's "
             f"{' and '.join(LATERAL_POLICIES)} policies, not {task} {policy!r}"
         )
-    return {"lateral": LateralAdapter(gripper_model(config))}
+    return {"lateral": LATERAL_COMPLETIONS[completion](gripper_model(config))}
 
 
 CHECKED_POLICIES = ("model",)

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from pipeline.adaptive import LateralAdapter
 from pipeline.config import load_config
 from pipeline.controller import GraspController
 from pipeline.inference.backends import AUTO_BACKEND, BACKEND_CHOICES
+from pipeline.planar_first import LATERAL_COMPLETIONS
 from pipeline.tasks.actor_critic.controller import ActorCriticController, is_actor_critic
 from sim_collect.config import CellConfig
 from sim_collect.evaluate import (
@@ -52,10 +52,19 @@ class Variant:
     tilt_search: bool = False
     """With the check, on a cell with lateral hinges and a planar model: a colliding grasp is
     first tilted clear (:attr:`GraspController.tilt_search`, not in the thesis)."""
+    lateral: str = "adapted"
+    """On a cell with lateral hinges, how a planar model's grasps get their lateral angles (a
+    key of :data:`pipeline.planar_first.LATERAL_COMPLETIONS`): ``adapted`` (5.2.2) or
+    ``planar_first``."""
 
     def __post_init__(self) -> None:
         if not self.scenarios:
             raise ValueError(f"variant {self.name!r} has no scenarios")
+        if self.lateral not in LATERAL_COMPLETIONS:
+            raise ValueError(
+                f"variant {self.name!r}: unknown lateral {self.lateral!r}; known: "
+                f"{', '.join(LATERAL_COMPLETIONS)}"
+            )
         if self.tilt_search and not self.collision_check:
             raise ValueError(f"variant {self.name!r}: tilt_search needs collision_check")
         if self.bc_weight is not None and not 0.0 <= self.bc_weight <= 1.0:
@@ -99,7 +108,11 @@ class VariantsConfig:
         if self.repeat_guard_m < 0:
             raise ValueError(f"repeat_guard_m must be >= 0, got {self.repeat_guard_m}")
         for variant in self.variants:
-            self.cell_of(variant)
+            cell = self.cell_of(variant)
+            if variant.lateral != "adapted" and not cell.lateral_hinges:
+                raise ValueError(
+                    f"variant {variant.name!r}: lateral {variant.lateral!r} needs lateral hinges"
+                )
 
     @classmethod
     def from_dict(cls, values: dict, section: str) -> VariantsConfig:
@@ -126,11 +139,14 @@ def controller_for(
     (section 5.3), with the variant's w_b; a planar model's grasps are completed, on a cell
     with lateral hinges, by the lateral adapter of that cell's hand (section 5.2). Either
     checks its grasps against the depth image with the cell's hand when the variant asks
-    (5.3.3). ValueError for a w_b on a planar model."""
+    (5.3.3), a variant's ``lateral`` choosing the completion. ValueError for a w_b on a
+    planar model, a planar model's options on an actor-critic."""
     check = variant is not None and variant.collision_check
     if is_actor_critic(folder):
-        if variant is not None and variant.tilt_search:
-            raise ValueError(f"variant {variant.name!r}: tilt_search is a planar model's option")
+        if variant is not None and (variant.tilt_search or variant.lateral != "adapted"):
+            raise ValueError(
+                f"variant {variant.name!r}: tilt_search and lateral are a planar model's options"
+            )
         controller = ActorCriticController.from_folder(folder, backend=backend)
         if variant is not None and variant.bc_weight is not None:
             controller.bc_weight = variant.bc_weight
@@ -143,7 +159,8 @@ def controller_for(
         )
     controller = GraspController.from_folder(folder, backend=backend)
     if cell.lateral_hinges:
-        controller.lateral = LateralAdapter(gripper_model(cell))
+        completion = variant.lateral if variant is not None else "adapted"
+        controller.lateral = LATERAL_COMPLETIONS[completion](gripper_model(cell))
     elif variant is not None and variant.tilt_search:
         raise ValueError(f"variant {variant.name!r}: tilt_search needs lateral hinges")
     controller.collision_check = gripper_model(cell) if check else None
@@ -205,6 +222,7 @@ def evaluate_variant(
         ),
         **({"collision_check": True} if variant.collision_check else {}),
         **({"tilt_search": True} if variant.tilt_search else {}),
+        **({"lateral": variant.lateral} if variant.lateral != "adapted" else {}),
         "scenarios": scenarios,
         "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},
     }

@@ -8,7 +8,9 @@ of bin picking. ``executor: ray`` (and ``address``) runs the shards as Ray tasks
 (:mod:`sim_collect.ray_executor`), with the same logs. ``action_noise`` is eq. 5.8's
 exploration noise of an actor-critic model (section 5.3.2). ``collision_check: true`` makes a
 grasp round's model policy rule out grasps the model-based check of section 5.3.3 predicts to
-collide (a deviation: the thesis collects without it, docs/deviations.md).
+collide (a deviation: the thesis collects without it, docs/deviations.md). ``lateral:
+planar_first`` completes a 6-DoF cell's grasps planar wherever the hand clears the scene
+(:mod:`pipeline.planar_first`; default ``adapted``, section 5.2.2).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ KEYS = {
     "address",
     "action_noise",
     "collision_check",
+    "lateral",
 }
 
 
@@ -76,6 +79,7 @@ def main(argv: list[str] | None = None) -> None:
         address=section.get("address"),
         action_noise=section.get("action_noise"),
         collision_check=section.get("collision_check", False),
+        lateral=str(section.get("lateral", "adapted")),
     )
     try:
         summary = collect(job, force=True)

@@ -10,6 +10,7 @@ import torch
 import yaml
 
 from pipeline.adaptive import LateralAdapter
+from pipeline.planar_first import PlanarFirstAdapter
 from sim_collect import evaluate
 from sim_collect.config import CellConfig
 from sim_collect.variants import VariantsConfig, controller_for
@@ -34,6 +35,7 @@ VARIANTS = [
         "name": "short_6dof",
         "model": "6dof",
         "cell": {"lateral_hinges": True, "finger_length_m": 0.05},
+        "lateral": "planar_first",
         "scenarios": ["primitives/1_of_1"],
     },
 ]
@@ -91,8 +93,10 @@ def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monke
     assert metrics["variants"]["short_6dof"]["cell"] == "6-DoF, short fingers"
     report = (out / "report.md").read_text()
     assert "Table 5.2" in report and "Table 5.3" in report and "96.3 ± 1.6 %" not in report
-    assert "| planar | planar, normal fingers | yes | primitives/1_of_1 |" in report
-    assert "| 6dof | 6-DoF, normal fingers | no | primitives/1_of_1 |" in report
+    assert "| planar | planar, normal fingers | – | yes | primitives/1_of_1 |" in report
+    assert "| 6dof | 6-DoF, normal fingers | adapted | no | primitives/1_of_1 |" in report
+    assert "| short_6dof | 6-DoF, short fingers | planar first | no |" in report
+    assert metrics["variants"]["short_6dof"]["lateral"] == "planar_first"
     assert metrics["repeat_guard"] == {"radius_m": 0.02} and "again within 20 mm" in report
     assert "tilt_histograms.png" in metrics["figures"] and (out / "tilt_histograms.png").is_file()
 
@@ -104,6 +108,24 @@ def test_a_lateral_cell_gets_the_adapter_of_its_own_hand(tmp_path):
     assert isinstance(controller.lateral, LateralAdapter)
     assert controller.lateral.gripper.finger_length_m == 0.05
     assert controller_for(tmp_path / "m", CellConfig(), "torch").lateral is None
+
+
+def test_a_planar_first_variant_completes_its_grasps_planar_first(tmp_path):
+    write_model_folder(tmp_path / "m")
+    config = VariantsConfig.from_dict(
+        {"variants": [{**VARIANTS[0], "lateral": "planar_first", "collision_check": True}]},
+        "evaluate_6dof",
+    )
+    variant = config.variants[0]
+    controller = controller_for(tmp_path / "m", config.cell_of(variant), "torch", variant)
+    assert isinstance(controller.lateral, PlanarFirstAdapter)
+    assert type(controller_for(tmp_path / "m", config.cell_of(variant), "torch").lateral) is (
+        LateralAdapter
+    )
+    with pytest.raises(ValueError, match="unknown lateral 'tilted'"):
+        VariantsConfig.from_dict({"variants": [{**VARIANTS[0], "lateral": "tilted"}]}, "x")
+    with pytest.raises(ValueError, match="needs lateral hinges"):
+        VariantsConfig.from_dict({"variants": [{**VARIANTS[1], "lateral": "planar_first"}]}, "x")
 
 
 def test_the_config_refuses_what_it_cannot_run():

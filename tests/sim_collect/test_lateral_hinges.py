@@ -12,6 +12,7 @@ import numpy as np
 import polars as pl
 import pytest
 
+from pipeline import messages as msg
 from pipeline.adaptive import GripperModel, LateralConfig, fingertip_drop, lateral_angles
 from pipeline.collision_check import collides
 from pipeline.convert import POSE_TOLERANCE_M, POSE_TOLERANCE_RAD, convert_logs
@@ -19,6 +20,7 @@ from pipeline.geometry import Pose, PoseError
 from sim_collect.cell import Cell
 from sim_collect.collect import CollectJob, collect, validate
 from sim_collect.config import CellConfig
+from sim_collect.loop import ShardSpec, run_shard
 from sim_collect.primitives import grasp, shift
 from sim_collect.scene import (
     FINGER_JOINTS,
@@ -258,6 +260,22 @@ def test_tasks_and_policies_without_a_6dof_form_refuse_the_lateral_hinges(tmp_pa
     config = CellConfig(num_objects=4, lateral_hinges=True)
     with pytest.raises(ValueError, match="lateral hinges"):
         validate(CollectJob(config, 4, 0, tmp_path / "out", task=task, policy=policy), force=False)
+
+
+def test_a_planar_first_round_keeps_its_free_grasps_planar_and_says_so_in_its_logs(tmp_path):
+    config = CellConfig(num_objects=20, lateral_hinges=True)
+    path = tmp_path / "planar_first.mcap"
+    shard = ShardSpec(0, 12, 3, path, policy="random", lateral="planar_first")
+    assert run_shard(config, shard).attempts == 12
+    log = msg.read_log(path)
+    poses = [m.data["pose"] for m in log.messages if m.topic == msg.ACTION_TOPIC]
+    planar = [p for p in poses if p["b"] == 0 and p["c"] == 0]
+    assert len(poses) == 12 and len(planar) >= 6, poses
+    assert log.metadata["run"]["lateral"] == "planar_first"
+    with pytest.raises(ValueError, match="unknown lateral completion 'tilted'"):
+        validate(CollectJob(config, 4, 0, tmp_path / "a", lateral="tilted"), force=False)
+    with pytest.raises(ValueError, match="needs a cell with lateral hinges"):
+        validate(CollectJob(CellConfig(), 4, 0, tmp_path / "b", lateral="planar_first"), False)
 
 
 def test_the_model_based_collision_check_agrees_with_the_cell():

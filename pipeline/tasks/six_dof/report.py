@@ -102,14 +102,24 @@ def _guard_text(metrics: dict) -> str:
     )
 
 
+def _completion(variant: dict) -> str:
+    """How a variant's grasps got their lateral angles: ``–`` on a planar cell."""
+    if not variant["cell"].startswith("6-DoF"):
+        return "–"
+    return variant.get("lateral", "adapted").replace("_", " ")
+
+
 def render_markdown(metrics: dict) -> str:
     lines = [
         "# 6-DoF grasping: model-based adaptive primitives (section 5.2)",
         "",
         f"6-DoF model `{metrics['model_id']}` (a planar network trained on the rewards of "
         f"{metrics['training_rows']} adapted grasps); planar model `{metrics['planar_model_id']}`. "
-        "Every grasp of a 6-DoF cell is the planar choice of the network completed by the "
-        "lateral controller (5.2.2) inside its collision-free interval (5.2.3). Closed loop in "
+        "Every grasp of a 6-DoF cell is the planar choice of the network completed with lateral "
+        "angles: *adapted* by the lateral controller (5.2.2) inside its collision-free "
+        "interval (5.2.3), or *planar first* (not in the thesis: planar wherever the hand "
+        "clears the depth image, else the least tilt that clears it, else adapted; "
+        "`pipeline.planar_first`). Closed loop in "
         "the simulated cell, Top(1) after a success and Top(10) after a failure (5.1.3). A "
         "`/corner` scenario arranges its object in a corner of the bin, 9-10 mm from both "
         "walls (less than a finger is thick), drawn until the oracle's planar plan has no grasp "
@@ -123,9 +133,9 @@ def render_markdown(metrics: dict) -> str:
         "tilts a colliding grasp to the least lateral angles that clear the scene (not in the "
         "thesis: 5.2.3's interval models only the hand above the fingers).",
         "",
-        "| variant | cell | checked | scenario | grasp rate (%) | ± SE | attempts "
+        "| variant | cell | completion | checked | scenario | grasp rate (%) | ± SE | attempts "
         "| oracle (%) | mean abs b / c (rad) | thesis |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, variant in metrics["variants"].items():
         for key, s in variant["scenarios"].items():
@@ -142,7 +152,8 @@ def render_markdown(metrics: dict) -> str:
             checked = "yes" if variant.get("collision_check") else "no"
             checked += " + tilt" if variant.get("tilt_search") else ""
             lines.append(
-                f"| {name} | {variant['cell']} | {checked} | {key} | {_pct(s['grasp_rate'])} "
+                f"| {name} | {variant['cell']} | {_completion(variant)} | {checked} | {key} "
+                f"| {_pct(s['grasp_rate'])} "
                 f"| {_pct(s['grasp_rate_se'])} | {s['attempts']} | {oracle} | {tilts} "
                 f"| {THESIS_TABLE_5_2.get((name, key), '')} |"
             )
