@@ -4,23 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from pipeline.adaptive import GripperModel, LateralAdapter
+from pipeline.adaptive import LateralAdapter
 from pipeline.collision_check import clear_tilt, collides
-from pipeline.geometry import OrthographicCamera, Pose
+from pipeline.geometry import Pose
 from pipeline.planar_first import LATERAL_COMPLETIONS, PlanarFirstAdapter
-
-CAMERA = OrthographicCamera(width_px=160, height_px=160, pixel_size_m=0.002, height_m=0.5)
-HAND = GripperModel()
-
-
-def scene(*boxes: tuple[float, float, float, float, float]) -> np.ndarray:
-    """Depth of a floor at z = 0 with boxes (x0, x1, y0, y1, height) in metres."""
-    u, v = np.meshgrid(np.arange(CAMERA.width_px), np.arange(CAMERA.height_px))
-    x, y = CAMERA.pixel_to_xy(u, v)
-    z = np.zeros_like(x)
-    for x0, x1, y0, y1, h in boxes:
-        z = np.where((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1), h, z)
-    return CAMERA.z_to_depth(z).astype(np.float32)
+from tests.pipeline.depth_scenes import CAMERA, HAND, scene
 
 
 def test_a_grasp_whose_hand_clears_the_scene_stays_planar_where_the_controller_tilts_it():

@@ -34,7 +34,7 @@ THESIS_TABLE_5_2 = {
     ("6dof", "unknown_shapes/1_of_1"): "85.1 ± 3.3 % (unknown objects)",
     ("6dof", "unknown_shapes/5_of_20"): "81.7 ± 3.4 % (unknown objects)",
     ("6dof", "primitives/1_of_1/corner"): "87 % (5.2.4's text; objects out of planar reach)",
-    ("6dof_tilt_search", "primitives/1_of_1/corner"): "87 % (5.2.4's text)",
+    ("6dof_adapted", "primitives/5_of_20"): "96.3 ± 1.6 %",
 }
 """Table 5.2's grasp rates (real robot, real objects) by (variant, scenario)."""
 THESIS_TABLE_5_3_MS = {"6dof": (15.3, 33.0, 48.3), "planar": (9.8, 32.8, 42.6)}
