@@ -17,7 +17,7 @@ calibrated on that file's logged scenes (:mod:`pipeline.quantize`) and the int8 
 decision agreement with fp32 is printed beside its timing. The default backend is timed once
 more with the lateral adapter of 6-DoF grasping (section 5.2, Table 5.3), beside its planar
 time, then as the checked controllers of ``evaluate_6dof`` (5.3.3's model-based check: planar,
-6-DoF, 6-DoF with the tilt search; pass ``--model`` a 6-DoF model for realistic
+6-DoF, 6-DoF with the tilt search, 6-DoF planar first; pass ``--model`` a 6-DoF model for realistic
 reselections), and an untrained actor-critic (section 5.3, Table 5.6) on fp32 ONNX beside the
 planar model's fp32 ONNX. The last line is ``median_ms=<value>`` of the default backend.
 """
@@ -57,6 +57,7 @@ from pipeline.geometry import (
 )
 from pipeline.inference.backends import BACKENDS, DEFAULT_BACKEND, resolve_backend
 from pipeline.networks import ACTOR_CRITIC_NETWORK, STRIDE, ActorCriticFCN, GraspFCN
+from pipeline.planar_first import PlanarFirstAdapter
 from pipeline.resample import resample_color, resample_depth
 from pipeline.tasks.actor_critic.controller import ActorCriticController
 from pipeline.windows import (
@@ -258,16 +259,18 @@ def main() -> None:
             "(thesis Table 5.3: 48.3 against 42.6 ms, 6 ms for the adaptation)"
         )
         # The checked controllers of evaluate_6dof (5.3.3's model-based check on every grasp):
-        # planar, 6-DoF (the adapted grasp checked) and 6-DoF with the tilt search.
+        # planar, 6-DoF (the adapted grasp checked), with the tilt search, and planar first
+        # (pipeline.planar_first, the completion of the 6-DoF chain).
         checked = {}
-        for name, lateral, tilt in (
-            ("planar + check", False, False),
-            ("6-DoF + check", True, False),
-            ("6-DoF + check + tilt search", True, True),
+        for name, completion, tilt in (
+            ("planar + check", None, False),
+            ("6-DoF + check", LateralAdapter, False),
+            ("6-DoF + check + tilt search", LateralAdapter, True),
+            ("6-DoF planar first + check", PlanarFirstAdapter, False),
         ):
             controller = GraspController.from_folder(folder, backend=default)
             controller.collision_check = GripperModel()
-            controller.lateral = LateralAdapter() if lateral else None
+            controller.lateral = completion() if completion is not None else None
             controller.tilt_search = tilt
             checked[name] = time_backend(controller, images, bin_geometry, args.runs)
         base = float(np.median(checked["planar + check"][0]))

@@ -1,14 +1,14 @@
 """The 6-DoF grasping report (thesis section 5.2.4): Table 5.2, Fig. 5.14 and Table 5.3.
 
 Each *variant* is one model evaluated in one cell: the 6-DoF model (its planar network trained
-on the rewards of adapted grasps) on the cell with lateral hinges, the planar model on the
-planar cell, the planar model with the lateral adaptation (*planar + model*), and both with
-short fingers. A variant with ``collision_check`` also tests each grasp against the depth
-image with the cell's hand and takes the next one while it collides (5.3.3's model-based
-check, a deviation from 5.2 as published). The oracle column is the ground-truth look-ahead
-oracle on the same trials of the same cell: on a cell with lateral hinges it tries tilted
-grasps after the planar ones (the ceiling of 6-DoF grasps there), on a planar cell planar
-grasps only.
+on the rewards of its rounds' completed grasps) on the cell with lateral hinges, the planar
+model on the planar cell, the planar model with the lateral adaptation (*planar + model*) or
+completed planar first, and both with short fingers. A variant with ``collision_check`` also
+tests each grasp against the depth image with the cell's hand and takes the next one while it
+collides (5.3.3's model-based check, a deviation from 5.2 as published). The oracle column is
+the ground-truth look-ahead oracle on the same trials of the same cell: on a cell with lateral
+hinges it tries tilted grasps after the planar ones (the ceiling of 6-DoF grasps there), on a
+planar cell planar grasps only.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ THESIS_TABLE_5_2 = {
     ("planar", "primitives/20_of_30"): "95.2 ± 2.0 %",
     ("planar_model", "primitives/20_of_30"): "73.5 ± 2.0 %",
     ("short_6dof", "primitives/5_of_20"): "90.9 ± 2.5 %",
+    ("short_6dof_adapted", "primitives/5_of_20"): "90.9 ± 2.5 %",
     ("short_planar", "primitives/5_of_20"): "37.0 ± 6.9 %",
     ("6dof", "unknown_shapes/1_of_1"): "85.1 ± 3.3 % (unknown objects)",
     ("6dof", "unknown_shapes/5_of_20"): "81.7 ± 3.4 % (unknown objects)",
@@ -113,8 +114,9 @@ def render_markdown(metrics: dict) -> str:
     lines = [
         "# 6-DoF grasping: model-based adaptive primitives (section 5.2)",
         "",
-        f"6-DoF model `{metrics['model_id']}` (a planar network trained on the rewards of "
-        f"{metrics['training_rows']} adapted grasps); planar model `{metrics['planar_model_id']}`. "
+        f"6-DoF model `{metrics['model_id']}` (a planar network trained on the rewards of the "
+        f"{metrics['training_rows']} grasps of its rounds on the 6-DoF cell, completed as they "
+        f"were collected); planar model `{metrics['planar_model_id']}`. "
         "Every grasp of a 6-DoF cell is the planar choice of the network completed with lateral "
         "angles: *adapted* by the lateral controller (5.2.2) inside its collision-free "
         "interval (5.2.3), or *planar first* (not in the thesis: planar wherever the hand "
