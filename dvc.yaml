@@ -163,9 +163,11 @@ stages:
       - data/metrics/times/evaluate_grasp.json: {cache: false}
 
   # 6-DoF grasping with model-based adaptive primitives (section 5.2): the same rounds in the cell
-  # with lateral hinges, every grasp the planar choice completed by the lateral controller
-  # (5.2.2, 5.2.3), so the planar network learns the rewards of adapted grasps; evaluated
-  # against the planar model, with normal and short fingers (Table 5.2).
+  # with lateral hinges, every grasp the planar choice completed planar first (the planar pose
+  # where the hand clears the depth image, else the least clearing tilt, 5.2.3), so the planar
+  # network learns the rewards of completed grasps; the last round trains on the planar chain's
+  # last tuples too. Evaluated against the planar model, with normal and short fingers
+  # (Table 5.2).
   collect_6dof_r0:
     cmd: python -m stages.timed collect_6dof_r0 collect --params params.yaml --section collect_6dof_r0 --out data/raw/6dof_r0 --metrics data/metrics/collect_6dof_r0.json
     deps: [pipeline/__init__.py, pipeline/adaptive.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/collision_check.py, pipeline/config.py, pipeline/controller.py, pipeline/cpu.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/grasp_height.py, pipeline/inference/__init__.py, pipeline/inference/backends.py, pipeline/inference/plan.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/object_image.py, pipeline/planar_first.py, pipeline/provenance.py, pipeline/resample.py, pipeline/selection.py, pipeline/service/__init__.py, pipeline/service/client.py, pipeline/service/protocol.py, pipeline/tasks/__init__.py, pipeline/tasks/actor_critic/__init__.py, pipeline/tasks/actor_critic/controller.py, pipeline/tasks/actor_critic/losses.py, pipeline/windows.py, sim_collect/__init__.py, sim_collect/arrangement.py, sim_collect/cell.py, sim_collect/collect.py, sim_collect/config.py, sim_collect/demonstrator.py, sim_collect/loop.py, sim_collect/motion.py, sim_collect/objects.py, sim_collect/oracle.py, sim_collect/policies.py, sim_collect/primitives.py, sim_collect/ray_executor.py, sim_collect/scene.py, sim_collect/tasks/__init__.py, stages/__init__.py, stages/collect.py, stages/params.py]
@@ -298,8 +300,8 @@ stages:
     metrics:
       - data/metrics/times/label_grasp_6dof_r3.json: {cache: false}
   train_grasp_6dof_r3:
-    cmd: python -m stages.timed train_grasp_6dof_r3 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/6dof_r3.parquet --labels data/labels/grasp_6dof_r3.parquet --out data/train/grasp_6dof_r3
-    deps: [data/tuples/6dof_r3.parquet, data/labels/grasp_6dof_r3.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/cpu.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/tasks/__init__.py, pipeline/tasks/grasp/__init__.py, pipeline/tasks/grasp/labels.py, pipeline/tasks/grasp/training.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
+    cmd: python -m stages.timed train_grasp_6dof_r3 train_grasp --params params.yaml --section train_grasp --tuples data/tuples/r3.parquet --labels data/labels/grasp_r3.parquet --tuples data/tuples/6dof_r3.parquet --labels data/labels/grasp_6dof_r3.parquet --out data/train/grasp_6dof_r3
+    deps: [data/tuples/r3.parquet, data/labels/grasp_r3.parquet, data/tuples/6dof_r3.parquet, data/labels/grasp_6dof_r3.parquet, pipeline/__init__.py, pipeline/artifacts.py, pipeline/atomic.py, pipeline/config.py, pipeline/cpu.py, pipeline/exclusions.py, pipeline/foxglove.py, pipeline/geometry.py, pipeline/labels/__init__.py, pipeline/messages/__init__.py, pipeline/messages/format.py, pipeline/messages/reader.py, pipeline/messages/schemas.py, pipeline/messages/writer.py, pipeline/networks.py, pipeline/provenance.py, pipeline/schema.py, pipeline/tasks/__init__.py, pipeline/tasks/grasp/__init__.py, pipeline/tasks/grasp/labels.py, pipeline/tasks/grasp/training.py, pipeline/training/__init__.py, pipeline/training/common.py, pipeline/training/config.py, pipeline/training/dataset.py, pipeline/training/loop.py, pipeline/training/metrics.py, pipeline/training/plots.py, pipeline/windows.py, stages/__init__.py, stages/params.py, stages/train_grasp.py]
     params: [train_grasp]
     outs: [data/train/grasp_6dof_r3]
     metrics:

@@ -25,11 +25,15 @@ from stages.dvc_stages import (
 GRASP_ROUNDS = 4
 
 
-def grasp_rounds(tag: str = "") -> tuple[list[Stage], str, str]:
+def grasp_rounds(
+    tag: str = "", last_also: tuple[str, str] | None = None
+) -> tuple[list[Stage], str, str]:
     """The self-supervised grasp rounds of a chain: ``(stages, last tuples, last labels)``.
 
     ``tag`` names a variant's data beside the planar chain's (``"6dof"``: ``collect_6dof_r0``,
-    ``data/raw/6dof_r0``, ``data/models/grasp_6dof``); empty for the planar chain."""
+    ``data/raw/6dof_r0``, ``data/models/grasp_6dof``); empty for the planar chain.
+    ``last_also``: ``(tuples, labels)`` of another chain that the last round trains on before
+    this chain's own."""
     infix, suffix = (f"{tag}_", f"_{tag}") if tag else ("", "")
     stages, raws = [], []
     for r in range(GRASP_ROUNDS):
@@ -44,7 +48,12 @@ def grasp_rounds(tag: str = "") -> tuple[list[Stage], str, str]:
             collect(f"collect_{infix}r{r}", raws[-1]),
             convert(f"convert_{infix}r{r}", raws, tuples),
             label(f"label_grasp{suffix}_r{r}", "grasp", tuples, labels),
-            train_grasp(f"train_grasp{suffix}_r{r}", "train_grasp", tuples, labels, train),
+            train_grasp(
+                f"train_grasp{suffix}_r{r}",
+                "train_grasp",
+                [last_also, (tuples, labels)] if last and last_also else [(tuples, labels)],
+                train,
+            ),
             export(
                 f"export{suffix}" if last else f"export{suffix}_r{r}",
                 train,
@@ -90,7 +99,8 @@ def grasp_chain() -> Chain:
 
 
 def six_dof_chain() -> Chain:
-    stages, tuples, _ = grasp_rounds("6dof")
+    _, planar_tuples, planar_labels = grasp_rounds()
+    stages, tuples, _ = grasp_rounds("6dof", last_also=(planar_tuples, planar_labels))
     stages.append(
         Stage(
             "evaluate_6dof",
@@ -104,9 +114,11 @@ def six_dof_chain() -> Chain:
     )
     return Chain(
         "6-DoF grasping with model-based adaptive primitives (section 5.2): the same rounds in "
-        "the cell\nwith lateral hinges, every grasp the planar choice completed by the lateral "
-        "controller\n(5.2.2, 5.2.3), so the planar network learns the rewards of adapted grasps; "
-        "evaluated\nagainst the planar model, with normal and short fingers (Table 5.2).",
+        "the cell\nwith lateral hinges, every grasp the planar choice completed planar first "
+        "(the planar pose\nwhere the hand clears the depth image, else the least clearing tilt, "
+        "5.2.3), so the planar\nnetwork learns the rewards of completed grasps; the last round "
+        "trains on the planar chain's\nlast tuples too. Evaluated against the planar model, "
+        "with normal and short fingers\n(Table 5.2).",
         stages,
     )
 
@@ -132,7 +144,7 @@ def shift_chain() -> Chain:
         stages += [
             convert(f"convert_grasp_shift{suffix}", raws, tuples),
             label(f"label_grasp_shift{suffix}", "grasp", tuples, labels),
-            train_grasp(f"train_grasp_shift{suffix}", section, tuples, labels, train),
+            train_grasp(f"train_grasp_shift{suffix}", section, [(tuples, labels)], train),
             export(f"export_grasp_shift{suffix}", train, model, calibration=tuples),
         ]
     grasp_model = "data/models/grasp_shift"

@@ -13,7 +13,7 @@ sections and what it writes; :mod:`stages.chains` lists them per skill and
 from __future__ import annotations
 
 import ast
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -184,12 +184,14 @@ def label(name: str, kind: str, tuples: str, out: str, grasp_model: str | None =
     )
 
 
-def train_grasp(name: str, section: str, tuples: str, labels: str, out: str) -> Stage:
+def train_grasp(name: str, section: str, sources: Sequence[tuple[str, str]], out: str) -> Stage:
+    """``sources``: ``(tuples, labels)`` pairs trained on as one dataset, in this order."""
+    pairs = " ".join(f"--tuples {tuples} --labels {labels}" for tuples, labels in sources)
     return Stage(
         name,
         "train_grasp",
-        f"{params_args(section)} --tuples {tuples} --labels {labels} --out {out}",
-        inputs=(tuples, labels),
+        f"{params_args(section)} {pairs} --out {out}",
+        inputs=tuple(path for pair in sources for path in pair),
         params=(section,),
         outs=(out,),
     )

@@ -2,7 +2,8 @@
 
 Reads one params section (``--section``, default ``train_grasp``; a per-round section lets
 ``dvc.yaml`` override fields for later rounds) as :class:`TrainGraspConfig` and writes the
-model folder with ``metrics.json``, ``curves.csv`` and ``curves.png`` to ``--out``.
+model folder with ``metrics.json``, ``curves.csv`` and ``curves.png`` to ``--out``. Repeated
+``--tuples``/``--labels`` pairs are trained on as one dataset, in the order given.
 """
 
 from __future__ import annotations
@@ -21,15 +22,31 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--section", default="train_grasp", help="params section with the training config"
     )
-    parser.add_argument("--tuples", type=Path, required=True, help="tuple Parquet file or folder")
-    parser.add_argument("--labels", type=Path, required=True, help="grasp label Parquet file")
+    parser.add_argument(
+        "--tuples",
+        type=Path,
+        action="append",
+        required=True,
+        help="tuple Parquet file or folder; repeat with --labels to train on several datasets",
+    )
+    parser.add_argument(
+        "--labels",
+        type=Path,
+        action="append",
+        required=True,
+        help="grasp label Parquet file of the --tuples in the same position",
+    )
     parser.add_argument("--out", type=Path, required=True, help="model folder to write")
     args = parser.parse_args(argv)
+    if len(args.tuples) != len(args.labels):
+        parser.error(
+            f"{len(args.tuples)} --tuples but {len(args.labels)} --labels: give them in pairs"
+        )
     try:
         config = TrainGraspConfig.from_dict(load_section(args.params, args.section))
     except ValueError as error:
         parser.error(str(error))
-    summary = train_grasp(args.tuples, args.labels, args.out, config)
+    summary = train_grasp(list(zip(args.tuples, args.labels, strict=True)), args.out, config)
     for key, value in summary.items():
         print(f"{key:<22} {value:.4f}" if isinstance(value, float) else f"{key:<22} {value}")
 

@@ -11,6 +11,7 @@ jitter of the augmentation.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Self
@@ -214,6 +215,40 @@ def _crop_labelled(
         episode_index=labels.column("episode_index").to_numpy().astype(np.int64),
         margin_px=margin_px,
         pixel_size_m=pixel_size_m,
+        data_hash=hasher.hexdigest(),
+    )
+
+
+def concat_windows(parts: Sequence[ActionWindows]) -> ActionWindows:
+    """The windows of several datasets as one, in the order given.
+
+    Each part's episodes are renumbered past the episodes of the parts before it (an episode
+    of one dataset never merges with an episode of another, and the first part keeps its
+    numbers, so the episode split of section 5.1.3 stays a split of whole episodes). One part
+    comes back unchanged; more get a data hash over the parts' hashes. Raises ``ValueError``
+    on no parts or parts of other pixel sizes or margins.
+    """
+    if not parts:
+        raise ValueError("no datasets to train on")
+    if len(parts) == 1:
+        return parts[0]
+    for name in ("pixel_size_m", "margin_px"):
+        values = sorted({getattr(p, name) for p in parts})
+        if len(values) > 1:
+            raise ValueError(f"the datasets mix {name} {values}: one model needs one")
+    episodes, offset = [], 0
+    for part in parts:
+        episodes.append(part.episode_index + offset)
+        offset = int(episodes[-1].max()) + 1
+    hasher = DataHasher()
+    for part in parts:
+        hasher.add_bytes(part.data_hash.encode())
+    return replace(
+        parts[0],
+        windows=torch.cat([p.windows for p in parts]),
+        primitive_index=torch.cat([p.primitive_index for p in parts]),
+        reward=torch.cat([p.reward for p in parts]),
+        episode_index=np.concatenate(episodes),
         data_hash=hasher.hexdigest(),
     )
 

@@ -27,6 +27,7 @@ from pipeline.tasks.grasp.training import train_grasp
 from pipeline.training.config import TrainGraspConfig
 from pipeline.training.dataset import (
     augment,
+    concat_windows,
     load_grasp_windows,
     oversampled_order,
     validation_mask,
@@ -61,7 +62,8 @@ def _box_images(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, tuple
     return depth, color, (x, y, theta)
 
 
-def _synthetic_tuples(seed: int) -> pa.Table:
+def _synthetic_tuples(seed: int, first_index: int = 0) -> pa.Table:
+    """NUM_ACTIONS rows numbered from ``first_index`` (a multiple of ACTIONS_PER_EPISODE)."""
     rng = np.random.default_rng(seed)
     rows = []
     for i in range(NUM_ACTIONS):
@@ -80,8 +82,8 @@ def _synthetic_tuples(seed: int) -> pa.Table:
         png = encode_depth_png(depth)
         rows.append(
             tuple_row(
-                i,
-                episode_index=i // ACTIONS_PER_EPISODE,
+                first_index + i,
+                episode_index=(first_index + i) // ACTIONS_PER_EPISODE,
                 primitive_index=primitive,
                 pose_x=x,
                 pose_y=y,
@@ -103,6 +105,16 @@ def dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     folder = tmp_path_factory.mktemp("grasp_data")
     tuples, labels = folder / "tuples.parquet", folder / "grasp.parquet"
     write_tuples(_synthetic_tuples(0), tuples)
+    label_grasp(tuples, labels, GraspLabelConfig())
+    return tuples, labels
+
+
+@pytest.fixture(scope="module")
+def second_dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """Other bins with the same tuple and episode numbers as ``dataset``'s."""
+    folder = tmp_path_factory.mktemp("grasp_data_2")
+    tuples, labels = folder / "tuples.parquet", folder / "grasp.parquet"
+    write_tuples(_synthetic_tuples(1), tuples)
     label_grasp(tuples, labels, GraspLabelConfig())
     return tuples, labels
 
@@ -193,7 +205,7 @@ def test_tiny_training_run_writes_a_loadable_model(
 ) -> None:
     tuples, labels = dataset
     out = tmp_path / "grasp"
-    summary = train_grasp(tuples, labels, out, TINY)
+    summary = train_grasp([(tuples, labels)], out, TINY)
     with (out / "curves.csv").open() as f:
         history = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
     assert len(history) == summary["epochs_run"]
@@ -227,11 +239,11 @@ def test_tiny_training_run_writes_a_loadable_model(
 def test_same_seed_same_weights(dataset: tuple[Path, Path], tmp_path: Path) -> None:
     tuples, labels = dataset
     config = replace(TINY, epochs=2, channels="depth")
-    first = train_grasp(tuples, labels, tmp_path / "a", config)
-    second = train_grasp(tuples, labels, tmp_path / "b", config)
+    first = train_grasp([(tuples, labels)], tmp_path / "a", config)
+    second = train_grasp([(tuples, labels)], tmp_path / "b", config)
     assert first["model_id"] == second["model_id"]
     other = replace(config, seed=config.seed + 1)
-    assert train_grasp(tuples, labels, tmp_path / "c", other)["model_id"] != first["model_id"]
+    assert train_grasp([(tuples, labels)], tmp_path / "c", other)["model_id"] != first["model_id"]
 
 
 def test_the_cosine_schedule_anneals_every_step_size_to_zero_over_the_epochs(
@@ -252,7 +264,7 @@ def test_the_cosine_schedule_anneals_every_step_size_to_zero_over_the_epochs(
     with pytest.raises(ValueError, match="lr_schedule must be one of"):
         replace(config, lr_schedule="step")
     tuples, labels = dataset
-    summary = train_grasp(tuples, labels, tmp_path / "cosine", replace(config, epochs=2))
+    summary = train_grasp([(tuples, labels)], tmp_path / "cosine", replace(config, epochs=2))
     assert summary["epochs_run"] == 2
 
 
@@ -261,13 +273,13 @@ def test_bf16_training_learns_like_fp32_and_the_manifest_says_which_ran(
 ) -> None:
     tuples, labels = dataset
     config = replace(TINY, epochs=1, patience=1, channels="depth")
-    fp32 = train_grasp(tuples, labels, tmp_path / "fp32", config)
-    bf16 = train_grasp(tuples, labels, tmp_path / "bf16", replace(config, precision="bf16"))
+    fp32 = train_grasp([(tuples, labels)], tmp_path / "fp32", config)
+    bf16 = train_grasp([(tuples, labels)], tmp_path / "bf16", replace(config, precision="bf16"))
     assert bf16["model_id"] != fp32["model_id"]  # the steps ran in another arithmetic
     assert bf16["val_bce"] == pytest.approx(fp32["val_bce"], abs=0.1)
     _, manifest = load_torch_model(tmp_path / "bf16")
     assert manifest.training["precision"] == "bf16"
-    auto = train_grasp(tuples, labels, tmp_path / "auto", replace(config, precision="auto"))
+    auto = train_grasp([(tuples, labels)], tmp_path / "auto", replace(config, precision="auto"))
     _, manifest = load_torch_model(tmp_path / "auto")
     assert manifest.training["precision"] == ("bf16" if native_bf16() else "fp32")
     assert auto["model_id"] == (bf16 if native_bf16() else fp32)["model_id"]
@@ -288,21 +300,62 @@ def test_bad_inputs_fail_clearly(dataset: tuple[Path, Path], tmp_path: Path) -> 
 
     only_failures = labels_of(tuple_table([tuple_row(i) for i in range(4)]))
     with pytest.raises(ValueError, match="reward 0: training needs both"):
-        train_grasp(few, only_failures, tmp_path / "m", TINY)
+        train_grasp([(few, only_failures)], tmp_path / "m", TINY)
     no_grasps = labels_of(tuple_table([tuple_row(0, primitive="shift_x")]))
     with pytest.raises(ValueError, match="no grasp labels"):
-        train_grasp(few, no_grasps, tmp_path / "m", TINY)
+        train_grasp([(few, no_grasps)], tmp_path / "m", TINY)
     with pytest.raises(ValueError, match="labelled indices are not in"):
-        train_grasp(few, dataset[1], tmp_path / "m", TINY)
+        train_grasp([(few, dataset[1])], tmp_path / "m", TINY)
     with pytest.raises(ValueError, match="no colour image"):
-        train_grasp(few, labels_of(tuple_table(rows)), tmp_path / "m", TINY)
+        train_grasp([(few, labels_of(tuple_table(rows)))], tmp_path / "m", TINY)
     one_episode = labels_of(tuple_table([tuple_row(i, grasp_success=i < 2) for i in range(5)]))
     depth_only = replace(TINY, channels="depth")
     with pytest.raises(ValueError, match="split leaves no"):
-        train_grasp(few, one_episode, tmp_path / "m", depth_only)
+        train_grasp([(few, one_episode)], tmp_path / "m", depth_only)
     with pytest.raises(ValueError, match="unknown keys in params 'train_grasp': epoch"):
         TrainGraspConfig.from_dict({"epoch": 3})
     assert not (tmp_path / "m").exists()
+
+
+def test_two_datasets_are_one_with_the_second_ones_episodes_renumbered(
+    dataset: tuple[Path, Path], second_dataset: tuple[Path, Path], tmp_path: Path
+) -> None:
+    def windows(tuples: Path, labels: Path):
+        return load_grasp_windows(tuples, read_grasp_labels(labels), "depth", 2, GRASP_WIDTHS_M)
+
+    first, second = windows(*dataset), windows(*second_dataset)
+    assert concat_windows([first]) is first
+    both = concat_windows([first, second])
+    assert len(both) == 2 * NUM_ACTIONS
+    episodes = NUM_ACTIONS // ACTIONS_PER_EPISODE
+    assert np.array_equal(both.episode_index[:NUM_ACTIONS], first.episode_index)
+    assert np.array_equal(both.episode_index[NUM_ACTIONS:], second.episode_index + episodes)
+    # The same windows as one file of both datasets, the second's rows numbered after the first's.
+    joined = tmp_path / "joined.parquet"
+    write_tuples(
+        pa.concat_tables([_synthetic_tuples(0), _synthetic_tuples(1, NUM_ACTIONS)]), joined
+    )
+    label_grasp(joined, tmp_path / "joined_labels.parquet", GraspLabelConfig())
+    one_file = windows(joined, tmp_path / "joined_labels.parquet")
+    assert torch.equal(one_file.windows, both.windows)
+    assert torch.equal(one_file.reward, both.reward)
+    assert torch.equal(one_file.primitive_index, both.primitive_index)
+    assert np.array_equal(one_file.episode_index, both.episode_index)
+    assert both.data_hash not in (first.data_hash, second.data_hash)
+    assert concat_windows([second, first]).data_hash != both.data_hash
+    with pytest.raises(ValueError, match="mix pixel_size_m"):
+        concat_windows([first, replace(second, pixel_size_m=0.004)])
+    with pytest.raises(ValueError, match="no datasets"):
+        concat_windows([])
+
+    config = replace(TINY, epochs=1, patience=1, channels="depth")
+    two = train_grasp([dataset, second_dataset], tmp_path / "two", config)
+    assert two["num_train"] + two["num_val"] == 2 * NUM_ACTIONS
+    assert two["train_episodes"] + two["val_episodes"] == 2 * episodes
+    one = train_grasp([dataset], tmp_path / "one", config)
+    assert load_torch_model(tmp_path / "two")[1].training_data_hash == both.data_hash
+    assert load_torch_model(tmp_path / "one")[1].training_data_hash == first.data_hash
+    assert two["model_id"] != one["model_id"]
 
 
 def test_stage_cli(dataset: tuple[Path, Path], tmp_path: Path) -> None:
@@ -320,3 +373,9 @@ def test_stage_cli(dataset: tuple[Path, Path], tmp_path: Path) -> None:
     stage.main([*args, str(out), "--section", "train_grasp_r1"])
     manifest = load_torch_model(out)[1]
     assert manifest.bin_size_m == (0.3, 0.2, 0.1) and manifest.training["seed"] == 7
+    stage.main([*args, str(out), "--tuples", str(tuples), "--labels", str(labels)])
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["num_train"] + metrics["num_val"] == 2 * NUM_ACTIONS  # the pair twice
+    with pytest.raises(SystemExit):
+        stage.main([*args, str(tmp_path / "m"), "--tuples", str(tuples)])
+    assert not (tmp_path / "m").exists()

@@ -9,6 +9,7 @@ output folder of :mod:`pipeline.training.common`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +28,7 @@ from pipeline.training.common import (
     write_training_folder,
 )
 from pipeline.training.config import TrainGraspConfig
-from pipeline.training.dataset import INPUT_CHANNELS, load_grasp_windows
+from pipeline.training.dataset import INPUT_CHANNELS, concat_windows, load_grasp_windows
 from pipeline.training.loop import fit
 
 NETWORK = "grasp"
@@ -41,17 +42,30 @@ def _network_args(config: TrainGraspConfig) -> dict:
 
 
 def train_grasp(
-    tuples_path: Path, labels_path: Path, out_dir: Path, config: TrainGraspConfig
+    sources: Sequence[tuple[Path, Path]], out_dir: Path, config: TrainGraspConfig
 ) -> dict:
-    """Train the grasp network and write the model folder ``out_dir``; returns its metrics.
+    """Train the grasp network on ``sources`` and write the model folder ``out_dir``; returns
+    its metrics.
 
-    Raises ``ValueError`` on no labels, labels of one class, labelled indices missing from
-    the tuples, or a split that leaves the training or validation side empty.
+    ``sources`` are ``(tuples, grasp labels)`` pairs, trained on as one dataset in the order
+    given (:func:`~pipeline.training.dataset.concat_windows`): one pair for a chain's own
+    grasps, more to add another chain's (the 6-DoF chain's last round learns the planar
+    rounds' grasps too, docs/deviations.md). Raises ``ValueError`` on no sources, no labels,
+    labels of one class, labelled indices missing from their tuples, or a split that leaves
+    the training or validation side empty.
     """
     out_dir = Path(out_dir)
-    labels = read_grasp_labels(labels_path)
-    data = load_grasp_windows(
-        tuples_path, labels, config.channels, config.margin_px, GRASP_WIDTHS_M
+    data = concat_windows(
+        [
+            load_grasp_windows(
+                tuples_path,
+                read_grasp_labels(labels_path),
+                config.channels,
+                config.margin_px,
+                GRASP_WIDTHS_M,
+            )
+            for tuples_path, labels_path in sources
+        ]
     )
     train, val, split = split_by_episode(data, config)
     rng = np.random.default_rng([config.seed, 1])
