@@ -114,9 +114,10 @@ def render_markdown(metrics: dict) -> str:
     lines = [
         "# 6-DoF grasping: model-based adaptive primitives (section 5.2)",
         "",
-        f"6-DoF model `{metrics['model_id']}` (a planar network trained on the rewards of the "
-        f"{metrics['training_rows']} grasps of its rounds on the 6-DoF cell, completed as they "
-        f"were collected); planar model `{metrics['planar_model_id']}`. "
+        f"6-DoF model `{metrics['model_id']}` (a planar network trained on the rewards of "
+        f"{metrics['training_rows']} grasps: its rounds' on the 6-DoF cell, completed as they "
+        "were collected, and in the last round the planar chain's too); planar model "
+        f"`{metrics['planar_model_id']}`. "
         "Every grasp of a 6-DoF cell is the planar choice of the network completed with lateral "
         "angles: *adapted* by the lateral controller (5.2.2) inside its collision-free "
         "interval (5.2.3), or *planar first* (not in the thesis: planar wherever the hand "
