@@ -100,23 +100,23 @@ def _synthetic_tuples(seed: int, first_index: int = 0) -> pa.Table:
     return tuple_table(rows)
 
 
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    folder = tmp_path_factory.mktemp("grasp_data")
+def _labelled(folder: Path, table: pa.Table) -> tuple[Path, Path]:
+    """``table`` written to ``folder`` with its grasp labels: (tuples, labels)."""
     tuples, labels = folder / "tuples.parquet", folder / "grasp.parquet"
-    write_tuples(_synthetic_tuples(0), tuples)
+    write_tuples(table, tuples)
     label_grasp(tuples, labels, GraspLabelConfig())
     return tuples, labels
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    return _labelled(tmp_path_factory.mktemp("grasp_data"), _synthetic_tuples(0))
 
 
 @pytest.fixture(scope="module")
 def second_dataset(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """Other bins with the same tuple and episode numbers as ``dataset``'s."""
-    folder = tmp_path_factory.mktemp("grasp_data_2")
-    tuples, labels = folder / "tuples.parquet", folder / "grasp.parquet"
-    write_tuples(_synthetic_tuples(1), tuples)
-    label_grasp(tuples, labels, GraspLabelConfig())
-    return tuples, labels
+    return _labelled(tmp_path_factory.mktemp("grasp_data_2"), _synthetic_tuples(1))
 
 
 TINY = TrainGraspConfig(epochs=6, patience=6, seed=3, num_threads=2, learning_rate=3e-3)
@@ -331,12 +331,10 @@ def test_two_datasets_are_one_with_the_second_ones_episodes_renumbered(
     assert np.array_equal(both.episode_index[:NUM_ACTIONS], first.episode_index)
     assert np.array_equal(both.episode_index[NUM_ACTIONS:], second.episode_index + episodes)
     # The same windows as one file of both datasets, the second's rows numbered after the first's.
-    joined = tmp_path / "joined.parquet"
-    write_tuples(
-        pa.concat_tables([_synthetic_tuples(0), _synthetic_tuples(1, NUM_ACTIONS)]), joined
+    joined = _labelled(
+        tmp_path, pa.concat_tables([_synthetic_tuples(0), _synthetic_tuples(1, NUM_ACTIONS)])
     )
-    label_grasp(joined, tmp_path / "joined_labels.parquet", GraspLabelConfig())
-    one_file = windows(joined, tmp_path / "joined_labels.parquet")
+    one_file = windows(*joined)
     assert torch.equal(one_file.windows, both.windows)
     assert torch.equal(one_file.reward, both.reward)
     assert torch.equal(one_file.primitive_index, both.primitive_index)
