@@ -186,6 +186,13 @@ evaluate_6dof:
       lateral: planar_first
       collision_check: true
       scenarios: [primitives/1_of_1, primitives/1_of_5, primitives/5_of_20, primitives/20_of_30, primitives/1_of_1/corner, unknown_shapes/1_of_1, unknown_shapes/5_of_20]
+    - name: 6dof_planar_within    # the same, a tilted grasp waiting for a planar one within 0.2
+      model: 6dof
+      cell: {lateral_hinges: true}
+      lateral: planar_first
+      collision_check: true
+      tilt_margin: 0.2
+      scenarios: [primitives/5_of_20, primitives/20_of_30, primitives/1_of_1/corner]
     - name: 6dof_adapted          # the same network, every grasp completed by 5.2.2's controller
       model: 6dof
       cell: {lateral_hinges: true}

@@ -231,6 +231,13 @@ class GraspController:
         first tilted to the least lateral angles that clear the scene
         (:func:`pipeline.collision_check.clear_tilt`, not in the thesis), and only ruled out
         if none does."""
+        self.tilt_margin: float | None = None
+        """With :attr:`collision_check` and :attr:`lateral`: a grasp its completion tilted
+        (its planar hand collided) is passed over for the next choice while the choices'
+        estimated rewards stay within this margin of the first's, and taken once one falls
+        below it or after :data:`MAX_RESELECTIONS` (a planar grasp first where one nearly as
+        good clears the scene; not in the thesis). None: take a choice as its completion
+        made it (the default)."""
         self.last_reselections = 0
         """How many chosen grasps the last :meth:`select` rejected for a predicted collision."""
         self.angles = rotation_angles(manifest.num_rotations)
@@ -410,7 +417,8 @@ class GraspController:
         probability, section 5.4.1); the decision still reports the estimated reward. With a
         :attr:`collision_check`, a grasp whose hand would reach into the depth image is ruled
         out and the next one chosen, at most :data:`MAX_RESELECTIONS` times (section 5.3.3);
-        with :attr:`tilt_search` it is first tilted clear, if any tilt clears it.
+        with :attr:`tilt_search` it is first tilted clear, if any tilt clears it; with
+        :attr:`tilt_margin` a tilted grasp waits for a planar one nearly as good.
         """
         start = time.perf_counter()
         if inference.seen is not None:
@@ -424,10 +432,12 @@ class GraspController:
         heatmap_ms = elapsed_ms(step)
         check = self.collision_check is not None and heights is not None
         checking_ms, rejected = 0.0, 0
+        first_reward, held = 0.0, None  # with tilt_margin: the first choice's, a tilted grasp
         while True:
             decision = self._choose(inference, strategy, rng, heights, camera, kind, invert)
             if not check:
                 break
+            first_reward = decision.estimated_reward if rejected == 0 else first_reward
             step = time.perf_counter()
             hit = collides(
                 heights, camera, decision.pose, decision.gripper_width_m, self.collision_check
@@ -441,7 +451,14 @@ class GraspController:
                 checking_ms += elapsed_ms(step)
                 if tilted is not None:
                     decision, hit = replace(decision, pose=tilted), False
+            if self.tilt_margin is not None:
+                if held is not None and decision.estimated_reward < first_reward - self.tilt_margin:
+                    decision, hit = held, False
+                elif not hit and (decision.pose.b or decision.pose.c):
+                    held = decision if held is None else held
+                    hit = True  # passed over while a planar grasp nearly as good may follow
             if not hit or rejected == MAX_RESELECTIONS:
+                decision = held if hit and held is not None else decision
                 break
             inference = inference.excluding(decision)
             rejected += 1

@@ -52,6 +52,10 @@ class Variant:
     tilt_search: bool = False
     """With the check, on a cell with lateral hinges and a planar model: a colliding grasp is
     first tilted clear (:attr:`GraspController.tilt_search`, not in the thesis)."""
+    tilt_margin: float | None = None
+    """With the check, on a cell with lateral hinges and a planar model: a tilted grasp waits
+    for a planar one whose estimated reward is within this margin of the first choice's
+    (:attr:`GraspController.tilt_margin`, not in the thesis)."""
     lateral: str = "adapted"
     """On a cell with lateral hinges, how a planar model's grasps get their lateral angles (a
     key of :data:`pipeline.planar_first.LATERAL_COMPLETIONS`): ``adapted`` (5.2.2) or
@@ -67,6 +71,12 @@ class Variant:
             )
         if self.tilt_search and not self.collision_check:
             raise ValueError(f"variant {self.name!r}: tilt_search needs collision_check")
+        if self.tilt_margin is not None and not (
+            self.collision_check and 0.0 <= self.tilt_margin <= 1.0
+        ):
+            raise ValueError(
+                f"variant {self.name!r}: tilt_margin needs collision_check and must be in [0, 1]"
+            )
         if self.bc_weight is not None and not 0.0 <= self.bc_weight <= 1.0:
             raise ValueError(f"variant {self.name!r}: bc_weight must be in [0, 1]")
         for key in self.scenarios:
@@ -143,9 +153,12 @@ def controller_for(
     planar model, a planar model's options on an actor-critic."""
     check = variant is not None and variant.collision_check
     if is_actor_critic(folder):
-        if variant is not None and (variant.tilt_search or variant.lateral != "adapted"):
+        if variant is not None and (
+            variant.tilt_search or variant.lateral != "adapted" or variant.tilt_margin is not None
+        ):
             raise ValueError(
-                f"variant {variant.name!r}: tilt_search and lateral are a planar model's options"
+                f"variant {variant.name!r}: tilt_search, tilt_margin and lateral are a planar "
+                "model's options"
             )
         controller = ActorCriticController.from_folder(folder, backend=backend)
         if variant is not None and variant.bc_weight is not None:
@@ -161,10 +174,13 @@ def controller_for(
     if cell.lateral_hinges:
         completion = variant.lateral if variant is not None else "adapted"
         controller.lateral = LATERAL_COMPLETIONS[completion](gripper_model(cell))
-    elif variant is not None and variant.tilt_search:
-        raise ValueError(f"variant {variant.name!r}: tilt_search needs lateral hinges")
+    elif variant is not None and (variant.tilt_search or variant.tilt_margin is not None):
+        raise ValueError(
+            f"variant {variant.name!r}: tilt_search and tilt_margin need lateral hinges"
+        )
     controller.collision_check = gripper_model(cell) if check else None
     controller.tilt_search = variant is not None and variant.tilt_search
+    controller.tilt_margin = variant.tilt_margin if variant is not None else None
     return controller
 
 
@@ -222,6 +238,7 @@ def evaluate_variant(
         ),
         **({"collision_check": True} if variant.collision_check else {}),
         **({"tilt_search": True} if variant.tilt_search else {}),
+        **({"tilt_margin": variant.tilt_margin} if variant.tilt_margin is not None else {}),
         **({"lateral": variant.lateral} if variant.lateral != "adapted" else {}),
         "scenarios": scenarios,
         "controller_steps_ms": {k: float(np.median(v)) for k, v in steps.items()},

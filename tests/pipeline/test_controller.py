@@ -19,6 +19,7 @@ from pipeline.geometry import BinGeometry, OrthographicCamera
 from pipeline.grasp_height import action_height, jaws_inside_bin
 from pipeline.inference.backends import BACKEND_CHOICES, BACKENDS, fold_batch_norm
 from pipeline.inference.plan import MASK_MARGIN_M, ControllerError, usable_depth
+from pipeline.planar_first import PlanarFirstAdapter
 from pipeline.resample import resample_color, resample_depth
 from pipeline.windows import crop_windows, network_input, output_poses, rotated_canvases
 from tests.models import edit_manifest, poison_weights, rehash, write_model_folder
@@ -420,6 +421,44 @@ def test_jaws_inside_bin_checks_both_pads_along_the_closing_direction():
         np.array(0.0), np.array(0.0), np.array(np.pi / 2), 0.086, bin_geometry
     )
     assert jaws_inside_bin(np.array(0.0), np.array(0.0), np.array(np.pi / 2), 0.05, bin_geometry)
+
+
+def test_the_tilt_margin_passes_a_tilted_grasp_over_for_a_planar_one_nearly_as_good(
+    folders, images, inference
+):
+    depth, _ = images
+    hand = GripperModel()
+    usable = usable_depth(depth, CELL_CAMERA)
+
+    def controller(margin: float | None) -> GraspController:
+        c = GraspController.from_folder(folders["rgbd"], backend="torch")
+        c.collision_check, c.lateral, c.tilt_margin = hand, PlanarFirstAdapter(hand), margin
+        return c
+
+    plain, patient, strict = controller(None), controller(1.0), controller(0.0)
+    planar_instead = 0
+    for seed in range(12):
+        chosen = [
+            c.select(inference, "prob:1", np.random.default_rng(seed), depth, CELL_CAMERA)
+            for c in (plain, patient)
+        ]
+        tilted = [bool(d.pose.b or d.pose.c) for d in chosen]
+        # A margin of 1 takes the first planar grasp that clears, a tilted one only if none
+        # does within the reselections.
+        assert not tilted[1] or patient.last_reselections == MAX_RESELECTIONS
+        assert not collides(usable, CELL_CAMERA, chosen[1].pose, chosen[1].gripper_width_m, hand)
+        if not tilted[0]:
+            assert chosen[1].pose == chosen[0].pose  # the same first planar grasp
+        elif not tilted[1]:
+            planar_instead += 1
+    assert planar_instead >= 1, "some tilted grasp of the untrained network should wait"
+    # Greedy, the choices' rewards only fall: a margin of 0 takes a tilted grasp as soon as
+    # the next is estimated lower, as the plain controller takes it at once.
+    greedy = [
+        c.select(inference, "top:1", np.random.default_rng(0), depth, CELL_CAMERA)
+        for c in (plain, strict)
+    ]
+    assert greedy[0].pose == greedy[1].pose
 
 
 def test_the_tilt_search_tilts_a_colliding_grasp_clear_before_ruling_it_out(

@@ -36,6 +36,8 @@ VARIANTS = [
         "model": "6dof",
         "cell": {"lateral_hinges": True, "finger_length_m": 0.05},
         "lateral": "planar_first",
+        "collision_check": True,
+        "tilt_margin": 0.2,
         "scenarios": ["primitives/1_of_1"],
     },
 ]
@@ -87,7 +89,7 @@ def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monke
         assert scenario["oracle"] == "heuristic" and scenario["oracle_attempts"] >= 1, name
         adaptive = name != "planar"
         assert ("lateral" in variant["controller_steps_ms"]) == adaptive, name
-        checked = name == "planar"
+        checked = name != "6dof"
         assert variant.get("collision_check", False) == checked, name
         assert ("collision_check" in variant["controller_steps_ms"]) == checked, name
     assert metrics["variants"]["short_6dof"]["cell"] == "6-DoF, short fingers"
@@ -95,8 +97,11 @@ def test_the_stage_evaluates_every_variant_and_writes_the_tables(tmp_path, monke
     assert "Table 5.2" in report and "Table 5.3" in report and "96.3 ± 1.6 %" not in report
     assert "| planar | planar, normal fingers | – | yes | primitives/1_of_1 |" in report
     assert "| 6dof | 6-DoF, normal fingers | adapted | no | primitives/1_of_1 |" in report
-    assert "| short_6dof | 6-DoF, short fingers | planar first | no |" in report
+    assert (
+        "| short_6dof | 6-DoF, short fingers | planar first | yes + planar within 0.2 |" in report
+    )
     assert metrics["variants"]["short_6dof"]["lateral"] == "planar_first"
+    assert metrics["variants"]["short_6dof"]["tilt_margin"] == 0.2
     assert metrics["repeat_guard"] == {"radius_m": 0.02} and "again within 20 mm" in report
     assert "tilt_histograms.png" in metrics["figures"] and (out / "tilt_histograms.png").is_file()
 

@@ -123,9 +123,27 @@ def test_the_tilt_search_goes_to_a_checked_planar_model_on_the_6dof_cell_only(tm
     assert not controller_for(
         tmp_path / "planar", CellConfig(lateral_hinges=True), "torch"
     ).tilt_search
-    with pytest.raises(ValueError, match="needs lateral hinges"):
+    with pytest.raises(ValueError, match="need lateral hinges"):
         controller_for(tmp_path / "planar", CellConfig(), "torch", searching)
     with pytest.raises(ValueError, match="planar model's option"):
         controller_for(tmp_path / "ac", CellConfig(lateral_hinges=True), "torch", searching)
     with pytest.raises(ValueError, match="needs collision_check"):
         Variant("v", "x", ("primitives/1_of_1",), tilt_search=True)
+    waiting = Variant("v", "x", ("primitives/1_of_1",), collision_check=True, tilt_margin=0.2)
+    assert (
+        controller_for(
+            tmp_path / "planar", CellConfig(lateral_hinges=True), "torch", waiting
+        ).tilt_margin
+        == 0.2
+    )
+    assert (
+        controller_for(tmp_path / "planar", CellConfig(lateral_hinges=True), "torch").tilt_margin
+        is None
+    )
+    with pytest.raises(ValueError, match="need lateral hinges"):
+        controller_for(tmp_path / "planar", CellConfig(), "torch", waiting)
+    with pytest.raises(ValueError, match="planar model's option"):
+        controller_for(tmp_path / "ac", CellConfig(lateral_hinges=True), "torch", waiting)
+    for bad in ({"tilt_margin": 0.2}, {"collision_check": True, "tilt_margin": 1.5}):
+        with pytest.raises(ValueError, match="tilt_margin needs collision_check"):
+            Variant("v", "x", ("primitives/1_of_1",), **bad)

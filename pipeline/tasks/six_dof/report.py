@@ -134,7 +134,10 @@ def render_markdown(metrics: dict) -> str:
         "hand and takes the next while it collides (5.3.3's model-based check; a deviation "
         "from 5.2 as published, which the unchecked variants keep); *checked + tilt* first "
         "tilts a colliding grasp to the least lateral angles that clear the scene (not in the "
-        "thesis: 5.2.3's interval models only the hand above the fingers).",
+        "thesis: 5.2.3's interval models only the hand above the fingers); *checked + planar "
+        "within m* passes a tilted grasp over for the next choice while their estimated "
+        "rewards stay within m of the first's, so a planar grasp nearly as good goes first "
+        "(`GraspController.tilt_margin`, not in the thesis).",
         "",
         "| variant | cell | completion | checked | scenario | grasp rate (%) | ± SE | attempts "
         "| oracle (%) | mean abs b / c (rad) | thesis |",
@@ -154,6 +157,8 @@ def render_markdown(metrics: dict) -> str:
             )
             checked = "yes" if variant.get("collision_check") else "no"
             checked += " + tilt" if variant.get("tilt_search") else ""
+            if variant.get("tilt_margin") is not None:
+                checked += f" + planar within {variant['tilt_margin']:g}"
             lines.append(
                 f"| {name} | {variant['cell']} | {_completion(variant)} | {checked} | {key} "
                 f"| {_pct(s['grasp_rate'])} "
