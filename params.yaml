@@ -223,6 +223,13 @@ evaluate_6dof:
       lateral: planar_first
       collision_check: true
       scenarios: [primitives/5_of_20, primitives/1_of_1/corner]
+    - name: short_6dof_planar_within  # the same, a tilted grasp waiting for a planar one within 0.2
+      model: 6dof
+      cell: {lateral_hinges: true, finger_length_m: 0.05}
+      lateral: planar_first
+      collision_check: true
+      tilt_margin: 0.2
+      scenarios: [primitives/5_of_20]
     - name: short_6dof_adapted    # the same, every grasp completed by 5.2.2's controller
       model: 6dof
       cell: {lateral_hinges: true, finger_length_m: 0.05}
