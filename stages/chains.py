@@ -25,6 +25,16 @@ from stages.dvc_stages import (
 GRASP_ROUNDS = 4
 
 
+def round_data(tag: str, r: int) -> tuple[str, str, str]:
+    """``(tuples, labels, training folder)`` of round ``r`` of the chain ``tag``."""
+    infix, suffix = (f"{tag}_", f"_{tag}") if tag else ("", "")
+    return (
+        f"data/tuples/{infix}r{r}.parquet",
+        f"data/labels/grasp{suffix}_r{r}.parquet",
+        f"data/train/grasp{suffix}_r{r}",
+    )
+
+
 def grasp_rounds(
     tag: str = "", last_also: tuple[str, str] | None = None
 ) -> tuple[list[Stage], str, str]:
@@ -38,11 +48,7 @@ def grasp_rounds(
     stages, raws = [], []
     for r in range(GRASP_ROUNDS):
         raws.append(f"data/raw/{infix}r{r}")
-        tuples, labels, train = (
-            f"data/tuples/{infix}r{r}.parquet",
-            f"data/labels/grasp{suffix}_r{r}.parquet",
-            f"data/train/grasp{suffix}_r{r}",
-        )
+        tuples, labels, train = round_data(tag, r)
         last = r == GRASP_ROUNDS - 1
         stages += [
             collect(f"collect_{infix}r{r}", raws[-1]),
@@ -99,7 +105,7 @@ def grasp_chain() -> Chain:
 
 
 def six_dof_chain() -> Chain:
-    _, planar_tuples, planar_labels = grasp_rounds()
+    planar_tuples, planar_labels, _ = round_data("", GRASP_ROUNDS - 1)
     stages, tuples, _ = grasp_rounds("6dof", last_also=(planar_tuples, planar_labels))
     stages.append(
         Stage(
